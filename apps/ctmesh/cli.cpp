@@ -1,0 +1,73 @@
+#include "cli.h"
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <unistd.h>
+
+#include "core/atomic_file.h"
+#include "core/errors.h"
+#include "core/progress.h"
+
+namespace ctmesh::cli {
+
+void add_common_options(CLI::App& cmd, CommonOptions& options) {
+  cmd.add_flag("-q,--quiet", options.quiet, "No progress display and no human-readable report");
+  cmd.add_flag("--json", options.json, "Print the report as JSON on stdout");
+  cmd.add_option("--report", options.report_path, "Also write the JSON report to this file");
+}
+
+void apply_common_options(const CommonOptions& options) {
+  set_progress_enabled(!options.quiet && ::isatty(2));
+}
+
+void emit_report(const CommonOptions& options, const nlohmann::json& report, const std::string& human) {
+  if (!options.report_path.empty()) {
+    write_file_atomically(options.report_path, [&](const std::filesystem::path& tmp) {
+      std::ofstream out(tmp);
+      out << report.dump(2) << "\n";
+      out.close();
+      if (!out) throw IoError(options.report_path + ": cannot write the report");
+    });
+  }
+  if (options.json)
+    std::cout << report.dump(2) << std::endl;
+  else if (!options.quiet && !human.empty())
+    std::cout << human << std::flush;
+}
+
+std::array<double, 3> parse_triple(const std::string& text, const std::string& option) {
+  std::array<double, 3> v{};
+  std::stringstream s(text);
+  std::string part;
+  int n = 0;
+  while (std::getline(s, part, ',')) {
+    if (n >= 3) throw InvalidParameter(option + ": expected three comma-separated numbers, got '" + text + "'");
+    try {
+      std::size_t used = 0;
+      v[n] = std::stod(part, &used);
+      if (used != part.size() || !std::isfinite(v[n])) throw std::invalid_argument("");
+    } catch (const std::exception&) {
+      throw InvalidParameter(option + ": '" + part + "' is not a number");
+    }
+    ++n;
+  }
+  if (n != 3) throw InvalidParameter(option + ": expected three comma-separated numbers, got '" + text + "'");
+  return v;
+}
+
+std::string lower_extension(const std::filesystem::path& path) {
+  std::string name = path.filename().string();
+  std::transform(name.begin(), name.end(), name.begin(), [](unsigned char c) { return std::tolower(c); });
+  for (const char* dbl : {".nii.gz", ".tar.gz"})
+    if (name.size() > std::string(dbl).size() && name.compare(name.size() - std::strlen(dbl), std::string::npos, dbl) == 0)
+      return dbl;
+  const auto dot = name.rfind('.');
+  return dot == std::string::npos || dot == 0 ? std::string() : name.substr(dot);
+}
+
+}  // namespace ctmesh::cli

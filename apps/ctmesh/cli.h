@@ -1,0 +1,55 @@
+#pragma once
+/// \file cli.h
+/// Conventions shared by every `ctmesh <command>`:
+/// * exit codes (ExitCode below), one-line errors naming the file and the reason;
+/// * --quiet (no progress, no human-readable report) and --json / --report FILE;
+/// * outputs written through core/atomic_file.h, so a failure leaves no partial file.
+/// Each command lives in its own cmd_<name>.cpp and registers itself in main.cpp.
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include <array>
+#include <filesystem>
+#include <string>
+
+namespace ctmesh::cli {
+
+/// Process exit codes, documented in the README.
+enum ExitCode : int {
+  kOk = 0,            ///< success (and the gate passed, where there is one)
+  kCheckFailed = 1,   ///< a check or quality gate failed; the report says which rule
+  kBadInput = 2,      ///< bad usage, unreadable or invalid input
+  kOutputFailed = 3,  ///< an output file could not be written
+  kInternal = 4,      ///< an external tool or an internal invariant failed
+};
+
+/// Options every command has.
+struct CommonOptions {
+  bool quiet = false;        ///< --quiet: no progress and no human-readable report
+  bool json = false;         ///< --json: print the report as JSON on stdout
+  std::string report_path;   ///< --report FILE: also write the JSON report there
+};
+
+/// Adds --quiet, --json and --report to a subcommand.
+void add_common_options(CLI::App& cmd, CommonOptions& options);
+
+/// Enables progress output when stderr is a terminal and not quiet.
+void apply_common_options(const CommonOptions& options);
+
+/// Prints `report` as JSON on stdout when --json, writes it to --report atomically.
+/// `human` is printed on stdout otherwise unless --quiet.
+void emit_report(const CommonOptions& options, const nlohmann::json& report, const std::string& human);
+
+/// Parses "X,Y,Z" (three finite numbers). Throws InvalidParameter naming `option`.
+std::array<double, 3> parse_triple(const std::string& text, const std::string& option);
+
+/// Lower-cased extension including the dot, with ".nii.gz"-style double extensions kept.
+std::string lower_extension(const std::filesystem::path& path);
+
+/// The signature of a command registration function: adds the subcommand to `app`
+/// and sets its callback. The callback returns through the exception mapping in
+/// main.cpp or by throwing CLI::RuntimeError(code) for a non-zero exit without error.
+using Register = void (*)(CLI::App& app);
+
+}  // namespace ctmesh::cli

@@ -1,0 +1,11 @@
+#pragma once
+/// \file commands.h
+/// Registration functions of all subcommands, one per cmd_<name>.cpp.
+
+#include "cli.h"
+
+namespace ctmesh::cli {
+
+void register_version(CLI::App& app);
+
+}  // namespace ctmesh::cli

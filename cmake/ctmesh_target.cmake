@@ -1,0 +1,23 @@
+# ctmesh_add_library(NAME SOURCES...) creates the static library ctmesh_NAME with
+# the alias ctmesh::NAME, C++17, per-target warnings and the project's include root.
+function(ctmesh_add_library name)
+  add_library(ctmesh_${name} STATIC ${ARGN})
+  add_library(ctmesh::${name} ALIAS ctmesh_${name})
+  target_compile_features(ctmesh_${name} PUBLIC cxx_std_17)
+  target_include_directories(ctmesh_${name} PUBLIC
+    $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/src>
+    $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>)
+  ctmesh_set_warnings(ctmesh_${name})
+endfunction()
+
+function(ctmesh_set_warnings target)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wno-unused-parameter)
+  if(CTMESH_WERROR)
+    target_compile_options(${target} PRIVATE -Werror)
+  endif()
+endfunction()
+
+if(CTMESH_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=address,undefined)
+endif()

@@ -1,0 +1,1 @@
+# Mesh writers, one .h/.cpp pair per format, plus export.{h,cpp} choosing by extension.

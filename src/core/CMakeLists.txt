@@ -1,0 +1,9 @@
+ctmesh_add_library(core
+  atomic_file.cpp
+  errors.cpp
+  memory.cpp
+  mesh.cpp
+  progress.cpp
+  signals.cpp
+  volume.cpp)
+target_link_libraries(ctmesh_core PUBLIC Eigen3::Eigen OpenMeshCore)

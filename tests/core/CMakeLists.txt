@@ -1,0 +1,1 @@
+ctmesh_add_test(core SOURCES volume_test.cpp atomic_file_test.cpp LIBS ctmesh::core)
