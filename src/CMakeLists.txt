@@ -1,2 +1,10 @@
 # One static library per pipeline stage, in pipeline order.
 add_subdirectory(core)
+add_subdirectory(phantom)
+add_subdirectory(check)
+add_subdirectory(io)
+add_subdirectory(segment)
+add_subdirectory(meshio)
+add_subdirectory(pointcloud)
+add_subdirectory(surface)
+add_subdirectory(tetmesh)

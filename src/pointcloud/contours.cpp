@@ -1,0 +1,429 @@
+#include "pointcloud/contours.h"
+
+#include "core/errors.h"
+#include "core/timer.h"
+
+#include <nlohmann/json.hpp>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <string>
+
+namespace ctmesh::pointcloud {
+
+namespace {
+
+// Magnitude given to voxels whose field sign disagrees with the mask (field units). Small
+// enough that the crossing on an edge towards a well-defined neighbour lands at the voxel.
+constexpr float kClampMagnitude = 1e-4f;
+
+// Exact 1-D squared Euclidean distance transform (Felzenszwalb & Huttenlocher 2012) of
+// f sampled at step w (mm); f = 0 at sites, +inf elsewhere.
+void edt_1d(const std::vector<double>& f, std::vector<double>& d, double w, std::vector<int>& v,
+            std::vector<double>& z) {
+  const int n = static_cast<int>(f.size());
+  const double inf = std::numeric_limits<double>::infinity();
+  int k = -1;
+  for (int q = 0; q < n; ++q) {
+    if (!std::isfinite(f[static_cast<std::size_t>(q)])) continue;
+    while (k >= 0) {
+      const int p = v[static_cast<std::size_t>(k)];
+      const double s = ((f[static_cast<std::size_t>(q)] + q * q * w * w) - (f[static_cast<std::size_t>(p)] + p * p * w * w)) /
+                       (2.0 * w * w * (q - p));
+      if (s <= z[static_cast<std::size_t>(k)]) { --k; continue; }
+      break;
+    }
+    ++k;
+    v[static_cast<std::size_t>(k)] = q;
+    z[static_cast<std::size_t>(k)] = k == 0 ? -inf : ((f[static_cast<std::size_t>(q)] + q * q * w * w) -
+                                                       (f[static_cast<std::size_t>(v[static_cast<std::size_t>(k - 1)])] +
+                                                        v[static_cast<std::size_t>(k - 1)] * v[static_cast<std::size_t>(k - 1)] * w * w)) /
+                                                          (2.0 * w * w * (q - v[static_cast<std::size_t>(k - 1)]));
+    z[static_cast<std::size_t>(k + 1)] = inf;
+  }
+  if (k < 0) { std::fill(d.begin(), d.end(), inf); return; }
+  int j = 0;
+  for (int q = 0; q < n; ++q) {
+    while (z[static_cast<std::size_t>(j + 1)] < q) ++j;
+    const int p = v[static_cast<std::size_t>(j)];
+    d[static_cast<std::size_t>(q)] = (q - p) * (q - p) * w * w + f[static_cast<std::size_t>(p)];
+  }
+}
+
+// Squared distance (mm²) from every pixel of an nx × ny slice to the nearest site.
+std::vector<double> edt_2d(const std::vector<char>& site, int nx, int ny, double sx, double sy) {
+  const double inf = std::numeric_limits<double>::infinity();
+  std::vector<double> out(site.size());
+  const int m = std::max(nx, ny);
+  std::vector<double> f(static_cast<std::size_t>(m)), d(static_cast<std::size_t>(m)), z(static_cast<std::size_t>(m) + 1);
+  std::vector<int> v(static_cast<std::size_t>(m));
+  f.resize(static_cast<std::size_t>(nx)); d.resize(static_cast<std::size_t>(nx));
+  for (int j = 0; j < ny; ++j) {
+    for (int i = 0; i < nx; ++i) f[static_cast<std::size_t>(i)] = site[static_cast<std::size_t>(i + nx * j)] ? 0.0 : inf;
+    edt_1d(f, d, sx, v, z);
+    for (int i = 0; i < nx; ++i) out[static_cast<std::size_t>(i + nx * j)] = d[static_cast<std::size_t>(i)];
+  }
+  f.resize(static_cast<std::size_t>(ny)); d.resize(static_cast<std::size_t>(ny));
+  for (int i = 0; i < nx; ++i) {
+    for (int j = 0; j < ny; ++j) f[static_cast<std::size_t>(j)] = out[static_cast<std::size_t>(i + nx * j)];
+    edt_1d(f, d, sy, v, z);
+    for (int j = 0; j < ny; ++j) out[static_cast<std::size_t>(i + nx * j)] = d[static_cast<std::size_t>(j)];
+  }
+  return out;
+}
+
+// 2-D signed distance (mm, negative inside) of one mask slice to its boundary, on a grid
+// padded by one background pixel on every side (outside the grid is background). A pixel
+// centre next to the boundary is half a pixel from it, hence the - h/2.
+std::vector<double> signed_distance_2d(const Mask& mask, int k) {
+  const Grid& g = mask.grid;
+  const int W = g.nx + 2, H = g.ny + 2;
+  std::vector<char> in(static_cast<std::size_t>(W) * H, 0), out(static_cast<std::size_t>(W) * H, 1);
+  for (int j = 0; j < g.ny; ++j)
+    for (int i = 0; i < g.nx; ++i)
+      if (mask.at(i, j, k)) {
+        in[static_cast<std::size_t>((i + 1) + W * (j + 1))] = 1;
+        out[static_cast<std::size_t>((i + 1) + W * (j + 1))] = 0;
+      }
+  const std::vector<double> d_to_in = edt_2d(in, W, H, g.spacing_x_mm, g.spacing_y_mm);
+  const std::vector<double> d_to_out = edt_2d(out, W, H, g.spacing_x_mm, g.spacing_y_mm);
+  const double half = 0.5 * std::min(g.spacing_x_mm, g.spacing_y_mm);
+  std::vector<double> s(static_cast<std::size_t>(g.nx) * g.ny);
+  for (int j = 0; j < g.ny; ++j)
+    for (int i = 0; i < g.nx; ++i) {
+      const std::size_t p = static_cast<std::size_t>((i + 1) + W * (j + 1));
+      s[static_cast<std::size_t>(i + g.nx * j)] = in[p] ? -(std::sqrt(d_to_out[p]) - half) : (std::sqrt(d_to_in[p]) - half);
+    }
+  return s;
+}
+
+struct SliceOutput {
+  std::vector<Eigen::Vector3d> points, normals;
+  std::vector<PointSource> source;
+  std::vector<int> slice;
+  std::vector<int> local_contour;  // contour index within this slice output, -1 otherwise
+  std::vector<Contour> contours;   // `first` relative to this slice output
+  std::size_t holes = 0, open_chains = 0;
+};
+
+// Marching squares of one slice of the (sign-consistent) field `f` at level 0; f > 0 inside.
+void trace_slice(const Grid& g, const std::vector<float>& f, int k, SliceOutput& out) {
+  const int nx = g.nx, ny = g.ny;
+  const int W = nx + 2;  // padded index I = i + 1 in [0, nx + 1]
+  auto val = [&](int I, int J) -> double {
+    const int i = std::clamp(I - 1, 0, nx - 1), j = std::clamp(J - 1, 0, ny - 1);
+    const double v = f[g.index(i, j, k)];
+    if (I - 1 == i && J - 1 == j) return v;
+    return -std::abs(v);  // outside the grid: background, crossing half a pixel beyond a bone pixel
+  };
+  // Edge ids: horizontal edge (I,J)-(I+1,J) -> 2 (J W + I); vertical (I,J)-(I,J+1) -> 2 (J W + I) + 1.
+  auto hedge = [&](int I, int J) { return 2 * (J * W + I); };
+  auto vedge = [&](int I, int J) { return 2 * (J * W + I) + 1; };
+  auto edge_point = [&](int id) -> Eigen::Vector2d {
+    const int cell = id / 2, I = cell % W, J = cell / W;
+    const bool vertical = id % 2 == 1;
+    const int I2 = vertical ? I : I + 1, J2 = vertical ? J + 1 : J;
+    const double fa = val(I, J), fb = val(I2, J2);
+    const double t = fa / (fa - fb);
+    return {((I - 1) + t * (I2 - I)) * g.spacing_x_mm, ((J - 1) + t * (J2 - J)) * g.spacing_y_mm};
+  };
+  std::vector<std::pair<int, int>> seg;  // directed: bone on the left
+  for (int J = 0; J <= ny; ++J) {
+    for (int I = 0; I <= nx; ++I) {
+      const double c[4] = {val(I, J), val(I + 1, J), val(I + 1, J + 1), val(I, J + 1)};
+      const bool in[4] = {c[0] >= 0, c[1] >= 0, c[2] >= 0, c[3] >= 0};
+      const int code = in[0] | (in[1] << 1) | (in[2] << 2) | (in[3] << 3);
+      if (code == 0 || code == 15) continue;
+      // Edge e between corner e and corner (e+1)%4: e0 bottom, e1 right, e2 top, e3 left.
+      const int eid[4] = {hedge(I, J), vedge(I + 1, J), hedge(I, J + 1), vedge(I, J)};
+      const Eigen::Vector2d corner[4] = {{double(I), double(J)}, {double(I + 1), double(J)}, {double(I + 1), double(J + 1)}, {double(I), double(J + 1)}};
+      auto add = [&](int ea, int eb, int ref_corner) {
+        // Orient so that the inside corners are on the left: test against one corner that is
+        // on a known side of this segment (the corner cut off, or any corner for 2 crossings).
+        Eigen::Vector2d pa = edge_point(eid[ea]), pb = edge_point(eid[eb]);
+        const Eigen::Vector2d pc(corner[ref_corner].x() - 1, corner[ref_corner].y() - 1);
+        pa.x() /= g.spacing_x_mm; pa.y() /= g.spacing_y_mm; pb.x() /= g.spacing_x_mm; pb.y() /= g.spacing_y_mm;
+        const Eigen::Vector2d d = pb - pa, r = pc - pa;
+        const double cross = d.x() * r.y() - d.y() * r.x();
+        const bool left = cross > 0;
+        if (left == in[ref_corner]) seg.emplace_back(eid[ea], eid[eb]);
+        else seg.emplace_back(eid[eb], eid[ea]);
+      };
+      std::vector<int> crossing;
+      for (int e = 0; e < 4; ++e)
+        if (in[e] != in[(e + 1) % 4]) crossing.push_back(e);
+      if (crossing.size() == 2) {
+        // The corner shared by the two crossed edges, if adjacent, is the one cut off;
+        // otherwise (opposite edges) any corner is on a known side.
+        const int a = crossing[0], b = crossing[1];
+        int ref = (b == a + 1) ? b : (a == 0 && b == 3) ? 0 : a;
+        add(a, b, ref);
+      } else {
+        const double centre = 0.25 * (c[0] + c[1] + c[2] + c[3]);
+        const bool centre_in = centre >= 0;
+        if (centre_in == in[0]) {
+          // c0 and c2 connected through the centre: cut off c1 (edges 0,1) and c3 (edges 2,3).
+          add(0, 1, 1);
+          add(2, 3, 3);
+        } else {
+          add(3, 0, 0);
+          add(1, 2, 2);
+        }
+      }
+    }
+  }
+  if (seg.empty()) return;
+  std::sort(seg.begin(), seg.end());
+  std::vector<char> used(seg.size(), 0);
+  auto find_from = [&](int id) -> int {
+    auto it = std::lower_bound(seg.begin(), seg.end(), std::make_pair(id, std::numeric_limits<int>::min()));
+    if (it == seg.end() || it->first != id) return -1;
+    return static_cast<int>(it - seg.begin());
+  };
+  const double z = g.slice_z_mm[static_cast<std::size_t>(k)];
+  for (std::size_t s0 = 0; s0 < seg.size(); ++s0) {
+    if (used[s0]) continue;
+    std::vector<int> chain;
+    int s = static_cast<int>(s0);
+    bool closed = false;
+    while (s >= 0 && !used[static_cast<std::size_t>(s)]) {
+      used[static_cast<std::size_t>(s)] = 1;
+      chain.push_back(seg[static_cast<std::size_t>(s)].first);
+      const int to = seg[static_cast<std::size_t>(s)].second;
+      if (to == seg[s0].first) { closed = true; break; }
+      s = find_from(to);
+    }
+    if (!closed || chain.size() < 3) { ++out.open_chains; continue; }
+    std::vector<Eigen::Vector2d> pts;
+    pts.reserve(chain.size());
+    for (int id : chain) pts.push_back(edge_point(id));
+    double area2 = 0;
+    const std::size_t n = pts.size();
+    for (std::size_t v = 0; v < n; ++v) {
+      const Eigen::Vector2d& a = pts[v];
+      const Eigen::Vector2d& b = pts[(v + 1) % n];
+      area2 += a.x() * b.y() - a.y() * b.x();
+    }
+    Contour c;
+    c.slice = k;
+    c.first = out.points.size();
+    c.count = n;
+    c.signed_area_mm2 = 0.5 * area2;
+    if (c.signed_area_mm2 < 0) ++out.holes;
+    const int cid = static_cast<int>(out.contours.size());
+    out.contours.push_back(c);
+    for (std::size_t v = 0; v < n; ++v) {
+      const Eigen::Vector2d t = pts[(v + 1) % n] - pts[(v + n - 1) % n];
+      Eigen::Vector3d nrm(t.y(), -t.x(), 0.0);  // right of travel = outward (bone on the left)
+      const double len = nrm.norm();
+      nrm = len > 0 ? Eigen::Vector3d(nrm / len) : Eigen::Vector3d::UnitX();
+      out.points.emplace_back(pts[v].x(), pts[v].y(), z);
+      out.normals.push_back(nrm);
+      out.source.push_back(PointSource::contour);
+      out.slice.push_back(k);
+      out.local_contour.push_back(cid);
+    }
+  }
+}
+
+double grad_component(const std::vector<float>& f, const Grid& g, int i, int j, int k, int axis) {
+  const int n[3] = {g.nx, g.ny, g.nz};
+  int c[3] = {i, j, k};
+  const int lo = std::max(c[axis] - 1, 0), hi = std::min(c[axis] + 1, n[axis] - 1);
+  if (lo == hi) return 0.0;
+  int a[3] = {i, j, k}, b[3] = {i, j, k};
+  a[axis] = lo;
+  b[axis] = hi;
+  const double fa = f[g.index(a[0], a[1], a[2])], fb = f[g.index(b[0], b[1], b[2])];
+  double step;
+  if (axis == 0) step = (hi - lo) * g.spacing_x_mm;
+  else if (axis == 1) step = (hi - lo) * g.spacing_y_mm;
+  else step = g.slice_z_mm[static_cast<std::size_t>(hi)] - g.slice_z_mm[static_cast<std::size_t>(lo)];
+  return (fb - fa) / step;
+}
+
+}  // namespace
+
+void ContourParams::validate() const {
+  if (!std::isfinite(iso_value))
+    throw InvalidParameter("ContourParams.iso_value must be finite, got " + std::to_string(iso_value));
+  if (sample_stride_px < 1)
+    throw InvalidParameter("ContourParams.sample_stride_px must be >= 1, got " + std::to_string(sample_stride_px));
+}
+
+nlohmann::json to_json(const ContourReport& r) {
+  return {{"slices_with_contours", r.slices_with_contours}, {"contours", r.contours}, {"holes", r.holes},
+          {"open_chains", r.open_chains}, {"contour_points", r.contour_points}, {"gap_points", r.gap_points},
+          {"cap_points", r.cap_points}, {"sign_disagreements", r.sign_disagreements},
+          {"level_set_negated", r.level_set_negated}, {"seconds", r.seconds}};
+}
+
+ContourResult extract_points(const Volume& volume, const Mask& selected, const std::vector<float>* level_set,
+                             const ContourParams& params) {
+  params.validate();
+  Stopwatch clock;
+  const Grid& g = volume.grid;
+  g.validate("extract_points: volume grid");
+  const std::string where = volume.source.empty() ? std::string("volume") : volume.source;
+  if (selected.grid.nx != g.nx || selected.grid.ny != g.ny || selected.grid.nz != g.nz ||
+      selected.labels.size() != g.voxel_count())
+    throw InvalidInput("extract_points: " + where + ": the mask grid does not match the volume grid");
+  if (volume.values.size() != g.voxel_count())
+    throw InvalidInput("extract_points: " + where + ": sample count does not match the grid");
+  using Source = ContourParams::Source;
+  if (params.source == Source::level_set && (level_set == nullptr || level_set->size() != g.voxel_count()))
+    throw InvalidInput("extract_points: " + where + ": level_set source needs a level set of " +
+                       std::to_string(g.voxel_count()) + " values");
+
+  ContourResult result;
+  // Sign-consistent field: f > 0 inside the selected mask, f < 0 outside.
+  const std::size_t nv = g.voxel_count();
+  std::vector<float> f(nv);
+  float level_sign = 1.0f;
+  if (params.source == Source::level_set) {
+    // Detect the convention: the sign that agrees with the mask on more voxels is "inside".
+    std::size_t agree = 0, disagree = 0;
+    for (std::size_t v = 0; v < nv; ++v) {
+      const bool in = selected.labels[v] != 0;
+      const float p = (*level_set)[v];
+      if ((p > 0) == in) ++agree; else ++disagree;
+    }
+    if (disagree > agree) { level_sign = -1.0f; result.report.level_set_negated = true; }
+  }
+  std::size_t disagreements = 0;
+  for (std::size_t v = 0; v < nv; ++v) {
+    const bool in = selected.labels[v] != 0;
+    float raw;
+    switch (params.source) {
+      case Source::grey: raw = static_cast<float>(volume.values[v] - params.iso_value); break;
+      case Source::level_set: raw = level_sign * (*level_set)[v]; break;
+      default: raw = in ? 0.5f : -0.5f; break;
+    }
+    if (in && !(raw > 0)) { raw = kClampMagnitude; ++disagreements; }
+    if (!in && !(raw < 0)) { raw = -kClampMagnitude; ++disagreements; }
+    f[v] = raw;
+  }
+  result.report.sign_disagreements = disagreements;
+
+  // Per-slice 2-D signed distances (gap gating, mask-source gap heights, cap interior test).
+  const bool need_sd = params.gap_samples || params.cap_samples;
+  std::vector<std::vector<double>> sd(static_cast<std::size_t>(g.nz));
+  std::vector<SliceOutput> slices(static_cast<std::size_t>(g.nz));
+  tbb::parallel_for(0, g.nz, [&](int k) {
+    trace_slice(g, f, k, slices[static_cast<std::size_t>(k)]);
+    if (need_sd) sd[static_cast<std::size_t>(k)] = signed_distance_2d(selected, k);
+  });
+
+  const double h = std::max(g.spacing_x_mm, g.spacing_y_mm);
+  const int stride = params.sample_stride_px;
+  auto keep_sparse = [&](int i, int j, double dist) { return dist <= 2.0 * stride * h || (i % stride == 0 && j % stride == 0); };
+  auto sd_at = [&](int k, int i, int j) { return sd[static_cast<std::size_t>(k)][static_cast<std::size_t>(i + g.nx * j)]; };
+  auto sd_grad = [&](int k, int i, int j) {
+    const int i0 = std::max(i - 1, 0), i1 = std::min(i + 1, g.nx - 1), j0 = std::max(j - 1, 0), j1 = std::min(j + 1, g.ny - 1);
+    const double gx = i1 > i0 ? (sd_at(k, i1, j) - sd_at(k, i0, j)) / ((i1 - i0) * g.spacing_x_mm) : 0.0;
+    const double gy = j1 > j0 ? (sd_at(k, i, j1) - sd_at(k, i, j0)) / ((j1 - j0) * g.spacing_y_mm) : 0.0;
+    return Eigen::Vector2d(gx, gy);
+  };
+
+  // Gap samples between slices k and k+1 (§4.3), into slice k's output for a stable order.
+  std::vector<SliceOutput> gaps(static_cast<std::size_t>(g.nz));
+  if (params.gap_samples && g.nz >= 2) {
+    tbb::parallel_for(0, g.nz - 1, [&](int k) {
+      SliceOutput& out = gaps[static_cast<std::size_t>(k)];
+      const double z0 = g.slice_z_mm[static_cast<std::size_t>(k)], z1 = g.slice_z_mm[static_cast<std::size_t>(k) + 1];
+      const double dz = z1 - z0;
+      for (int j = 0; j < g.ny; ++j)
+        for (int i = 0; i < g.nx; ++i) {
+          const double f0 = f[g.index(i, j, k)], f1 = f[g.index(i, j, k + 1)];
+          if ((f0 > 0) == (f1 > 0)) continue;
+          const double s0 = sd_at(k, i, j), s1 = sd_at(k + 1, i, j);
+          const double far = std::max(std::abs(s0), std::abs(s1));
+          if (far <= h) continue;  // a wall: the slice contours sample it already
+          if (!keep_sparse(i, j, far)) continue;
+          double t;
+          Eigen::Vector3d n;
+          if (params.source == Source::mask) {
+            // Shape-based interpolation: zero of (1-t) S_k + t S_{k+1}; S positive outside.
+            t = s0 / (s0 - s1);
+            const Eigen::Vector2d gxy = (1 - t) * sd_grad(k, i, j) + t * sd_grad(k + 1, i, j);
+            n = Eigen::Vector3d(gxy.x(), gxy.y(), (s1 - s0) / dz);
+          } else {
+            // Linear crossing of the field along the column; outward = -grad f (f > 0 inside).
+            t = f0 / (f0 - f1);
+            const double gx = (1 - t) * grad_component(f, g, i, j, k, 0) + t * grad_component(f, g, i, j, k + 1, 0);
+            const double gy = (1 - t) * grad_component(f, g, i, j, k, 1) + t * grad_component(f, g, i, j, k + 1, 1);
+            n = -Eigen::Vector3d(gx, gy, (f1 - f0) / dz);
+          }
+          const double len = n.norm();
+          n = len > 0 ? Eigen::Vector3d(n / len) : Eigen::Vector3d(0, 0, f0 > 0 ? 1.0 : -1.0);
+          out.points.emplace_back(i * g.spacing_x_mm, j * g.spacing_y_mm, z0 + t * dz);
+          out.normals.push_back(n);
+          out.source.push_back(PointSource::gap);
+          out.slice.push_back(-1);
+          out.local_contour.push_back(-1);
+        }
+    });
+  }
+
+  // Cap samples half a slice beyond the first and last slice (§4.3), like MC's closing.
+  std::vector<SliceOutput> caps(2);
+  if (params.cap_samples) {
+    for (int side = 0; side < 2; ++side) {
+      const int k = side == 0 ? 0 : g.nz - 1;
+      const double step = g.nz >= 2 ? (side == 0 ? g.slice_z_mm[1] - g.slice_z_mm[0]
+                                                 : g.slice_z_mm[static_cast<std::size_t>(k)] - g.slice_z_mm[static_cast<std::size_t>(k) - 1])
+                                    : h;
+      const double z = g.slice_z_mm[static_cast<std::size_t>(k)] + (side == 0 ? -0.5 : 0.5) * step;
+      SliceOutput& out = caps[static_cast<std::size_t>(side)];
+      for (int j = 0; j < g.ny; ++j)
+        for (int i = 0; i < g.nx; ++i) {
+          const double s = sd_at(k, i, j);
+          if (s >= -h) continue;  // keep only pixels farther than h from the contour
+          if (!keep_sparse(i, j, -s)) continue;
+          out.points.emplace_back(i * g.spacing_x_mm, j * g.spacing_y_mm, z);
+          out.normals.emplace_back(0, 0, side == 0 ? -1.0 : 1.0);
+          out.source.push_back(PointSource::cap);
+          out.slice.push_back(-1);
+          out.local_contour.push_back(-1);
+        }
+    }
+  }
+
+  // Concatenate: caps(first), then per slice its contours followed by the gap samples above it.
+  PointCloud& cloud = result.cloud;
+  auto append = [&](const SliceOutput& s) {
+    const std::size_t base = cloud.points.size();
+    const int cbase = static_cast<int>(result.contours.size());
+    for (Contour c : s.contours) {
+      c.first += base;
+      result.contours.push_back(c);
+    }
+    cloud.points.insert(cloud.points.end(), s.points.begin(), s.points.end());
+    cloud.normals.insert(cloud.normals.end(), s.normals.begin(), s.normals.end());
+    cloud.source.insert(cloud.source.end(), s.source.begin(), s.source.end());
+    cloud.slice.insert(cloud.slice.end(), s.slice.begin(), s.slice.end());
+    for (int lc : s.local_contour) result.contour_id.push_back(lc < 0 ? -1 : cbase + lc);
+  };
+  append(caps[0]);
+  for (int k = 0; k < g.nz; ++k) {
+    const SliceOutput& s = slices[static_cast<std::size_t>(k)];
+    if (!s.contours.empty()) ++result.report.slices_with_contours;
+    result.report.holes += s.holes;
+    result.report.open_chains += s.open_chains;
+    append(s);
+    append(gaps[static_cast<std::size_t>(k)]);
+  }
+  append(caps[1]);
+  for (PointSource s : cloud.source) {
+    if (s == PointSource::contour) ++result.report.contour_points;
+    else if (s == PointSource::gap) ++result.report.gap_points;
+    else ++result.report.cap_points;
+  }
+  result.report.contours = result.contours.size();
+  result.report.seconds = clock.seconds();
+  return result;
+}
+
+}  // namespace ctmesh::pointcloud

@@ -1,0 +1,91 @@
+#pragma once
+/// \file contours.h
+/// Stage C of ALGORITHMS.md (§4): closed sub-pixel contours per slice and the 3-D
+/// points made from them, plus gap samples between slices and cap samples where the
+/// selected bone is cut by the first or last slice. Everything in the grid frame (mm).
+
+#include "core/point_cloud.h"
+#include "core/volume.h"
+
+#include <nlohmann/json_fwd.hpp>
+
+#include <cstddef>
+#include <vector>
+
+namespace ctmesh::pointcloud {
+
+/// Parameters of extract_points().
+struct ContourParams {
+  /// Which scalar field the contours are drawn on (ALGORITHMS.md §4.1, *measured*).
+  enum class Source {
+    grey,       ///< marching squares on the volume values at `iso_value` (threshold segmentation)
+    level_set,  ///< marching squares on the Chan–Vese level set at level 0
+    mask,       ///< marching squares on the binary mask at level 0.5 (label-map input only)
+  };
+  Source source = Source::grey;  ///< default grey: 8° / 0.036 mm vs 29° / 0.13 mm for the mask (§4.1)
+  /// Grey source: level (volume units, HU for CT) of the contours; use the segmentation
+  /// threshold. Finite. Default 300 HU.
+  double iso_value = 300.0;
+  /// Add between-slice samples where the selected region changes between two slices and
+  /// the column is farther than one pixel from both slice contours (§4.3, essential).
+  bool gap_samples = true;
+  /// Add samples half a slice beyond the first / last slice over the bone interior (§4.3).
+  bool cap_samples = true;
+  /// Gap and cap samples farther than 2 * stride pixels from the slice contours are kept
+  /// only on every `sample_stride_px`-th column and row, >= 1 (1 keeps all). Default 2.
+  int sample_stride_px = 2;
+
+  /// Throws InvalidParameter naming the bad field.
+  void validate() const;
+};
+
+/// One closed polyline of one slice; its vertices are cloud points [first, first + count).
+struct Contour {
+  int slice = 0;               ///< slice index k
+  std::size_t first = 0;       ///< index of its first point in ContourResult::cloud
+  std::size_t count = 0;       ///< number of vertices (>= 3)
+  double signed_area_mm2 = 0;  ///< > 0 for outer loops (bone on the left, counter-clockwise), < 0 for holes
+};
+
+/// What extract_points() did.
+struct ContourReport {
+  std::size_t slices_with_contours = 0;
+  std::size_t contours = 0;        ///< closed loops
+  std::size_t holes = 0;           ///< loops with negative signed area
+  std::size_t open_chains = 0;     ///< unclosed chains dropped (0 unless the field is degenerate)
+  std::size_t contour_points = 0;
+  std::size_t gap_points = 0;
+  std::size_t cap_points = 0;
+  std::size_t sign_disagreements = 0;  ///< voxels whose field sign was forced to agree with the mask
+  bool level_set_negated = false;      ///< level_set source: the level set was negative inside
+  double seconds = 0.0;
+};
+nlohmann::json to_json(const ContourReport& report);
+
+/// Result of extract_points().
+struct ContourResult {
+  /// Points (grid frame, mm) with initial outward normals: in-plane polyline normals for
+  /// contour points, the normalised field gradient for gap samples, ±e_z for caps.
+  PointCloud cloud;
+  std::vector<Contour> contours;  ///< closed loops in slice order
+  std::vector<int> contour_id;    ///< per point: index into `contours`, -1 for gap / cap samples
+  ContourReport report;
+};
+
+/// Extracts the sub-pixel contours of the region `selected` and turns them into points.
+///
+/// The field (grey values minus `iso_value`, or the level set) is used only where its sign
+/// agrees with the mask: voxels where it disagrees are clamped to a tiny value of the mask's
+/// sign. So the contours have exactly the topology of the selected mask (other components at
+/// the same threshold, filled holes are ignored) and the sub-pixel position of the grey
+/// iso-line wherever the mask came from the same threshold. Outside the grid counts as
+/// background. Loops keep the bone on their left (outer loops counter-clockwise in x–y).
+/// Saddle cells are resolved by the cell-centre mean.
+/// \param level_set per-voxel Chan–Vese level set on volume.grid (either sign convention;
+///        detected from the mask); required for Source::level_set, ignored otherwise.
+/// \throws InvalidParameter for bad params; InvalidInput when the mask grid or the level-set
+///         size does not match the volume, or the level set is missing for Source::level_set.
+ContourResult extract_points(const Volume& volume, const Mask& selected, const std::vector<float>* level_set,
+                             const ContourParams& params = {});
+
+}  // namespace ctmesh::pointcloud

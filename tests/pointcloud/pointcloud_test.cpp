@@ -1,0 +1,343 @@
+// Tests of src/pointcloud: kd-tree, contours and points, normals, bilateral filter.
+// Ground truth is analytic: a sphere (or cylinder) rendered as a Gaussian-blurred edge,
+// for which the 50 % level lies exactly on the surface of a plane and within
+// ~σ²/R of it on a sphere of radius R.
+
+#include "pointcloud/contours.h"
+#include "pointcloud/knn.h"
+
+#include "core/errors.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <vector>
+
+namespace ctmesh::pointcloud {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kBoneHu = 1000.0;
+constexpr double kIsoHu = 500.0;
+
+/// Analytic test shape: signed distance (mm, positive outside) and outward normal.
+struct Sphere {
+  Eigen::Vector3d centre;
+  double radius_mm;
+  double sd(const Eigen::Vector3d& p) const { return (p - centre).norm() - radius_mm; }
+  Eigen::Vector3d normal(const Eigen::Vector3d& p) const { return (p - centre).normalized(); }
+};
+
+struct Cylinder {  // infinite along z
+  Eigen::Vector2d centre;
+  double radius_mm;
+  double sd(const Eigen::Vector3d& p) const { return (p.head<2>() - centre).norm() - radius_mm; }
+  Eigen::Vector3d normal(const Eigen::Vector3d& p) const {
+    const Eigen::Vector2d d = (p.head<2>() - centre).normalized();
+    return {d.x(), d.y(), 0.0};
+  }
+};
+
+/// Grey volume 0 HU outside, 1000 HU inside, edge blurred by a Gaussian of `blur_mm`
+/// across the surface, plus seeded Gaussian noise; the mask is value >= 500 HU.
+template <class Shape>
+std::pair<Volume, Mask> render(const Shape& shape, int nx, int ny, int nz, double sxy, double sz, double blur_mm,
+                               double noise_hu, unsigned seed) {
+  Volume v;
+  v.grid = Grid::uniform(nx, ny, nz, sxy, sxy, sz);
+  v.values.resize(v.grid.voxel_count());
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> noise(0.0, noise_hu);
+  for (int k = 0; k < nz; ++k)
+    for (int j = 0; j < ny; ++j)
+      for (int i = 0; i < nx; ++i) {
+        const double d = shape.sd(v.grid.grid_mm(i, j, k));
+        double val = kBoneHu * 0.5 * std::erfc(d / (std::sqrt(2.0) * blur_mm));
+        if (noise_hu > 0) val += noise(rng);
+        v.values[v.grid.index(i, j, k)] = static_cast<float>(val);
+      }
+  Mask m;
+  m.grid = v.grid;
+  m.labels.resize(v.grid.voxel_count());
+  for (std::size_t n = 0; n < v.values.size(); ++n) m.labels[n] = v.values[n] >= kIsoHu ? 1 : 0;
+  return {std::move(v), std::move(m)};
+}
+
+double angle_deg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  return std::acos(std::clamp(a.normalized().dot(b.normalized()), -1.0, 1.0)) * 180.0 / kPi;
+}
+
+struct Accuracy {
+  double mean_abs_mm = 0, mean_signed_mm = 0, max_abs_mm = 0, normal_rms_deg = 0;
+  std::size_t n = 0;
+};
+
+template <class Shape>
+Accuracy accuracy(const PointCloud& c, const Shape& s, int only_source = -1) {
+  Accuracy a;
+  double ang2 = 0;
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    if (only_source >= 0 && static_cast<int>(c.source[i]) != only_source) continue;
+    const double d = s.sd(c.points[i]);
+    a.mean_abs_mm += std::abs(d);
+    a.mean_signed_mm += d;
+    a.max_abs_mm = std::max(a.max_abs_mm, std::abs(d));
+    if (c.has_normals()) ang2 += std::pow(angle_deg(c.normals[i], s.normal(c.points[i])), 2);
+    ++a.n;
+  }
+  if (a.n) {
+    a.mean_abs_mm /= a.n;
+    a.mean_signed_mm /= a.n;
+    a.normal_rms_deg = std::sqrt(ang2 / a.n);
+  }
+  return a;
+}
+
+// The sphere phantom of most tests: R = 6 mm at 0.352 × 0.352 × 1.0 mm, 20 HU noise.
+const Sphere kSphere{{8.4, 8.4, 8.0}, 6.0};
+std::pair<Volume, Mask> sphere_volume(double noise_hu = 20.0, double sz = 1.0) {
+  return render(kSphere, 48, 48, static_cast<int>(std::lround(16.0 / sz)) + 1, 0.352, sz, 0.3, noise_hu, 7u);
+}
+
+// ---------------------------------------------------------------- kd-tree
+
+TEST(KdTree, KnnAndRadiusMatchBruteForce) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-5.0, 5.0);
+  std::vector<Eigen::Vector3d> pts(2000);
+  for (auto& p : pts) p = {u(rng), u(rng), u(rng)};
+  const KdTree tree(pts);
+  ASSERT_EQ(tree.size(), pts.size());
+  for (int q = 0; q < 50; ++q) {
+    const int self = q * 37;
+    const Eigen::Vector3d& p = pts[static_cast<std::size_t>(self)];
+    std::vector<std::pair<double, int>> brute;
+    for (std::size_t i = 0; i < pts.size(); ++i)
+      if (static_cast<int>(i) != self) brute.emplace_back((pts[i] - p).squaredNorm(), static_cast<int>(i));
+    std::sort(brute.begin(), brute.end());
+    const auto nn = tree.knn(p, 10, self);
+    ASSERT_EQ(nn.size(), 10u);
+    for (int n = 0; n < 10; ++n) {
+      EXPECT_EQ(nn[static_cast<std::size_t>(n)].index, brute[static_cast<std::size_t>(n)].second);
+      EXPECT_NEAR(nn[static_cast<std::size_t>(n)].distance_sq_mm2, brute[static_cast<std::size_t>(n)].first, 1e-12);
+    }
+    const double r = 1.3;
+    const auto rad = tree.radius(p, r, self);
+    std::size_t expect = 0;
+    while (expect < brute.size() && brute[expect].first <= r * r) ++expect;
+    ASSERT_EQ(rad.size(), expect) << "radius search must square the radius";
+    for (std::size_t n = 0; n < rad.size(); ++n) EXPECT_EQ(rad[n].index, brute[n].second);
+  }
+  // Without exclusion the query point itself comes first at distance 0.
+  const auto with_self = tree.knn(pts[5], 3);
+  ASSERT_EQ(with_self.size(), 3u);
+  EXPECT_EQ(with_self[0].index, 5);
+  EXPECT_EQ(with_self[0].distance_sq_mm2, 0.0);
+  // A small tree returns what it has.
+  const KdTree small({{0, 0, 0}, {1, 0, 0}});
+  EXPECT_EQ(small.knn({0, 0, 0}, 10, 0).size(), 1u);
+  const KdTree empty({});
+  EXPECT_TRUE(empty.knn({0, 0, 0}, 3).empty());
+}
+
+TEST(KdTree, SliceBalancedNeighbourhoodTakesFourOwnAndSixOther) {
+  // Three slices 1 mm apart sampled densely along x only (collinear within a slice).
+  PointCloud c;
+  for (int k = 0; k < 3; ++k)
+    for (int i = 0; i < 40; ++i) {
+      c.points.emplace_back(0.35 * i, 0.0, 1.0 * k);
+      c.slice.push_back(k);
+      c.source.push_back(PointSource::contour);
+    }
+  const KdTree tree(c.points);
+  NeighbourhoodParams p;
+  const int q = 40 + 20;  // middle slice, middle point
+  const auto nb = neighbourhood(c, tree, q, p);
+  ASSERT_EQ(nb.size(), 10u);
+  int own = 0, below = 0, above = 0;
+  for (const auto& n : nb) {
+    EXPECT_NE(n.index, q);
+    const int s = c.slice[static_cast<std::size_t>(n.index)];
+    own += s == 1;
+    below += s == 0;
+    above += s == 2;
+  }
+  EXPECT_EQ(own, 4);
+  EXPECT_EQ(below + above, 6);
+  EXPECT_GE(below, 2);
+  EXPECT_GE(above, 2);
+  // Plain kNN for the same point stays (mostly) on its own slice.
+  p.slice_balanced = false;
+  int own_plain = 0;
+  for (const auto& n : neighbourhood(c, tree, q, p)) own_plain += c.slice[static_cast<std::size_t>(n.index)] == 1;
+  EXPECT_GE(own_plain, 6);
+  NeighbourhoodParams bad;
+  bad.k = 2;
+  EXPECT_THROW(bad.validate(), InvalidParameter);
+  bad = {};
+  bad.own_slice = 11;
+  EXPECT_THROW(bad.validate(), InvalidParameter);
+}
+
+// ---------------------------------------------------------------- contours
+
+TEST(Contours, DefaultsAndValidation) {
+  const ContourParams p;
+  EXPECT_EQ(p.source, ContourParams::Source::grey);
+  EXPECT_EQ(p.iso_value, 300.0);
+  EXPECT_TRUE(p.gap_samples);
+  EXPECT_TRUE(p.cap_samples);
+  EXPECT_EQ(p.sample_stride_px, 2);
+  ContourParams bad;
+  bad.sample_stride_px = 0;
+  EXPECT_THROW(bad.validate(), InvalidParameter);
+  bad = {};
+  bad.iso_value = std::nan("");
+  EXPECT_THROW(bad.validate(), InvalidParameter);
+}
+
+TEST(Contours, GreyContoursOfNoisySphereLieOnTheSurface) {
+  const auto [vol, mask] = sphere_volume(20.0);
+  ContourParams p;
+  p.iso_value = kIsoHu;
+  const ContourResult r = extract_points(vol, mask, nullptr, p);
+  EXPECT_EQ(r.report.open_chains, 0u);
+  EXPECT_EQ(r.report.holes, 0u);
+  EXPECT_GT(r.report.contour_points, 500u);
+  EXPECT_GT(r.report.gap_points, 50u) << "top and bottom of the sphere need gap samples";
+  EXPECT_EQ(r.report.cap_points, 0u) << "the sphere is not cut by the first or last slice";
+  ASSERT_EQ(r.cloud.size(), r.report.contour_points + r.report.gap_points + r.report.cap_points);
+  ASSERT_TRUE(r.cloud.has_normals());
+  ASSERT_EQ(r.contour_id.size(), r.cloud.size());
+  for (const Contour& c : r.contours) {
+    EXPECT_GT(c.signed_area_mm2, 0.0);
+    // The area of a slice circle at its true radius (within a pixel's worth).
+    const double dz = vol.grid.slice_z_mm[static_cast<std::size_t>(c.slice)] - kSphere.centre.z();
+    const double rr = kSphere.radius_mm * kSphere.radius_mm - dz * dz;
+    if (rr > 4.0) {
+      EXPECT_NEAR(c.signed_area_mm2, kPi * rr, 0.05 * kPi * rr);
+    }
+  }
+  const Accuracy contour = accuracy(r.cloud, kSphere, static_cast<int>(PointSource::contour));
+  const Accuracy gap = accuracy(r.cloud, kSphere, static_cast<int>(PointSource::gap));
+  std::printf("contour points: mean |d| %.4f mm, mean d %.4f, max %.4f, in-plane normal rms %.2f deg (n=%zu)\n",
+              contour.mean_abs_mm, contour.mean_signed_mm, contour.max_abs_mm, contour.normal_rms_deg, contour.n);
+  std::printf("gap points:     mean |d| %.4f mm, mean d %.4f, max %.4f, gradient normal rms %.2f deg (n=%zu)\n",
+              gap.mean_abs_mm, gap.mean_signed_mm, gap.max_abs_mm, gap.normal_rms_deg, gap.n);
+  EXPECT_LT(contour.mean_abs_mm, 0.05);
+  EXPECT_LT(contour.max_abs_mm, 0.2);
+  // In-plane polyline normals ignore the z tilt: compare with the truth projected to x–y.
+  double inplane2 = 0;
+  std::size_t n = 0;
+  for (std::size_t i = 0; i < r.cloud.size(); ++i) {
+    if (r.cloud.source[i] != PointSource::contour) continue;
+    Eigen::Vector3d t = kSphere.normal(r.cloud.points[i]);
+    t.z() = 0;
+    inplane2 += std::pow(angle_deg(r.cloud.normals[i], t), 2);
+    ++n;
+  }
+  EXPECT_LT(std::sqrt(inplane2 / n), 10.0);
+  // Gap samples: linear interpolation along 1 mm columns is coarser, but still sub-voxel.
+  EXPECT_LT(gap.mean_abs_mm, 0.25);
+  EXPECT_LT(gap.normal_rms_deg, 20.0);
+}
+
+TEST(Contours, GreyBeatsBinaryMaskContours) {
+  const auto [vol, mask] = sphere_volume(0.0);
+  ContourParams p;
+  p.iso_value = kIsoHu;
+  p.gap_samples = false;
+  const Accuracy grey = accuracy(extract_points(vol, mask, nullptr, p).cloud, kSphere);
+  p.source = ContourParams::Source::mask;
+  const Accuracy bin = accuracy(extract_points(vol, mask, nullptr, p).cloud, kSphere);
+  std::printf("noise-free contours: grey mean |d| %.4f mm, binary mask %.4f mm\n", grey.mean_abs_mm, bin.mean_abs_mm);
+  EXPECT_LT(grey.mean_abs_mm, 0.02);
+  EXPECT_LT(grey.mean_abs_mm, 0.5 * bin.mean_abs_mm);
+  EXPECT_LT(bin.mean_abs_mm, 0.2);  // still sub-pixel: level 0.5 between pixel centres
+}
+
+TEST(Contours, OtherComponentsAndHolesFollowTheMask) {
+  // Two discs in every slice; only the left one is selected. The right one must not appear.
+  Volume v;
+  v.grid = Grid::uniform(40, 20, 3, 0.5, 0.5, 1.0);
+  v.values.assign(v.grid.voxel_count(), 0.0f);
+  Mask m;
+  m.grid = v.grid;
+  m.labels.assign(v.grid.voxel_count(), 0);
+  for (int k = 0; k < 3; ++k)
+    for (int j = 0; j < 20; ++j)
+      for (int i = 0; i < 40; ++i) {
+        const double x = i * 0.5, y = j * 0.5;
+        const double d1 = std::hypot(x - 5.0, y - 5.0), d2 = std::hypot(x - 15.0, y - 5.0);
+        const bool ring = d1 < 4.0 && d1 > 2.0;  // left: an annulus (one hole)
+        if (ring || d2 < 3.0) v.values[v.grid.index(i, j, k)] = 1000.0f;
+        if (ring) m.labels[v.grid.index(i, j, k)] = 1;
+      }
+  ContourParams p;
+  p.iso_value = kIsoHu;
+  p.cap_samples = false;
+  const ContourResult r = extract_points(v, m, nullptr, p);
+  EXPECT_EQ(r.report.contours, 6u);  // outer + inner loop on each of 3 slices
+  EXPECT_EQ(r.report.holes, 3u);
+  for (const auto& pt : r.cloud.points) EXPECT_LT(pt.x(), 10.0) << "a point of the unselected disc";
+  // Filling the hole in the mask makes the inner loop disappear even though the grey
+  // values still have it.
+  for (int k = 0; k < 3; ++k)
+    for (int j = 0; j < 20; ++j)
+      for (int i = 0; i < 40; ++i)
+        if (std::hypot(i * 0.5 - 5.0, j * 0.5 - 5.0) <= 2.0) m.labels[v.grid.index(i, j, k)] = 1;
+  const ContourResult filled = extract_points(v, m, nullptr, p);
+  EXPECT_EQ(filled.report.contours, 3u);
+  EXPECT_EQ(filled.report.holes, 0u);
+  EXPECT_GT(filled.report.sign_disagreements, 0u);
+}
+
+TEST(Contours, CapsCloseABoneCutByTheFirstAndLastSlice) {
+  const Cylinder cyl{{5.0, 5.0}, 3.0};
+  auto [vol, mask] = render(cyl, 30, 30, 5, 0.352, 1.0, 0.3, 0.0, 1u);
+  ContourParams p;
+  p.iso_value = kIsoHu;
+  const ContourResult r = extract_points(vol, mask, nullptr, p);
+  EXPECT_EQ(r.report.gap_points, 0u) << "a vertical wall needs no gap samples";
+  ASSERT_GT(r.report.cap_points, 20u);
+  std::size_t bottom = 0, top = 0;
+  for (std::size_t i = 0; i < r.cloud.size(); ++i) {
+    if (r.cloud.source[i] != PointSource::cap) continue;
+    const auto& q = r.cloud.points[i];
+    EXPECT_LT(cyl.sd(q), -0.352) << "caps only over the interior, farther than h from the contour";
+    if (q.z() < 0) {
+      EXPECT_DOUBLE_EQ(q.z(), -0.5);
+      EXPECT_EQ(r.cloud.normals[i], Eigen::Vector3d(0, 0, -1));
+      ++bottom;
+    } else {
+      EXPECT_DOUBLE_EQ(q.z(), 4.5);
+      EXPECT_EQ(r.cloud.normals[i], Eigen::Vector3d(0, 0, 1));
+      ++top;
+    }
+  }
+  EXPECT_EQ(bottom, top);
+  p.cap_samples = false;
+  EXPECT_EQ(extract_points(vol, mask, nullptr, p).report.cap_points, 0u);
+}
+
+TEST(Contours, LevelSetOfEitherSignConvention) {
+  const auto [vol, mask] = sphere_volume(0.0);
+  // A level set with the sphere's exact signed distance, negative inside (detected and negated).
+  std::vector<float> phi(vol.values.size());
+  for (int k = 0; k < vol.grid.nz; ++k)
+    for (int j = 0; j < vol.grid.ny; ++j)
+      for (int i = 0; i < vol.grid.nx; ++i)
+        phi[vol.grid.index(i, j, k)] = static_cast<float>(kSphere.sd(vol.grid.grid_mm(i, j, k)));
+  ContourParams p;
+  p.source = ContourParams::Source::level_set;
+  const ContourResult r = extract_points(vol, mask, &phi, p);
+  EXPECT_TRUE(r.report.level_set_negated);
+  const Accuracy a = accuracy(r.cloud, kSphere, static_cast<int>(PointSource::contour));
+  EXPECT_LT(a.mean_abs_mm, 0.02);
+  EXPECT_THROW(extract_points(vol, mask, nullptr, p), InvalidInput);
+}
+
+}  // namespace
+}  // namespace ctmesh::pointcloud
