@@ -1,0 +1,87 @@
+#pragma once
+// Internal helpers shared by the readers of src/io (not a public header).
+
+#include <Eigen/Dense>
+
+#include <cstddef>
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "core/volume.h"
+#include "io/read_volume.h"
+
+namespace ctmesh::io::detail {
+
+/// Scalar sample types of the file formats.
+enum class Scalar { int8, uint8, int16, uint16, int32, uint32, int64, uint64, float32, float64 };
+
+std::size_t scalar_size(Scalar t);
+const char* scalar_name(Scalar t);
+bool scalar_is_float(Scalar t);
+
+/// The message prefix for a file: "<path>: ".
+std::string where(const std::filesystem::path& p);
+[[noreturn]] void fail(const std::filesystem::path& p, const std::string& reason);
+
+/// Whole file into memory (checked against the memory budget). Throws InvalidInput.
+std::vector<std::uint8_t> read_file(const std::filesystem::path& p);
+/// File size; throws InvalidInput "not found" / "not a regular file".
+std::uintmax_t file_size_checked(const std::filesystem::path& p);
+
+/// Inflates a zlib or gzip stream (auto-detected) into exactly `expected` bytes.
+/// Throws InvalidInput naming `file` when the stream is corrupt, ends early
+/// (truncated) or holds more data (over-long). Trailing whitespace is tolerated.
+std::vector<std::uint8_t> inflate_exact(const std::uint8_t* data, std::size_t size, std::size_t expected,
+                                        const std::filesystem::path& file);
+/// Inflates a whole gzip file of unknown size (NIfTI .nii.gz); at most `limit` bytes.
+std::vector<std::uint8_t> inflate_all(const std::uint8_t* data, std::size_t size, std::size_t limit,
+                                      const std::filesystem::path& file);
+
+/// Converts `count` samples of type t (byte order big_endian) to float.
+/// Rejects NaN / infinity of float inputs naming the file and the sample.
+void decode_samples(const std::uint8_t* data, std::size_t count, Scalar t, bool big_endian, float* out,
+                    const std::filesystem::path& file);
+
+/// Throws InvalidInput unless nx*ny*nz (and the extra per-sample bytes) fit the memory budget.
+std::size_t checked_voxel_count(const std::array<long long, 3>& dims, std::size_t extra_bytes_per_sample,
+                                const std::filesystem::path& file);
+
+/// Builds axes and spacings from three direction vectors (LPS, mm per index step).
+/// Refuses zero, non-finite and non-orthogonal (sheared) directions.
+void set_geometry(Grid& grid, const Eigen::Matrix3d& directions_lps, const Eigen::Vector3d& origin_lps,
+                  const std::filesystem::path& file);
+
+/// Sets volume.unit: `known` (when the file says) else from the value range; fills the report.
+enum class UnitHint { unknown, hounsfield, raw };
+void decide_unit(Volume& volume, UnitHint hint, const std::string& hint_reason, const ReadVolumeParams& params,
+                 ReadVolumeReport& report);
+
+/// Lower-case copy; trimmed copy.
+std::string lower(std::string s);
+std::string trim(const std::string& s);
+/// Parses a double / integer, throwing InvalidInput naming file and field.
+double parse_double(const std::string& s, const std::filesystem::path& file, const std::string& field);
+long long parse_int(const std::string& s, const std::filesystem::path& file, const std::string& field);
+/// Splits on whitespace.
+std::vector<std::string> split_ws(const std::string& s);
+
+// Per-format readers (each returns a volume with grid and values set; read_volume()
+// then decides the unit, adds common warnings and validates).
+struct Partial {
+  Volume volume;
+  ReadVolumeReport report;
+  UnitHint unit_hint = UnitHint::unknown;
+  std::string unit_reason;
+};
+Partial read_nrrd(const std::filesystem::path& file);
+Partial read_metaimage(const std::filesystem::path& file);
+Partial read_nifti(const std::filesystem::path& file);
+Partial read_dicom_folder(const std::filesystem::path& folder, const std::vector<std::filesystem::path>& files);
+Partial read_image_stack(const std::filesystem::path& input, const std::vector<std::filesystem::path>& files,
+                         const ReadVolumeParams& params);
+/// True when the file starts with a DICOM preamble ("DICM" at 128) or looks like DICOM to GDCM.
+bool looks_like_dicom(const std::filesystem::path& file);
+
+}  // namespace ctmesh::io::detail
