@@ -1,0 +1,556 @@
+// Tests of src/segment: components, cavity filling, exact EDT, selection, body mask,
+// Chan–Vese (scaling identity, noisy disc), and the real CT volumes when present.
+
+#include "core/errors.h"
+#include "segment/chan_vese.h"
+#include "segment/components.h"
+#include "segment/distance.h"
+#include "segment/segment.h"
+#include "support/test_paths.h"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <random>
+
+using namespace ctmesh;
+using namespace ctmesh::segment;
+
+namespace {
+
+SegmentResult run_segment(const Volume& v, const SegmentParams& p) { return ctmesh::segment::segment(v, p); }
+
+Volume make_volume(int nx, int ny, int nz, double sx, double sy, double sz, float fill) {
+  Volume v;
+  v.grid = Grid::uniform(nx, ny, nz, sx, sy, sz);
+  v.values.assign(v.grid.voxel_count(), fill);
+  v.unit = ValueUnit::hounsfield;
+  return v;
+}
+
+/// Sets every voxel whose grid-frame centre is within r_mm of c_mm to `value`.
+void paint_ball(Volume& v, const Eigen::Vector3d& c_mm, double r_mm, float value) {
+  for (int k = 0; k < v.grid.nz; ++k)
+    for (int j = 0; j < v.grid.ny; ++j)
+      for (int i = 0; i < v.grid.nx; ++i)
+        if ((v.grid.grid_mm(i, j, k) - c_mm).norm() <= r_mm) v.values[v.grid.index(i, j, k)] = value;
+}
+
+void paint_box(Volume& v, int i0, int i1, int j0, int j1, int k0, int k1, float value) {
+  for (int k = k0; k <= k1; ++k)
+    for (int j = j0; j <= j1; ++j)
+      for (int i = i0; i <= i1; ++i) v.values[v.grid.index(i, j, k)] = value;
+}
+
+std::size_t count(const Mask& m) { return static_cast<std::size_t>(std::count(m.labels.begin(), m.labels.end(), 1)); }
+
+double dice(const std::vector<std::uint8_t>& a, const std::vector<std::uint8_t>& b) {
+  std::size_t inter = 0, na = 0, nb = 0;
+  for (std::size_t v = 0; v < a.size(); ++v) {
+    na += a[v] != 0;
+    nb += b[v] != 0;
+    inter += (a[v] != 0) && (b[v] != 0);
+  }
+  return na + nb == 0 ? 1.0 : 2.0 * static_cast<double>(inter) / static_cast<double>(na + nb);
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------- components
+
+TEST(Components, CountsSixVersusTwentySix) {
+  Mask m;
+  m.grid = Grid::uniform(5, 5, 5, 1, 1, 1);
+  m.labels.assign(m.grid.voxel_count(), 0);
+  m.labels[m.grid.index(1, 1, 1)] = 1;
+  m.labels[m.grid.index(2, 2, 2)] = 1;  // corner neighbour of (1,1,1)
+  m.labels[m.grid.index(3, 2, 2)] = 1;  // face neighbour of (2,2,2)
+  m.labels[m.grid.index(0, 4, 4)] = 1;  // isolated
+  const Components c6 = label_components(m, Connectivity::six);
+  ASSERT_EQ(c6.count(), 3u);
+  EXPECT_EQ(c6.sizes[0], 1u);
+  EXPECT_EQ(c6.sizes[1], 2u);
+  EXPECT_EQ(c6.labels[m.grid.index(2, 2, 2)], c6.labels[m.grid.index(3, 2, 2)]);
+  EXPECT_NE(c6.labels[m.grid.index(1, 1, 1)], c6.labels[m.grid.index(2, 2, 2)]);
+  const Components c26 = label_components(m, Connectivity::twenty_six);
+  EXPECT_EQ(c26.count(), 2u);
+  const Components bg = label_components(m, Connectivity::six, true);
+  ASSERT_EQ(bg.count(), 1u);
+  EXPECT_EQ(bg.sizes[0], m.grid.voxel_count() - 4);
+}
+
+TEST(Components, LargeSnakeNeedsNoRecursion) {
+  // A 1-voxel-wide serpentine through a 200x200x4 grid (~80 k voxels in one component):
+  // a recursive flood fill would overflow the stack on paths this long.
+  Mask m;
+  m.grid = Grid::uniform(200, 200, 4, 1, 1, 1);
+  m.labels.assign(m.grid.voxel_count(), 0);
+  std::size_t expected = 0;
+  for (int k = 0; k < 4; k += 2)
+    for (int j = 0; j < 200; j += 2) {
+      for (int i = 0; i < 200; ++i) m.labels[m.grid.index(i, j, k)] = 1, ++expected;
+      if (j + 1 < 200) {
+        const int i = ((j / 2) % 2 == 0) ? 199 : 0;
+        m.labels[m.grid.index(i, j + 1, k)] = 1, ++expected;
+      }
+    }
+  // join the two serpentine layers through k = 1
+  m.labels[m.grid.index(0, 199 - 1, 1)] = 1, ++expected;
+  const Components c = label_components(m);
+  ASSERT_EQ(c.count(), 1u);
+  EXPECT_EQ(c.sizes[0], expected);
+}
+
+TEST(Components, FillCavitiesFillsEnclosedButNotOpenRegions) {
+  Mask m;
+  m.grid = Grid::uniform(12, 12, 12, 1, 1, 1);
+  m.labels.assign(m.grid.voxel_count(), 0);
+  // hollow cube shell 2..9 with a 4^3 cavity 4..7 inside a solid region, plus a tube open at
+  // the volume's first and last slice (a "spinal canal").
+  for (int k = 2; k <= 9; ++k)
+    for (int j = 2; j <= 9; ++j)
+      for (int i = 2; i <= 9; ++i) {
+        const bool cavity = i >= 4 && i <= 7 && j >= 4 && j <= 7 && k >= 4 && k <= 7;
+        m.labels[m.grid.index(i, j, k)] = cavity ? 0 : 1;
+      }
+  Mask tube = m;
+  tube.labels.assign(m.grid.voxel_count(), 0);
+  for (int k = 0; k < 12; ++k)
+    for (int j = 0; j < 5; ++j)
+      for (int i = 0; i < 5; ++i)
+        tube.labels[m.grid.index(i, j, k)] = (i == 0 || j == 0 || i == 4 || j == 4) ? 1 : 0;
+  const std::size_t filled = fill_cavities(m);
+  EXPECT_EQ(filled, 64u);
+  EXPECT_EQ(count(m), 8u * 8u * 8u);
+  const std::size_t before = count(tube);
+  EXPECT_EQ(fill_cavities(tube), 0u);
+  EXPECT_EQ(count(tube), before);
+}
+
+TEST(Components, DiagonalLeakIsNotACavity) {
+  // A cavity connected to the outside only through a voxel corner is open for the
+  // 26-connected background (the dual of 6-connected bone), so it stays empty.
+  Mask m;
+  m.grid = Grid::uniform(7, 7, 7, 1, 1, 1);
+  m.labels.assign(m.grid.voxel_count(), 0);
+  for (int k = 1; k <= 5; ++k)
+    for (int j = 1; j <= 5; ++j)
+      for (int i = 1; i <= 5; ++i) m.labels[m.grid.index(i, j, k)] = 1;
+  for (int k = 2; k <= 4; ++k)
+    for (int j = 2; j <= 4; ++j)
+      for (int i = 2; i <= 4; ++i) m.labels[m.grid.index(i, j, k)] = 0;
+  Mask leaky = m;
+  // Remove the shell's corner voxel (5,5,5): it touches the cavity voxel (4,4,4) only by a
+  // corner and the outside by faces, so the cavity becomes open diagonally.
+  leaky.labels[m.grid.index(5, 5, 5)] = 0;
+  EXPECT_EQ(fill_cavities(m), 27u);
+  EXPECT_EQ(fill_cavities(leaky), 0u);
+}
+
+// ---------------------------------------------------------------- distance
+
+TEST(Distance, MatchesBruteForceOnAnisotropicUnevenGrid) {
+  std::mt19937 rng(12345);
+  Mask m;
+  m.grid = Grid::uniform(13, 11, 9, 0.7, 1.3, 2.0);
+  // uneven slice positions (true per-slice positions)
+  m.grid.slice_z_mm = {0.0, 1.5, 3.0, 5.5, 6.0, 8.0, 11.0, 12.0, 14.5};
+  m.labels.resize(m.grid.voxel_count());
+  std::bernoulli_distribution on(0.08);
+  for (auto& l : m.labels) l = on(rng) ? 1 : 0;
+  const std::vector<float> sd = signed_distance_mm(m);
+  const std::vector<float> d2 = squared_distance_mm2(m);
+  double max_err = 0;
+  for (int k = 0; k < m.grid.nz; ++k)
+    for (int j = 0; j < m.grid.ny; ++j)
+      for (int i = 0; i < m.grid.nx; ++i) {
+        const std::size_t v = m.grid.index(i, j, k);
+        const bool inside = m.labels[v] != 0;
+        double best_other = std::numeric_limits<double>::infinity(), best_in = best_other;
+        for (int c = 0; c < m.grid.nz; ++c)
+          for (int b = 0; b < m.grid.ny; ++b)
+            for (int a = 0; a < m.grid.nx; ++a) {
+              const double d = (m.grid.grid_mm(i, j, k) - m.grid.grid_mm(a, b, c)).norm();
+              const bool in2 = m.labels[m.grid.index(a, b, c)] != 0;
+              if (in2 != inside) best_other = std::min(best_other, d);
+              if (in2) best_in = std::min(best_in, d);
+            }
+        const double expect = inside ? -best_other : best_other;
+        max_err = std::max(max_err, std::abs(sd[v] - expect));
+        max_err = std::max(max_err, std::abs(std::sqrt(d2[v]) - best_in));
+      }
+  EXPECT_LT(max_err, 1e-4);
+}
+
+TEST(Distance, EmptyAndFullMasks) {
+  Mask m;
+  m.grid = Grid::uniform(4, 3, 2, 1, 1, 1);
+  m.labels.assign(m.grid.voxel_count(), 0);
+  for (float f : signed_distance_mm(m)) EXPECT_TRUE(std::isinf(f) && f > 0);
+  m.labels.assign(m.grid.voxel_count(), 1);
+  for (float f : signed_distance_mm(m)) EXPECT_TRUE(std::isinf(f) && f < 0);
+  m.labels.resize(3);
+  EXPECT_THROW(signed_distance_mm(m), InvalidInput);
+}
+
+TEST(Distance, BallSignedDistanceIsRadial) {
+  // A ball of radius 6 mm on a 0.5 x 0.5 x 1.25 mm grid: the signed distance at a voxel
+  // approximates |x - c| - r within about one voxel diagonal.
+  Volume v = make_volume(40, 40, 20, 0.5, 0.5, 1.25, 0.f);
+  const Eigen::Vector3d c(10, 10, 12);
+  paint_ball(v, c, 6.0, 1.f);
+  Mask m;
+  m.grid = v.grid;
+  m.labels.resize(v.values.size());
+  for (std::size_t i = 0; i < v.values.size(); ++i) m.labels[i] = v.values[i] > 0.5f;
+  const std::vector<float> sd = signed_distance_mm(m);
+  double max_err = 0;
+  for (int k = 0; k < 20; ++k)
+    for (int j = 0; j < 40; ++j)
+      for (int i = 0; i < 40; ++i) {
+        const double r = (v.grid.grid_mm(i, j, k) - c).norm() - 6.0;
+        max_err = std::max(max_err, std::abs(sd[v.grid.index(i, j, k)] - r));
+      }
+  EXPECT_LT(max_err, 1.4);  // voxel diagonal sqrt(0.5² + 0.5² + 1.25²) = 1.43 mm
+  // voxel (20,20,10) is at (10, 10, 12.5) mm, 0.5 mm from the centre: deep inside
+  EXPECT_LT(sd[v.grid.index(20, 20, 10)], -4.5f);
+}
+
+// ---------------------------------------------------------------- params
+
+TEST(SegmentParams, DefaultsMatchTheHeader) {
+  const SegmentParams p;
+  EXPECT_EQ(p.method, Method::threshold);
+  EXPECT_EQ(p.threshold, 200.0);
+  EXPECT_EQ(p.selection, Selection::body);
+  EXPECT_EQ(p.min_component_mm3, 100.0);
+  EXPECT_TRUE(p.fill_cavities);
+  EXPECT_TRUE(std::isnan(p.body_threshold));
+  EXPECT_EQ(p.body_opening_mm, 3.0);
+  EXPECT_EQ(p.chan_vese.lambda1, 1.0);
+  EXPECT_EQ(p.chan_vese.lambda2, 7.0);
+  EXPECT_DOUBLE_EQ(p.chan_vese.mu, 0.1 * 255 * 255);
+  EXPECT_EQ(p.chan_vese.nu, 0.0);
+  EXPECT_EQ(p.chan_vese.dt, 0.01);
+  EXPECT_EQ(p.chan_vese.iterations, 120);
+  EXPECT_EQ(p.chan_vese.epsilon_px, 1.0);
+  EXPECT_EQ(p.chan_vese.eta, 1e-8);
+  EXPECT_EQ(p.chan_vese.tolerance_px, 1e-3);
+  EXPECT_NO_THROW(p.validate());
+}
+
+TEST(SegmentParams, ValidateNamesTheField) {
+  const auto expect_field = [](SegmentParams p, const std::string& field) {
+    try {
+      p.validate();
+      ADD_FAILURE() << "no exception for " << field;
+    } catch (const InvalidParameter& e) {
+      EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
+    }
+  };
+  SegmentParams p;
+  p.threshold = std::nan("");
+  expect_field(p, "threshold");
+  p = {};
+  p.min_component_mm3 = -1;
+  expect_field(p, "min_component_mm3");
+  p = {};
+  p.body_threshold = 300;  // above the bone threshold
+  expect_field(p, "body_threshold");
+  p = {};
+  p.max_outside_body_fraction = 1.5;
+  expect_field(p, "max_outside_body_fraction");
+  p = {};
+  p.chan_vese.dt = 0;
+  expect_field(p, "dt");
+  p = {};
+  p.chan_vese.iterations = 0;
+  expect_field(p, "iterations");
+  p = {};
+  p.chan_vese.lambda2 = -7;
+  expect_field(p, "lambda2");
+  p = {};
+  p.chan_vese.epsilon_px = 0;
+  expect_field(p, "epsilon_px");
+  p = {};
+  p.window_lo = 100;
+  expect_field(p, "window_lo");
+  p.window_hi = 50;
+  expect_field(p, "window_lo");
+  p = {};
+  p.init_clip_px = 0;
+  expect_field(p, "init_clip_px");
+  p = {};
+  p.selection = Selection::at_point;
+  p.seed_point_lps_mm.x() = std::nan("");
+  expect_field(p, "seed_point_lps_mm");
+}
+
+// ---------------------------------------------------------------- segment: synthetic
+
+TEST(Segment, TwoBlobsSelectionModes) {
+  // Body: a soft-tissue box (40 HU) in air (-1000 HU). Inside it two bone balls (700 HU):
+  // radius 5 mm and radius 2 mm (33 mm³ < 100 mm³ default minimum).
+  Volume v = make_volume(48, 48, 24, 1.0, 1.0, 1.5, -1000.f);
+  paint_box(v, 4, 43, 4, 43, 0, 23, 40.f);
+  paint_ball(v, {15, 24, 18}, 5.0, 700.f);
+  paint_ball(v, {34, 24, 18}, 2.0, 700.f);
+  v.grid.origin_lps_mm = {-100, 50, 300};
+
+  SegmentParams p;
+  SegmentResult r = run_segment(v, p);
+  EXPECT_EQ(r.report.components_found, 2u);
+  EXPECT_EQ(r.report.components_kept, 1u);
+  EXPECT_EQ(r.report.dropped_too_small, 1u);
+  EXPECT_EQ(r.report.dropped_outside_body, 0u);
+  EXPECT_EQ(r.mask.at(15, 24, 12), 1);
+  EXPECT_EQ(r.mask.at(34, 24, 12), 0);
+  EXPECT_TRUE(r.level_set.empty());
+  // volume of the kept ball ≈ 4/3 π 5³ = 523.6 mm³ (voxelised)
+  EXPECT_NEAR(r.report.volume_mm3, 523.6, 0.1 * 523.6);
+  EXPECT_TRUE(r.report.body.computed);
+  EXPECT_EQ(r.report.body.threshold, -300.0);
+
+  p.selection = Selection::min_volume;
+  p.min_component_mm3 = 0;
+  r = run_segment(v, p);
+  EXPECT_EQ(r.report.components_kept, 2u);
+  EXPECT_FALSE(r.report.body.computed);
+
+  p.selection = Selection::largest;
+  r = run_segment(v, p);
+  EXPECT_EQ(r.report.components_kept, 1u);
+  EXPECT_EQ(r.mask.at(15, 24, 12), 1);
+
+  // at_point: the small ball's centre in LPS
+  p.selection = Selection::at_point;
+  p.seed_point_lps_mm = v.grid.to_lps({34, 24, 18});
+  r = run_segment(v, p);
+  EXPECT_EQ(r.report.components_kept, 1u);
+  EXPECT_EQ(r.mask.at(34, 24, 12), 1);
+  EXPECT_EQ(r.mask.at(15, 24, 12), 0);
+  // a point 3 mm beside the small ball (surface at 2 mm) is within seed_search_mm = 5 mm
+  p.seed_point_lps_mm = v.grid.to_lps({34, 29, 18});
+  r = run_segment(v, p);
+  EXPECT_EQ(r.mask.at(34, 24, 12), 1);
+  // far from any bone, or outside the volume: InvalidParameter
+  p.seed_point_lps_mm = v.grid.to_lps({24, 40, 3});
+  EXPECT_THROW(run_segment(v, p), InvalidParameter);
+  p.seed_point_lps_mm = v.grid.to_lps({24, 24, 100});
+  EXPECT_THROW(run_segment(v, p), InvalidParameter);
+
+  const nlohmann::json j = to_json(r.report);
+  EXPECT_EQ(j["selection"], "at_point");
+  EXPECT_EQ(j["components"].size(), 2u);
+}
+
+TEST(Segment, BoneOutsideBodyIsDropped) {
+  // A "couch": a bright slab (400 HU) below the body, separated by a 4 mm air gap, bigger than
+  // the bone inside the body. "largest" would keep the couch; the default keeps the bone.
+  Volume v = make_volume(64, 64, 10, 1.0, 1.0, 2.0, -1000.f);
+  // body: disc of radius 22 mm centred at (32, 28)
+  for (int k = 0; k < 10; ++k)
+    for (int j = 0; j < 64; ++j)
+      for (int i = 0; i < 64; ++i)
+        if (std::hypot(i - 32.0, j - 28.0) <= 22.0) v.values[v.grid.index(i, j, k)] = 30.f;
+  paint_box(v, 28, 35, 24, 31, 1, 8, 600.f);  // bone 8x8x8 voxels, 1024 mm³
+  paint_box(v, 2, 61, 55, 60, 0, 9, 400.f);   // couch 60x6x10 voxels, 7200 mm³, gap of 4 rows
+  // a thin foam pad bridging body and couch (at -200 HU, above the body threshold, 1 px wide)
+  paint_box(v, 32, 32, 50, 54, 0, 9, -200.f);
+  SegmentParams p;
+  SegmentResult r = run_segment(v, p);
+  EXPECT_EQ(r.report.components_found, 2u);
+  EXPECT_EQ(r.report.dropped_outside_body, 1u);
+  EXPECT_EQ(r.report.components_kept, 1u);
+  EXPECT_EQ(r.mask.at(30, 27, 5), 1);
+  EXPECT_EQ(r.mask.at(30, 57, 5), 0);
+  ASSERT_EQ(r.report.components.size(), 2u);
+  EXPECT_EQ(r.report.components[0].fate, ComponentFate::outside_body);  // largest = couch
+  EXPECT_GT(r.report.components[0].outside_body_fraction, 0.99);
+  EXPECT_LT(r.report.components[1].outside_body_fraction, 0.01);
+
+  p.selection = Selection::largest;
+  r = run_segment(v, p);
+  EXPECT_EQ(r.mask.at(30, 57, 5), 1);
+  EXPECT_EQ(r.mask.at(30, 27, 5), 0);
+}
+
+TEST(Segment, CavitiesFilledByDefault) {
+  // A bone shell (800 HU) around a marrow cavity (100 HU, below the 200 HU threshold).
+  Volume v = make_volume(40, 40, 20, 1.0, 1.0, 1.0, 40.f);
+  paint_ball(v, {20, 20, 10}, 8.0, 800.f);
+  paint_ball(v, {20, 20, 10}, 5.0, 100.f);
+  SegmentParams p;
+  p.body_threshold = -300;
+  SegmentResult filled = run_segment(v, p);
+  p.fill_cavities = false;
+  SegmentResult hollow = run_segment(v, p);
+  EXPECT_GT(filled.report.cavity_voxels_filled, 400u);  // 4/3 π 5³ ≈ 524 voxels
+  EXPECT_EQ(hollow.report.cavity_voxels_filled, 0u);
+  EXPECT_EQ(filled.mask.at(20, 20, 10), 1);
+  EXPECT_EQ(hollow.mask.at(20, 20, 10), 0);
+  EXPECT_EQ(filled.report.voxels, hollow.report.voxels + filled.report.cavity_voxels_filled);
+}
+
+TEST(Segment, RawVolumeBodyThresholdFromOtsu) {
+  // Raw units like the 8-bit LIDC2 export: air 0, soft tissue 80, bone 200.
+  Volume v = make_volume(40, 40, 8, 1.0, 1.0, 2.0, 0.f);
+  v.unit = ValueUnit::raw;
+  for (int k = 0; k < 8; ++k)
+    for (int j = 0; j < 40; ++j)
+      for (int i = 0; i < 40; ++i)
+        if (std::hypot(i - 20.0, j - 20.0) <= 15.0) v.values[v.grid.index(i, j, k)] = 80.f;
+  paint_box(v, 17, 23, 17, 23, 1, 6, 200.f);
+  SegmentParams p;
+  p.threshold = 120;
+  const SegmentResult r = run_segment(v, p);
+  EXPECT_EQ(r.report.body.threshold_source, "otsu below bone threshold");
+  EXPECT_GT(r.report.body.threshold, 0.0);
+  EXPECT_LT(r.report.body.threshold, 80.0);
+  EXPECT_EQ(r.report.components_kept, 1u);
+  // body ≈ disc area π 15² ≈ 707 px per slice
+  EXPECT_NEAR(static_cast<double>(r.report.body.voxels) / 8.0, 707.0, 40.0);
+}
+
+// ---------------------------------------------------------------- Chan–Vese
+
+TEST(ChanVese, ScalingIdentity8BitVersusUnitRange) {
+  // ALGORITHMS.md §3.3: (u8, mu = 0.1·255², dt = 0.01) ≡ (u/255, mu = 0.1, dt = 0.01·255²).
+  const int w = 48, h = 40;
+  std::mt19937 rng(7);
+  std::normal_distribution<float> noise(0.f, 20.f);
+  std::vector<float> u8(w * h), u01(w * h), phi_a(w * h), phi_b(w * h);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const bool in = std::hypot(x - 22.0, y - 19.0) < 11.0;
+      const float val = std::clamp((in ? 180.f : 60.f) + noise(rng), 0.f, 255.f);
+      u8[x + w * y] = val;
+      u01[x + w * y] = val / 255.f;
+      phi_a[x + w * y] = phi_b[x + w * y] = std::clamp(static_cast<float>(9.0 - std::hypot(x - 24.0, y - 20.0)), -10.f, 10.f);
+    }
+  ChanVeseParams a;
+  a.tolerance_px = 0;
+  a.iterations = 30;
+  ChanVeseParams b = a;
+  b.mu = 0.1;
+  b.dt = 0.01 * 255.0 * 255.0;
+  const ChanVeseSliceStats sa = chan_vese_2d(u8.data(), w, h, phi_a.data(), a);
+  const ChanVeseSliceStats sb = chan_vese_2d(u01.data(), w, h, phi_b.data(), b);
+  EXPECT_EQ(sa.iterations, 30);
+  double max_rel = 0;
+  std::size_t sign_diff = 0;
+  for (int p = 0; p < w * h; ++p) {
+    max_rel = std::max(max_rel, std::abs(phi_a[p] - phi_b[p]) / std::max(1.0, std::abs(double(phi_a[p]))));
+    sign_diff += (phi_a[p] >= 0) != (phi_b[p] >= 0);
+  }
+  EXPECT_LT(max_rel, 1e-3);
+  EXPECT_EQ(sign_diff, 0u);
+  EXPECT_NEAR(sa.c1 / 255.0, sb.c1, 1e-4);
+  EXPECT_NEAR(sa.c2 / 255.0, sb.c2, 1e-4);
+
+  // Mixing [0, 1] intensities with the 8-bit dt barely moves the contour (the §3.3 trap).
+  std::vector<float> phi_c(w * h);
+  for (int p = 0; p < w * h; ++p) phi_c[p] = std::clamp(static_cast<float>(9.0 - std::hypot(p % w - 24.0, p / w - 20.0)), -10.f, 10.f);
+  ChanVeseParams c = a;
+  c.mu = 0.1;
+  const ChanVeseSliceStats sc = chan_vese_2d(u01.data(), w, h, phi_c.data(), c);
+  EXPECT_LT(sc.sign_changes * 10, sa.sign_changes + 10);
+}
+
+TEST(ChanVese, NoisyDiscIsRecovered) {
+  // A bright disc (radius 20 px) with strong Gaussian noise, initialised from a wrong,
+  // shifted and smaller disc: the paper's flow must recover the true disc.
+  const int w = 96, h = 96;
+  std::mt19937 rng(2024);
+  std::normal_distribution<float> noise(0.f, 35.f);
+  std::vector<float> u(w * h), phi(w * h);
+  std::vector<std::uint8_t> truth(w * h), got(w * h);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const bool in = std::hypot(x - 48.0, y - 46.0) <= 20.0;
+      truth[x + w * y] = in;
+      u[x + w * y] = std::clamp((in ? 170.f : 70.f) + noise(rng), 0.f, 255.f);
+      phi[x + w * y] = std::clamp(static_cast<float>(12.0 - std::hypot(x - 42.0, y - 50.0)), -10.f, 10.f);
+    }
+  ChanVeseParams p;
+  p.tolerance_px = 0;
+  const ChanVeseSliceStats st = chan_vese_2d(u.data(), w, h, phi.data(), p);
+  for (int i = 0; i < w * h; ++i) got[i] = phi[i] >= 0;
+  EXPECT_GT(dice(got, truth), 0.98);
+  EXPECT_EQ(st.iterations, 120);
+  EXPECT_GT(st.c1, st.c2);
+  EXPECT_NEAR(st.c1, 170, 10);
+  EXPECT_NEAR(st.c2, 70, 10);
+  EXPECT_GT(st.sign_changes, 200u);  // it really moved from the wrong initial disc
+}
+
+TEST(ChanVese, NegatesWhenInsideIsDark) {
+  const int w = 32, h = 32;
+  std::vector<float> u(w * h), phi(w * h);
+  for (int i = 0; i < w * h; ++i) {
+    const bool in = std::hypot(i % w - 16.0, i / w - 16.0) <= 8.0;
+    u[i] = in ? 200.f : 50.f;
+    phi[i] = in ? -3.f : 3.f;  // inverted initialisation: "inside" = dark background
+  }
+  ChanVeseParams p;
+  const ChanVeseSliceStats st = chan_vese_2d(u.data(), w, h, phi.data(), p);
+  EXPECT_TRUE(st.negated);
+  EXPECT_GT(st.c1, st.c2);
+  EXPECT_GE(phi[16 + w * 16], 0.f);
+  EXPECT_LT(phi[1 + w * 1], 0.f);
+}
+
+TEST(ChanVese, ToleranceStopsEarlyOnConvergedInput) {
+  const int w = 40, h = 40;
+  std::vector<float> u(w * h), phi(w * h);
+  for (int i = 0; i < w * h; ++i) {
+    const bool in = std::hypot(i % w - 20.0, i / w - 20.0) <= 10.0;
+    u[i] = in ? 220.f : 30.f;
+    phi[i] = in ? 10.f : -10.f;
+  }
+  ChanVeseParams p;
+  p.tolerance_px = 1e-1;
+  const ChanVeseSliceStats st = chan_vese_2d(u.data(), w, h, phi.data(), p);
+  EXPECT_LT(st.iterations, 120);
+  EXPECT_LE(st.rms_change_px, 1e-1);
+  EXPECT_EQ(st.sign_changes, 0u);
+}
+
+TEST(Segment, ChanVeseOnNoisyCylinderMatchesTruth) {
+  // A noisy bone cylinder in soft tissue inside a body; Chan–Vese per slice (parallel)
+  // gives a mask at least as close to the truth as the noisy threshold mask.
+  Volume v = make_volume(64, 64, 12, 0.8, 0.8, 2.0, -1000.f);
+  std::mt19937 rng(99);
+  std::normal_distribution<float> noise(0.f, 120.f);
+  std::vector<std::uint8_t> truth(v.values.size());
+  for (int k = 0; k < 12; ++k)
+    for (int j = 0; j < 64; ++j)
+      for (int i = 0; i < 64; ++i) {
+        const std::size_t idx = v.grid.index(i, j, k);
+        const double r = std::hypot(i - 32.0, j - 32.0);
+        if (r <= 28) v.values[idx] = 40.f + noise(rng);
+        if (r <= 10) {
+          v.values[idx] = 500.f + noise(rng);
+          truth[idx] = 1;
+        }
+      }
+  SegmentParams p;
+  p.method = Method::chan_vese;
+  p.fill_cavities = false;
+  SegmentResult cv = run_segment(v, p);
+  p.method = Method::threshold;
+  SegmentResult th = run_segment(v, p);
+  ASSERT_EQ(cv.level_set.size(), v.values.size());
+  EXPECT_TRUE(cv.report.chan_vese.run);
+  EXPECT_EQ(cv.report.chan_vese.slices_run, 12);
+  EXPECT_GT(dice(cv.mask.labels, truth), 0.97);
+  EXPECT_GE(dice(cv.mask.labels, truth), dice(th.mask.labels, truth) - 0.005);
+  EXPECT_GT(dice(cv.mask.labels, th.mask.labels), 0.9);
+  EXPECT_LT(cv.report.chan_vese.roi_fraction, 0.5);
+  EXPECT_GT(cv.report.chan_vese.c1_mean, cv.report.chan_vese.c2_mean);
+  const nlohmann::json j = to_json(cv.report);
+  EXPECT_EQ(j["chan_vese"]["slices"].size(), 12u);
+}
