@@ -1,0 +1,51 @@
+#pragma once
+// Internal helpers of the mesh writers (not installed, not part of the public API).
+
+#include <charconv>
+#include <cstdint>
+#include <cstring>
+#include <filesystem>
+#include <string>
+#include <system_error>
+
+#include "core/mesh.h"
+
+namespace ctmesh::exporters::detail {
+
+/// Throws InvalidInput naming `what` when an index is out of range or a coordinate is not finite,
+/// so that no writer ever emits a file its own reader would refuse.
+void check_mesh(const TriangleMesh& mesh, const std::string& what);
+
+/// Writes `bytes` to `path` atomically (temp file + rename); throws IoError naming `path`.
+void write_bytes_atomically(const std::filesystem::path& path, const std::string& bytes);
+
+/// `text` with control characters (line breaks) replaced by spaces.
+std::string one_line(const std::string& text);
+
+/// Shortest decimal text that reads back to exactly `value` (locale independent).
+inline void append_number(std::string& out, double value) {
+  char buf[32];
+  const auto res = std::to_chars(buf, buf + sizeof buf, value);
+  out.append(buf, res.ptr);
+}
+inline void append_number(std::string& out, float value) {
+  char buf[32];
+  const auto res = std::to_chars(buf, buf + sizeof buf, value);
+  out.append(buf, res.ptr);
+}
+inline void append_number(std::string& out, long long value) {
+  char buf[32];
+  const auto res = std::to_chars(buf, buf + sizeof buf, value);
+  out.append(buf, res.ptr);
+}
+
+/// Appends the little-endian bytes of a trivially copyable value (the build hosts are little endian;
+/// export.cpp static_asserts it).
+template <class T>
+inline void append_le(std::string& out, T value) {
+  char b[sizeof(T)];
+  std::memcpy(b, &value, sizeof(T));
+  out.append(b, sizeof(T));
+}
+
+}  // namespace ctmesh::exporters::detail

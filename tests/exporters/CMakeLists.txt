@@ -1,0 +1,2 @@
+ctmesh_add_test(exporters SOURCES exporters_test.cpp LIBS ctmesh::exporters ctmesh::meshio OpenMeshCore)
+ctmesh_add_test(threemf SOURCES threemf_test.cpp LIBS ctmesh::exporters LibZip::LibZip nlohmann_json::nlohmann_json)
