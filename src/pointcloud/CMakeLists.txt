@@ -1,6 +1,8 @@
 ctmesh_add_library(pointcloud
+  bilateral.cpp
   contours.cpp
-  knn.cpp)
+  knn.cpp
+  normals.cpp)
 target_link_libraries(ctmesh_pointcloud
   PUBLIC ctmesh::core nlohmann_json::nlohmann_json
   PRIVATE nanoflann::nanoflann TBB::tbb)

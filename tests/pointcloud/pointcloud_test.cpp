@@ -3,8 +3,10 @@
 // for which the 50 % level lies exactly on the surface of a plane and within
 // ~σ²/R of it on a sphere of radius R.
 
+#include "pointcloud/bilateral.h"
 #include "pointcloud/contours.h"
 #include "pointcloud/knn.h"
+#include "pointcloud/normals.h"
 
 #include "core/errors.h"
 
@@ -13,6 +15,7 @@
 #include <algorithm>
 #include <cmath>
 #include <random>
+#include <tuple>
 #include <vector>
 
 namespace ctmesh::pointcloud {
@@ -337,6 +340,174 @@ TEST(Contours, LevelSetOfEitherSignConvention) {
   const Accuracy a = accuracy(r.cloud, kSphere, static_cast<int>(PointSource::contour));
   EXPECT_LT(a.mean_abs_mm, 0.02);
   EXPECT_THROW(extract_points(vol, mask, nullptr, p), InvalidInput);
+}
+
+// ---------------------------------------------------------------- normals
+
+// Contour + gap + cap points of the noisy sphere with normals estimated, oriented by the grey volume.
+struct SpherePipeline {
+  Volume vol;
+  Mask mask;
+  ContourResult contours;
+  NormalResult normals;
+};
+SpherePipeline sphere_points(double noise_hu = 20.0) {
+  SpherePipeline s;
+  std::tie(s.vol, s.mask) = sphere_volume(noise_hu);
+  ContourParams cp;
+  cp.iso_value = kIsoHu;
+  s.contours = extract_points(s.vol, s.mask, nullptr, cp);
+  OrientationField field{&s.vol.grid, &s.vol.values, false};
+  s.normals = estimate_normals(s.contours.cloud, &field);
+  return s;
+}
+
+TEST(Normals, DefaultsAndValidation) {
+  const NormalParams p;
+  EXPECT_EQ(p.neighbourhood.k, 10);
+  EXPECT_EQ(p.neighbourhood.own_slice, 4);
+  EXPECT_TRUE(p.neighbourhood.slice_balanced);
+  EXPECT_EQ(p.unreliable_ratio, 0.05);
+  EXPECT_EQ(p.outlier_mad_factor, 3.0);
+  EXPECT_EQ(p.max_surface_variation, 0.25);
+  EXPECT_EQ(p.ambiguous_cos, 0.3);
+  EXPECT_EQ(p.compatibility_gate_cos, -1.0);
+  NormalParams bad;
+  bad.unreliable_ratio = 0;
+  EXPECT_THROW(bad.validate(), InvalidParameter);
+  bad = {};
+  bad.max_surface_variation = 0.5;
+  EXPECT_THROW(bad.validate(), InvalidParameter);
+  bad = {};
+  bad.neighbourhood.k = 1;
+  EXPECT_THROW(bad.validate(), InvalidParameter);
+}
+
+TEST(Normals, NoisySphereNormalsAreAccurateAndOutward) {
+  const SpherePipeline s = sphere_points();
+  const NormalResult& r = s.normals;
+  ASSERT_TRUE(r.cloud.has_normals());
+  ASSERT_EQ(r.kept.size(), r.cloud.size());
+  EXPECT_LT(r.report.outliers_distance + r.report.outliers_variation, r.report.points_in / 50);
+  std::size_t inward = 0;
+  for (std::size_t i = 0; i < r.cloud.size(); ++i) {
+    EXPECT_NEAR(r.cloud.normals[i].norm(), 1.0, 1e-9);
+    inward += r.cloud.normals[i].dot(kSphere.normal(r.cloud.points[i])) < 0;
+  }
+  EXPECT_EQ(inward, 0u);
+  const Accuracy all = accuracy(r.cloud, kSphere);
+  const Accuracy contour = accuracy(r.cloud, kSphere, static_cast<int>(PointSource::contour));
+  const Accuracy gap = accuracy(r.cloud, kSphere, static_cast<int>(PointSource::gap));
+  std::printf("normals: rms %.2f deg (contour %.2f, gap %.2f); unreliable %zu, field %zu, prev %zu, propagated %zu\n",
+              all.normal_rms_deg, contour.normal_rms_deg, gap.normal_rms_deg, r.report.unreliable,
+              r.report.oriented_by_field, r.report.oriented_by_previous, r.report.oriented_by_propagation);
+  EXPECT_LT(all.normal_rms_deg, 6.0);
+}
+
+TEST(Normals, OrientationWithoutFieldAndOutlierRemoval) {
+  auto s = sphere_points(0.0);
+  PointCloud c = s.contours.cloud;  // initial normals: contour in-plane, gap gradient
+  // Five far-away points: removed by the distance test.
+  for (int q = 0; q < 5; ++q) {
+    c.points.emplace_back(30.0 + 3.0 * q, -20.0, 40.0);
+    c.normals.emplace_back(1, 0, 0);
+    c.slice.push_back(-1);
+    c.source.push_back(PointSource::gap);
+  }
+  const NormalResult r = estimate_normals(c, nullptr);
+  EXPECT_GE(r.report.outliers_distance, 5u);
+  for (const auto& p : r.cloud.points) EXPECT_LT(p.x(), 25.0);
+  EXPECT_EQ(r.report.oriented_by_field, 0u);
+  EXPECT_GT(r.report.oriented_by_previous, r.cloud.size() / 2);
+  std::size_t inward = 0;
+  for (std::size_t i = 0; i < r.cloud.size(); ++i) inward += r.cloud.normals[i].dot(kSphere.normal(r.cloud.points[i])) < 0;
+  EXPECT_EQ(inward, 0u);
+  // `kept` maps back to the input.
+  for (std::size_t i = 0; i < r.cloud.size(); ++i) EXPECT_EQ(r.cloud.points[i], c.points[r.kept[i]]);
+}
+
+// ---------------------------------------------------------------- bilateral
+
+TEST(Bilateral, DefaultsAndValidation) {
+  const BilateralParams p;
+  EXPECT_EQ(p.mode, BilateralParams::Mode::compensated);
+  EXPECT_EQ(p.sigma_c_mm, 1.056);
+  EXPECT_EQ(p.sigma_s_mm, 0.704);
+  EXPECT_EQ(p.passes, 3);
+  EXPECT_EQ(p.compatibility_gate_cos, 0.5);
+  EXPECT_EQ(p.max_step_mm, 0.25);
+  EXPECT_FALSE(p.use_ball);
+  BilateralParams bad;
+  bad.sigma_c_mm = 0;
+  EXPECT_THROW(bad.validate(), InvalidParameter);
+  bad = {};
+  bad.passes = -1;
+  EXPECT_THROW(bad.validate(), InvalidParameter);
+  PointCloud no_normals;
+  no_normals.points.emplace_back(0, 0, 0);
+  EXPECT_THROW(bilateral_filter(no_normals, nullptr), InvalidInput);
+}
+
+double z_std(const PointCloud& c) {
+  double m = 0, m2 = 0;
+  for (const auto& p : c.points) m += p.z();
+  m /= c.size();
+  for (const auto& p : c.points) m2 += (p.z() - m) * (p.z() - m);
+  return std::sqrt(m2 / c.size());
+}
+
+TEST(Bilateral, OnePassReducesNoiseOnAPlane) {
+  // §7.2: points on z = ε_i with normals +e_z; one pass must reduce the std of z.
+  std::mt19937 rng(11);
+  std::normal_distribution<double> eps(0.0, 0.05);
+  PointCloud c;
+  for (int j = 0; j < 40; ++j)
+    for (int i = 0; i < 40; ++i) {
+      c.points.emplace_back(0.352 * i, 0.352 * j, eps(rng));
+      c.normals.emplace_back(0, 0, 1);
+      c.slice.push_back(-1);
+      c.source.push_back(PointSource::gap);
+    }
+  const double before = z_std(c);
+  for (auto mode : {BilateralParams::Mode::compensated, BilateralParams::Mode::literal}) {
+    BilateralParams p;
+    p.mode = mode;
+    p.passes = 1;
+    const BilateralResult r = bilateral_filter(c, nullptr, p);
+    const double after = z_std(r.cloud);
+    std::printf("plane noise %.4f -> %.4f mm (%s)\n", before, after, mode == BilateralParams::Mode::literal ? "literal" : "compensated");
+    EXPECT_LT(after, 0.7 * before);
+    EXPECT_EQ(r.report.passes, 1);
+    EXPECT_GT(r.report.mean_displacement_mm, 0.0);
+    // Points move only along z (their normal).
+    for (std::size_t i = 0; i < c.size(); ++i) EXPECT_EQ(r.cloud.points[i].head<2>(), c.points[i].head<2>());
+  }
+  BilateralParams zero;
+  zero.passes = 0;
+  EXPECT_EQ(bilateral_filter(c, nullptr, zero).cloud.points, c.points);
+}
+
+TEST(Bilateral, CompensatedDoesNotShrinkTheSphereLiteralDoes) {
+  const SpherePipeline s = sphere_points();
+  const OrientationField field{&s.vol.grid, &s.vol.values, false};
+  const Accuracy before = accuracy(s.normals.cloud, kSphere);
+  BilateralParams p;
+  const BilateralResult comp = bilateral_filter(s.normals.cloud, &field, p);
+  p.mode = BilateralParams::Mode::literal;
+  const BilateralResult lit = bilateral_filter(s.normals.cloud, &field, p);
+  const Accuracy a = accuracy(comp.cloud, kSphere), b = accuracy(lit.cloud, kSphere);
+  std::printf("sphere mean signed distance: before %.4f, compensated %.4f, literal %.4f mm\n", before.mean_signed_mm,
+              a.mean_signed_mm, b.mean_signed_mm);
+  std::printf("sphere mean |d|: before %.4f, compensated %.4f, literal %.4f mm; normal rms %.2f / %.2f / %.2f deg\n",
+              before.mean_abs_mm, a.mean_abs_mm, b.mean_abs_mm, before.normal_rms_deg, a.normal_rms_deg, b.normal_rms_deg);
+  // Volume proxy: the mean signed distance to the truth moves by < 0.005 mm (0.25 % of the
+  // volume of an R = 6 mm sphere is 0.005 mm of radius... 3 · 0.005 / 6 = 0.25 %; see the
+  // measured figures in the report for the stricter 0.05 % bound on larger shapes).
+  EXPECT_LT(std::abs(a.mean_signed_mm - before.mean_signed_mm), 0.005);
+  EXPECT_LT(b.mean_signed_mm - before.mean_signed_mm, -0.01) << "the literal filter pulls points inward";
+  EXPECT_LT(comp.report.mean_signed_displacement_mm, 0.0 + 0.005);
+  EXPECT_LT(lit.report.mean_signed_displacement_mm, -0.01);
+  EXPECT_EQ(comp.report.passes, 3);
 }
 
 }  // namespace

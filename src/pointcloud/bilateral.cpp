@@ -1,0 +1,109 @@
+#include "pointcloud/bilateral.h"
+
+#include "core/errors.h"
+#include "core/timer.h"
+
+#include <nlohmann/json.hpp>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <string>
+
+namespace ctmesh::pointcloud {
+
+void BilateralParams::validate() const {
+  neighbourhood.validate();
+  normals.validate();
+  auto bad = [](const std::string& f, double v) {
+    throw InvalidParameter("BilateralParams." + f + " out of range, got " + std::to_string(v));
+  };
+  if (!(sigma_c_mm > 0) || !std::isfinite(sigma_c_mm)) bad("sigma_c_mm (must be > 0)", sigma_c_mm);
+  if (!(sigma_s_mm > 0) || !std::isfinite(sigma_s_mm)) bad("sigma_s_mm (must be > 0)", sigma_s_mm);
+  if (passes < 0) bad("passes (must be >= 0)", passes);
+  if (!(compatibility_gate_cos >= -1 && compatibility_gate_cos <= 1)) bad("compatibility_gate_cos (must be in [-1, 1])", compatibility_gate_cos);
+  if (!(max_step_mm > 0)) bad("max_step_mm (must be > 0)", max_step_mm);
+}
+
+nlohmann::json to_json(const BilateralReport& r) {
+  return {{"passes", r.passes}, {"points", r.points}, {"points_moved", r.points_moved},
+          {"steps_clamped", r.steps_clamped}, {"mean_displacement_mm", r.mean_displacement_mm},
+          {"max_displacement_mm", r.max_displacement_mm},
+          {"mean_signed_displacement_mm", r.mean_signed_displacement_mm}, {"seconds", r.seconds}};
+}
+
+BilateralResult bilateral_filter(const PointCloud& input, const OrientationField* field, const BilateralParams& params) {
+  params.validate();
+  Stopwatch clock;
+  if (!input.has_normals() && input.size() > 0)
+    throw InvalidInput("bilateral_filter: the point cloud has no normals (run estimate_normals first)");
+  BilateralResult result;
+  result.cloud = input;
+  PointCloud& cloud = result.cloud;
+  const std::size_t n = cloud.size();
+  if (cloud.slice.size() != n) cloud.slice.assign(n, -1);
+  if (cloud.source.size() != n) cloud.source.assign(n, PointSource::contour);
+  const bool compensated = params.mode == BilateralParams::Mode::compensated;
+  const double inv2c = 1.0 / (2.0 * params.sigma_c_mm * params.sigma_c_mm);
+  const double inv2s = 1.0 / (2.0 * params.sigma_s_mm * params.sigma_s_mm);
+  std::atomic<std::size_t> clamped{0};
+
+  for (int pass = 0; pass < params.passes && n > 0; ++pass) {
+    const KdTree tree(cloud.points);
+    std::vector<Eigen::Vector3d> moved(n);
+    tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
+      const Eigen::Vector3d& p = cloud.points[i];
+      const Eigen::Vector3d& ni = cloud.normals[i];
+      const std::vector<Neighbour> nb = params.use_ball ? tree.radius(p, 2.0 * params.sigma_c_mm, static_cast<int>(i))
+                                                         : neighbourhood(cloud, tree, static_cast<int>(i), params.neighbourhood);
+      double num = 0, den = 0;
+      for (const Neighbour& q : nb) {
+        const std::size_t j = static_cast<std::size_t>(q.index);
+        const Eigen::Vector3d& nj = cloud.normals[j];
+        if (ni.dot(nj) <= params.compatibility_gate_cos) continue;
+        const Eigen::Vector3d d = cloud.points[j] - p;
+        const double h = compensated ? 0.5 * (ni + nj).dot(d) : ni.dot(d);
+        const double w = std::exp(-q.distance_sq_mm2 * inv2c) * std::exp(-h * h * inv2s);
+        num += w * h;
+        den += w;
+      }
+      double step = den > 0 ? num / den : 0.0;
+      if (std::abs(step) > params.max_step_mm) {
+        step = std::copysign(params.max_step_mm, step);
+        clamped.fetch_add(1, std::memory_order_relaxed);
+      }
+      moved[i] = p + step * ni;
+    });
+    cloud.points.swap(moved);
+    // Re-estimate and re-orient the normals from the moved points (§7.2), keeping the sign of
+    // the previous normals and the compatibility gate; never drop points here.
+    NormalParams np = params.normals;
+    np.remove_outliers = false;
+    np.compatibility_gate_cos = params.compatibility_gate_cos;
+    NormalResult nr = estimate_normals(cloud, field, np);
+    cloud.normals = std::move(nr.cloud.normals);
+    result.report.passes = pass + 1;
+  }
+
+  BilateralReport& r = result.report;
+  r.points = n;
+  r.steps_clamped = clamped.load();
+  double sum = 0, sum_signed = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3d d = cloud.points[i] - input.points[i];
+    const double len = d.norm();
+    if (len > 0) ++r.points_moved;
+    sum += len;
+    sum_signed += d.dot(input.normals[i]);
+    r.max_displacement_mm = std::max(r.max_displacement_mm, len);
+  }
+  if (n > 0) {
+    r.mean_displacement_mm = sum / static_cast<double>(n);
+    r.mean_signed_displacement_mm = sum_signed / static_cast<double>(n);
+  }
+  r.seconds = clock.seconds();
+  return result;
+}
+
+}  // namespace ctmesh::pointcloud

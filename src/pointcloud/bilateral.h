@@ -1,0 +1,79 @@
+#pragma once
+/// \file bilateral.h
+/// Stage F of ALGORITHMS.md (§7): bilateral filtering of an oriented point cloud along
+/// its normals, with the paper's literal offset or a curvature-compensated one (default).
+
+#include "core/point_cloud.h"
+#include "pointcloud/knn.h"
+#include "pointcloud/normals.h"
+
+#include <nlohmann/json_fwd.hpp>
+
+#include <cstddef>
+
+namespace ctmesh::pointcloud {
+
+/// Parameters of bilateral_filter().
+struct BilateralParams {
+  /// How a neighbour's offset h_j is measured.
+  enum class Mode {
+    /// h_j = ½ (n_i + n_j) · (p_j − p_i): the offset against the chord's mid-normal. Its
+    /// second-order (curvature) term cancels, so a sphere with exact normals gives h_j = 0
+    /// and the filter does not shrink curved surfaces (ALGORITHMS.md §7.4); noise still averages.
+    compensated,
+    /// h_j = n_i · (p_j − p_i), the paper's Eq. (4)–(5) with the sign of §7.2. Shrinks curved
+    /// surfaces by about H·⟨t²⟩ per pass (−3.2 % volume on the vertebra phantom, §7.4).
+    literal,
+  };
+  Mode mode = Mode::compensated;
+  /// Spatial Gaussian width (mm), > 0. Default 1.056 = 3 pixels of 0.352 mm (§7.3: the paper's
+  /// σ_c = 3 read as pixels); the pipeline sets 3 h from the volume.
+  double sigma_c_mm = 1.056;
+  /// Range (offset) Gaussian width (mm), > 0. Default 0.704 = 2 pixels of 0.352 mm.
+  double sigma_s_mm = 0.704;
+  NeighbourhoodParams neighbourhood;  ///< k = 10, slice-balanced 4 + 6 (§5, §7.3)
+  /// Use Fleishman's ball ‖p_j − p_i‖ < 2 σ_c instead of the kNN neighbourhood (stronger).
+  bool use_ball = false;
+  int passes = 3;  ///< >= 0; 0 returns the input unchanged. Default 3 [P].
+  /// Neighbours with n_i · n_j <= this are ignored (§5 gate against thin-plate mixing). [-1, 1].
+  double compatibility_gate_cos = 0.5;
+  /// Bound of one pass's displacement (mm), > 0: |d_i| is clamped to it. Default 0.25 mm
+  /// (well above the sub-pixel noise of grey contours, below a pixel).
+  double max_step_mm = 0.25;
+  /// Normal re-estimation between passes (§7.2); its gate and outlier removal are set by the filter.
+  NormalParams normals;
+
+  /// Throws InvalidParameter naming the bad field.
+  void validate() const;
+};
+
+/// What bilateral_filter() changed.
+struct BilateralReport {
+  int passes = 0;
+  std::size_t points = 0;
+  std::size_t points_moved = 0;      ///< points with a non-zero total displacement
+  std::size_t steps_clamped = 0;     ///< per-pass displacements clamped to max_step_mm (all passes)
+  double mean_displacement_mm = 0;   ///< mean |p' − p| over all points (input to output)
+  double max_displacement_mm = 0;
+  double mean_signed_displacement_mm = 0;  ///< mean (p' − p) · n (negative = inward)
+  double seconds = 0;
+};
+nlohmann::json to_json(const BilateralReport& report);
+
+struct BilateralResult {
+  PointCloud cloud;  ///< same points in the same order, moved; normals re-estimated after each pass
+  BilateralReport report;
+};
+
+/// Moves every point along its normal by the bilateral average of its neighbours' offsets,
+/// d_i = Σ W_c W_s h_j / Σ W_c W_s with W_c = exp(−t²/2σ_c²), W_s = exp(−h²/2σ_s²),
+/// p'_i = p_i + d_i n_i, all points from the previous positions (Fleishman et al. 2003; seed
+/// paper Eq. 4–5 with the sign of §7.2). After each pass the tree is rebuilt and the normals
+/// re-estimated (weighted covariance, gated) and oriented to agree with the previous ones.
+/// \pre input.has_normals(), unit outward normals (estimate_normals()).
+/// \param field optional orientation aid passed to the normal re-estimation.
+/// \throws InvalidParameter for bad params; InvalidInput when the input has no normals.
+BilateralResult bilateral_filter(const PointCloud& input, const OrientationField* field,
+                                 const BilateralParams& params = {});
+
+}  // namespace ctmesh::pointcloud
