@@ -5,5 +5,6 @@ ctmesh_add_library(core
   mesh.cpp
   progress.cpp
   signals.cpp
+  tet_mesh.cpp
   volume.cpp)
 target_link_libraries(ctmesh_core PUBLIC Eigen3::Eigen OpenMeshCore)

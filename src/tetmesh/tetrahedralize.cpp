@@ -1,0 +1,381 @@
+#include "tetmesh/tetrahedralize.h"
+
+#include <tetgen.h>
+
+#include <Eigen/Geometry>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <map>
+#include <sstream>
+#include <unordered_map>
+
+#include <cerrno>
+#include <cstdint>
+#include <cstring>
+#include <fcntl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "check/measures.h"
+#include "core/errors.h"
+#include "core/timer.h"
+
+namespace ctmesh::tetmesh {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+std::string tetgen_reason(int code) {
+  switch (code) {
+    case 1: return "out of memory";
+    case 2: return "internal error";
+    case 3: return "the surface intersects itself";
+    case 4: return "a very small input feature (below TetGen's tolerance) was found";
+    case 5: return "two nearly coincident facets were found (near self-intersection)";
+    case 10: return "the input is invalid";
+    default: return "unknown failure";
+  }
+}
+
+// Switch string, e.g. "pq1.414/0a0.5YAQ": p = piecewise linear complex input,
+// q = quality bound, a = volume bound, Y = keep boundary, A = region attributes, Q = quiet.
+std::string make_switches(const TetParams& p) {
+  std::ostringstream s;
+  s.imbue(std::locale::classic());
+  s << "pq" << p.radius_edge_ratio;
+  if (p.min_dihedral_deg > 0) s << "/" << p.min_dihedral_deg;
+  if (p.max_volume_mm3 > 0) s << "a" << p.max_volume_mm3;
+  if (p.preserve_surface) s << "Y";
+  s << "AQ";
+  return s.str();
+}
+
+struct FaceKey {
+  std::array<int, 3> v;
+  bool operator==(const FaceKey& o) const { return v == o.v; }
+};
+struct FaceKeyHash {
+  std::size_t operator()(const FaceKey& k) const {
+    std::size_t h = static_cast<std::size_t>(k.v[0]) * 73856093u;
+    h ^= static_cast<std::size_t>(k.v[1]) * 19349663u + (h << 6) + (h >> 2);
+    h ^= static_cast<std::size_t>(k.v[2]) * 83492791u + (h << 6) + (h >> 2);
+    return h;
+  }
+};
+
+// Outward faces of a positively oriented tet (a, b, c, d).
+std::array<std::array<int, 3>, 4> outward_faces(const std::array<int, 4>& t) {
+  return {{{t[0], t[2], t[1]}, {t[0], t[1], t[3]}, {t[1], t[2], t[3]}, {t[0], t[3], t[2]}}};
+}
+
+void find_boundary(TetMesh& mesh) {
+  std::unordered_map<FaceKey, std::pair<int, std::array<int, 3>>, FaceKeyHash> count;
+  count.reserve(mesh.tets.size() * 3);
+  std::unordered_map<FaceKey, int, FaceKeyHash> seen;
+  seen.reserve(mesh.tets.size() * 3);
+  std::vector<std::pair<FaceKey, std::pair<int, std::array<int, 3>>>> order;
+  for (std::size_t t = 0; t < mesh.tets.size(); ++t) {
+    for (const auto& f : outward_faces(mesh.tets[t])) {
+      FaceKey k{f};
+      std::sort(k.v.begin(), k.v.end());
+      auto [it, inserted] = seen.emplace(k, 0);
+      ++it->second;
+      if (inserted) count.emplace(k, std::make_pair(static_cast<int>(t), f));
+    }
+  }
+  mesh.boundary_faces.clear();
+  mesh.boundary_face_tet.clear();
+  // Deterministic order: by owning tet, then by face position.
+  std::vector<std::pair<int, std::array<int, 3>>> faces;
+  for (const auto& [k, n] : seen)
+    if (n == 1) faces.push_back(count.at(k));
+  std::sort(faces.begin(), faces.end());
+  for (const auto& [t, f] : faces) {
+    mesh.boundary_faces.push_back(f);
+    mesh.boundary_face_tet.push_back(t);
+  }
+}
+
+
+// What the TetGen child process sends back.
+struct RawTetResult {
+  std::vector<double> points;      // 3 per node
+  std::vector<int> tets;           // 4 per tet
+  std::vector<double> attributes;  // 1 per tet, or empty
+};
+
+bool write_all(int fd, const void* data, std::size_t bytes) {
+  const char* p = static_cast<const char*>(data);
+  while (bytes > 0) {
+    const ssize_t n = ::write(fd, p, bytes);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) return false;
+    p += n;
+    bytes -= static_cast<std::size_t>(n);
+  }
+  return true;
+}
+
+// Child side: run TetGen, then send [status][npoints][ntets][nattr] and the arrays.
+[[noreturn]] void tetgen_child(int fd, tetgenio& in, const std::string& switches) {
+  std::vector<char> sw(switches.begin(), switches.end());  // TetGen takes a mutable char*
+  sw.push_back('\0');
+  tetgenio out;
+  std::int64_t header[4] = {0, 0, 0, 0};
+  try {
+    ::tetrahedralize(sw.data(), &in, &out);
+  } catch (int code) {
+    header[0] = code == 0 ? -1 : code;
+    write_all(fd, header, sizeof header);
+    ::_exit(0);
+  } catch (...) {
+    header[0] = 2;
+    write_all(fd, header, sizeof header);
+    ::_exit(0);
+  }
+  header[1] = out.numberofpoints;
+  header[2] = out.numberoftetrahedra;
+  header[3] = out.numberoftetrahedronattributes > 0 ? 1 : 0;
+  bool ok = write_all(fd, header, sizeof header);
+  ok = ok && write_all(fd, out.pointlist, sizeof(double) * 3 * static_cast<std::size_t>(out.numberofpoints));
+  for (int t = 0; ok && t < out.numberoftetrahedra; ++t)
+    ok = write_all(fd, out.tetrahedronlist + static_cast<std::size_t>(t) * static_cast<std::size_t>(out.numberofcorners),
+                   sizeof(int) * 4);
+  for (int t = 0; ok && header[3] && t < out.numberoftetrahedra; ++t)
+    ok = write_all(fd, out.tetrahedronattributelist + static_cast<std::size_t>(t) * static_cast<std::size_t>(out.numberoftetrahedronattributes),
+                   sizeof(double));
+  ::_exit(ok ? 0 : 1);
+}
+
+RawTetResult run_tetgen_isolated(tetgenio& in, const std::string& switches) {
+  int fds[2];
+  if (::pipe(fds) != 0) throw ExternalToolError(std::string("cannot create a pipe for TetGen: ") + std::strerror(errno));
+  std::fflush(nullptr);
+  const pid_t pid = ::fork();
+  if (pid < 0) {
+    ::close(fds[0]);
+    ::close(fds[1]);
+    throw ExternalToolError(std::string("cannot start TetGen: ") + std::strerror(errno));
+  }
+  if (pid == 0) {
+    ::close(fds[0]);
+    // TetGen's own console output (even with Q it prints warnings) must not mix with ours.
+    const int devnull = ::open("/dev/null", O_WRONLY);
+    if (devnull >= 0) ::dup2(devnull, 1);
+    tetgen_child(fds[1], in, switches);
+  }
+  ::close(fds[1]);
+  std::string bytes;
+  char buffer[1 << 16];
+  for (;;) {
+    const ssize_t n = ::read(fds[0], buffer, sizeof buffer);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) break;
+    bytes.append(buffer, static_cast<std::size_t>(n));
+  }
+  ::close(fds[0]);
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  if (WIFSIGNALED(status))
+    throw ExternalToolError("TetGen crashed (signal " + std::to_string(WTERMSIG(status)) +
+                            "); the surface is probably self-intersecting or degenerate: run 'ctmesh check --profile fem'");
+  std::int64_t header[4];
+  if (bytes.size() < sizeof header) throw ExternalToolError("TetGen ended without a result");
+  std::memcpy(header, bytes.data(), sizeof header);
+  if (header[0] != 0)
+    throw ExternalToolError("TetGen failed (code " + std::to_string(header[0]) + "): " + tetgen_reason(static_cast<int>(header[0])));
+  const auto np = static_cast<std::size_t>(header[1]);
+  const auto nt = static_cast<std::size_t>(header[2]);
+  const std::size_t expected = sizeof header + np * 3 * sizeof(double) + nt * 4 * sizeof(int) + (header[3] ? nt * sizeof(double) : 0);
+  if (header[1] < 0 || header[2] < 0 || bytes.size() != expected)
+    throw ExternalToolError("TetGen's result was truncated (exit status " + std::to_string(WEXITSTATUS(status)) + ")");
+  if (nt == 0 || np == 0) throw ExternalToolError("TetGen produced no tetrahedra (is the surface closed and outward oriented?)");
+  RawTetResult raw;
+  const char* p = bytes.data() + sizeof header;
+  raw.points.resize(np * 3);
+  std::memcpy(raw.points.data(), p, raw.points.size() * sizeof(double));
+  p += raw.points.size() * sizeof(double);
+  raw.tets.resize(nt * 4);
+  std::memcpy(raw.tets.data(), p, raw.tets.size() * sizeof(int));
+  p += raw.tets.size() * sizeof(int);
+  if (header[3]) {
+    raw.attributes.resize(nt);
+    std::memcpy(raw.attributes.data(), p, nt * sizeof(double));
+  }
+  return raw;
+}
+
+}  // namespace
+
+void TetParams::validate() const {
+  auto bad = [](const std::string& field, double v, const std::string& range) {
+    std::ostringstream s;
+    s << "TetParams." << field << " = " << v << " is outside " << range;
+    throw InvalidParameter(s.str());
+  };
+  if (!(radius_edge_ratio >= 1.0 && radius_edge_ratio <= 10.0)) bad("radius_edge_ratio", radius_edge_ratio, "[1, 10]");
+  if (!(min_dihedral_deg >= 0.0 && min_dihedral_deg <= 30.0)) bad("min_dihedral_deg", min_dihedral_deg, "[0, 30]");
+  if (!(max_volume_mm3 >= 0.0) || !std::isfinite(max_volume_mm3)) bad("max_volume_mm3", max_volume_mm3, "[0, inf)");
+}
+
+TetQuality tet_quality(const TetMesh& mesh) {
+  TetQuality q;
+  q.nodes = mesh.nodes.size();
+  q.tets = mesh.tets.size();
+  q.radius_edge_histogram.assign(21, 0);
+  q.dihedral_histogram.assign(18, 0);
+  if (mesh.tets.empty()) return q;
+  q.radius_edge_min = q.dihedral_min_deg = q.volume_min_mm3 = std::numeric_limits<double>::infinity();
+  q.radius_edge_max = q.dihedral_max_deg = q.volume_max_mm3 = -std::numeric_limits<double>::infinity();
+  double ratio_sum = 0;
+  for (const auto& t : mesh.tets) {
+    const Eigen::Vector3d& a = mesh.nodes[t[0]];
+    const Eigen::Vector3d& b = mesh.nodes[t[1]];
+    const Eigen::Vector3d& c = mesh.nodes[t[2]];
+    const Eigen::Vector3d& d = mesh.nodes[t[3]];
+    const double vol = tet_signed_volume(a, b, c, d);
+    q.volume_sum_mm3 += vol;
+    q.volume_min_mm3 = std::min(q.volume_min_mm3, vol);
+    q.volume_max_mm3 = std::max(q.volume_max_mm3, vol);
+    if (vol <= 0) ++q.nonpositive_tets;
+    // Circumradius from the edge vectors at a: |u^2 (v x w) + v^2 (w x u) + w^2 (u x v)| / (12 V).
+    const Eigen::Vector3d u = b - a, v = c - a, w = d - a;
+    const double radius = (u.squaredNorm() * v.cross(w) + v.squaredNorm() * w.cross(u) + w.squaredNorm() * u.cross(v)).norm() /
+                          (12.0 * std::abs(vol));
+    const double shortest = std::sqrt(std::min({u.squaredNorm(), v.squaredNorm(), w.squaredNorm(), (c - b).squaredNorm(),
+                                                (d - b).squaredNorm(), (d - c).squaredNorm()}));
+    const double ratio = vol != 0 && shortest > 0 ? radius / shortest : std::numeric_limits<double>::infinity();
+    q.radius_edge_min = std::min(q.radius_edge_min, ratio);
+    q.radius_edge_max = std::max(q.radius_edge_max, ratio);
+    ratio_sum += std::isfinite(ratio) ? ratio : 0.0;
+    const int bin = std::isfinite(ratio) ? std::clamp(static_cast<int>((ratio - 0.6) / 0.1), 0, 20) : 20;
+    ++q.radius_edge_histogram[static_cast<std::size_t>(bin)];
+    // Dihedral angle at each edge = pi - angle between the outward normals of its two faces.
+    const std::array<Eigen::Vector3d, 4> p{a, b, c, d};
+    std::array<Eigen::Vector3d, 4> n;  // n[i]: outward normal of the face opposite vertex i
+    for (int i = 0; i < 4; ++i) {
+      const Eigen::Vector3d& o = p[i];
+      const Eigen::Vector3d& f0 = p[(i + 1) % 4];
+      const Eigen::Vector3d& f1 = p[(i + 2) % 4];
+      const Eigen::Vector3d& f2 = p[(i + 3) % 4];
+      Eigen::Vector3d nn = (f1 - f0).cross(f2 - f0);
+      if (nn.dot(o - f0) > 0) nn = -nn;
+      const double len = nn.norm();
+      n[i] = len > 0 ? Eigen::Vector3d(nn / len) : Eigen::Vector3d::Zero();
+    }
+    for (int i = 0; i < 4; ++i)
+      for (int j = i + 1; j < 4; ++j) {
+        const double cosang = std::clamp(-n[i].dot(n[j]), -1.0, 1.0);
+        const double deg = std::acos(cosang) * 180.0 / kPi;
+        q.dihedral_min_deg = std::min(q.dihedral_min_deg, deg);
+        q.dihedral_max_deg = std::max(q.dihedral_max_deg, deg);
+        ++q.dihedral_histogram[static_cast<std::size_t>(std::clamp(static_cast<int>(deg / 10.0), 0, 17))];
+      }
+  }
+  q.radius_edge_mean = ratio_sum / static_cast<double>(mesh.tets.size());
+  return q;
+}
+
+TetResult tetrahedralize(const TriangleMesh& surface, const TetParams& params) {
+  params.validate();
+  if (surface.triangles.empty()) throw InvalidInput("tetrahedralize: the surface has no triangles");
+  Stopwatch clock;
+  TetResult result;
+  TetReport& report = result.report;
+  report.switches = make_switches(params);
+  report.surface_triangles = surface.triangles.size();
+  report.surface_volume_mm3 = check::signed_volume_mm3(surface);
+
+  tetgenio in;
+  in.firstnumber = 0;
+  in.numberofpoints = static_cast<int>(surface.vertices.size());
+  in.pointlist = new REAL[static_cast<std::size_t>(in.numberofpoints) * 3];
+  for (std::size_t i = 0; i < surface.vertices.size(); ++i)
+    for (int c = 0; c < 3; ++c) in.pointlist[3 * i + static_cast<std::size_t>(c)] = surface.vertices[i][c];
+  in.numberoffacets = static_cast<int>(surface.triangles.size());
+  in.facetlist = new tetgenio::facet[surface.triangles.size()];
+  for (std::size_t f = 0; f < surface.triangles.size(); ++f) {
+    tetgenio::facet& facet = in.facetlist[f];
+    tetgenio::init(&facet);
+    facet.numberofpolygons = 1;
+    facet.polygonlist = new tetgenio::polygon[1];
+    tetgenio::init(&facet.polygonlist[0]);
+    facet.polygonlist[0].numberofvertices = 3;
+    facet.polygonlist[0].vertexlist = new int[3];
+    for (int c = 0; c < 3; ++c) {
+      const int v = surface.triangles[f][static_cast<std::size_t>(c)];
+      if (v < 0 || v >= in.numberofpoints)
+        throw InvalidInput("tetrahedralize: triangle " + std::to_string(f) + " has a vertex index out of range");
+      facet.polygonlist[0].vertexlist[c] = v;
+    }
+  }
+
+  // TetGen 1.5 crashes (segfaults) on some invalid inputs instead of throwing, and
+  // may call exit(). It therefore runs in a forked child process that streams its
+  // result back through a pipe; a crash becomes an ExternalToolError, never ours.
+  const RawTetResult raw = run_tetgen_isolated(in, report.switches);
+
+  TetMesh& mesh = result.mesh;
+  mesh.nodes.resize(raw.points.size() / 3);
+  for (std::size_t i = 0; i < mesh.nodes.size(); ++i)
+    mesh.nodes[i] = {raw.points[3 * i], raw.points[3 * i + 1], raw.points[3 * i + 2]};
+  const std::size_t ntets = raw.tets.size() / 4;
+  mesh.tets.resize(ntets);
+  mesh.tet_region.assign(ntets, 1);
+  std::map<long, int> region_ids;  // TetGen attribute -> dense id from 1, in order of first appearance
+  for (std::size_t t = 0; t < ntets; ++t) {
+    std::array<int, 4> tet{raw.tets[4 * t], raw.tets[4 * t + 1], raw.tets[4 * t + 2], raw.tets[4 * t + 3]};
+    for (int v : tet)
+      if (v < 0 || static_cast<std::size_t>(v) >= mesh.nodes.size())
+        throw ExternalToolError("TetGen returned a tetrahedron with a node index out of range");
+    if (tet_signed_volume(mesh.nodes[tet[0]], mesh.nodes[tet[1]], mesh.nodes[tet[2]], mesh.nodes[tet[3]]) < 0) {
+      std::swap(tet[2], tet[3]);
+      ++report.inverted_from_tetgen;
+    }
+    mesh.tets[t] = tet;
+    if (!raw.attributes.empty()) {
+      const long attr = std::lround(raw.attributes[t]);
+      auto [it, inserted] = region_ids.emplace(attr, static_cast<int>(region_ids.size()) + 1);
+      mesh.tet_region[t] = it->second;
+    }
+  }
+  report.regions = std::max<std::size_t>(1, region_ids.size());
+  find_boundary(mesh);
+  report.boundary_faces = mesh.boundary_faces.size();
+  report.quality = tet_quality(mesh);
+  if (report.surface_volume_mm3 != 0)
+    report.volume_relative_difference =
+        (report.quality.volume_sum_mm3 - report.surface_volume_mm3) / report.surface_volume_mm3;
+  report.seconds = clock.seconds();
+  return result;
+}
+
+nlohmann::json to_json(const TetQuality& q) {
+  return {{"nodes", q.nodes},
+          {"tets", q.tets},
+          {"radius_edge", {{"min", q.radius_edge_min}, {"mean", q.radius_edge_mean}, {"max", q.radius_edge_max},
+                           {"histogram_from", 0.6}, {"histogram_bin", 0.1}, {"histogram", q.radius_edge_histogram}}},
+          {"dihedral_deg", {{"min", q.dihedral_min_deg}, {"max", q.dihedral_max_deg}, {"histogram_bin", 10.0},
+                            {"histogram", q.dihedral_histogram}}},
+          {"volume_mm3", {{"min", q.volume_min_mm3}, {"max", q.volume_max_mm3}, {"sum", q.volume_sum_mm3}}},
+          {"nonpositive_tets", q.nonpositive_tets}};
+}
+
+nlohmann::json to_json(const TetReport& r) {
+  return {{"switches", r.switches},
+          {"quality", to_json(r.quality)},
+          {"surface_triangles", r.surface_triangles},
+          {"boundary_faces", r.boundary_faces},
+          {"regions", r.regions},
+          {"inverted_from_tetgen", r.inverted_from_tetgen},
+          {"surface_volume_mm3", r.surface_volume_mm3},
+          {"volume_relative_difference", r.volume_relative_difference},
+          {"seconds", r.seconds}};
+}
+
+}  // namespace ctmesh::tetmesh

@@ -1,0 +1,1 @@
+ctmesh_add_test(tetmesh SOURCES tetrahedralize_test.cpp LIBS ctmesh::tetmesh ctmesh::check)

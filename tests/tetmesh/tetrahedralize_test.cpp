@@ -1,0 +1,161 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <map>
+
+#include "check/measures.h"
+#include "core/errors.h"
+#include "tetmesh/tetrahedralize.h"
+
+namespace ctmesh {
+namespace {
+
+// Axis-aligned box [lo, hi]^3 as 12 outward triangles.
+TriangleMesh box(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) {
+  TriangleMesh m;
+  for (int i = 0; i < 8; ++i) m.vertices.emplace_back(i & 1 ? hi.x() : lo.x(), i & 2 ? hi.y() : lo.y(), i & 4 ? hi.z() : lo.z());
+  m.triangles = {{0, 2, 1}, {1, 2, 3}, {4, 5, 6}, {5, 7, 6}, {0, 1, 4}, {1, 5, 4},
+                 {2, 6, 3}, {3, 6, 7}, {0, 4, 2}, {2, 4, 6}, {1, 3, 5}, {3, 7, 5}};
+  return m;
+}
+
+// Icosphere of radius r: the icosahedron with each face split `levels` times, projected.
+TriangleMesh icosphere(double r, int levels) {
+  const double t = (1.0 + std::sqrt(5.0)) / 2.0;
+  TriangleMesh m;
+  m.vertices = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0}, {0, -1, t}, {0, 1, t},
+                {0, -1, -t}, {0, 1, -t}, {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
+  m.triangles = {{0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
+                 {11, 10, 2}, {10, 7, 6}, {7, 1, 8},  {3, 9, 4},  {3, 4, 2},   {3, 2, 6}, {3, 6, 8},
+                 {3, 8, 9},  {4, 9, 5},  {2, 4, 11},  {6, 2, 10}, {8, 6, 7},   {9, 8, 1}};
+  for (int l = 0; l < levels; ++l) {
+    std::map<std::pair<int, int>, int> mid;
+    auto midpoint = [&](int a, int b) {
+      const auto key = std::minmax(a, b);
+      auto it = mid.find(key);
+      if (it != mid.end()) return it->second;
+      m.vertices.push_back((m.vertices[a] + m.vertices[b]) / 2.0);
+      return mid[key] = static_cast<int>(m.vertices.size()) - 1;
+    };
+    std::vector<std::array<int, 3>> next;
+    for (const auto& f : m.triangles) {
+      const int a = midpoint(f[0], f[1]), b = midpoint(f[1], f[2]), c = midpoint(f[2], f[0]);
+      next.push_back({f[0], a, c});
+      next.push_back({f[1], b, a});
+      next.push_back({f[2], c, b});
+      next.push_back({a, b, c});
+    }
+    m.triangles = next;
+  }
+  for (auto& v : m.vertices) v = v.normalized() * r;
+  return m;
+}
+
+TEST(TetParams, DefaultsAndValidation) {
+  const tetmesh::TetParams p;
+  EXPECT_DOUBLE_EQ(p.radius_edge_ratio, 1.414);
+  EXPECT_DOUBLE_EQ(p.min_dihedral_deg, 0.0);
+  EXPECT_DOUBLE_EQ(p.max_volume_mm3, 0.0);
+  EXPECT_TRUE(p.preserve_surface);
+  EXPECT_NO_THROW(p.validate());
+  tetmesh::TetParams bad;
+  bad.radius_edge_ratio = 0.5;
+  EXPECT_THROW(bad.validate(), InvalidParameter);
+  bad = {};
+  bad.max_volume_mm3 = -1;
+  EXPECT_THROW(bad.validate(), InvalidParameter);
+}
+
+TEST(TetQuality, RegularTetrahedron) {
+  TetMesh m;
+  m.nodes = {{1, 1, 1}, {1, -1, -1}, {-1, 1, -1}, {-1, -1, 1}};
+  m.tets = {{0, 1, 2, 3}};
+  if (tet_signed_volume(m.nodes[0], m.nodes[1], m.nodes[2], m.nodes[3]) < 0) std::swap(m.tets[0][2], m.tets[0][3]);
+  const auto q = tetmesh::tet_quality(m);
+  EXPECT_NEAR(q.radius_edge_min, std::sqrt(6.0) / 4.0, 1e-12);  // R / edge of a regular tet
+  EXPECT_NEAR(q.dihedral_min_deg, std::acos(1.0 / 3.0) * 180.0 / M_PI, 1e-9);
+  EXPECT_NEAR(q.dihedral_max_deg, q.dihedral_min_deg, 1e-9);
+  EXPECT_NEAR(q.volume_sum_mm3, 8.0 / 3.0, 1e-12);
+  EXPECT_EQ(q.nonpositive_tets, 0u);
+}
+
+TEST(Tetrahedralize, CubePreservedBoundaryFillsExactVolume) {
+  const TriangleMesh cube = box({0, 0, 0}, {10, 10, 10});
+  const auto r = tetmesh::tetrahedralize(cube, {});
+  EXPECT_EQ(r.report.quality.nonpositive_tets, 0u);
+  EXPECT_NEAR(r.report.volume_relative_difference, 0.0, 1e-9);
+  EXPECT_EQ(r.report.boundary_faces, 12u);  // -Y: the surface triangulation is kept exactly
+  // Boundary faces are outward: they enclose the same signed volume as the input.
+  TriangleMesh boundary{r.mesh.nodes, r.mesh.boundary_faces};
+  EXPECT_NEAR(check::signed_volume_mm3(boundary), 1000.0, 1e-9);
+}
+
+TEST(Tetrahedralize, VolumeBoundRefinesWhenBoundaryMayBeSplit) {
+  // With -Y TetGen may not split the 12 big boundary triangles, so refinement needs preserve_surface = false.
+  const TriangleMesh cube = box({0, 0, 0}, {10, 10, 10});
+  tetmesh::TetParams p;
+  p.max_volume_mm3 = 5.0;
+  p.preserve_surface = false;
+  const auto r = tetmesh::tetrahedralize(cube, p);
+  EXPECT_GT(r.mesh.tets.size(), 200u);  // 1000 mm^3 with tets <= 5 mm^3
+  EXPECT_EQ(r.report.quality.nonpositive_tets, 0u);
+  EXPECT_LE(r.report.quality.volume_max_mm3, 5.0 + 1e-9);
+  EXPECT_NEAR(r.report.quality.volume_sum_mm3, 1000.0, 1e-9 * 1000.0);
+  EXPECT_LE(r.report.quality.radius_edge_max, 1.414 + 1e-6);
+  TriangleMesh boundary{r.mesh.nodes, r.mesh.boundary_faces};
+  EXPECT_NEAR(check::signed_volume_mm3(boundary), 1000.0, 1e-9);
+}
+
+TEST(Tetrahedralize, IcosphereQualityAndVolume) {
+  const TriangleMesh sphere = icosphere(10.0, 3);  // 1280 triangles
+  const auto r = tetmesh::tetrahedralize(sphere, {});
+  const auto& q = r.report.quality;
+  EXPECT_EQ(q.nonpositive_tets, 0u);
+  EXPECT_EQ(r.report.boundary_faces, sphere.triangles.size());
+  EXPECT_NEAR(r.report.volume_relative_difference, 0.0, 1e-9);
+  EXPECT_GT(q.dihedral_min_deg, 0.0);
+  EXPECT_LT(q.dihedral_max_deg, 180.0);
+  EXPECT_EQ(r.report.regions, 1u);
+}
+
+TEST(Tetrahedralize, TwoShellsGiveTwoRegions) {
+  TriangleMesh two = box({0, 0, 0}, {5, 5, 5});
+  const TriangleMesh other = box({10, 0, 0}, {15, 5, 5});
+  const int offset = static_cast<int>(two.vertices.size());
+  two.vertices.insert(two.vertices.end(), other.vertices.begin(), other.vertices.end());
+  for (auto t : other.triangles) two.triangles.push_back({t[0] + offset, t[1] + offset, t[2] + offset});
+  const auto r = tetmesh::tetrahedralize(two, {});
+  EXPECT_EQ(r.report.regions, 2u);
+  std::map<int, double> volume_by_region;
+  for (std::size_t t = 0; t < r.mesh.tets.size(); ++t) {
+    const auto& q = r.mesh.tets[t];
+    volume_by_region[r.mesh.tet_region[t]] +=
+        tet_signed_volume(r.mesh.nodes[q[0]], r.mesh.nodes[q[1]], r.mesh.nodes[q[2]], r.mesh.nodes[q[3]]);
+  }
+  ASSERT_EQ(volume_by_region.size(), 2u);
+  for (const auto& [region, vol] : volume_by_region) EXPECT_NEAR(vol, 125.0, 1e-9) << "region " << region;
+}
+
+TEST(Tetrahedralize, SelfIntersectingSurfaceIsAClearError) {
+  // Two boxes that overlap: their union surface intersects itself.
+  TriangleMesh two = box({0, 0, 0}, {5, 5, 5});
+  const TriangleMesh other = box({2, 2, 2}, {7, 7, 7});
+  const int offset = static_cast<int>(two.vertices.size());
+  two.vertices.insert(two.vertices.end(), other.vertices.begin(), other.vertices.end());
+  for (auto t : other.triangles) two.triangles.push_back({t[0] + offset, t[1] + offset, t[2] + offset});
+  try {
+    tetmesh::tetrahedralize(two, {});
+    FAIL() << "TetGen accepted a self-intersecting surface";
+  } catch (const ExternalToolError& e) {
+    // TetGen 1.5 either reports the intersection (code 3) or crashes; both must become this error.
+    const std::string what = e.what();
+    EXPECT_TRUE(what.find("intersects itself") != std::string::npos || what.find("crashed") != std::string::npos) << what;
+  }
+}
+
+TEST(Tetrahedralize, EmptySurfaceIsRefused) {
+  EXPECT_THROW(tetmesh::tetrahedralize(TriangleMesh{}, {}), InvalidInput);
+}
+
+}  // namespace
+}  // namespace ctmesh
