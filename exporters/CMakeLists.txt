@@ -5,5 +5,8 @@ ctmesh_add_library(exporters
   ply.cpp
   obj.cpp
   off.cpp
-  export.cpp)
+  export.cpp
+  threemf.cpp)
 target_link_libraries(ctmesh_exporters PUBLIC ctmesh::core)
+# 3MF (threemf.cpp): libzip stays private; the report header needs json_fwd.
+target_link_libraries(ctmesh_exporters PUBLIC nlohmann_json::nlohmann_json PRIVATE LibZip::LibZip)

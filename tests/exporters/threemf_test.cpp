@@ -295,7 +295,9 @@ TEST(ThreeMf, ReadBackMatchesTheMeshAndMetadata) {
       const Eigen::Vector3d d = r.vertices[r.triangles[f][c]] - mesh.vertices[mesh.triangles[f][c]];
       max_err = std::max(max_err, d.cwiseAbs().maxCoeff());
     }
-  EXPECT_LE(max_err, 260.0 * 6e-8) << "worse than float32 rounding at |x| <= 260 mm";
+  // The float32 of the input is within half an ulp of it, the decimal text within half an ulp
+  // of that float32: at most one ulp of [256, 512) mm = 2^-14 mm in total.
+  EXPECT_LE(max_err, std::ldexp(1.0, -14)) << "worse than float32 rounding at |x| < 512 mm";
   // Float32 exactly: every coordinate text reads back to the float32 of the input value.
   for (std::size_t f = 0; f < mesh.triangles.size(); ++f)
     for (int c = 0; c < 3; ++c)
@@ -461,7 +463,15 @@ TEST(ThreeMf, UnwritableDirectoryThrowsIoErrorAndKeepsTheOldFile) {
 struct PrusaInfo {
   int exit_code = -1;
   std::string output;
-  std::map<std::string, std::string> fields;  ///< last value of every "key = value" line
+  /// One map of "key = value" lines per "[file]" section: PrusaSlicer prints one section per
+  /// object it loaded (the parts of a <components> object come out as separate sections).
+  std::vector<std::map<std::string, std::string>> objects;
+  /// Sum of the sections' volumes.
+  double total_volume() const {
+    double v = 0.0;
+    for (const auto& o : objects) v += o.count("volume") ? std::stod(o.at("volume")) : 0.0;
+    return v;
+  }
 };
 
 PrusaInfo prusa_info(const fs::path& file) {
@@ -471,8 +481,12 @@ PrusaInfo prusa_info(const fs::path& file) {
   std::string line;
   static const std::regex kv(R"(^\s*([a-z_]+)\s*=\s*(.*?)\s*$)");
   std::smatch mm;
-  while (std::getline(in, line))
-    if (std::regex_match(line, mm, kv)) info.fields[mm[1]] = mm[2];
+  while (std::getline(in, line)) {
+    if (line.size() > 2 && line.front() == '[' && line.back() == ']' && line.find(file.filename().string()) != std::string::npos)
+      info.objects.emplace_back();
+    else if (!info.objects.empty() && std::regex_match(line, mm, kv))
+      info.objects.back()[mm[1]] = mm[2];
+  }
   return info;
 }
 
@@ -485,16 +499,17 @@ TEST(ThreeMfPrusaSlicer, InfoReportsManifoldNoOpenEdgesAndTheVolume) {
   write_3mf(mesh, file, fixed_params());
   PrusaInfo info = prusa_info(file);
   ASSERT_EQ(info.exit_code, 0) << info.output;
-  ASSERT_TRUE(info.fields.count("manifold")) << info.output;
-  EXPECT_EQ(info.fields.at("manifold"), "yes") << info.output;
-  if (info.fields.count("open_edges")) {
-    EXPECT_EQ(info.fields.at("open_edges"), "0") << info.output;
+  ASSERT_EQ(info.objects.size(), 1u) << info.output;
+  auto& o = info.objects[0];
+  EXPECT_EQ(o["manifold"], "yes") << info.output;
+  // PrusaSlicer 2.5 prints open_edges only for a non-manifold mesh; when it is there it must be 0.
+  if (o.count("open_edges")) {
+    EXPECT_EQ(o.at("open_edges"), "0") << info.output;
   }
-  ASSERT_TRUE(info.fields.count("number_of_facets")) << info.output;
-  EXPECT_EQ(std::stoul(info.fields.at("number_of_facets")), mesh.triangles.size());
-  ASSERT_TRUE(info.fields.count("volume")) << info.output;
-  const double v = std::stod(info.fields.at("volume"));
-  EXPECT_NEAR(v, signed_volume(mesh), 1e-3 * signed_volume(mesh)) << info.output;
+  ASSERT_TRUE(o.count("number_of_facets")) << info.output;
+  EXPECT_EQ(std::stoul(o.at("number_of_facets")), mesh.triangles.size());
+  ASSERT_TRUE(o.count("volume")) << info.output;
+  EXPECT_NEAR(std::stod(o.at("volume")), signed_volume(mesh), 1e-3 * signed_volume(mesh)) << info.output;
 }
 
 TEST(ThreeMfPrusaSlicer, InfoOnSeveralComponentsSumsTheirVolumes) {
@@ -506,9 +521,23 @@ TEST(ThreeMfPrusaSlicer, InfoOnSeveralComponentsSumsTheirVolumes) {
   ASSERT_EQ(write_3mf(mesh, file, fixed_params()).objects, 2u);
   PrusaInfo info = prusa_info(file);
   ASSERT_EQ(info.exit_code, 0) << info.output;
-  EXPECT_EQ(info.fields["manifold"], "yes") << info.output;
-  ASSERT_TRUE(info.fields.count("volume")) << info.output;
-  EXPECT_NEAR(std::stod(info.fields.at("volume")), signed_volume(mesh), 1e-3 * signed_volume(mesh)) << info.output;
+  ASSERT_EQ(info.objects.size(), 2u) << info.output;
+  for (auto& o : info.objects) EXPECT_EQ(o["manifold"], "yes") << info.output;
+  EXPECT_NEAR(info.total_volume(), signed_volume(mesh), 1e-3 * signed_volume(mesh)) << info.output;
+}
+
+TEST(ThreeMfPrusaSlicer, InfoSeesAnOpenBoxAsNotManifold) {
+  // Negative control: the same parse must report a hole when there is one.
+  CTMESH_REQUIRE_PROGRAM("prusa-slicer");
+  const auto dir = test::scratch_dir();
+  TriangleMesh open_box = box(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(10, 10, 10));
+  open_box.triangles.pop_back();
+  write_3mf(open_box, dir / "open.3mf", fixed_params());
+  PrusaInfo info = prusa_info(dir / "open.3mf");
+  ASSERT_EQ(info.exit_code, 0) << info.output;
+  ASSERT_EQ(info.objects.size(), 1u) << info.output;
+  EXPECT_EQ(info.objects[0]["manifold"], "no") << info.output;
+  EXPECT_EQ(info.objects[0]["open_edges"], "3") << info.output;
 }
 
 TEST(ThreeMfPrusaSlicer, ExportGcodeSlicesIt) {
