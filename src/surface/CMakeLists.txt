@@ -1,4 +1,5 @@
 ctmesh_add_library(surface
   point_index.cpp
-  spherical_cover.cpp)
-target_link_libraries(ctmesh_surface PUBLIC ctmesh::core nlohmann_json::nlohmann_json PRIVATE nanoflann::nanoflann TBB::tbb)
+  spherical_cover.cpp
+  dual_mesh.cpp)
+target_link_libraries(ctmesh_surface PUBLIC ctmesh::core nlohmann_json::nlohmann_json PRIVATE ctmesh::pointcloud TBB::tbb)

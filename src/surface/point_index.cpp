@@ -1,29 +1,14 @@
 #include "surface/point_index.h"
 
-#include <nanoflann.hpp>
+#include "pointcloud/knn.h"
 
 namespace ctmesh::surface::detail {
 
-namespace {
-struct Adaptor {
-  const std::vector<Eigen::Vector3d>* pts;
-  std::size_t kdtree_get_point_count() const { return pts->size(); }
-  double kdtree_get_pt(std::size_t i, std::size_t d) const { return (*pts)[i][static_cast<int>(d)]; }
-  template <class B>
-  bool kdtree_get_bbox(B&) const { return false; }
-};
-using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, Adaptor>, Adaptor, 3,
-                                                 std::size_t>;
-}  // namespace
-
+// Thin adapter over the project's one kd-tree wrapper (pointcloud::KdTree), so that
+// src/surface keeps size_t indices and its buffer-reusing call style.
 struct PointIndex::Impl {
-  std::vector<Eigen::Vector3d> points;
-  Adaptor adaptor;
-  Tree tree;
-  explicit Impl(std::vector<Eigen::Vector3d> p)
-      : points(std::move(p)), adaptor{&points}, tree(3, adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(10)) {
-    tree.buildIndex();
-  }
+  pointcloud::KdTree tree;
+  explicit Impl(std::vector<Eigen::Vector3d> p) : tree(std::move(p)) {}
 };
 
 PointIndex::PointIndex(std::vector<Eigen::Vector3d> points) : impl_(std::make_unique<Impl>(std::move(points))) {}
@@ -31,26 +16,25 @@ PointIndex::~PointIndex() = default;
 PointIndex::PointIndex(PointIndex&&) noexcept = default;
 PointIndex& PointIndex::operator=(PointIndex&&) noexcept = default;
 
-std::size_t PointIndex::size() const { return impl_->points.size(); }
-const Eigen::Vector3d& PointIndex::point(std::size_t i) const { return impl_->points[i]; }
+std::size_t PointIndex::size() const { return impl_->tree.size(); }
+const Eigen::Vector3d& PointIndex::point(std::size_t i) const { return impl_->tree.points()[i]; }
 
 void PointIndex::knn(const Eigen::Vector3d& q, std::size_t k, std::vector<std::size_t>& indices,
                      std::vector<double>& dist2) const {
-  k = std::min(k, impl_->points.size());
-  indices.resize(k);
-  dist2.resize(k);
-  if (k == 0) return;
-  const std::size_t n = impl_->tree.knnSearch(q.data(), k, indices.data(), dist2.data());
-  indices.resize(n);
-  dist2.resize(n);
+  const auto nb = impl_->tree.knn(q, static_cast<int>(k));
+  indices.resize(nb.size());
+  dist2.resize(nb.size());
+  for (std::size_t i = 0; i < nb.size(); ++i) {
+    indices[i] = static_cast<std::size_t>(nb[i].index);
+    dist2[i] = nb[i].distance_sq_mm2;
+  }
 }
 
 void PointIndex::radius(const Eigen::Vector3d& q, double radius_mm,
                         std::vector<std::pair<std::size_t, double>>& out) const {
-  out.clear();
-  if (impl_->points.empty()) return;
-  nanoflann::SearchParams sp(32, 0.0f, true);
-  impl_->tree.radiusSearch(q.data(), radius_mm * radius_mm, out, sp);
+  const auto nb = impl_->tree.radius(q, radius_mm);
+  out.resize(nb.size());
+  for (std::size_t i = 0; i < nb.size(); ++i) out[i] = {static_cast<std::size_t>(nb[i].index), nb[i].distance_sq_mm2};
 }
 
 }  // namespace ctmesh::surface::detail

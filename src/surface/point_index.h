@@ -1,9 +1,8 @@
 #pragma once
 /// \file point_index.h
-/// INTERNAL to src/surface (not installed, not for other stages): a small
-/// kd-tree over 3-D points. It exists only until src/pointcloud/knn.h lands;
-/// then src/surface switches to that one so that the project has one wrapper.
-/// nanoflann stays hidden behind the PImpl.
+/// INTERNAL to src/surface (not for other stages): an adapter over the
+/// project's one kd-tree wrapper, pointcloud::KdTree (src/pointcloud/knn.h),
+/// with size_t indices and caller-owned result buffers.
 
 #include <Eigen/Core>
 

@@ -2,7 +2,7 @@
 
 #include "core/errors.h"
 #include "core/timer.h"
-#include "surface/local_fit.h"
+#include "surface/internal.h"
 
 #include <Eigen/Dense>
 #include <nlohmann/json.hpp>
@@ -360,6 +360,15 @@ CoverResult spherical_cover(const PointCloud& cloud, const CoverParams& params) 
   if (!cloud.has_normals()) throw InvalidInput("spherical_cover: the point cloud has no normals");
   Stopwatch sw;
   const detail::CoverSolver solver(cloud, params);
+  CoverResult res = detail::run_cover(solver);
+  res.report.seconds = sw.seconds();
+  return res;
+}
+
+CoverResult detail::run_cover(const detail::CoverSolver& solver) {
+  Stopwatch sw;
+  const PointCloud& cloud = solver.cloud();
+  const CoverParams& params = solver.params();
   const std::size_t n = cloud.size();
 
   // Seeded Fisher–Yates with mt19937 (its output sequence is fixed by the standard,

@@ -6,6 +6,8 @@
 #include "core/mesh.h"
 #include "core/point_cloud.h"
 
+#include <Eigen/Geometry>
+
 #include <Eigen/Core>
 
 #include <cmath>

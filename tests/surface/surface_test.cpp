@@ -1,4 +1,5 @@
 // Tests of src/surface: spherical cover, dual connectivity, optimisation, reconstruct_surface.
+#include "surface/dual_mesh.h"
 #include "surface/spherical_cover.h"
 
 #include "analytic.h"
@@ -8,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <map>
 #include <cmath>
 #include <vector>
 
@@ -124,4 +126,93 @@ TEST(SphericalCover, DeterministicAndJson) {
   const nlohmann::json j = to_json(a.report);
   EXPECT_EQ(j.at("spheres").get<std::size_t>(), a.spheres.size());
   EXPECT_GT(j.at("radius_mm").at("median").get<double>(), 0.0);
+}
+
+// ---------------------------------------------------------------- dual mesh
+
+namespace {
+
+struct Topology {
+  bool closed_oriented = false;
+  long euler = 0;
+  double signed_volume = 0;
+};
+
+Topology topology(const TriangleMesh& m) {
+  Topology t;
+  std::map<std::pair<int, int>, int> directed;
+  for (const auto& f : m.triangles)
+    for (int k = 0; k < 3; ++k) ++directed[{f[static_cast<std::size_t>(k)], f[static_cast<std::size_t>((k + 1) % 3)]}];
+  bool ok = !m.triangles.empty();
+  for (const auto& kv : directed) {
+    auto it = directed.find({kv.first.second, kv.first.first});
+    ok = ok && kv.second == 1 && it != directed.end() && it->second == 1;
+  }
+  std::vector<char> used(m.vertices.size(), 0);
+  for (const auto& f : m.triangles)
+    for (int v : f) used[static_cast<std::size_t>(v)] = 1;
+  const long nv = std::count(used.begin(), used.end(), 1);
+  t.closed_oriented = ok && nv == static_cast<long>(m.vertices.size());
+  t.euler = nv - static_cast<long>(directed.size() / 2) + static_cast<long>(m.triangles.size());
+  for (const auto& f : m.triangles)
+    t.signed_volume += m.vertices[static_cast<std::size_t>(f[0])].dot(
+                           m.vertices[static_cast<std::size_t>(f[1])].cross(m.vertices[static_cast<std::size_t>(f[2])])) /
+                       6.0;
+  return t;
+}
+
+}  // namespace
+
+TEST(ConnectivityParams, DefaultsAndValidate) {
+  const ConnectivityParams p;
+  EXPECT_EQ(p.label_neighbours, 8);
+  EXPECT_EQ(p.max_repair_rounds, 50);
+  EXPECT_EQ(p.small_cluster_vertices, 4);
+  EXPECT_DOUBLE_EQ(p.fold_cos, 0.1);
+  EXPECT_NO_THROW(p.validate());
+  ConnectivityParams q;
+  q.label_neighbours = 0;
+  EXPECT_THROW(q.validate(), InvalidParameter);
+}
+
+TEST(DualMesh, RejectsOpenCarrier) {
+  PointCloud pc = ellipsoid_cloud(5, 5, 5, 0.2, 7);
+  const CoverResult cov = spherical_cover(pc);
+  TriangleMesh open = icosphere(5.0, 1);
+  open.triangles.pop_back();
+  EXPECT_THROW(dual_mesh(cov.spheres, open, pc), InvalidInput);
+}
+
+TEST(DualMesh, SphereCarrierGivesClosedGenusZero) {
+  const double radius = 8.0;
+  PointCloud pc = ellipsoid_cloud(radius, radius, radius, 0.15, 8);
+  add_noise(pc, 0.02, 2.0, 9);
+  const CoverResult cov = spherical_cover(pc);
+  // A carrier that is only topologically right: a slightly too large, bumpy icosphere.
+  const TriangleMesh carrier = warp(icosphere(radius, 4), [&](const Eigen::Vector3d& v) {
+    return v * (1.03 + 0.02 * std::sin(3 * v.x()) * std::cos(2 * v.y()));
+  });
+  const DualResult d = dual_mesh(cov.spheres, carrier, pc);
+  EXPECT_TRUE(d.report.valid) << nlohmann::json(to_json(d.report)).dump();
+  EXPECT_TRUE(d.report.closed_oriented_manifold);
+  const Topology t = topology(d.mesh);
+  EXPECT_TRUE(t.closed_oriented);
+  EXPECT_EQ(t.euler, 2);
+  EXPECT_GT(t.signed_volume, 0.0);
+  EXPECT_EQ(d.spheres.size(), d.mesh.vertices.size());
+  EXPECT_NEAR(t.signed_volume, 4.0 / 3.0 * kPi * radius * radius * radius, 0.03 * 4.0 / 3.0 * kPi * radius * radius * radius);
+}
+
+TEST(DualMesh, TorusCarrierGivesClosedGenusOne) {
+  PointCloud pc = torus_cloud(10, 3, 0.15, 10);
+  add_noise(pc, 0.02, 2.0, 11);
+  const CoverResult cov = spherical_cover(pc);
+  const TriangleMesh carrier = torus_mesh(10, 3.1, 160, 48);
+  const DualResult d = dual_mesh(cov.spheres, carrier, pc);
+  EXPECT_TRUE(d.report.valid) << nlohmann::json(to_json(d.report)).dump();
+  const Topology t = topology(d.mesh);
+  EXPECT_TRUE(t.closed_oriented);
+  EXPECT_EQ(t.euler, 0) << "genus 1";
+  EXPECT_GT(t.signed_volume, 0.0);
+  RecordProperty("dual_report", nlohmann::json(to_json(d.report)).dump());
 }
