@@ -6,7 +6,8 @@ ctmesh_add_library(exporters
   obj.cpp
   off.cpp
   export.cpp
-  threemf.cpp)
+  threemf.cpp
+  gltf.cpp)
 target_link_libraries(ctmesh_exporters PUBLIC ctmesh::core)
-# 3MF (threemf.cpp): libzip stays private; the report header needs json_fwd.
-target_link_libraries(ctmesh_exporters PUBLIC nlohmann_json::nlohmann_json PRIVATE LibZip::LibZip)
+# 3MF (threemf.cpp) and glTF (gltf.cpp): libzip and tinygltf stay private; the report headers need json_fwd.
+target_link_libraries(ctmesh_exporters PUBLIC nlohmann_json::nlohmann_json PRIVATE LibZip::LibZip TinyGLTF::TinyGLTF)
