@@ -1,9 +1,11 @@
 add_executable(ctmesh
   main.cpp
   cli.cpp
-  cmd_version.cpp)
+  cmd_version.cpp
+  cmd_info.cpp)
 target_compile_features(ctmesh PRIVATE cxx_std_17)
 target_compile_definitions(ctmesh PRIVATE CTMESH_VERSION="${PROJECT_VERSION}")
 target_include_directories(ctmesh PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(ctmesh PRIVATE ctmesh::core CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(ctmesh PRIVATE ctmesh::io)
 ctmesh_set_warnings(ctmesh)

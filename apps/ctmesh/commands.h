@@ -7,5 +7,6 @@
 namespace ctmesh::cli {
 
 void register_version(CLI::App& app);
+void register_info(CLI::App& app);
 
 }  // namespace ctmesh::cli

@@ -1,0 +1,380 @@
+// DICOM series reader (GDCM). Pass 1 reads the headers of every file up to the
+// pixel data; slices are sorted by ImagePositionPatient projected on the slice
+// normal (UIDs are never used: de-identified series have them empty), checked for
+// consistency and against the memory budget; pass 2 decodes the pixels (GDCM's
+// codecs: uncompressed, JPEG, JPEG-LS, JPEG 2000 via OpenJPEG, RLE).
+
+#include <gdcmImage.h>
+#include <gdcmImageReader.h>
+#include <gdcmReader.h>
+#include <gdcmTrace.h>
+#include <gdcmTransferSyntax.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <limits>
+#include <sstream>
+
+#include "core/errors.h"
+#include "core/memory.h"
+#include "io/io_detail.h"
+
+namespace ctmesh::io::detail {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct SliceHeader {
+  fs::path file;
+  int rows = 0, cols = 0;
+  int bits_allocated = 0, bits_stored = 0, pixel_representation = 0, samples = 1, frames = 1;
+  Eigen::Vector3d ipp = Eigen::Vector3d::Zero();
+  Eigen::Vector3d row_dir = Eigen::Vector3d(1, 0, 0);  // direction of increasing column index i
+  Eigen::Vector3d col_dir = Eigen::Vector3d(0, 1, 0);  // direction of increasing row index j
+  double dx = 1.0, dy = 1.0;                           // spacing along i and along j
+  double slope = 1.0, intercept = 0.0;
+  bool has_rescale = false;
+  std::string modality, photometric, transfer_syntax;
+  double normal_pos = 0.0;
+};
+
+std::string tag_string(const gdcm::DataSet& ds, std::uint16_t group, std::uint16_t element) {
+  const gdcm::Tag t(group, element);
+  if (!ds.FindDataElement(t)) return {};
+  const gdcm::DataElement& de = ds.GetDataElement(t);
+  const gdcm::ByteValue* bv = de.GetByteValue();
+  if (!bv || !bv->GetPointer()) return {};
+  std::string s(bv->GetPointer(), bv->GetLength());
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\0')) s.pop_back();
+  return trim(s);
+}
+
+/// US (unsigned short) value, little endian as GDCM keeps explicit/implicit LE datasets.
+int tag_us(const gdcm::DataSet& ds, std::uint16_t group, std::uint16_t element, int fallback) {
+  const gdcm::Tag t(group, element);
+  if (!ds.FindDataElement(t)) return fallback;
+  const gdcm::ByteValue* bv = ds.GetDataElement(t).GetByteValue();
+  if (!bv || bv->GetLength() < 2) return fallback;
+  const auto* p = reinterpret_cast<const unsigned char*>(bv->GetPointer());
+  return p[0] | (p[1] << 8);
+}
+
+std::vector<double> tag_numbers(const gdcm::DataSet& ds, std::uint16_t group, std::uint16_t element,
+                                const fs::path& file, const char* name) {
+  const std::string s = tag_string(ds, group, element);
+  std::vector<double> out;
+  if (s.empty()) return out;
+  std::stringstream in(s);
+  std::string part;
+  while (std::getline(in, part, '\\')) out.push_back(parse_double(part, file, name));
+  return out;
+}
+
+std::string ts_name(const std::string& uid) {
+  if (uid == "1.2.840.10008.1.2") return uid + " (implicit VR little endian)";
+  if (uid == "1.2.840.10008.1.2.1") return uid + " (explicit VR little endian)";
+  if (uid == "1.2.840.10008.1.2.2") return uid + " (explicit VR big endian)";
+  if (uid == "1.2.840.10008.1.2.4.90") return uid + " (JPEG 2000 lossless)";
+  if (uid == "1.2.840.10008.1.2.4.91") return uid + " (JPEG 2000, possibly lossy)";
+  if (uid == "1.2.840.10008.1.2.4.70") return uid + " (JPEG lossless)";
+  if (uid == "1.2.840.10008.1.2.4.80") return uid + " (JPEG-LS lossless)";
+  if (uid == "1.2.840.10008.1.2.5") return uid + " (RLE lossless)";
+  return uid;
+}
+
+/// Reads the header of one file; false when it is not a DICOM image.
+bool read_header(const fs::path& file, SliceHeader& h, std::string* why) {
+  gdcm::Reader reader;
+  reader.SetFileName(file.c_str());
+  if (!reader.ReadUpToTag(gdcm::Tag(0x7fe0, 0x0010))) {
+    *why = "not a DICOM file";
+    return false;
+  }
+  const gdcm::DataSet& ds = reader.GetFile().GetDataSet();
+  if (!ds.FindDataElement(gdcm::Tag(0x7fe0, 0x0010)) && tag_string(ds, 0x0028, 0x0010).empty() &&
+      !ds.FindDataElement(gdcm::Tag(0x0028, 0x0010))) {
+    *why = "DICOM file without an image";
+    return false;
+  }
+  h.file = file;
+  h.transfer_syntax = reader.GetFile().GetHeader().GetDataSetTransferSyntax().GetString()
+                          ? reader.GetFile().GetHeader().GetDataSetTransferSyntax().GetString()
+                          : "";
+  h.rows = tag_us(ds, 0x0028, 0x0010, 0);
+  h.cols = tag_us(ds, 0x0028, 0x0011, 0);
+  if (h.rows <= 0 || h.cols <= 0) {
+    *why = "DICOM file without Rows/Columns";
+    return false;
+  }
+  h.samples = tag_us(ds, 0x0028, 0x0002, 1);
+  h.bits_allocated = tag_us(ds, 0x0028, 0x0100, 16);
+  h.bits_stored = tag_us(ds, 0x0028, 0x0101, h.bits_allocated);
+  h.pixel_representation = tag_us(ds, 0x0028, 0x0103, 0);
+  const std::string frames = tag_string(ds, 0x0028, 0x0008);
+  h.frames = frames.empty() ? 1 : static_cast<int>(parse_int(frames, file, "NumberOfFrames"));
+  h.modality = tag_string(ds, 0x0008, 0x0060);
+  h.photometric = tag_string(ds, 0x0028, 0x0004);
+  const auto ipp = tag_numbers(ds, 0x0020, 0x0032, file, "ImagePositionPatient");
+  const auto iop = tag_numbers(ds, 0x0020, 0x0037, file, "ImageOrientationPatient");
+  const auto ps = tag_numbers(ds, 0x0028, 0x0030, file, "PixelSpacing");
+  if (ipp.size() != 3) fail(file, "DICOM slice has no valid ImagePositionPatient (needed to place slices)");
+  if (iop.size() != 6) fail(file, "DICOM slice has no valid ImageOrientationPatient");
+  if (ps.size() != 2 || !(ps[0] > 0) || !(ps[1] > 0)) fail(file, "DICOM slice has no valid PixelSpacing");
+  h.ipp = Eigen::Vector3d(ipp[0], ipp[1], ipp[2]);
+  h.row_dir = Eigen::Vector3d(iop[0], iop[1], iop[2]);
+  h.col_dir = Eigen::Vector3d(iop[3], iop[4], iop[5]);
+  if (std::abs(h.row_dir.norm() - 1) > 1e-3 || std::abs(h.col_dir.norm() - 1) > 1e-3 ||
+      std::abs(h.row_dir.dot(h.col_dir)) > 1e-3)
+    fail(file, "ImageOrientationPatient is not two orthonormal directions");
+  h.row_dir.normalize();
+  h.col_dir = (h.col_dir - h.col_dir.dot(h.row_dir) * h.row_dir).normalized();
+  h.dy = ps[0];  // PixelSpacing = row spacing (between rows, along j) \ column spacing (along i)
+  h.dx = ps[1];
+  const auto slope = tag_numbers(ds, 0x0028, 0x1053, file, "RescaleSlope");
+  const auto inter = tag_numbers(ds, 0x0028, 0x1052, file, "RescaleIntercept");
+  if (!slope.empty() || !inter.empty()) {
+    h.has_rescale = true;
+    if (!slope.empty()) h.slope = slope[0];
+    if (!inter.empty()) h.intercept = inter[0];
+    if (!std::isfinite(h.slope) || h.slope == 0 || !std::isfinite(h.intercept))
+      fail(file, "invalid RescaleSlope/RescaleIntercept");
+  }
+  return true;
+}
+
+template <typename T>
+void convert_slice(const char* buf, std::size_t n, const SliceHeader& h, float* out) {
+  const int bits = static_cast<int>(sizeof(T) * 8);
+  const int shift = std::max(0, bits - h.bits_stored);
+  for (std::size_t p = 0; p < n; ++p) {
+    T v;
+    std::memcpy(&v, buf + p * sizeof(T), sizeof(T));
+    long long x = static_cast<long long>(v);
+    if (shift > 0 && bits <= 32) {
+      if (std::is_signed<T>::value) {
+        // sign-extend from BitsStored
+        const unsigned long long mask = (1ULL << h.bits_stored) - 1;
+        unsigned long long u = static_cast<unsigned long long>(x) & mask;
+        if (u & (1ULL << (h.bits_stored - 1))) u |= ~mask;
+        x = static_cast<long long>(u);
+      } else {
+        x &= static_cast<long long>((1ULL << h.bits_stored) - 1);
+      }
+    }
+    out[p] = static_cast<float>(static_cast<double>(x) * h.slope + h.intercept);
+  }
+}
+
+void decode_slice(const SliceHeader& h, float* out) {
+  gdcm::ImageReader reader;
+  reader.SetFileName(h.file.c_str());
+  if (!reader.Read()) fail(h.file, "GDCM cannot read the image");
+  const gdcm::Image& img = reader.GetImage();
+  const gdcm::PixelFormat& pf = img.GetPixelFormat();
+  if (pf.GetSamplesPerPixel() != 1) fail(h.file, "colour DICOM image (samples per pixel > 1) is not CT");
+  if (img.GetDimension(0) != static_cast<unsigned>(h.cols) || img.GetDimension(1) != static_cast<unsigned>(h.rows))
+    fail(h.file, "decoded image size differs from Rows/Columns");
+  const unsigned long len = img.GetBufferLength();
+  const std::size_t n = static_cast<std::size_t>(h.rows) * static_cast<std::size_t>(h.cols);
+  std::vector<char> buf(len);
+  if (!img.GetBuffer(buf.data()))
+    fail(h.file, "cannot decode the pixel data (transfer syntax " + ts_name(h.transfer_syntax) + ")");
+  const std::size_t bytes = pf.GetPixelSize();
+  if (len < n * bytes) fail(h.file, "pixel data is truncated (" + std::to_string(len) + " of " + std::to_string(n * bytes) + " bytes)");
+  switch (pf.GetScalarType()) {
+    case gdcm::PixelFormat::UINT8: convert_slice<std::uint8_t>(buf.data(), n, h, out); break;
+    case gdcm::PixelFormat::INT8: convert_slice<std::int8_t>(buf.data(), n, h, out); break;
+    case gdcm::PixelFormat::UINT12:
+    case gdcm::PixelFormat::UINT16: convert_slice<std::uint16_t>(buf.data(), n, h, out); break;
+    case gdcm::PixelFormat::INT12:
+    case gdcm::PixelFormat::INT16: convert_slice<std::int16_t>(buf.data(), n, h, out); break;
+    case gdcm::PixelFormat::UINT32: convert_slice<std::uint32_t>(buf.data(), n, h, out); break;
+    case gdcm::PixelFormat::INT32: convert_slice<std::int32_t>(buf.data(), n, h, out); break;
+    case gdcm::PixelFormat::FLOAT32: {
+      for (std::size_t p = 0; p < n; ++p) {
+        float v;
+        std::memcpy(&v, buf.data() + p * 4, 4);
+        out[p] = static_cast<float>(v * h.slope + h.intercept);
+      }
+      break;
+    }
+    default: fail(h.file, "unsupported DICOM pixel format");
+  }
+  if (h.photometric == "MONOCHROME1") {
+    // Inverted grey scale: displayed brightness falls with the value. Values stay as
+    // stored (HU after rescale does not depend on the display convention).
+  }
+}
+
+}  // namespace
+
+bool looks_like_dicom(const fs::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  char buf[132];
+  if (in.read(buf, 132) && std::memcmp(buf + 128, "DICM", 4) == 0) return true;
+  gdcm::Trace::WarningOff();
+  gdcm::Trace::ErrorOff();
+  gdcm::Reader reader;
+  reader.SetFileName(file.c_str());
+  return reader.ReadUpToTag(gdcm::Tag(0x0008, 0x0060)) &&
+         reader.GetFile().GetDataSet().FindDataElement(gdcm::Tag(0x0008, 0x0016));
+}
+
+Partial read_dicom_folder(const fs::path& folder, const std::vector<fs::path>& files) {
+  gdcm::Trace::WarningOff();
+  gdcm::Trace::ErrorOff();
+  gdcm::Trace::DebugOff();
+  Partial r;
+  r.report.format = "dicom";
+  r.report.declared_space = "LPS (DICOM patient frame)";
+  std::vector<SliceHeader> slices;
+  std::size_t skipped = 0;
+  std::string skipped_example;
+  for (const auto& f : files) {
+    SliceHeader h;
+    std::string why;
+    if (read_header(f, h, &why)) {
+      slices.push_back(std::move(h));
+    } else {
+      ++skipped;
+      if (skipped_example.empty()) skipped_example = f.filename().string() + ": " + why;
+    }
+  }
+  if (slices.empty())
+    fail(folder, "holds no DICOM image slices (" + std::to_string(files.size()) + " files" +
+                     (skipped_example.empty() ? "" : ", e.g. " + skipped_example) + ")");
+  if (skipped)
+    r.report.warnings.push_back(std::to_string(skipped) + " files that are not DICOM images were ignored (e.g. " +
+                                skipped_example + ")");
+  const SliceHeader& first = slices.front();
+  for (const auto& s : slices) {
+    if (s.rows != first.rows || s.cols != first.cols)
+      fail(folder, "DICOM slices of mixed sizes: " + first.file.filename().string() + " is " + std::to_string(first.cols) +
+                       "x" + std::to_string(first.rows) + ", " + s.file.filename().string() + " is " +
+                       std::to_string(s.cols) + "x" + std::to_string(s.rows));
+    if ((s.row_dir - first.row_dir).norm() > 1e-3 || (s.col_dir - first.col_dir).norm() > 1e-3)
+      fail(folder, "DICOM slices with different ImageOrientationPatient (" + first.file.filename().string() + ", " +
+                       s.file.filename().string() + "): more than one series in the folder?");
+    if (std::abs(s.dx - first.dx) > 1e-4 * first.dx || std::abs(s.dy - first.dy) > 1e-4 * first.dy)
+      fail(folder, "DICOM slices with different PixelSpacing (" + s.file.filename().string() + ")");
+    if (s.samples != 1) fail(s.file, "colour DICOM image (samples per pixel > 1) is not a CT slice");
+    if (s.frames != 1)
+      fail(s.file, "multi-frame DICOM (" + std::to_string(s.frames) + " frames) is not supported; use one file per slice");
+  }
+  const Eigen::Vector3d n = first.row_dir.cross(first.col_dir).normalized();
+  for (auto& s : slices) s.normal_pos = n.dot(s.ipp);
+  std::sort(slices.begin(), slices.end(), [](const SliceHeader& a, const SliceHeader& b) { return a.normal_pos < b.normal_pos; });
+  for (std::size_t k = 1; k < slices.size(); ++k)
+    if (slices[k].normal_pos - slices[k - 1].normal_pos < 1e-3) {
+      std::ostringstream s;
+      s << "two DICOM slices at the same position " << slices[k].normal_pos << " mm along the normal ("
+        << slices[k - 1].file.filename().string() << ", " << slices[k].file.filename().string()
+        << "): duplicate slices or more than one series in the folder";
+      fail(folder, s.str());
+    }
+
+  const int nx = first.cols, ny = first.rows, nz = static_cast<int>(slices.size());
+  const std::size_t count = checked_voxel_count({nx, ny, nz}, 8, folder);
+  Grid& g = r.volume.grid;
+  g.nx = nx;
+  g.ny = ny;
+  g.nz = nz;
+  g.spacing_x_mm = first.dx;
+  g.spacing_y_mm = first.dy;
+  g.axes.col(0) = first.row_dir;
+  g.axes.col(1) = first.col_dir;
+  g.axes.col(2) = n;
+  g.origin_lps_mm = slices.front().ipp;
+  g.slice_z_mm.resize(static_cast<std::size_t>(nz));
+  for (int k = 0; k < nz; ++k) g.slice_z_mm[static_cast<std::size_t>(k)] = slices[static_cast<std::size_t>(k)].normal_pos - slices.front().normal_pos;
+
+  // Gantry tilt: slice origins move in-plane as well as along the normal.
+  std::vector<double> shift_i(static_cast<std::size_t>(nz), 0.0), shift_j(static_cast<std::size_t>(nz), 0.0);
+  double max_shift_mm = 0.0;
+  for (int k = 0; k < nz; ++k) {
+    const Eigen::Vector3d d = slices[static_cast<std::size_t>(k)].ipp - slices.front().ipp;
+    const Eigen::Vector3d inplane = d - n.dot(d) * n;
+    shift_i[static_cast<std::size_t>(k)] = inplane.dot(first.row_dir) / first.dx;  // in pixels
+    shift_j[static_cast<std::size_t>(k)] = inplane.dot(first.col_dir) / first.dy;
+    max_shift_mm = std::max(max_shift_mm, inplane.norm());
+  }
+  // 0.01 mm: far below any pixel size, above the rounding of DS strings.
+  const bool tilted = nz > 1 && max_shift_mm > 0.01;
+  if (tilted) {
+    const Eigen::Vector3d d = slices.back().ipp - slices.front().ipp;
+    const Eigen::Vector3d inplane = d - n.dot(d) * n;
+    r.report.gantry_tilt_deg = std::atan2(inplane.norm(), n.dot(d)) * 180.0 / M_PI;
+    r.report.tilt_resampled = true;
+    std::ostringstream s;
+    s << "gantry tilt of " << r.report.gantry_tilt_deg
+      << " deg (slices sheared against the in-plane axes, largest in-plane offset " << max_shift_mm
+      << " mm): every slice was resampled (bilinear in-plane shift) onto an orthogonal grid; voxels shifted in "
+         "from outside the scan take the volume minimum";
+    r.report.warnings.push_back(s.str());
+  }
+
+  r.volume.values.resize(count);
+  const std::size_t plane = static_cast<std::size_t>(nx) * static_cast<std::size_t>(ny);
+  bool per_slice = false;
+  for (int k = 0; k < nz; ++k) {
+    const auto& s = slices[static_cast<std::size_t>(k)];
+    decode_slice(s, r.volume.values.data() + plane * static_cast<std::size_t>(k));
+    if (s.slope != first.slope || s.intercept != first.intercept) per_slice = true;
+  }
+  if (tilted) {
+    float lo = std::numeric_limits<float>::infinity();
+    for (float v : r.volume.values) lo = std::min(lo, v);
+    std::vector<float> src(plane);
+    for (int k = 1; k < nz; ++k) {
+      float* sl = r.volume.values.data() + plane * static_cast<std::size_t>(k);
+      std::copy(sl, sl + plane, src.begin());
+      // Output voxel (i, j) at LPS origin0 + i dx row + j dy col + z_k n lies at pixel
+      // (i - shift_i, j - shift_j) of slice k.
+      const double si = shift_i[static_cast<std::size_t>(k)], sj = shift_j[static_cast<std::size_t>(k)];
+      for (int j = 0; j < ny; ++j)
+        for (int i = 0; i < nx; ++i) {
+          const double u = i - si, v = j - sj;
+          const int u0 = static_cast<int>(std::floor(u)), v0 = static_cast<int>(std::floor(v));
+          const double fu = u - u0, fv = v - v0;
+          double acc = 0.0;
+          for (int dv = 0; dv < 2; ++dv)
+            for (int du = 0; du < 2; ++du) {
+              const double w = (du ? fu : 1 - fu) * (dv ? fv : 1 - fv);
+              if (w == 0.0) continue;
+              const int uu = u0 + du, vv = v0 + dv;
+              const float val = (uu >= 0 && uu < nx && vv >= 0 && vv < ny)
+                                    ? src[static_cast<std::size_t>(uu) + static_cast<std::size_t>(nx) * static_cast<std::size_t>(vv)]
+                                    : lo;
+              acc += w * val;
+            }
+          sl[static_cast<std::size_t>(i) + static_cast<std::size_t>(nx) * static_cast<std::size_t>(j)] = static_cast<float>(acc);
+        }
+    }
+  }
+  r.report.files_read = slices.size();
+  r.report.encoding = ts_name(first.transfer_syntax);
+  {
+    std::ostringstream t;
+    t << (first.pixel_representation ? "int" : "uint") << first.bits_allocated << " (" << first.bits_stored << " bits stored)";
+    r.report.stored_type = t.str();
+  }
+  r.report.rescale_slope = first.slope;
+  r.report.rescale_intercept = first.intercept;
+  r.report.per_slice_rescale = per_slice;
+  if (per_slice) r.report.warnings.push_back("RescaleSlope/Intercept differ between slices (applied per slice)");
+  if (first.photometric == "MONOCHROME1")
+    r.report.warnings.push_back("MONOCHROME1 (inverted display) images: values kept as stored and rescaled");
+  if (first.modality == "CT" && first.has_rescale) {
+    r.unit_hint = UnitHint::hounsfield;
+    r.unit_reason = "CT with RescaleSlope/Intercept";
+  } else if (!first.modality.empty() && first.modality != "CT") {
+    r.unit_hint = UnitHint::raw;
+    r.unit_reason = "modality " + first.modality + " (not CT)";
+  }
+  return r;
+}
+
+}  // namespace ctmesh::io::detail
