@@ -2,6 +2,7 @@
 
 #include "core/errors.h"
 #include "core/timer.h"
+#include "pointcloud/knn.h"
 
 #include <nlohmann/json.hpp>
 #include <tbb/parallel_for.h>
@@ -9,6 +10,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <string>
 
 namespace ctmesh::pointcloud {
@@ -244,6 +246,48 @@ double grad_component(const std::vector<float>& f, const Grid& g, int i, int j, 
   return (fb - fa) / step;
 }
 
+
+// Exact in-plane distance from a column to the sub-pixel contours of one slice: nearest
+// vertices from a kd-tree, then the polyline segments on either side of them.
+class SliceContourDistance {
+ public:
+  explicit SliceContourDistance(const SliceOutput& s) : s_(s), tree_(flat(s)) {}
+  bool empty() const { return s_.points.empty(); }
+  /// Unsigned distance (mm) and the closest contour point of (x, y).
+  double distance(const Eigen::Vector2d& q, Eigen::Vector2d* closest) const {
+    double best = std::numeric_limits<double>::infinity();
+    for (const Neighbour& nb : tree_.knn(Eigen::Vector3d(q.x(), q.y(), 0.0), 3)) {
+      const std::size_t v = static_cast<std::size_t>(nb.index);
+      const Contour& c = s_.contours[static_cast<std::size_t>(s_.local_contour[v])];
+      const std::size_t local = v - c.first;
+      const std::size_t prev = c.first + (local + c.count - 1) % c.count, next = c.first + (local + 1) % c.count;
+      for (std::size_t other : {prev, next}) {
+        const Eigen::Vector2d a = s_.points[v].head<2>(), b = s_.points[other].head<2>();
+        const Eigen::Vector2d ab = b - a;
+        const double len2 = ab.squaredNorm();
+        const double t = len2 > 0 ? std::clamp((q - a).dot(ab) / len2, 0.0, 1.0) : 0.0;
+        const Eigen::Vector2d p = a + t * ab;
+        const double d = (q - p).norm();
+        if (d < best) {
+          best = d;
+          if (closest) *closest = p;
+        }
+      }
+    }
+    return best;
+  }
+
+ private:
+  static std::vector<Eigen::Vector3d> flat(const SliceOutput& s) {
+    std::vector<Eigen::Vector3d> pts;
+    pts.reserve(s.points.size());
+    for (const auto& p : s.points) pts.emplace_back(p.x(), p.y(), 0.0);
+    return pts;
+  }
+  const SliceOutput& s_;
+  KdTree tree_;
+};
+
 }  // namespace
 
 void ContourParams::validate() const {
@@ -330,25 +374,98 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
   // Gap samples between slices k and k+1 (§4.3), into slice k's output for a stable order.
   std::vector<SliceOutput> gaps(static_cast<std::size_t>(g.nz));
   if (params.gap_samples && g.nz >= 2) {
+    std::vector<std::unique_ptr<SliceContourDistance>> dist(static_cast<std::size_t>(g.nz));
+    const bool subpixel = params.source != Source::mask && params.gap_height == ContourParams::GapHeight::shape_based;
+    if (subpixel)
+      tbb::parallel_for(0, g.nz, [&](int k) {
+        dist[static_cast<std::size_t>(k)] = std::make_unique<SliceContourDistance>(slices[static_cast<std::size_t>(k)]);
+      });
     tbb::parallel_for(0, g.nz - 1, [&](int k) {
       SliceOutput& out = gaps[static_cast<std::size_t>(k)];
       const double z0 = g.slice_z_mm[static_cast<std::size_t>(k)], z1 = g.slice_z_mm[static_cast<std::size_t>(k) + 1];
       const double dz = z1 - z0;
+      const bool both = subpixel && !dist[static_cast<std::size_t>(k)]->empty() && !dist[static_cast<std::size_t>(k) + 1]->empty();
       for (int j = 0; j < g.ny; ++j)
         for (int i = 0; i < g.nx; ++i) {
           const double f0 = f[g.index(i, j, k)], f1 = f[g.index(i, j, k + 1)];
           if ((f0 > 0) == (f1 > 0)) continue;
-          const double s0 = sd_at(k, i, j), s1 = sd_at(k + 1, i, j);
+          double s0 = sd_at(k, i, j), s1 = sd_at(k + 1, i, j);
+          Eigen::Vector2d g0 = sd_grad(k, i, j), g1 = sd_grad(k + 1, i, j);
+          const Eigen::Vector2d q(i * g.spacing_x_mm, j * g.spacing_y_mm);
+          // Lagrange interpolation of S(z) through up to 4 slices (k-1 .. k+2) with contours:
+          // linear interpolation of a convex shape's distances lies inside it (a chord), the
+          // cubic removes that bias to O(Δz⁴).
+          int m_lo = k, m_hi = k + 1;
+          double sv[4], zv[4];
+          Eigen::Vector2d gv[4];
+          int m_count = 0;
+          if (both) {
+            m_lo = (k >= 1 && !dist[static_cast<std::size_t>(k) - 1]->empty()) ? k - 1 : k;
+            m_hi = (k + 2 < g.nz && !dist[static_cast<std::size_t>(k) + 2]->empty()) ? k + 2 : k + 1;
+            for (int m = m_lo; m <= m_hi; ++m) {
+              // Sub-pixel signed distances to the grey contours (negative inside); the unit
+              // gradient points from the closest contour point outward.
+              Eigen::Vector2d c;
+              const double d = dist[static_cast<std::size_t>(m)]->distance(q, &c);
+              const bool inside = f[g.index(i, j, m)] > 0;
+              sv[m_count] = inside ? -d : d;
+              gv[m_count] = d > 0 ? Eigen::Vector2d((inside ? -1.0 : 1.0) * (q - c) / d) : Eigen::Vector2d::Zero();
+              zv[m_count] = g.slice_z_mm[static_cast<std::size_t>(m)];
+              ++m_count;
+            }
+            s0 = sv[k - m_lo];
+            s1 = sv[k + 1 - m_lo];
+            g0 = gv[k - m_lo];
+            g1 = gv[k + 1 - m_lo];
+          }
           const double far = std::max(std::abs(s0), std::abs(s1));
           if (far <= h) continue;  // a wall: the slice contours sample it already
           if (!keep_sparse(i, j, far)) continue;
           double t;
           Eigen::Vector3d n;
-          if (params.source == Source::mask) {
+          if (both && m_count > 2) {
+            // Root of the Lagrange interpolant in [z_k, z_{k+1}] (signs differ at the ends) by
+            // bisection, then its gradient: weights on the in-plane gradients, derivative in z.
+            auto interp = [&](double z, double* ds, Eigen::Vector2d* gxy) {
+              double val = 0, der = 0;
+              Eigen::Vector2d gg = Eigen::Vector2d::Zero();
+              for (int a = 0; a < m_count; ++a) {
+                double L = 1, dL = 0;
+                for (int b = 0; b < m_count; ++b) {
+                  if (b == a) continue;
+                  const double inv = 1.0 / (zv[a] - zv[b]);
+                  dL = dL * (z - zv[b]) * inv + L * inv;
+                  L *= (z - zv[b]) * inv;
+                }
+                val += L * sv[a];
+                der += dL * sv[a];
+                gg += L * gv[a];
+              }
+              if (ds) *ds = der;
+              if (gxy) *gxy = gg;
+              return val;
+            };
+            double lo = z0, hi = z1;
+            const bool lo_neg = s0 < 0;
+            for (int it = 0; it < 40; ++it) {
+              const double mid = 0.5 * (lo + hi);
+              if ((interp(mid, nullptr, nullptr) < 0) == lo_neg) lo = mid; else hi = mid;
+            }
+            const double zr = 0.5 * (lo + hi);
+            double dsdz;
+            Eigen::Vector2d gxy;
+            interp(zr, &dsdz, &gxy);
+            t = (zr - z0) / dz;
+            n = Eigen::Vector3d(gxy.x(), gxy.y(), dsdz);
+          } else if (both || (params.source == Source::mask && std::isfinite(s0) && std::isfinite(s1))) {
             // Shape-based interpolation: zero of (1-t) S_k + t S_{k+1}; S positive outside.
             t = s0 / (s0 - s1);
-            const Eigen::Vector2d gxy = (1 - t) * sd_grad(k, i, j) + t * sd_grad(k + 1, i, j);
+            const Eigen::Vector2d gxy = (1 - t) * g0 + t * g1;
             n = Eigen::Vector3d(gxy.x(), gxy.y(), (s1 - s0) / dz);
+          } else if (params.source == Source::mask) {
+            // The region vanishes in one of the two slices: close it half-way, like MC.
+            t = 0.5;
+            n = Eigen::Vector3d(0, 0, f0 > 0 ? 1.0 : -1.0);
           } else {
             // Linear crossing of the field along the column; outward = -grad f (f > 0 inside).
             t = f0 / (f0 - f1);
@@ -358,7 +475,7 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
           }
           const double len = n.norm();
           n = len > 0 ? Eigen::Vector3d(n / len) : Eigen::Vector3d(0, 0, f0 > 0 ? 1.0 : -1.0);
-          out.points.emplace_back(i * g.spacing_x_mm, j * g.spacing_y_mm, z0 + t * dz);
+          out.points.emplace_back(q.x(), q.y(), z0 + t * dz);
           out.normals.push_back(n);
           out.source.push_back(PointSource::gap);
           out.slice.push_back(-1);

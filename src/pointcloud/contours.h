@@ -31,6 +31,16 @@ struct ContourParams {
   bool gap_samples = true;
   /// Add samples half a slice beyond the first / last slice over the bone interior (§4.3).
   bool cap_samples = true;
+  /// How the height of a gap sample between two slices is found (§4.3).
+  enum class GapHeight {
+    /// Shape-based interpolation of the in-plane signed distances to the two slices'
+    /// sub-pixel contours (exact for a plane); the linear field crossing where one of
+    /// the two slices has no contour. For the mask source: distances to the binary 0.5 level.
+    shape_based,
+    /// Linear crossing of the field (grey values or level set) along the pixel column.
+    field_linear,
+  };
+  GapHeight gap_height = GapHeight::shape_based;  ///< default shape_based (measured: see the tests)
   /// Gap and cap samples farther than 2 * stride pixels from the slice contours are kept
   /// only on every `sample_stride_px`-th column and row, >= 1 (1 keeps all). Default 2.
   int sample_stride_px = 2;

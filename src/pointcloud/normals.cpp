@@ -38,7 +38,9 @@ double median_of(std::vector<double> v) {
 struct Local {
   Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();
   double lambda[3] = {0, 0, 0};
-  double mean_distance_mm = 0;
+  double mean_distance_mm = 0;       // over the (balanced) neighbourhood: the weight scale μ
+  double mean_knn_distance_mm = 0;   // over the plain k nearest: outlier test (a)
+  std::vector<int> knn;              // the plain k nearest
   std::vector<int> neighbours;
 };
 
@@ -123,6 +125,15 @@ NormalResult estimate_normals(const PointCloud& input, const OrientationField* f
         if (kept.size() >= 3) nb.swap(kept);
       }
       Local& L = local[i];
+      if (params.remove_outliers) {
+        const std::vector<Neighbour> plain = tree.knn(work.points[i], params.neighbourhood.k, static_cast<int>(i));
+        double s = 0;
+        for (const Neighbour& q : plain) {
+          s += std::sqrt(q.distance_sq_mm2);
+          L.knn.push_back(q.index);
+        }
+        L.mean_knn_distance_mm = plain.empty() ? 0.0 : s / static_cast<double>(plain.size());
+      }
       L.neighbours.reserve(nb.size());
       double mu = 0;
       for (const Neighbour& q : nb) {
@@ -158,19 +169,31 @@ NormalResult estimate_normals(const PointCloud& input, const OrientationField* f
   // Outliers (§6.2).
   std::vector<char> remove(n, 0);
   if (params.remove_outliers && n > 0) {
-    std::vector<double> m(n);
-    for (std::size_t i = 0; i < n; ++i) m[i] = local[i].mean_distance_mm;
-    const double med = median_of(m);
-    std::vector<double> dev(n);
-    for (std::size_t i = 0; i < n; ++i) dev[i] = std::abs(m[i] - med);
-    const double mad = median_of(dev);
-    const double limit = med + params.outlier_mad_factor * 1.4826 * mad;
+    // Test (a) on the ratio of a point's mean kNN distance to the median of its neighbours'
+    // ones: gap and cap samples are deliberately sparser than contour points and sparser far
+    // from the contours (sample_stride_px), so a global distance statistic would flag them.
+    std::vector<double> ratio(n, 1.0);
     for (std::size_t i = 0; i < n; ++i) {
-      const double sum = local[i].lambda[0] + local[i].lambda[1] + local[i].lambda[2];
-      if (mad > 0 && m[i] > limit) {
+      std::vector<double> mj;
+      for (int j : local[i].knn) mj.push_back(local[static_cast<std::size_t>(j)].mean_knn_distance_mm);
+      const double med = median_of(mj);
+      if (med > 0) ratio[i] = local[i].mean_knn_distance_mm / med;
+    }
+    const double med = median_of(ratio);
+    std::vector<double> dev(n);
+    for (std::size_t i = 0; i < n; ++i) dev[i] = std::abs(ratio[i] - med);
+    const double mad = median_of(dev);
+    // Floor 2: the ratio distribution of a clean cloud is narrow (MAD ~ 0.05), so the MAD rule
+    // alone flags the ends of sampling-density transitions; an isolated point has ratio >> 2.
+    const double limit = std::max(med + params.outlier_mad_factor * 1.4826 * mad, 2.0 * med);
+    for (std::size_t i = 0; i < n; ++i)
+      if (ratio[i] > limit) {
         remove[i] = 1;
         ++result.report.outliers_distance;
-      } else if (sum > 0 && local[i].lambda[0] / sum > params.max_surface_variation) {
+      }
+    for (std::size_t i = 0; i < n; ++i) {
+      const double sum = local[i].lambda[0] + local[i].lambda[1] + local[i].lambda[2];
+      if (!remove[i] && sum > 0 && local[i].lambda[0] / sum > params.max_surface_variation) {
         remove[i] = 1;
         ++result.report.outliers_variation;
       }

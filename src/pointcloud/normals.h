@@ -36,7 +36,9 @@ struct NormalParams {
   /// orientation field's gradient (§6.1). In (0, 1). Default 0.05.
   double unreliable_ratio = 0.05;
   bool remove_outliers = true;  ///< apply the two outlier tests of §6.2
-  /// Test (a): mean kNN distance > median + factor · 1.4826 · MAD. > 0. Default 3.
+  /// Test (a): r_i > median(r) + factor · 1.4826 · MAD(r), r_i = mean kNN distance of i over the
+  /// median of its neighbours' (density-relative, since gap / cap samples are sparser), and r_i > 2 median(r).
+  /// > 0. Default 3.
   double outlier_mad_factor = 3.0;
   /// Test (b): surface variation λ0 / (λ0 + λ1 + λ2) above this is an outlier. In (0, 1/3]. Default 0.25.
   double max_surface_variation = 0.25;

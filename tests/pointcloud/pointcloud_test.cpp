@@ -247,6 +247,19 @@ TEST(Contours, GreyContoursOfNoisySphereLieOnTheSurface) {
   EXPECT_LT(gap.normal_rms_deg, 20.0);
 }
 
+TEST(Contours, ShapeBasedGapHeightsBeatTheLinearColumnCrossing) {
+  const auto [vol, mask] = sphere_volume(20.0);
+  ContourParams p;
+  p.iso_value = kIsoHu;
+  const Accuracy shape = accuracy(extract_points(vol, mask, nullptr, p).cloud, kSphere, static_cast<int>(PointSource::gap));
+  p.gap_height = ContourParams::GapHeight::field_linear;
+  const Accuracy lin = accuracy(extract_points(vol, mask, nullptr, p).cloud, kSphere, static_cast<int>(PointSource::gap));
+  std::printf("gap samples: shape-based mean |d| %.4f mm normal %.2f deg; linear column crossing %.4f mm %.2f deg\n",
+              shape.mean_abs_mm, shape.normal_rms_deg, lin.mean_abs_mm, lin.normal_rms_deg);
+  EXPECT_LT(shape.mean_abs_mm, lin.mean_abs_mm);
+  EXPECT_LT(shape.mean_abs_mm, 0.05);
+}
+
 TEST(Contours, GreyBeatsBinaryMaskContours) {
   const auto [vol, mask] = sphere_volume(0.0);
   ContourParams p;
@@ -398,6 +411,7 @@ TEST(Normals, NoisySphereNormalsAreAccurateAndOutward) {
   const Accuracy all = accuracy(r.cloud, kSphere);
   const Accuracy contour = accuracy(r.cloud, kSphere, static_cast<int>(PointSource::contour));
   const Accuracy gap = accuracy(r.cloud, kSphere, static_cast<int>(PointSource::gap));
+  std::printf("normals: outliers %zu by distance, %zu by variation of %zu\n", r.report.outliers_distance, r.report.outliers_variation, r.report.points_in);
   std::printf("normals: rms %.2f deg (contour %.2f, gap %.2f); unreliable %zu, field %zu, prev %zu, propagated %zu\n",
               all.normal_rms_deg, contour.normal_rms_deg, gap.normal_rms_deg, r.report.unreliable,
               r.report.oriented_by_field, r.report.oriented_by_previous, r.report.oriented_by_propagation);
@@ -508,6 +522,61 @@ TEST(Bilateral, CompensatedDoesNotShrinkTheSphereLiteralDoes) {
   EXPECT_LT(comp.report.mean_signed_displacement_mm, 0.0 + 0.005);
   EXPECT_LT(lit.report.mean_signed_displacement_mm, -0.01);
   EXPECT_EQ(comp.report.passes, 3);
+}
+
+// Points on a sphere the way the pipeline samples it: contour circles on 1 mm slices (0.35 mm
+// apart along each circle) and gap samples on a 0.704 mm x–y grid where the surface is flatter
+// than 45°, displaced along the true normal by seeded zero-mean noise.
+PointCloud sampled_sphere(double radius_mm, double noise_mm, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> eps(0.0, noise_mm);
+  PointCloud c;
+  auto add = [&](const Eigen::Vector3d& dir, int slice, PointSource src) {
+    c.points.push_back(dir * (radius_mm + (noise_mm > 0 ? eps(rng) : 0.0)));
+    c.normals.push_back(dir);
+    c.slice.push_back(slice);
+    c.source.push_back(src);
+  };
+  int k = 0;
+  for (double z = -radius_mm + 0.5; z < radius_mm; z += 1.0, ++k) {
+    const double r = std::sqrt(radius_mm * radius_mm - z * z);
+    const int m = static_cast<int>(std::ceil(2 * kPi * r / 0.35));
+    for (int a = 0; a < m; ++a) {
+      const double phi = 2 * kPi * a / m;
+      add(Eigen::Vector3d(r * std::cos(phi), r * std::sin(phi), z) / radius_mm, k, PointSource::contour);
+    }
+  }
+  for (double y = -radius_mm; y <= radius_mm; y += 0.704)
+    for (double x = -radius_mm; x <= radius_mm; x += 0.704) {
+      const double rr = x * x + y * y;
+      if (rr > 0.5 * radius_mm * radius_mm) continue;
+      const double z = std::sqrt(radius_mm * radius_mm - rr);
+      add(Eigen::Vector3d(x, y, z) / radius_mm, -1, PointSource::gap);
+      add(Eigen::Vector3d(x, y, -z) / radius_mm, -1, PointSource::gap);
+    }
+  return c;
+}
+
+TEST(Bilateral, CompensatedKeepsTheVolumeWithinAFewHundredthsOfAPercent) {
+  // Volume proxy: the mean signed distance δ to the true sphere; ΔV/V ≈ 3 δ / R. The bound
+  // 0.05 % of the volume of R = 10 mm is δ < 0.0017 mm.
+  const double R = 10.0;
+  const Sphere truth{{0, 0, 0}, R};
+  const PointCloud noisy = sampled_sphere(R, 0.03, 5u);
+  const NormalResult est = estimate_normals(noisy, nullptr);  // oriented by the input normals
+  const Accuracy before = accuracy(est.cloud, truth);
+  BilateralParams p;
+  const BilateralResult comp = bilateral_filter(est.cloud, nullptr, p);
+  p.mode = BilateralParams::Mode::literal;
+  const BilateralResult lit = bilateral_filter(est.cloud, nullptr, p);
+  const Accuracy a = accuracy(comp.cloud, truth), b = accuracy(lit.cloud, truth);
+  const double dv_comp = 3.0 * (a.mean_signed_mm - before.mean_signed_mm) / R * 100.0;
+  const double dv_lit = 3.0 * (b.mean_signed_mm - before.mean_signed_mm) / R * 100.0;
+  std::printf("R=10 sampled sphere, noise 0.03 mm: |d| %.4f -> compensated %.4f, literal %.4f mm; volume %+.3f %% / %+.3f %%\n",
+              before.mean_abs_mm, a.mean_abs_mm, b.mean_abs_mm, dv_comp, dv_lit);
+  EXPECT_LT(std::abs(dv_comp), 0.05);
+  EXPECT_LT(dv_lit, -0.5);
+  EXPECT_LT(a.mean_abs_mm, 0.7 * before.mean_abs_mm) << "the default must still remove noise";
 }
 
 }  // namespace
