@@ -4,10 +4,12 @@
 #include <cctype>
 
 #include "core/errors.h"
+#include "exporters/gltf.h"
 #include "exporters/obj.h"
 #include "exporters/off.h"
 #include "exporters/ply.h"
 #include "exporters/stl.h"
+#include "exporters/threemf.h"
 
 namespace ctmesh::exporters {
 namespace {
@@ -30,6 +32,9 @@ constexpr WriterEntry kWriters[] = {
     {".ply", &write_ply},
     {".obj", &write_obj},
     {".off", &write_off},
+    {".3mf", &write_3mf},   // the ExportParams overload
+    {".glb", &write_gltf},   // binary glTF
+    {".gltf", &write_gltf},  // JSON glTF, buffer embedded as a data URI
 };
 
 std::string lower_ext(const std::filesystem::path& path) {

@@ -3,7 +3,9 @@
 /// write_mesh(): picks the mesh writer by the output's lower-cased extension.
 ///
 /// Supported: .stl (binary; ASCII with ExportParams::ascii), .ply (binary little
-/// endian; ASCII with ascii), .obj, .off. To add a format, add its writer to the
+/// endian; ASCII with ascii), .obj, .off, .3mf (exporters/threemf.h: millimetres,
+/// one object per connected component), .glb and .gltf (exporters/gltf.h: metres,
+/// +Y up, LPS rotated as documented there). To add a format, add its writer to the
 /// table in export.cpp (one line); supported_mesh_extensions() and the error
 /// message follow from that table.
 

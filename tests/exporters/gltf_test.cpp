@@ -18,6 +18,7 @@
 #include <sstream>
 
 #include "core/errors.h"
+#include "exporters/export.h"
 #include "exporters/threemf_gltf_test_shapes.h"
 #include "support/test_paths.h"
 
@@ -308,6 +309,22 @@ TEST(Gltf, ExportParamsOverloadAndDefaultName) {
   EXPECT_EQ(m.asset.extras.Get("source").Get<std::string>(), "ctmesh mc scan.nrrd");
   EXPECT_EQ(m.nodes[0].name, "tibia");
   EXPECT_EQ(m.meshes[0].name, "tibia");
+}
+
+TEST(Gltf, WriteMeshDispatchesGlbAndGltf) {
+  const auto dir = test::scratch_dir();
+  const TriangleMesh mesh = icosphere(3.0, 1);
+  write_mesh(mesh, dir / "a.glb");
+  write_mesh(mesh, dir / "b.gltf");
+  EXPECT_EQ(slurp(dir / "a.glb").substr(0, 4), "glTF");
+  EXPECT_EQ(slurp(dir / "b.gltf").substr(0, 1), "{");
+  for (const char* name : {"a.glb", "b.gltf"}) {
+    const tinygltf::Model m = load(dir / name);
+    ASSERT_EQ(m.meshes.size(), 1u) << name;
+    const auto& prim = m.meshes[0].primitives[0];
+    EXPECT_EQ(m.accessors[prim.attributes.at("POSITION")].count, mesh.vertices.size()) << name;
+    EXPECT_EQ(m.accessors[prim.indices].count, 3 * mesh.triangles.size()) << name;
+  }
 }
 
 TEST(Gltf, ErrorsThrowTheDocumentedTypesAndLeaveNoFile) {

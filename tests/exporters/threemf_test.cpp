@@ -16,6 +16,7 @@
 #include <sstream>
 
 #include "core/errors.h"
+#include "exporters/export.h"
 #include "exporters/threemf_gltf_test_shapes.h"
 #include "support/test_paths.h"
 
@@ -419,6 +420,18 @@ TEST(ThreeMf, ExportParamsOverloadCarriesTheSource) {
   e.source_description = "ctmesh mc in.nrrd";
   write_3mf(box(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1, 1, 1)), dir / "e.3mf", e);
   EXPECT_EQ(read_3mf(dir / "e.3mf").metadata["ctmesh:SourceSeries"], "ctmesh mc in.nrrd");
+}
+
+TEST(ThreeMf, WriteMeshDispatchesTheExtensionCaseInsensitively) {
+  const auto dir = test::scratch_dir();
+  EXPECT_TRUE(is_supported_mesh_path(dir / "a.3mf"));
+  ExportParams e;
+  e.source_description = "dispatch";
+  write_mesh(icosphere(3.0, 1), dir / "a.3MF", e);
+  ReadModel m = read_3mf(dir / "a.3MF");
+  ASSERT_EQ(m.objects.size(), 1u);
+  EXPECT_EQ(m.objects[0].mesh.triangles.size(), 80u);
+  EXPECT_EQ(m.metadata["ctmesh:SourceSeries"], "dispatch");
 }
 
 // ---------------------------------------------------------------- errors
