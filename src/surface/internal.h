@@ -5,11 +5,14 @@
 
 #include "surface/dual_mesh.h"
 #include "surface/local_fit.h"
+#include "surface/optimize.h"
 
 namespace ctmesh::surface::detail {
 
 CoverResult run_cover(const CoverSolver& solver);
 DualResult run_dual(const CoverSolver& solver, const std::vector<Sphere>& spheres, const TriangleMesh& carrier,
                     const ConnectivityParams& params);
+OptimizeResult run_optimize(const CoverSolver& solver, const TriangleMesh& mesh, std::size_t carrier_triangles,
+                            const OptimizeParams& params);
 
 }  // namespace ctmesh::surface::detail

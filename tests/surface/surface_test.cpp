@@ -1,5 +1,6 @@
 // Tests of src/surface: spherical cover, dual connectivity, optimisation, reconstruct_surface.
 #include "surface/dual_mesh.h"
+#include "surface/reconstruct_surface.h"
 #include "surface/spherical_cover.h"
 
 #include "analytic.h"
@@ -9,7 +10,10 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <functional>
+#include <iostream>
 #include <map>
+#include <sstream>
 #include <cmath>
 #include <vector>
 
@@ -215,4 +219,165 @@ TEST(DualMesh, TorusCarrierGivesClosedGenusOne) {
   EXPECT_EQ(t.euler, 0) << "genus 1";
   EXPECT_GT(t.signed_volume, 0.0);
   RecordProperty("dual_report", nlohmann::json(to_json(d.report)).dump());
+}
+
+// ---------------------------------------------------------------- optimisation + end to end
+
+namespace {
+
+/// Radius ratio ρ = 8K²/(s·a·b·c) (ALGORITHMS.md §12.3).
+double radius_ratio(const Eigen::Vector3d& p0, const Eigen::Vector3d& p1, const Eigen::Vector3d& p2) {
+  const double a = (p1 - p2).norm(), b = (p2 - p0).norm(), c = (p0 - p1).norm();
+  const double k = 0.5 * (p1 - p0).cross(p2 - p0).norm();
+  const double s = 0.5 * (a + b + c);
+  if (a * b * c == 0 || k < 1e-14 * (a * a + b * b + c * c)) return 0.0;
+  return std::clamp(8 * k * k / (s * a * b * c), 0.0, 1.0);
+}
+
+struct Quality {
+  double dist_mean = 0, dist_rms = 0, dist_max = 0;  ///< over vertices and face centroids
+  double normal_rms_deg = 0;
+  double volume = 0, area = 0;
+  double rr_mean = 0, rr_min = 1, rr_above_08 = 0;
+  std::string str() const {
+    std::ostringstream s;
+    s << "dist mean " << dist_mean << " rms " << dist_rms << " max " << dist_max << " | normal rms " << normal_rms_deg
+      << " deg | V " << volume << " A " << area << " | rr mean " << rr_mean << " min " << rr_min << " >0.8 "
+      << rr_above_08;
+    return s.str();
+  }
+};
+
+/// sd(x): signed distance to the analytic surface; grad(x): its unit outward normal.
+Quality quality(const TriangleMesh& m, const std::function<double(const Eigen::Vector3d&)>& sd,
+                const std::function<Eigen::Vector3d(const Eigen::Vector3d&)>& grad) {
+  Quality q;
+  double s = 0, s2 = 0, n2 = 0;
+  std::size_t n = 0;
+  auto add = [&](const Eigen::Vector3d& x) {
+    const double d = std::abs(sd(x));
+    s += d;
+    s2 += d * d;
+    q.dist_max = std::max(q.dist_max, d);
+    ++n;
+  };
+  for (const auto& v : m.vertices) add(v);
+  std::size_t good = 0;
+  for (const auto& f : m.triangles) {
+    const Eigen::Vector3d &a = m.vertices[static_cast<std::size_t>(f[0])], &b = m.vertices[static_cast<std::size_t>(f[1])],
+                          &c = m.vertices[static_cast<std::size_t>(f[2])];
+    const Eigen::Vector3d cen = (a + b + c) / 3.0;
+    add(cen);
+    const Eigen::Vector3d nf = (b - a).cross(c - a);
+    q.area += 0.5 * nf.norm();
+    q.volume += a.dot(b.cross(c)) / 6.0;
+    const double ang = std::acos(std::clamp(nf.normalized().dot(grad(cen)), -1.0, 1.0)) * 180 / kPi;
+    n2 += ang * ang;
+    const double rr = radius_ratio(a, b, c);
+    q.rr_mean += rr;
+    q.rr_min = std::min(q.rr_min, rr);
+    good += rr > 0.8 ? 1 : 0;
+  }
+  const double nf = static_cast<double>(m.triangles.size());
+  q.dist_mean = s / static_cast<double>(n);
+  q.dist_rms = std::sqrt(s2 / static_cast<double>(n));
+  q.normal_rms_deg = std::sqrt(n2 / nf);
+  q.rr_mean /= nf;
+  q.rr_above_08 = static_cast<double>(good) / nf;
+  return q;
+}
+
+std::string bytes(const TriangleMesh& m) {
+  std::string out;
+  for (const auto& v : m.vertices) out.append(reinterpret_cast<const char*>(v.data()), sizeof(double) * 3);
+  for (const auto& t : m.triangles) out.append(reinterpret_cast<const char*>(t.data()), sizeof(int) * 3);
+  return out;
+}
+
+}  // namespace
+
+TEST(OptimizeParams, DefaultsAndValidate) {
+  const OptimizeParams p;
+  EXPECT_EQ(p.rounds_before_split, 4);
+  EXPECT_EQ(p.rounds_after_split, 2);
+  EXPECT_DOUBLE_EQ(p.relax_lambda, 0.5);
+  EXPECT_EQ(p.projection_neighbours, 40);
+  EXPECT_DOUBLE_EQ(p.flip_max_dihedral_deg, 10.0);
+  EXPECT_DOUBLE_EQ(p.triangle_budget_rel, 0.6);
+  EXPECT_TRUE(p.chord_sag_offset);
+  EXPECT_NO_THROW(p.validate());
+  OptimizeParams q;
+  q.relax_lambda = 1.5;
+  EXPECT_THROW(q.validate(), InvalidParameter);
+  SurfaceParams s;
+  s.optimize.split_passes = 0;
+  EXPECT_THROW(s.validate(), InvalidParameter);
+}
+
+TEST(ReconstructSurface, SphereQualityAndDeterminism) {
+  const double radius = 8.0;
+  PointCloud pc = ellipsoid_cloud(radius, radius, radius, 0.15, 12);
+  add_noise(pc, 0.02, 2.0, 13);
+  const TriangleMesh carrier = warp(icosphere(radius, 5), [&](const Eigen::Vector3d& v) {
+    return v * (1.02 + 0.01 * std::sin(3 * v.x()) * std::cos(2 * v.y()));
+  });
+  const SurfaceResult r = reconstruct_surface(pc, carrier);
+  const Topology t = topology(r.mesh);
+  ASSERT_TRUE(t.closed_oriented);
+  EXPECT_EQ(t.euler, 2);
+  EXPECT_TRUE(r.report.optimized);
+  auto sd = [&](const Eigen::Vector3d& x) { return x.norm() - radius; };
+  auto gr = [](const Eigen::Vector3d& x) { return Eigen::Vector3d(x.normalized()); };
+  const Quality raw = quality(reconstruct_surface(pc, carrier, [] {
+                                SurfaceParams p;
+                                p.use_optimize = false;
+                                return p;
+                              }()).mesh, sd, gr);
+  const Quality q = quality(r.mesh, sd, gr);
+  RecordProperty("raw", raw.str());
+  RecordProperty("optimised", q.str());
+  std::cout << "raw dual:  " << raw.str() << "\noptimised: " << q.str() << "\ntriangles " << r.mesh.triangles.size()
+            << " budget " << r.report.optimize.triangle_budget << "\n";
+  const double v_true = 4.0 / 3.0 * kPi * radius * radius * radius, a_true = 4 * kPi * radius * radius;
+  EXPECT_LT(q.dist_mean, 0.02);
+  EXPECT_LT(q.dist_rms, 0.03);
+  EXPECT_LT(q.dist_max, 0.12);
+  EXPECT_LT(q.normal_rms_deg, 3.0);
+  EXPECT_LT(std::abs(q.volume / v_true - 1), 0.003);
+  EXPECT_LT(std::abs(q.area / a_true - 1), 0.01);
+  EXPECT_GT(q.rr_mean, 0.9);
+  EXPECT_GT(q.rr_min, 0.3);
+  EXPECT_GT(q.rr_above_08, 0.9);
+  EXPECT_LE(r.mesh.triangles.size(), static_cast<std::size_t>(0.6 * static_cast<double>(carrier.triangles.size())) + 2);
+  EXPECT_GT(q.rr_mean, raw.rr_mean) << "optimisation must improve the radius ratio";
+  // Determinism: identical bytes on a second run.
+  const SurfaceResult r2 = reconstruct_surface(pc, carrier);
+  EXPECT_EQ(bytes(r.mesh), bytes(r2.mesh));
+}
+
+TEST(ReconstructSurface, TorusKeepsGenusOne) {
+  const double big_r = 10, small_r = 3;
+  PointCloud pc = torus_cloud(big_r, small_r, 0.15, 14);
+  add_noise(pc, 0.02, 2.0, 15);
+  const TriangleMesh carrier = torus_mesh(big_r, small_r + 0.1, 320, 96);
+  const SurfaceResult r = reconstruct_surface(pc, carrier);
+  const Topology t = topology(r.mesh);
+  ASSERT_TRUE(t.closed_oriented);
+  EXPECT_EQ(t.euler, 0);
+  auto sd = [&](const Eigen::Vector3d& x) {
+    const Eigen::Vector2d rho(std::hypot(x.x(), x.y()) - big_r, x.z());
+    return rho.norm() - small_r;
+  };
+  auto gr = [&](const Eigen::Vector3d& x) {
+    const double h = std::hypot(x.x(), x.y());
+    const Eigen::Vector3d ring(big_r * x.x() / h, big_r * x.y() / h, 0);
+    return Eigen::Vector3d((x - ring).normalized());
+  };
+  const Quality q = quality(r.mesh, sd, gr);
+  std::cout << "torus: " << q.str() << " triangles " << r.mesh.triangles.size() << "\n";
+  const double v_true = 2 * kPi * kPi * big_r * small_r * small_r;
+  EXPECT_LT(q.dist_mean, 0.02);
+  EXPECT_LT(q.normal_rms_deg, 3.0);
+  EXPECT_LT(std::abs(q.volume / v_true - 1), 0.003);
+  EXPECT_GT(q.rr_mean, 0.9);
 }

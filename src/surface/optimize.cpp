@@ -1,0 +1,315 @@
+#include "surface/optimize.h"
+
+#include "core/errors.h"
+#include "core/timer.h"
+#include "surface/internal.h"
+
+#include <Eigen/Geometry>
+#include <nlohmann/json.hpp>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <sstream>
+
+namespace ctmesh::surface {
+
+void OptimizeParams::validate() const {
+  auto fail = [](const char* field, double v, const char* range) {
+    std::ostringstream s;
+    s << "OptimizeParams." << field << " = " << v << " is outside " << range;
+    throw InvalidParameter(s.str());
+  };
+  if (rounds_before_split < 0) fail("rounds_before_split", rounds_before_split, "[0, inf)");
+  if (rounds_after_split < 0) fail("rounds_after_split", rounds_after_split, "[0, inf)");
+  if (!(relax_lambda > 0 && relax_lambda <= 1)) fail("relax_lambda", relax_lambda, "(0, 1]");
+  if (projection_neighbours < 6) fail("projection_neighbours", projection_neighbours, "[6, inf)");
+  if (!(flip_max_dihedral_deg > 0 && flip_max_dihedral_deg <= 180)) fail("flip_max_dihedral_deg", flip_max_dihedral_deg, "(0, 180]");
+  if (!(triangle_budget_rel >= 0 && std::isfinite(triangle_budget_rel))) fail("triangle_budget_rel", triangle_budget_rel, "[0, inf)");
+  if (split_passes < 1) fail("split_passes", split_passes, "[1, inf)");
+}
+
+namespace {
+
+using Vec = Eigen::Vector3d;
+inline Vec ev(const HalfedgeMesh::Point& p) { return Vec(p[0], p[1], p[2]); }
+inline HalfedgeMesh::Point om(const Vec& v) { return HalfedgeMesh::Point(v.x(), v.y(), v.z()); }
+
+constexpr double kPi = 3.14159265358979323846;
+
+class Optimiser {
+ public:
+  Optimiser(const detail::CoverSolver& solver, HalfedgeMesh& m, const OptimizeParams& p, OptimizeReport& rep)
+      : solver_(solver), m_(m), p_(p), rep_(rep) {}
+
+  Vec face_normal(HalfedgeMesh::FaceHandle f) const {
+    auto h = m_.halfedge_handle(f);
+    const Vec a = ev(m_.point(m_.from_vertex_handle(h)));
+    const Vec b = ev(m_.point(m_.to_vertex_handle(h)));
+    const Vec c = ev(m_.point(m_.to_vertex_handle(m_.next_halfedge_handle(h))));
+    return (b - a).cross(c - a);
+  }
+
+  std::vector<Vec> vertex_normals() const {
+    std::vector<Vec> n(m_.n_vertices(), Vec::Zero());
+    for (auto f : m_.faces()) {
+      const Vec fn = face_normal(f);
+      for (auto v : m_.fv_range(f)) n[static_cast<std::size_t>(v.idx())] += fn;
+    }
+    for (auto& x : n) x = x.norm() > 0 ? x.normalized() : Vec::UnitZ();
+    return n;
+  }
+
+  /// Re-projects the given positions onto local fits; stores curvature; returns positions.
+  void project_all(std::vector<Vec>& pos, const std::vector<Vec>& normals, bool record) {
+    const std::size_t nv = pos.size();
+    kappa_.assign(nv, 0.0);
+    mean_h_.assign(nv, 0.0);
+    fit_normal_.assign(nv, Vec::UnitZ());
+    std::vector<double> moved(nv, 0.0);
+    std::vector<char> failed(nv, 0);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nv), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t i = r.begin(); i != r.end(); ++i) {
+        const detail::LocalFit f = solver_.fit_near(pos[i], normals[i], p_.projection_neighbours);
+        if (!f.valid) {
+          failed[i] = 1;
+          fit_normal_[i] = normals[i];
+          continue;
+        }
+        const Vec q = f.project(pos[i]);
+        // Guard against a fit that would throw the vertex far away (bad support).
+        if ((q - pos[i]).norm() > 4 * f.scale) {
+          failed[i] = 1;
+          fit_normal_[i] = normals[i];
+          continue;
+        }
+        moved[i] = (q - pos[i]).norm();
+        pos[i] = q;
+        fit_normal_[i] = f.normal_at(q);
+        kappa_[i] = f.max_abs_curvature();
+        mean_h_[i] = f.mean_curvature();
+      }
+    });
+    if (record) {
+      double s = 0;
+      std::size_t nf = 0;
+      for (std::size_t i = 0; i < nv; ++i) {
+        s += moved[i];
+        nf += failed[i] ? 1 : 0;
+      }
+      rep_.mean_projection_mm = nv ? s / static_cast<double>(nv) : 0.0;
+      rep_.projection_failures = nf;
+    }
+  }
+
+  std::vector<Vec> positions() const {
+    std::vector<Vec> pos(m_.n_vertices());
+    for (auto v : m_.vertices()) pos[static_cast<std::size_t>(v.idx())] = ev(m_.point(v));
+    return pos;
+  }
+  void set_positions(const std::vector<Vec>& pos) {
+    for (auto v : m_.vertices()) m_.set_point(v, om(pos[static_cast<std::size_t>(v.idx())]));
+  }
+
+  /// Tangential relaxation (Jacobi, λ) followed by re-projection onto the local fit.
+  void relax() {
+    const std::vector<Vec> n = vertex_normals();
+    const std::vector<Vec> old = positions();
+    std::vector<Vec> pos(old.size());
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, old.size()), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t i = r.begin(); i != r.end(); ++i) {
+        const HalfedgeMesh::VertexHandle vh(static_cast<int>(i));
+        Vec c = Vec::Zero();
+        int k = 0;
+        for (auto w : m_.vv_range(vh)) {
+          c += old[static_cast<std::size_t>(w.idx())];
+          ++k;
+        }
+        if (k == 0) {
+          pos[i] = old[i];
+          continue;
+        }
+        const Vec d = c / k - old[i];
+        pos[i] = old[i] + p_.relax_lambda * (d - d.dot(n[i]) * n[i]);
+      }
+    });
+    project_all(pos, n, true);
+    set_positions(pos);
+  }
+
+  static double angle_at(const Vec& apex, const Vec& a, const Vec& b) {
+    const Vec u = a - apex, v = b - apex;
+    return std::atan2(u.cross(v).norm(), u.dot(v));
+  }
+
+  /// Delaunay-style flips restricted to nearly flat edges (§9.5a); returns flips done.
+  std::size_t flips() {
+    const double cos_max = std::cos(p_.flip_max_dihedral_deg * kPi / 180.0);
+    std::size_t total = 0;
+    for (int pass = 0; pass < 10; ++pass) {
+      std::size_t done = 0;
+      for (auto e : m_.edges()) {
+        if (!m_.is_flip_ok(e)) continue;
+        const auto h0 = m_.halfedge_handle(e, 0), h1 = m_.halfedge_handle(e, 1);
+        const auto vi = m_.from_vertex_handle(h0), vj = m_.to_vertex_handle(h0);
+        const auto vk = m_.to_vertex_handle(m_.next_halfedge_handle(h0));
+        const auto vl = m_.to_vertex_handle(m_.next_halfedge_handle(h1));
+        if (m_.valence(vi) <= 4 || m_.valence(vj) <= 4) continue;
+        const Vec pi = ev(m_.point(vi)), pj = ev(m_.point(vj)), pk = ev(m_.point(vk)), pl = ev(m_.point(vl));
+        if (angle_at(pk, pi, pj) + angle_at(pl, pi, pj) <= kPi + 1e-9) continue;
+        const Vec n0 = (pj - pi).cross(pk - pi), n1 = (pi - pj).cross(pl - pj);
+        if (n0.dot(n1) < cos_max * n0.norm() * n1.norm()) continue;
+        // New faces (k, i, l) and (l, j, k) must keep the orientation of the old ones.
+        const Vec a = (pi - pk).cross(pl - pk), b = (pj - pl).cross(pk - pl);
+        const Vec ref = n0 + n1;
+        if (a.dot(ref) <= 0 || b.dot(ref) <= 0) continue;
+        m_.flip(e);
+        ++done;
+      }
+      total += done;
+      if (done == 0) break;
+    }
+    rep_.flips += total;
+    return total;
+  }
+
+  /// Splits the edges of largest κ·ℓ², at most `quota`, no two in one face.
+  std::size_t split(std::size_t quota) {
+    if (quota == 0) return 0;
+    std::vector<Vec> pos = positions();
+    const std::vector<Vec> n = vertex_normals();
+    project_all(pos, n, false);  // refresh curvature at the current positions (positions unchanged below)
+    struct Cand {
+      double pri;
+      int e;
+    };
+    std::vector<Cand> cand;
+    cand.reserve(m_.n_edges());
+    for (auto e : m_.edges()) {
+      const auto h = m_.halfedge_handle(e, 0);
+      const int a = m_.from_vertex_handle(h).idx(), b = m_.to_vertex_handle(h).idx();
+      const double l2 = (ev(m_.point(m_.from_vertex_handle(h))) - ev(m_.point(m_.to_vertex_handle(h)))).squaredNorm();
+      const double k = std::max(kappa_[static_cast<std::size_t>(a)], kappa_[static_cast<std::size_t>(b)]);
+      // Small floor on κ so that flat regions still refine their longest edges last.
+      cand.push_back({(k + 1e-3) * l2, e.idx()});
+    }
+    std::stable_sort(cand.begin(), cand.end(), [](const Cand& x, const Cand& y) { return x.pri > y.pri; });
+    std::vector<char> face_used(m_.n_faces(), 0);
+    std::vector<int> chosen;
+    for (const auto& c : cand) {
+      if (chosen.size() >= quota) break;
+      const HalfedgeMesh::EdgeHandle e(c.e);
+      const auto f0 = m_.face_handle(m_.halfedge_handle(e, 0)), f1 = m_.face_handle(m_.halfedge_handle(e, 1));
+      if (face_used[static_cast<std::size_t>(f0.idx())] || face_used[static_cast<std::size_t>(f1.idx())]) continue;
+      face_used[static_cast<std::size_t>(f0.idx())] = face_used[static_cast<std::size_t>(f1.idx())] = 1;
+      chosen.push_back(c.e);
+    }
+    // New vertex: the edge midpoint projected onto the fit around it.
+    std::vector<Vec> mid(chosen.size()), mid_n(chosen.size());
+    for (std::size_t q = 0; q < chosen.size(); ++q) {
+      const auto h = m_.halfedge_handle(HalfedgeMesh::EdgeHandle(chosen[q]), 0);
+      const int a = m_.from_vertex_handle(h).idx(), b = m_.to_vertex_handle(h).idx();
+      mid[q] = 0.5 * (pos[static_cast<std::size_t>(a)] + pos[static_cast<std::size_t>(b)]);
+      mid_n[q] = (n[static_cast<std::size_t>(a)] + n[static_cast<std::size_t>(b)]).normalized();
+    }
+    project_all(mid, mid_n, false);
+    for (std::size_t q = 0; q < chosen.size(); ++q) m_.split(HalfedgeMesh::EdgeHandle(chosen[q]), om(mid[q]));
+    rep_.splits += chosen.size();
+    return chosen.size();
+  }
+
+  /// Moves every vertex by H·ē²/8 along its fitted normal (chord-sag compensation).
+  void sag_offset() {
+    std::vector<Vec> pos = positions();
+    const std::vector<Vec> n = vertex_normals();
+    project_all(pos, n, true);
+    double s = 0;
+    for (auto v : m_.vertices()) {
+      const std::size_t i = static_cast<std::size_t>(v.idx());
+      double el = 0;
+      int k = 0;
+      for (auto w : m_.vv_range(v)) {
+        el += (pos[static_cast<std::size_t>(w.idx())] - pos[i]).norm();
+        ++k;
+      }
+      if (k == 0) continue;
+      el /= k;
+      const double d = mean_h_[i] * el * el / 8.0;
+      s += std::abs(d);
+      pos[i] += d * fit_normal_[i];
+    }
+    rep_.mean_sag_offset_mm = m_.n_vertices() ? s / static_cast<double>(m_.n_vertices()) : 0.0;
+    set_positions(pos);
+  }
+
+ private:
+  const detail::CoverSolver& solver_;
+  HalfedgeMesh& m_;
+  const OptimizeParams& p_;
+  OptimizeReport& rep_;
+  std::vector<double> kappa_, mean_h_;
+  std::vector<Vec> fit_normal_;
+};
+
+}  // namespace
+
+OptimizeResult detail::run_optimize(const detail::CoverSolver& solver, const TriangleMesh& mesh,
+                                    std::size_t carrier_triangles, const OptimizeParams& params) {
+  params.validate();
+  Stopwatch sw;
+  OptimizeResult res;
+  OptimizeReport& rep = res.report;
+  rep.triangles_in = mesh.triangles.size();
+  rep.triangle_budget = static_cast<std::size_t>(params.triangle_budget_rel * static_cast<double>(carrier_triangles));
+  HalfedgeMesh hm = to_halfedge(mesh);
+  Optimiser opt(solver, hm, params, rep);
+  for (int r = 0; r < params.rounds_before_split; ++r, ++rep.rounds) {
+    opt.flips();
+    opt.relax();
+  }
+  for (int pass = 0; pass < params.split_passes; ++pass) {
+    const std::size_t nf = hm.n_faces();
+    if (nf + 2 > rep.triangle_budget) break;
+    const std::size_t remaining_splits = (rep.triangle_budget - nf) / 2;
+    const std::size_t quota = remaining_splits / static_cast<std::size_t>(params.split_passes - pass);
+    if (opt.split(quota) == 0) break;
+    opt.flips();
+    opt.relax();
+  }
+  for (int r = 0; r < params.rounds_after_split; ++r, ++rep.rounds) {
+    opt.flips();
+    opt.relax();
+  }
+  if (params.chord_sag_offset) opt.sag_offset();
+  res.mesh = to_triangle_mesh(hm);
+  rep.triangles_out = res.mesh.triangles.size();
+  rep.seconds = sw.seconds();
+  return res;
+}
+
+OptimizeResult optimize_surface(const TriangleMesh& mesh, const PointCloud& cloud, std::size_t carrier_triangles,
+                                const OptimizeParams& params, const CoverParams& cover) {
+  params.validate();
+  cover.validate();
+  if (cloud.size() == 0 || !cloud.has_normals())
+    throw InvalidInput("optimize_surface: the point cloud is empty or has no normals");
+  const detail::CoverSolver solver(cloud, cover);
+  return detail::run_optimize(solver, mesh, carrier_triangles, params);
+}
+
+nlohmann::json to_json(const OptimizeReport& r) {
+  return nlohmann::json{{"triangles_in", r.triangles_in},
+                        {"triangles_out", r.triangles_out},
+                        {"triangle_budget", r.triangle_budget},
+                        {"flips", r.flips},
+                        {"splits", r.splits},
+                        {"rounds", r.rounds},
+                        {"projection_failures", r.projection_failures},
+                        {"mean_projection_mm", r.mean_projection_mm},
+                        {"mean_sag_offset_mm", r.mean_sag_offset_mm},
+                        {"seconds", r.seconds}};
+}
+
+}  // namespace ctmesh::surface

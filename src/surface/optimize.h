@@ -1,0 +1,65 @@
+#pragma once
+/// \file optimize.h
+/// Stage H, §9.5: topology-preserving optimisation of the dual mesh — edge flips,
+/// tangential relaxation with re-projection onto a local quadratic fit of the
+/// cloud, curvature-adaptive edge splits up to a triangle budget, chord-sag offset.
+
+#include "core/mesh.h"
+#include "core/point_cloud.h"
+#include "surface/spherical_cover.h"
+
+#include <nlohmann/json_fwd.hpp>
+
+namespace ctmesh::surface {
+
+/// Parameters of optimize_surface().
+struct OptimizeParams {
+  /// Rounds of (flips + relaxation) before the splits, >= 0. Default 4 (ALGORITHMS.md §9.5 *measured*).
+  int rounds_before_split = 4;
+  /// Rounds of (flips + relaxation) after the splits, >= 0. Default 2.
+  int rounds_after_split = 2;
+  /// Tangential relaxation step toward the 1-ring centroid, in (0, 1]. Default 0.5.
+  double relax_lambda = 0.5;
+  /// Cloud points of the local quadratic fit used for re-projection, >= 6. Default 40.
+  int projection_neighbours = 40;
+  /// Edge flips only between faces whose normals differ by less than this, degrees, in (0, 180]. Default 10.
+  double flip_max_dihedral_deg = 10.0;
+  /// Triangle budget as a fraction of the carrier's triangle count, >= 0 (0: no splits). Default 0.6.
+  double triangle_budget_rel = 0.6;
+  /// Split passes (each followed by flips) sharing the budget, >= 1. Default 3.
+  int split_passes = 3;
+  /// Moves each vertex outward by H·ē²/8 at the end (chord sag of an inscribed triangle). Default true.
+  bool chord_sag_offset = true;
+
+  /// \throws InvalidParameter naming the first field outside its range.
+  void validate() const;
+};
+
+/// What optimize_surface() did.
+struct OptimizeReport {
+  std::size_t triangles_in = 0, triangles_out = 0;
+  std::size_t triangle_budget = 0;  ///< triangle_budget_rel × carrier triangles
+  std::size_t flips = 0, splits = 0;
+  int rounds = 0;
+  std::size_t projection_failures = 0;  ///< vertex fits that failed (vertex kept in place)
+  double mean_projection_mm = 0.0;      ///< mean move of the last re-projection
+  double mean_sag_offset_mm = 0.0;      ///< mean |H·ē²/8|
+  double seconds = 0.0;
+};
+
+struct OptimizeResult {
+  TriangleMesh mesh;
+  OptimizeReport report;
+};
+
+/// Optimises a closed oriented 2-manifold triangle mesh against the cloud it came from.
+/// Connectivity changes are flips and splits only, so topology is kept.
+/// \pre mesh is a closed oriented manifold; cloud has normals.
+/// \throws InvalidParameter for bad params; InvalidInput for a mesh OpenMesh cannot take
+/// or a cloud without normals.
+OptimizeResult optimize_surface(const TriangleMesh& mesh, const PointCloud& cloud, std::size_t carrier_triangles,
+                                const OptimizeParams& params = {}, const CoverParams& cover = {});
+
+nlohmann::json to_json(const OptimizeReport& report);
+
+}  // namespace ctmesh::surface
