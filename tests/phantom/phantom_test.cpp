@@ -1,0 +1,495 @@
+// Tests of src/phantom: analytic truth (distance, closest point, normal, measures,
+// topology) and the CT-like volumes (partial volume, determinism, rotation, PSF, noise).
+
+#include "phantom/phantom.h"
+
+#include "core/errors.h"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <cstring>
+#include <random>
+#include <vector>
+
+namespace ctmesh::phantom {
+namespace {
+
+using Vec3 = Eigen::Vector3d;
+constexpr double kPi = 3.14159265358979323846;
+
+// A posed copy of `s`: rotation by 37 degrees about a skew axis, translation (5, -3, 12) mm.
+Shape posed(Shape s) {
+  s.set_pose(Eigen::AngleAxisd(37.0 * kPi / 180.0, Vec3(1.0, 2.0, -0.5).normalized()).toRotationMatrix(),
+             Vec3(5.0, -3.0, 12.0));
+  return s;
+}
+
+std::vector<Shape> exact_shapes() {
+  return {posed(Shape::sphere(10.0)), posed(Shape::torus(12.0, 4.0)), posed(Shape::capsule(3.0, 10.0)),
+          posed(Shape::cylinder(5.0, 8.0)), posed(Shape::ellipsoid(12.0, 9.0, 6.0))};
+}
+
+// Points scattered in a shell around the surface: closest point + random offset along the
+// normal in [-max_in, max_out] mm, from random points of the bounding box.
+std::vector<Vec3> near_surface_points(const Shape& s, int count, double max_in, double max_out, unsigned seed) {
+  std::mt19937_64 rng(seed);
+  const Eigen::AlignedBox3d box = s.bounding_box_lps();
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<Vec3> out;
+  while (static_cast<int>(out.size()) < count) {
+    const Vec3 p = box.min() + box.sizes().cwiseProduct(Vec3(u(rng), u(rng), u(rng)));
+    const Vec3 c = s.closest_point(p);
+    const Vec3 n = s.normal(c);
+    out.push_back(c + n * (-max_in + (max_in + max_out) * u(rng)));
+  }
+  return out;
+}
+
+TEST(PhantomParams, DefaultsMatchTheHeader) {
+  const PhantomParams p;
+  EXPECT_EQ(p.shape, ShapeKind::sphere);
+  EXPECT_EQ(p.spacing_mm, (std::array<double, 3>{0.352, 0.352, 1.0}));
+  EXPECT_EQ(p.slice_thickness_mm, 0.0);
+  EXPECT_EQ(p.noise_hu, 20.0);
+  EXPECT_EQ(p.psf_sigma_mm, 0.0);
+  EXPECT_EQ(p.rotate_deg, 10.0);
+  EXPECT_EQ(p.seed, 1u);
+  EXPECT_EQ(p.bone_hu, 1200.0);
+  EXPECT_EQ(p.tissue_hu, 40.0);
+  EXPECT_EQ(p.margin_mm, 4.0);
+  EXPECT_EQ(p.supersample, 4);
+  EXPECT_EQ(p.dims.radius_mm, 10.0);
+  EXPECT_EQ(p.dims.major_radius_mm, 12.0);
+  EXPECT_EQ(p.dims.minor_radius_mm, 4.0);
+  EXPECT_NO_THROW(p.validate());
+  const PhantomParams r = realistic_imaging();
+  EXPECT_EQ(r.psf_sigma_mm, 0.5);
+  EXPECT_EQ(r.noise_hu, 60.0);
+  EXPECT_EQ(r.spacing_mm[2], 1.0);
+}
+
+TEST(PhantomParams, ValidateNamesTheBadField) {
+  auto expect_bad = [](PhantomParams p, const std::string& field) {
+    try {
+      p.validate();
+      ADD_FAILURE() << "no throw for " << field;
+    } catch (const InvalidParameter& e) {
+      EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
+    }
+  };
+  PhantomParams p;
+  p.spacing_mm[1] = 0.0;
+  expect_bad(p, "spacing_mm");
+  p = {};
+  p.noise_hu = -1.0;
+  expect_bad(p, "noise_hu");
+  p = {};
+  p.psf_sigma_mm = -0.1;
+  expect_bad(p, "psf_sigma_mm");
+  p = {};
+  p.rotate_deg = 200.0;
+  expect_bad(p, "rotate_deg");
+  p = {};
+  p.bone_hu = p.tissue_hu;
+  expect_bad(p, "bone_hu");
+  p = {};
+  p.supersample = 0;
+  expect_bad(p, "supersample");
+  p = {};
+  p.dims_vox = {10, 0, 10};
+  expect_bad(p, "dims_vox");
+  p = {};
+  p.shape = ShapeKind::torus;
+  p.dims.minor_radius_mm = 20.0;
+  expect_bad(p, "minor_radius_mm");
+  EXPECT_THROW(shape_kind_from_string("cube"), InvalidParameter);
+  EXPECT_EQ(shape_kind_from_string("vertebra"), ShapeKind::vertebra);
+}
+
+TEST(Shape, ClosedFormMeasures) {
+  EXPECT_NEAR(Shape::sphere(10.0).exact_volume_mm3(), 4.0 / 3.0 * kPi * 1000.0, 1e-9);
+  EXPECT_NEAR(Shape::sphere(10.0).exact_area_mm2(), 400.0 * kPi, 1e-9);
+  EXPECT_NEAR(Shape::torus(12.0, 4.0).exact_volume_mm3(), 2.0 * kPi * kPi * 12.0 * 16.0, 1e-9);
+  EXPECT_NEAR(Shape::torus(12.0, 4.0).exact_area_mm2(), 4.0 * kPi * kPi * 48.0, 1e-9);
+  EXPECT_NEAR(Shape::capsule(3.0, 10.0).exact_volume_mm3(), 216.0 * kPi, 1e-9);
+  EXPECT_NEAR(Shape::cylinder(5.0, 8.0).exact_area_mm2(), 2.0 * kPi * 5.0 * 16.0 + 50.0 * kPi, 1e-9);
+  // Ellipsoid area: the Legendre formula must reduce to the sphere and to the closed forms
+  // of spheroids (prolate: 2 pi b^2 (1 + a/(b e) asin e); oblate: 2 pi a^2 (1 + (1-e^2)/e atanh e)).
+  EXPECT_NEAR(Shape::ellipsoid(7.0, 7.0, 7.0).exact_area_mm2(), 4.0 * kPi * 49.0, 1e-9);
+  {
+    const double a = 10.0, b = 6.0, e = std::sqrt(1.0 - b * b / (a * a));
+    const double prolate = 2.0 * kPi * b * b * (1.0 + a / (b * e) * std::asin(e));
+    EXPECT_NEAR(Shape::ellipsoid(b, b, a).exact_area_mm2(), prolate, 1e-9 * prolate);
+    const double oblate = 2.0 * kPi * a * a * (1.0 + (1.0 - e * e) / e * std::atanh(e));
+    EXPECT_NEAR(Shape::ellipsoid(a, b, a).exact_area_mm2(), oblate, 1e-9 * oblate);
+  }
+  EXPECT_EQ(Shape::torus(12.0, 4.0).genus(), 1);
+  EXPECT_EQ(Shape::ellipsoid(3.0, 2.0, 1.0).genus(), 0);
+  EXPECT_EQ(Shape::vertebra().genus(), 1);
+}
+
+// The numerical measure (marching tetrahedra + Richardson) agrees with the closed forms,
+// which checks both (the triaxial ellipsoid area is checked nowhere else).
+TEST(Shape, NumericalMeasuresMatchClosedForms) {
+  for (const Shape& s : {Shape::torus(12.0, 4.0), Shape::ellipsoid(12.0, 9.0, 6.0), Shape::capsule(3.0, 10.0)}) {
+    const SurfaceMeasure m = measure_surface(posed(s), 0.3);
+    EXPECT_NEAR(m.volume_extrapolated_mm3, s.exact_volume_mm3(), 2e-5 * s.exact_volume_mm3()) << s.name();
+    EXPECT_NEAR(m.area_extrapolated_mm2, s.exact_area_mm2(), 2e-5 * s.exact_area_mm2()) << s.name();
+    // and the unextrapolated values really are O(h^2) below: the extrapolation is doing work
+    EXPECT_LT(m.volume_mm3, m.volume_half_mm3) << s.name();
+  }
+}
+
+TEST(Shape, ClosestPointIsOnTheSurfaceAndDistanceIsExact) {
+  for (const Shape& s : exact_shapes()) {
+    std::mt19937_64 rng(7);
+    const Eigen::AlignedBox3d box = s.bounding_box_lps();
+    std::uniform_real_distribution<double> u(-0.3, 1.3);
+    for (int t = 0; t < 2000; ++t) {
+      const Vec3 p = box.min() + box.sizes().cwiseProduct(Vec3(u(rng), u(rng), u(rng)));
+      const Vec3 c = s.closest_point(p);
+      const double d = s.signed_distance_mm(p);
+      EXPECT_NEAR(std::abs(d), (p - c).norm(), 1e-9) << s.name();
+      EXPECT_NEAR(s.signed_distance_mm(c), 0.0, 1e-9) << s.name();
+      EXPECT_EQ(s.inside(p), d < 0.0) << s.name();
+      const double bound = s.distance_bound_mm(p);
+      EXPECT_LE(std::abs(bound), std::abs(d) + 1e-9) << s.name();
+      if (std::abs(d) > 1e-6) EXPECT_EQ(bound < 0.0, d < 0.0) << s.name();
+    }
+  }
+}
+
+// Global minimality of the ellipsoid foot point: no point of a dense parametric sampling
+// of the surface is nearer than the returned one.
+TEST(Shape, EllipsoidDistanceIsTheGlobalMinimum) {
+  const Shape e = Shape::ellipsoid(12.0, 9.0, 6.0);
+  std::vector<Vec3> surface;
+  for (int i = 0; i <= 200; ++i)
+    for (int j = 0; j < 400; ++j) {
+      const double th = kPi * i / 200.0, ph = 2.0 * kPi * j / 400.0;
+      surface.emplace_back(12.0 * std::sin(th) * std::cos(ph), 9.0 * std::sin(th) * std::sin(ph), 6.0 * std::cos(th));
+    }
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(-15.0, 15.0);
+  for (int t = 0; t < 60; ++t) {
+    const Vec3 p(u(rng), u(rng) * 0.8, u(rng) * 0.6);
+    const Vec3 c = e.closest_point(p);
+    const Vec3 cn = c.cwiseQuotient(Vec3(12.0, 9.0, 6.0));
+    EXPECT_NEAR(cn.squaredNorm(), 1.0, 1e-12);
+    double best = 1e300;
+    for (const Vec3& s : surface) best = std::min(best, (p - s).norm());
+    EXPECT_LE((p - c).norm(), best + 1e-12);
+    EXPECT_GT((p - c).norm(), best - 0.1);  // sampling step bounds the gap
+    // Points on the axes and the medial disc are handled too (degenerate branches).
+  }
+  for (const Vec3& p : {Vec3(0, 0, 0), Vec3(3, 0, 0), Vec3(0, 2, 0), Vec3(0, 0, 1), Vec3(20, 0, 0), Vec3(2, 1, 0)}) {
+    const Vec3 c = e.closest_point(p);
+    EXPECT_NEAR(c.cwiseQuotient(Vec3(12.0, 9.0, 6.0)).squaredNorm(), 1.0, 1e-12) << p.transpose();
+    double best = 1e300;
+    for (const Vec3& s : surface) best = std::min(best, (p - s).norm());
+    EXPECT_LE((p - c).norm(), best + 1e-12) << p.transpose();
+  }
+}
+
+// normal() is the unit gradient of the signed distance: compare with central differences.
+TEST(Shape, NormalMatchesFiniteDifferencesOfTheDistance) {
+  std::vector<Shape> shapes = exact_shapes();
+  shapes.pop_back();  // ellipsoid separately below (same check)
+  shapes.push_back(posed(Shape::ellipsoid(12.0, 9.0, 6.0)));
+  for (const Shape& s : shapes) {
+    const double max_in = s.kind() == ShapeKind::capsule ? 1.0 : 1.5;
+    for (const Vec3& p : near_surface_points(s, 300, max_in, 2.0, 11)) {
+      const double h = 1e-5;
+      Vec3 g;
+      for (int a = 0; a < 3; ++a) {
+        Vec3 pp = p, pm = p;
+        pp[a] += h;
+        pm[a] -= h;
+        g[a] = (s.signed_distance_mm(pp) - s.signed_distance_mm(pm)) / (2.0 * h);
+      }
+      if (s.kind() == ShapeKind::cylinder) {
+        // Skip the rims and the inside medial surface where the distance is not smooth.
+        const Vec3 q = s.to_local(p);
+        const double rho = std::hypot(q.x(), q.y());
+        if (std::abs(std::abs(q.z()) - 8.0) < 0.05 || std::abs(rho - 5.0) < 0.05) continue;
+        if (std::abs((5.0 - rho) - (8.0 - std::abs(q.z()))) < 0.05) continue;
+      }
+      const Vec3 n = s.normal(p);
+      EXPECT_NEAR(n.norm(), 1.0, 1e-12);
+      EXPECT_LT((g - n).norm(), 1e-5) << s.name() << " at " << p.transpose();
+    }
+  }
+}
+
+TEST(Vertebra, IsOnePieceWithExactlyOneHole) {
+  const DigitalTopology t = digital_topology(Shape::vertebra(), 0.25);
+  EXPECT_EQ(t.components, 1);
+  EXPECT_EQ(t.cavities, 0);
+  EXPECT_EQ(t.euler_characteristic, 0);
+  EXPECT_EQ(t.genus, 1);
+  // The same check sees the torus hole and the sphere's lack of one.
+  EXPECT_EQ(digital_topology(Shape::torus(12.0, 4.0), 0.4).genus, 1);
+  EXPECT_EQ(digital_topology(Shape::sphere(5.0), 0.4).genus, 0);
+}
+
+TEST(Vertebra, HasPartsThinnerThanTwoMillimetres) {
+  const Shape v = Shape::vertebra();
+  // Middle of the right transverse process (segment (7, 19.5, 0.5) -> (21, 23, 2.5), r 0.95).
+  const Vec3 a(7.0, 19.5, 0.5), b(21.0, 23.0, 2.5);
+  const Vec3 mid = a + 0.6 * (b - a);
+  EXPECT_TRUE(v.inside(mid));
+  const Vec3 across = (b - a).cross(Vec3(0, 0, 1)).normalized();
+  EXPECT_FALSE(v.inside(mid + 1.0 * across));
+  EXPECT_FALSE(v.inside(mid - 1.0 * across));
+  // Full thickness through the centre line, measured along the surface normal: < 2 mm.
+  const Vec3 top = v.closest_point(mid + 3.0 * across), bottom = v.closest_point(mid - 3.0 * across);
+  EXPECT_LT((top - bottom).norm(), 2.0);
+  EXPECT_GT((top - bottom).norm(), 1.8);
+  // Spinous process plate: 1.8 mm thick in x.
+  const Vec3 plate(0.0, 34.0, -3.5);
+  EXPECT_TRUE(v.inside(plate));
+  EXPECT_FALSE(v.inside(plate + Vec3(1.0, 0, 0)));
+  // The vertebral foramen is empty: its centre and a vertical line through it are outside.
+  for (double z = -10.0; z <= 10.0; z += 0.5) EXPECT_FALSE(v.inside(Vec3(0.0, 18.0, z))) << z;
+  // Size: about 44 mm across.
+  const Eigen::AlignedBox3d box = v.bounding_box_local();
+  EXPECT_GT(box.sizes().x(), 40.0);
+  EXPECT_LT(box.sizes().x(), 50.0);
+}
+
+TEST(Vertebra, ClosestPointIsAFootPointToHighAccuracy) {
+  const Shape v = posed(Shape::vertebra());
+  std::mt19937_64 rng(5);
+  const Eigen::AlignedBox3d box = v.bounding_box_lps();
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  int tested = 0;
+  while (tested < 150) {
+    const Vec3 p0 = box.min() + box.sizes().cwiseProduct(Vec3(u(rng), u(rng), u(rng)));
+    const double f = v.distance_bound_mm(p0);
+    if (std::abs(f) > 1.5) continue;  // near the surface, as mesh vertices are
+    ++tested;
+    const Vec3 c = v.closest_point(p0);
+    EXPECT_LT(std::abs(v.distance_bound_mm(c)), 1e-10);  // on the surface
+    const Vec3 n = v.normal(c);
+    const Vec3 d = p0 - c;
+    EXPECT_LT((d - d.dot(n) * n).norm(), 1e-8);  // along the normal: a foot point
+    // no nearer surface point among the foot points of nearby probes
+    const double dist = d.norm();
+    EXPECT_LE(std::abs(f), dist + 1e-9);  // the field is a distance bound
+    for (int k = 0; k < 6; ++k) {
+      Vec3 probe = c;
+      probe[k / 2] += (k % 2 ? 0.3 : -0.3);
+      const Vec3 other = v.closest_point(probe);
+      EXPECT_GE((p0 - other).norm(), dist - 1e-9);
+    }
+    EXPECT_NEAR(std::abs(v.signed_distance_mm(p0)), dist, 1e-12);
+    EXPECT_EQ(v.signed_distance_mm(p0) < 0.0, v.inside(p0));
+  }
+}
+
+TEST(Vertebra, ReferenceMeasuresAgreeWithACoarseRecomputation) {
+  const Shape v = Shape::vertebra();
+  ASSERT_GT(v.exact_volume_mm3(), 0.0);
+  const SurfaceMeasure m = measure_surface(v, 0.2);
+  // At steps 0.2 / 0.1 mm the extrapolated values are within ~1e-3 of the fine reference.
+  EXPECT_NEAR(m.volume_extrapolated_mm3, v.exact_volume_mm3(), 1e-3 * v.exact_volume_mm3());
+  EXPECT_NEAR(m.area_extrapolated_mm2, v.exact_area_mm2(), 1e-3 * v.exact_area_mm2());
+  // Scale: volume ~ s^3, area ~ s^2.
+  EXPECT_NEAR(Shape::vertebra(2.0).exact_volume_mm3(), 8.0 * v.exact_volume_mm3(), 1e-9 * v.exact_volume_mm3());
+  EXPECT_NEAR(Shape::vertebra(2.0).exact_area_mm2(), 4.0 * v.exact_area_mm2(), 1e-9 * v.exact_area_mm2());
+}
+
+TEST(Shape, JsonRoundTripKeepsTheTruth) {
+  std::vector<Shape> shapes = exact_shapes();
+  shapes.push_back(posed(Shape::vertebra(0.8)));
+  for (const Shape& s : shapes) {
+    const nlohmann::json j = nlohmann::json::parse(s.to_json().dump());
+    const Shape r = Shape::from_json(j);
+    EXPECT_EQ(r.kind(), s.kind());
+    EXPECT_EQ(j.at("genus").get<int>(), s.genus());
+    EXPECT_DOUBLE_EQ(j.at("exact_volume_mm3").get<double>(), s.exact_volume_mm3());
+    for (const Vec3& p : {Vec3(1, 2, 3), Vec3(-4, 7, 10), Vec3(5, -3, 12)})
+      EXPECT_NEAR(r.distance_bound_mm(p), s.distance_bound_mm(p), 1e-12) << s.name();
+  }
+  EXPECT_THROW(Shape::from_json(nlohmann::json{{"shape", "sphere"}}), InvalidInput);
+  EXPECT_THROW(Shape::from_json(nlohmann::json{{"shape", "cube"}, {"dims", {}}, {"pose", {}}}), InvalidInput);
+}
+
+// --- volumes -------------------------------------------------------------------------------
+
+double occupied_volume(const PhantomResult& r, const PhantomParams& p) {
+  const Grid& g = r.volume.grid;
+  double sum = 0.0;
+  for (float v : r.volume.values) sum += (v - p.tissue_hu) / (p.bone_hu - p.tissue_hu);
+  return sum * g.spacing_x_mm * g.spacing_y_mm * p.spacing_mm[2];
+}
+
+TEST(MakePhantom, PartialVolumeMatchesTheExactVolume) {
+  for (ShapeKind kind : {ShapeKind::sphere, ShapeKind::torus, ShapeKind::ellipsoid, ShapeKind::capsule}) {
+    PhantomParams p;
+    p.shape = kind;
+    p.noise_hu = 0.0;
+    p.rotate_deg = 23.0;
+    p.seed = 4;
+    const PhantomResult r = make_phantom(p);
+    const double exact = r.truth.exact_volume_mm3();
+    EXPECT_NEAR(occupied_volume(r, p), exact, 2e-3 * exact) << to_string(kind);
+    EXPECT_NEAR(r.report.occupied_volume_mm3, occupied_volume(r, p), 1e-3 * exact);
+    EXPECT_GT(r.report.voxels_partial, 0u);
+    // Voxels far inside are pure bone, far outside pure tissue.
+    const Grid& g = r.volume.grid;
+    for (std::size_t idx = 0; idx < r.volume.values.size(); idx += 97) {
+      const int i = static_cast<int>(idx % static_cast<std::size_t>(g.nx));
+      const int j = static_cast<int>((idx / static_cast<std::size_t>(g.nx)) % static_cast<std::size_t>(g.ny));
+      const int k = static_cast<int>(idx / (static_cast<std::size_t>(g.nx) * g.ny));
+      const double d = r.truth.signed_distance_mm(g.to_lps(g.grid_mm(i, j, k)));
+      if (d < -0.6) EXPECT_FLOAT_EQ(r.volume.values[idx], 1200.0f);
+      if (d > 0.6) EXPECT_FLOAT_EQ(r.volume.values[idx], 40.0f);
+    }
+  }
+}
+
+TEST(MakePhantom, ThickSlicesAndVertebraKeepTheVolume) {
+  PhantomParams p;
+  p.shape = ShapeKind::vertebra;
+  p.noise_hu = 0.0;
+  p.rotate_deg = 15.0;
+  const PhantomResult r = make_phantom(p);
+  const double exact = r.truth.exact_volume_mm3();
+  EXPECT_NEAR(occupied_volume(r, p), exact, 2e-3 * exact);
+  EXPECT_LT(r.report.voxels, 3'000'000u);  // realistic size at 0.352 x 0.352 x 1.0
+  // Slices twice as thick as their spacing still integrate to the volume (slab average).
+  PhantomParams q;
+  q.shape = ShapeKind::torus;
+  q.noise_hu = 0.0;
+  q.spacing_mm = {0.5, 0.5, 1.0};
+  q.slice_thickness_mm = 2.0;
+  const PhantomResult rt = make_phantom(q);
+  EXPECT_NEAR(occupied_volume(rt, q), rt.truth.exact_volume_mm3(), 2e-3 * rt.truth.exact_volume_mm3());
+  EXPECT_EQ(rt.report.slice_thickness_mm, 2.0);
+}
+
+TEST(MakePhantom, SameSeedSameBytesOtherSeedOtherPose) {
+  PhantomParams p;
+  p.shape = ShapeKind::torus;
+  p.spacing_mm = {0.5, 0.5, 1.0};
+  p.seed = 42;
+  const PhantomResult a = make_phantom(p), b = make_phantom(p);
+  ASSERT_EQ(a.volume.values.size(), b.volume.values.size());
+  EXPECT_EQ(0, std::memcmp(a.volume.values.data(), b.volume.values.data(), a.volume.values.size() * sizeof(float)));
+  EXPECT_EQ(a.truth.rotation(), b.truth.rotation());
+  p.seed = 43;
+  const PhantomResult c = make_phantom(p);
+  EXPECT_GT((c.truth.rotation() - a.truth.rotation()).norm(), 1e-3);
+}
+
+TEST(MakePhantom, RotationIsReallyApplied) {
+  PhantomParams p;
+  p.shape = ShapeKind::torus;
+  p.noise_hu = 0.0;
+  p.rotate_deg = 30.0;
+  p.seed = 9;
+  p.spacing_mm = {0.5, 0.5, 0.5};
+  const PhantomResult r = make_phantom(p);
+  EXPECT_NEAR(r.report.rotation_angle_deg, 30.0, 1e-9);
+  // Symmetry axis of the bone distribution (the eigenvector of the inertia tensor with the
+  // largest moment, for a flat torus) must be the rotated local z, 30 degrees off the grid z.
+  const Grid& g = r.volume.grid;
+  double mass = 0.0;
+  Vec3 centre = Vec3::Zero();
+  Eigen::Matrix3d second = Eigen::Matrix3d::Zero();
+  for (int k = 0; k < g.nz; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 0; i < g.nx; ++i) {
+        const double w = (r.volume.at(i, j, k) - p.tissue_hu) / (p.bone_hu - p.tissue_hu);
+        if (w <= 0.0) continue;
+        const Vec3 x = g.to_lps(g.grid_mm(i, j, k));
+        mass += w;
+        centre += w * x;
+        second += w * x * x.transpose();
+      }
+  centre /= mass;
+  const Eigen::Matrix3d cov = second / mass - centre * centre.transpose();
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov);
+  const Vec3 axis = es.eigenvectors().col(0);  // smallest spread = the torus axis
+  const Vec3 expected = r.truth.rotation().col(2);
+  EXPECT_GT(std::abs(axis.dot(expected)), std::cos(0.5 * kPi / 180.0));
+  EXPECT_NEAR(std::acos(std::abs(axis.z())) * 180.0 / kPi, std::acos(std::abs(expected.z())) * 180.0 / kPi, 0.5);
+  EXPECT_LT((centre - r.truth.translation_lps_mm()).norm(), 0.05);
+}
+
+TEST(MakePhantom, NoiseAndPsf) {
+  PhantomParams p = realistic_imaging();
+  p.shape = ShapeKind::sphere;
+  p.dims.radius_mm = 5.0;
+  p.spacing_mm = {0.5, 0.5, 1.0};
+  p.margin_mm = 8.0;
+  const PhantomResult r = make_phantom(p);
+  // Noise: std. dev. in the empty corner region (first 3 slices) is the requested 60 HU.
+  const Grid& g = r.volume.grid;
+  double s1 = 0.0, s2 = 0.0;
+  std::size_t cnt = 0;
+  for (int k = 0; k < 3; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 0; i < g.nx; ++i) {
+        const double v = r.volume.at(i, j, k) - p.tissue_hu;
+        s1 += v;
+        s2 += v * v;
+        ++cnt;
+      }
+  const double mean = s1 / cnt, sd = std::sqrt(s2 / cnt - mean * mean);
+  EXPECT_NEAR(sd, 60.0, 2.0);
+  EXPECT_NEAR(mean, 0.0, 3.0 * 60.0 / std::sqrt(static_cast<double>(cnt)) + 0.5);
+  // PSF without noise: blurs (the centre is still bone, the surface voxels are smoothed),
+  // and keeps the total (the sphere is far from the borders).
+  PhantomParams q = p;
+  q.noise_hu = 0.0;
+  const PhantomResult blurred = make_phantom(q);
+  q.psf_sigma_mm = 0.0;
+  const PhantomResult sharp = make_phantom(q);
+  EXPECT_NEAR(occupied_volume(blurred, q), occupied_volume(sharp, q), 1e-4 * sharp.truth.exact_volume_mm3());
+  double diff = 0.0;
+  for (std::size_t i = 0; i < sharp.volume.values.size(); ++i)
+    diff = std::max(diff, std::abs(double(blurred.volume.values[i]) - sharp.volume.values[i]));
+  EXPECT_GT(diff, 100.0);
+}
+
+TEST(MakePhantom, FixedDimsCentreTheShapeAndRefuseTooSmallGrids) {
+  PhantomParams p;
+  p.shape = ShapeKind::sphere;
+  p.noise_hu = 0.0;
+  p.dims_vox = {120, 100, 40};
+  p.center_lps_mm = Vec3(10.0, -20.0, 30.0);
+  const PhantomResult r = make_phantom(p);
+  EXPECT_EQ(r.volume.grid.nx, 120);
+  EXPECT_EQ(r.volume.grid.nz, 40);
+  const Vec3 mid = r.volume.grid.to_lps(r.volume.grid.grid_mm(0, 0, 0)) +
+                   0.5 * Vec3(119 * 0.352, 99 * 0.352, 39 * 1.0);
+  EXPECT_LT((mid - p.center_lps_mm).norm(), 1e-9);
+  EXPECT_NEAR(occupied_volume(r, p), r.truth.exact_volume_mm3(), 2e-3 * r.truth.exact_volume_mm3());
+  p.dims_vox = {40, 40, 10};
+  EXPECT_THROW(make_phantom(p), InvalidParameter);
+  p.dims_vox = {0, 0, 0};
+  p.max_voxels = 1000;
+  EXPECT_THROW(make_phantom(p), InvalidParameter);
+}
+
+TEST(MakePhantom, TruthJsonDescribesTheVolume) {
+  PhantomParams p;
+  p.shape = ShapeKind::ellipsoid;
+  p.spacing_mm = {0.5, 0.5, 1.0};
+  const PhantomResult r = make_phantom(p);
+  const nlohmann::json j = nlohmann::json::parse(truth_to_json(r, p).dump());
+  EXPECT_EQ(j.at("truth").at("shape"), "ellipsoid");
+  EXPECT_EQ(j.at("grid").at("dims_vox").at(0).get<int>(), r.volume.grid.nx);
+  EXPECT_EQ(j.at("imaging").at("noise_hu").get<double>(), 20.0);
+  const Shape s = shape_from_json(j);
+  const Vec3 q(1.0, 2.0, -1.0);
+  EXPECT_NEAR(s.signed_distance_mm(q), r.truth.signed_distance_mm(q), 1e-12);
+  EXPECT_NEAR(j.at("truth").at("pose").at("angle_deg").get<double>(), 10.0, 1e-9);
+}
+
+}  // namespace
+}  // namespace ctmesh::phantom
