@@ -15,6 +15,14 @@ struct ExportParams {
   /// the STL header / solid name, PLY and OFF comments and the OBJ header comment.
   /// Line breaks are replaced by spaces. Default empty.
   std::string source_description;
+  /// Metadata of the formats that carry it (used by .3mf; title also names the glTF
+  /// mesh/node). All default empty. title: empty = the output's file stem.
+  std::string title;
+  /// Free text such as "0.352 x 0.352 x 0.5 mm" (3MF ctmesh:VoxelSpacing); empty = omitted.
+  std::string voxel_spacing;
+  /// 3MF CreationDate, "YYYY-MM-DD" or "YYYY-MM-DDThh:mm:ssZ"; empty = now (UTC). Fix it
+  /// for byte-identical output.
+  std::string creation_date;
 };
 
 }  // namespace ctmesh::exporters

@@ -290,6 +290,7 @@ GltfReport write_gltf(const TriangleMesh& mesh, const std::filesystem::path& pat
 void write_gltf(const TriangleMesh& mesh, const std::filesystem::path& path, const ExportParams& params) {
   GltfParams p;
   p.source = params.source_description;
+  p.name = params.title;
   write_gltf(mesh, path, p);
 }
 

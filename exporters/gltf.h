@@ -83,9 +83,9 @@ struct GltfReport {
 /// \throws ExternalToolError if tinygltf fails to serialise the model.
 GltfReport write_gltf(const TriangleMesh& mesh, const std::filesystem::path& path, const GltfParams& params = {});
 
-/// The write_mesh() table entry (exporters/export.h): write_gltf() with default GltfParams,
-/// except that `source` is ExportParams::source_description. ExportParams::ascii does not
-/// apply (the extension chooses .glb or .gltf).
+/// The write_mesh() table entry (exporters/export.h): write_gltf() with default GltfParams
+/// except source = ExportParams::source_description and name = ExportParams::title.
+/// ExportParams::ascii does not apply (the extension chooses .glb or .gltf).
 void write_gltf(const TriangleMesh& mesh, const std::filesystem::path& path, const ExportParams& params);
 
 /// Colour maps of map_to_colors().

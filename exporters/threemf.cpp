@@ -400,6 +400,9 @@ ThreeMfReport write_3mf(const TriangleMesh& mesh, const std::filesystem::path& p
 void write_3mf(const TriangleMesh& mesh, const std::filesystem::path& path, const ExportParams& params) {
   ThreeMfParams p;
   p.source_series = params.source_description;
+  p.title = params.title;
+  p.voxel_spacing = params.voxel_spacing;
+  p.creation_date = params.creation_date;
   write_3mf(mesh, path, p);
 }
 

@@ -86,9 +86,10 @@ struct ThreeMfReport {
 ThreeMfReport write_3mf(const TriangleMesh& mesh, const std::filesystem::path& path,
                         const ThreeMfParams& params = {});
 
-/// The write_mesh() table entry (exporters/export.h): write_3mf() with default ThreeMfParams,
-/// except that `source_series` is ExportParams::source_description. ExportParams::ascii
-/// does not apply (3MF is always XML in a zip).
+/// The write_mesh() table entry (exporters/export.h): write_3mf() with default ThreeMfParams
+/// except source_series = ExportParams::source_description and title, voxel_spacing and
+/// creation_date copied from ExportParams. ExportParams::ascii does not apply (3MF is always
+/// XML in a zip).
 void write_3mf(const TriangleMesh& mesh, const std::filesystem::path& path, const ExportParams& params);
 
 /// The report as JSON (for --report and --json).

@@ -309,6 +309,9 @@ TEST(Gltf, ExportParamsOverloadAndDefaultName) {
   EXPECT_EQ(m.asset.extras.Get("source").Get<std::string>(), "ctmesh mc scan.nrrd");
   EXPECT_EQ(m.nodes[0].name, "tibia");
   EXPECT_EQ(m.meshes[0].name, "tibia");
+  e.title = "left tibia";
+  write_gltf(box(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1, 1, 1)), dir / "tibia.glb", e);
+  EXPECT_EQ(load(dir / "tibia.glb").nodes[0].name, "left tibia");
 }
 
 TEST(Gltf, WriteMeshDispatchesGlbAndGltf) {
@@ -357,12 +360,17 @@ TEST(Gltf, ErrorsThrowTheDocumentedTypesAndLeaveNoFile) {
 std::string ensure_validator(fs::path* module_dir) {
   const fs::path prefix = fs::path(CTMESH_BINARY_DIR) / "node";
   *module_dir = prefix / "node_modules" / "gltf-validator";
+  if (!test::have_program("node")) return "node is not installed";
   if (fs::exists(*module_dir / "package.json")) return "";
-  if (!test::have_program("node") || !test::have_program("npm")) return "node/npm are not installed";
-  if (!test::have_program("flock")) return "flock (util-linux) is not installed";
+  if (!test::have_program("npm")) return "npm is not installed";
+  if (!test::have_program("flock") || !test::have_program("timeout"))
+    return "flock/timeout (util-linux, coreutils) are not installed";
   fs::create_directories(prefix);
   std::string out;
-  const std::string cmd = "cd '" + prefix.string() + "' && flock .install.lock sh -c 'test -f node_modules/gltf-validator/package.json || npm install --prefix \"" +
+  // `timeout` bounds a registry that does not answer; the whole test then skips.
+  const std::string cmd = "cd '" + prefix.string() +
+                          "' && flock .install.lock sh -c 'test -f node_modules/gltf-validator/package.json || "
+                          "timeout 300 npm install --prefix \"" +
                           prefix.string() + "\" --no-audit --no-fund --loglevel=error gltf-validator@2.0.0-dev.3.10'";
   const int rc = test::run_command(cmd, &out);
   if (rc != 0 || !fs::exists(*module_dir / "package.json")) return "npm install gltf-validator failed: " + out;

@@ -419,7 +419,21 @@ TEST(ThreeMf, ExportParamsOverloadCarriesTheSource) {
   ExportParams e;
   e.source_description = "ctmesh mc in.nrrd";
   write_3mf(box(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1, 1, 1)), dir / "e.3mf", e);
-  EXPECT_EQ(read_3mf(dir / "e.3mf").metadata["ctmesh:SourceSeries"], "ctmesh mc in.nrrd");
+  ReadModel m = read_3mf(dir / "e.3mf");
+  EXPECT_EQ(m.metadata["ctmesh:SourceSeries"], "ctmesh mc in.nrrd");
+  EXPECT_EQ(m.metadata["Title"], "e");
+  EXPECT_EQ(m.metadata.count("ctmesh:VoxelSpacing"), 0u);
+  e.title = "skull";
+  e.voxel_spacing = "3.2 x 3.2 x 1.5 mm";
+  e.creation_date = "2026-01-02";
+  write_3mf(box(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1, 1, 1)), dir / "e.3mf", e);
+  m = read_3mf(dir / "e.3mf");
+  EXPECT_EQ(m.metadata["Title"], "skull");
+  EXPECT_EQ(m.metadata["ctmesh:VoxelSpacing"], "3.2 x 3.2 x 1.5 mm");
+  EXPECT_EQ(m.metadata["CreationDate"], "2026-01-02");
+  e.creation_date = "yesterday";
+  EXPECT_THROW(write_3mf(box(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1, 1, 1)), dir / "e.3mf", e),
+               InvalidParameter);
 }
 
 TEST(ThreeMf, WriteMeshDispatchesTheExtensionCaseInsensitively) {
