@@ -5,6 +5,7 @@
 
 #include "check/measures.h"
 #include "core/errors.h"
+#include "tetmesh/second_order.h"
 #include "tetmesh/tetrahedralize.h"
 
 namespace ctmesh {
@@ -155,6 +156,47 @@ TEST(Tetrahedralize, SelfIntersectingSurfaceIsAClearError) {
 
 TEST(Tetrahedralize, EmptySurfaceIsRefused) {
   EXPECT_THROW(tetmesh::tetrahedralize(TriangleMesh{}, {}), InvalidInput);
+}
+
+}  // namespace
+}  // namespace ctmesh
+
+namespace ctmesh {
+namespace {
+
+TEST(SecondOrder, CurvedBoundaryNodesLieOnTheSphereAndJacobiansStayPositive) {
+  const TriangleMesh sphere = icosphere(10.0, 2);  // 320 triangles, chord sag visible
+  auto r = tetmesh::tetrahedralize(sphere, {});
+  TetMesh& mesh = r.mesh;
+  const std::size_t corners = mesh.nodes.size();
+  const auto rep = tetmesh::make_second_order(mesh, {});
+  EXPECT_EQ(mesh.tet_mid_nodes.size(), mesh.tets.size());
+  EXPECT_EQ(rep.boundary_edges, sphere.triangles.size() * 3 / 2);
+  EXPECT_GT(rep.curved, rep.boundary_edges * 9 / 10);
+  EXPECT_GT(rep.min_jacobian_ratio, 0.0);
+  // Straight mid-edge points of this radius-10 icosphere sit up to ~0.13 mm inside the sphere;
+  // curved ones must be much closer to it.
+  double worst_curved = 0, worst_straight = 0;
+  for (std::size_t t = 0; t < mesh.tets.size(); ++t)
+    for (std::size_t e = 0; e < 6; ++e) {
+      const auto node = static_cast<std::size_t>(mesh.tet_mid_nodes[t][e]);
+      ASSERT_GE(node, corners);
+      const double radius = mesh.nodes[node].norm();
+      if (radius > 9.5) worst_curved = std::max(worst_curved, std::abs(radius - 10.0));
+    }
+  TetMesh straight = r.mesh;
+  straight.nodes.resize(corners);
+  straight.tet_mid_nodes.clear();
+  tetmesh::SecondOrderParams flat;
+  flat.curve_boundary = false;
+  tetmesh::make_second_order(straight, flat);
+  for (std::size_t t = 0; t < straight.tets.size(); ++t)
+    for (std::size_t e = 0; e < 6; ++e) {
+      const double radius = straight.nodes[static_cast<std::size_t>(straight.tet_mid_nodes[t][e])].norm();
+      if (radius > 9.5) worst_straight = std::max(worst_straight, std::abs(radius - 10.0));
+    }
+  EXPECT_GT(worst_straight, 0.1) << "straight";
+  EXPECT_LT(worst_curved, worst_straight / 4) << "curved " << worst_curved;
 }
 
 }  // namespace
