@@ -6,6 +6,10 @@ ctmesh_add_library(exporters
   obj.cpp
   off.cpp
   export.cpp
+  fe_common.cpp
+  inp.cpp
+  vtu.cpp
+  msh.cpp
   threemf.cpp
   gltf.cpp)
 target_link_libraries(ctmesh_exporters PUBLIC ctmesh::core)
