@@ -7,12 +7,14 @@
 #include "check/topology.h"
 
 #include "check/edge_table.h"
+#include "check/predicates.h"
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
 #include <cstdint>
+#include <utility>
 
 namespace ctmesh::check {
 
@@ -31,6 +33,11 @@ std::array<int, 3> sorted(std::array<int, 3> t) {
 }  // namespace
 
 TopologyReport topology(const TriangleMesh& mesh, const TopologyParams& params) {
+  return detail::topology(mesh, params, nullptr);
+}
+
+TopologyReport detail::topology(const TriangleMesh& mesh, const TopologyParams& params,
+                                std::vector<std::uint8_t>* kept_out) {
   params.validate();
   const std::size_t kmax = params.max_examples;
   TopologyReport rep;
@@ -189,10 +196,12 @@ TopologyReport topology(const TriangleMesh& mesh, const TopologyParams& params) 
   rep.euler_characteristic = static_cast<int>(chi);
 
   // 8. Holes: chain the boundary half-edges (in their faces' direction) into loops.
-  struct HalfEdge { int from, to; };
+  struct HalfEdge { int from, to, face; };
   std::vector<HalfEdge> rim;
   for (const auto& e : table.edges)
-    if (e.count == 1) rim.push_back(table.edge_forward[e.begin] ? HalfEdge{e.a, e.b} : HalfEdge{e.b, e.a});
+    if (e.count == 1)
+      rim.push_back(table.edge_forward[e.begin] ? HalfEdge{e.a, e.b, table.edge_faces[e.begin]}
+                                                : HalfEdge{e.b, e.a, table.edge_faces[e.begin]});
   if (!rim.empty()) {
     std::vector<int> order(rim.size());
     for (std::size_t i = 0; i < rim.size(); ++i) order[i] = static_cast<int>(i);
@@ -210,16 +219,37 @@ TopologyReport topology(const TriangleMesh& mesh, const TopologyParams& params) 
       hole.first_vertex = rim[start].from;
       hole.position_mm = mesh.vertices[hole.first_vertex];
       int h = static_cast<int>(start);
+      std::vector<int> loop;
       while (h >= 0) {
         used[h] = 1;
+        loop.push_back(h);
         ++hole.edges;
         hole.perimeter_mm += (mesh.vertices[rim[h].to] - mesh.vertices[rim[h].from]).norm();
         if (rim[h].to == hole.first_vertex) break;
         h = next_from(rim[h].to);
       }
       rep.holes.push_back(hole);
+      // T-junctions: a loop vertex strictly inside another edge of the same loop (exact test).
+      if (loop.size() <= 2000) {
+        for (int hv : loop) {
+          const int v = rim[hv].from;
+          const Eigen::Vector3d& p = mesh.vertices[v];
+          for (int he : loop) {
+            const int a = rim[he].from, b = rim[he].to;
+            if (a == v || b == v) continue;
+            const Eigen::Vector3d &pa = mesh.vertices[a], &pb = mesh.vertices[b];
+            if (!p.allFinite() || !pa.allFinite() || !pb.allFinite() || !collinear(pa, pb, p)) continue;
+            const double t = (p - pa).dot(pb - pa);
+            if (t > 0 && t < (pb - pa).squaredNorm() && p != pa && p != pb) {
+              rep.t_junctions.add(Location{{rim[he].face, -1}, {v, a}, p}, kmax);
+              break;
+            }
+          }
+        }
+      }
     }
   }
+  if (kept_out) *kept_out = std::move(kept);
   return rep;
 }
 

@@ -12,6 +12,7 @@
 #include <nlohmann/json_fwd.hpp>
 
 #include <cstddef>
+#include <cstdint>
 #include <optional>
 #include <vector>
 
@@ -60,6 +61,9 @@ struct TopologyReport {
   Finding inconsistent_edges;    ///< two-face edges traversed in the same direction by both faces
   Finding non_manifold_vertices; ///< vertices whose faces form more than one edge-connected fan
   std::vector<Hole> holes;       ///< boundary loops, in order of their first boundary edge
+  Finding t_junctions;           ///< boundary vertices lying exactly inside a boundary edge of their own
+                                 ///< loop (a crack left by a split edge); vertices = (vertex, edge start),
+                                 ///< faces = the face of that edge. Loops above 2000 edges are not searched.
 
   Components components;               ///< face → component (duplicates share their original's);
                                        ///< invalid faces form singleton components
@@ -83,6 +87,11 @@ struct TopologyParams {
 
 /// Runs the combinatorial checks. Never throws on defective input (that is what it reports).
 TopologyReport topology(const TriangleMesh& mesh, const TopologyParams& params = {});
+
+namespace detail {
+/// topology() that also returns which faces took part in the edge analysis (valid, not duplicate).
+TopologyReport topology(const TriangleMesh& mesh, const TopologyParams& params, std::vector<std::uint8_t>* kept);
+}  // namespace detail
 
 nlohmann::json to_json(const Hole& hole);
 nlohmann::json to_json(const ComponentInfo& component);

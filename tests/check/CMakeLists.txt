@@ -1,1 +1,3 @@
-ctmesh_add_test(check SOURCES measures_topology_test.cpp shapes.cpp LIBS ctmesh::check)
+ctmesh_add_test(check
+  SOURCES measures_topology_test.cpp predicates_test.cpp check_mesh_test.cpp shapes.cpp defects.cpp
+  LIBS ctmesh::check)

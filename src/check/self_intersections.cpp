@@ -1,0 +1,244 @@
+// Broad phase: one box query per face, in the tree's leaf order (cache-coherent), each pair
+// tested once (j > i). Narrow phase: exact predicates, with shared vertices decided on
+// canonical ids so that coincident vertices with different indices also count as shared.
+#include "check/self_intersections.h"
+
+#include "check/aabb_tree.h"
+#include "check/predicates.h"
+#include "core/errors.h"
+#include "core/timer.h"
+
+#include <nlohmann/json.hpp>
+#include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_sort.h>
+
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <string>
+
+namespace ctmesh::check {
+
+void SelfIntersectionParams::validate() const {
+  if (!(near_fold_deg >= 0.0 && near_fold_deg <= 90.0))
+    throw InvalidParameter("SelfIntersectionParams::near_fold_deg must be in [0, 90], got " +
+                           std::to_string(near_fold_deg));
+}
+
+namespace detail {
+
+std::vector<int> canonical_vertices(const TriangleMesh& mesh) {
+  const int nv = static_cast<int>(mesh.vertices.size());
+  std::vector<int> order(nv), canon(nv);
+  std::iota(order.begin(), order.end(), 0);
+  std::iota(canon.begin(), canon.end(), 0);
+  const auto& p = mesh.vertices;
+  auto less = [&p](int a, int b) {
+    if (p[a].x() != p[b].x()) return p[a].x() < p[b].x();
+    if (p[a].y() != p[b].y()) return p[a].y() < p[b].y();
+    if (p[a].z() != p[b].z()) return p[a].z() < p[b].z();
+    return a < b;
+  };
+  // Non-finite vertices stay themselves (NaN breaks the ordering, so keep them out).
+  order.erase(std::remove_if(order.begin(), order.end(), [&p](int v) { return !p[v].allFinite(); }), order.end());
+  tbb::parallel_sort(order.begin(), order.end(), less);
+  for (std::size_t k = 1; k < order.size(); ++k)
+    if (p[order[k]] == p[order[k - 1]]) canon[order[k]] = canon[order[k - 1]];
+  return canon;
+}
+
+namespace {
+
+enum class PairResult { kNone, kIntersect, kNearFold };
+
+struct Tri {
+  Eigen::Vector3d p[3];
+  int id[3];
+};
+
+double opening_angle_deg(const Eigen::Vector3d& p, const Eigen::Vector3d& q, const Eigen::Vector3d& c,
+                         const Eigen::Vector3d& d) {
+  const Eigen::Vector3d e = (q - p).normalized();
+  const Eigen::Vector3d u = (c - p) - e * e.dot(c - p), w = (d - p) - e * e.dot(d - p);
+  return std::atan2(u.cross(w).norm(), u.dot(w)) * (180.0 / M_PI);
+}
+
+PairResult test_pair(const Tri& A, const Tri& B, double near_fold_deg) {
+  int sa[3], sb[3], shared = 0;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      if (A.id[i] == B.id[j]) {
+        sa[shared] = i;
+        sb[shared] = j;
+        ++shared;
+      }
+  if (shared == 0)
+    return triangles_intersect(A.p[0], A.p[1], A.p[2], B.p[0], B.p[1], B.p[2]) ? PairResult::kIntersect
+                                                                               : PairResult::kNone;
+  if (shared == 1) {
+    const int i = sa[0], j = sb[0];
+    const Eigen::Vector3d &a1 = A.p[(i + 1) % 3], &a2 = A.p[(i + 2) % 3];
+    const Eigen::Vector3d &b1 = B.p[(j + 1) % 3], &b2 = B.p[(j + 2) % 3];
+    return segment_triangle_intersect(a1, a2, B.p[0], B.p[1], B.p[2]) ||
+                   segment_triangle_intersect(b1, b2, A.p[0], A.p[1], A.p[2])
+               ? PairResult::kIntersect
+               : PairResult::kNone;
+  }
+  if (shared == 2) {
+    const Eigen::Vector3d& p = A.p[sa[0]];
+    const Eigen::Vector3d& q = A.p[sa[1]];
+    const Eigen::Vector3d& c = A.p[3 - sa[0] - sa[1]];
+    const Eigen::Vector3d& d = B.p[3 - sb[0] - sb[1]];
+    if (orient3d(p, q, c, d) == 0) {
+      // Coplanar: folded onto each other iff c and d are on the same side of pq. Project on a
+      // plane where (p, q, c) is not degenerate.
+      for (int drop = 0; drop < 3; ++drop) {
+        const int x = (drop + 1) % 3, y = (drop + 2) % 3;
+        const int oc = orient2d(p[x], p[y], q[x], q[y], c[x], c[y]);
+        if (oc == 0) continue;
+        const int od = orient2d(p[x], p[y], q[x], q[y], d[x], d[y]);
+        return oc == od ? PairResult::kIntersect : PairResult::kNone;
+      }
+      return PairResult::kNone;
+    }
+    if (near_fold_deg > 0 && opening_angle_deg(p, q, c, d) < near_fold_deg) return PairResult::kNearFold;
+    return PairResult::kNone;
+  }
+  return PairResult::kIntersect;  // three shared positions: coincident triangles
+}
+
+// A point of the intersection of two intersecting triangles, for the report (floating point).
+Eigen::Vector3d intersection_point(const Tri& A, const Tri& B) {
+  for (int pass = 0; pass < 2; ++pass) {
+    const Tri& S = pass == 0 ? A : B;
+    const Tri& T = pass == 0 ? B : A;
+    const Eigen::Vector3d n = (T.p[1] - T.p[0]).cross(T.p[2] - T.p[0]);
+    for (int e = 0; e < 3; ++e) {
+      const Eigen::Vector3d &p = S.p[e], &q = S.p[(e + 1) % 3];
+      bool endpoint_shared = false;
+      for (int k = 0; k < 3; ++k)
+        endpoint_shared = endpoint_shared || S.id[e] == T.id[k] || S.id[(e + 1) % 3] == T.id[k];
+      if (endpoint_shared) continue;
+      if (!segment_triangle_intersect(p, q, T.p[0], T.p[1], T.p[2])) continue;
+      const double dp = n.dot(p - T.p[0]), dq = n.dot(q - T.p[0]);
+      if (dp != dq) return p + (q - p) * (dp / (dp - dq));
+      return 0.5 * (p + q);
+    }
+  }
+  return (A.p[0] + A.p[1] + A.p[2] + B.p[0] + B.p[1] + B.p[2]) / 6.0;
+}
+
+struct Hit {
+  int f, g;
+  PairResult kind;
+};
+
+}  // namespace
+
+SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const std::vector<std::uint8_t>& use_face,
+                                               const std::vector<int>& canonical,
+                                               const SelfIntersectionParams& params) {
+  params.validate();
+  Stopwatch watch;
+  SelfIntersectionReport rep;
+  const AabbTree tree(mesh, use_face);
+  const auto& items = tree.items();
+  rep.faces_tested = items.size();
+  auto tri = [&](int f) {
+    Tri t;
+    for (int k = 0; k < 3; ++k) {
+      const int v = mesh.triangles[f][k];
+      t.p[k] = mesh.vertices[v];
+      t.id[k] = canonical[v];
+    }
+    return t;
+  };
+  struct Local {
+    std::vector<Hit> hits;
+    std::size_t candidates = 0;
+  };
+  tbb::enumerable_thread_specific<Local> locals;
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, items.size(), 2048), [&](const tbb::blocked_range<std::size_t>& r) {
+    Local& local = locals.local();
+    for (std::size_t k = r.begin(); k < r.end(); ++k) {
+      const int f = items[k];
+      const Tri A = tri(f);
+      tree.query(tree.face_box(f), [&](int g) {
+        if (g <= f) return;
+        ++local.candidates;
+        const PairResult res = test_pair(A, tri(g), params.near_fold_deg);
+        if (res != PairResult::kNone) local.hits.push_back({f, g, res});
+      });
+    }
+  });
+  std::vector<Hit> hits;
+  for (auto& l : locals) {
+    rep.candidate_pairs += l.candidates;
+    hits.insert(hits.end(), l.hits.begin(), l.hits.end());
+  }
+  std::sort(hits.begin(), hits.end(), [](const Hit& x, const Hit& y) { return x.f != y.f ? x.f < y.f : x.g < y.g; });
+  std::vector<int> involved;
+  for (const Hit& h : hits) {
+    const Tri A = tri(h.f), B = tri(h.g);
+    if (h.kind == PairResult::kIntersect) {
+      const bool keep = rep.intersecting_pairs.examples.size() < params.max_examples;
+      rep.intersecting_pairs.add(Location{{h.f, h.g}, {-1, -1}, keep ? intersection_point(A, B) : Eigen::Vector3d::Zero()},
+                                 params.max_examples);
+      involved.push_back(h.f);
+      involved.push_back(h.g);
+    } else {
+      int shared[2] = {-1, -1}, n = 0;
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j)
+          if (A.id[i] == B.id[j] && n < 2) shared[n++] = mesh.triangles[h.f][i];
+      rep.near_folds.add(Location{{h.f, h.g}, {shared[0], shared[1]},
+                                  0.5 * (mesh.vertices[shared[0]] + mesh.vertices[shared[1]])},
+                         params.max_examples);
+    }
+  }
+  std::sort(involved.begin(), involved.end());
+  rep.faces_involved = static_cast<std::size_t>(std::unique(involved.begin(), involved.end()) - involved.begin());
+  rep.seconds = watch.seconds();
+  return rep;
+}
+
+}  // namespace detail
+
+SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const SelfIntersectionParams& params) {
+  params.validate();
+  const int nf = static_cast<int>(mesh.triangles.size());
+  std::vector<std::uint8_t> use(nf, 0);
+  const std::vector<int> canon = detail::canonical_vertices(mesh);
+  // Duplicates by sorted index triple (the first copy is kept).
+  std::vector<std::pair<std::array<int, 3>, int>> keys;
+  keys.reserve(nf);
+  for (int f = 0; f < nf; ++f) {
+    const auto& t = mesh.triangles[f];
+    bool ok = true;
+    for (int v : t) ok = ok && v >= 0 && v < static_cast<int>(mesh.vertices.size()) && mesh.vertices[v].allFinite();
+    if (!ok || t[0] == t[1] || t[1] == t[2] || t[0] == t[2]) continue;
+    if (collinear(mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]])) continue;
+    auto s = t;
+    std::sort(s.begin(), s.end());
+    keys.push_back({s, f});
+  }
+  tbb::parallel_sort(keys.begin(), keys.end());
+  for (std::size_t k = 0; k < keys.size(); ++k)
+    if (k == 0 || keys[k].first != keys[k - 1].first) use[keys[k].second] = 1;
+  return detail::find_self_intersections(mesh, use, canon, params);
+}
+
+nlohmann::json to_json(const SelfIntersectionReport& r) {
+  return {{"intersecting_pairs", to_json(r.intersecting_pairs)},
+          {"near_folds", to_json(r.near_folds)},
+          {"faces_involved", r.faces_involved},
+          {"candidate_pairs", r.candidate_pairs},
+          {"faces_tested", r.faces_tested},
+          {"seconds", r.seconds}};
+}
+
+}  // namespace ctmesh::check

@@ -1,0 +1,60 @@
+#pragma once
+/// \file self_intersections.h
+/// Self-intersection test of a triangle mesh (ALGORITHMS §10.7): an AABB tree over the
+/// triangles, then exact triangle–triangle predicates (check/predicates.h) on every pair of
+/// overlapping boxes. Pairs that share an edge intersect only when they fold onto each other
+/// (coplanar, third vertices on the same side); pairs that share one vertex intersect when an
+/// opposite edge of one meets the other (this covers the coplanar overlap case too); vertices
+/// at identical positions count as shared. Also finds near folds: edge-adjacent pairs whose
+/// dihedral opening angle is below a tolerance (TetGen rejects those at 0.1°).
+
+#include "check/findings.h"
+#include "core/mesh.h"
+
+#include <nlohmann/json_fwd.hpp>
+
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+namespace ctmesh::check {
+
+/// Parameters of find_self_intersections().
+struct SelfIntersectionParams {
+  /// Edge-adjacent faces whose opening angle (0° = folded flat onto each other, 180° = flat
+  /// continuation) is in (0, near_fold_deg) are reported as near self-intersections. TetGen's
+  /// tolerance is 0.1°. In [0, 90]; 0 disables the near-fold check.
+  double near_fold_deg = 0.1;
+  std::size_t max_examples = 10;  ///< located examples kept per finding
+  /// \throws InvalidParameter naming the field when out of range.
+  void validate() const;
+};
+
+/// What find_self_intersections() found.
+struct SelfIntersectionReport {
+  Finding intersecting_pairs;  ///< face pairs (faces[0] < faces[1]) with a common point that is
+                               ///< not a shared vertex or edge; position = a point of the intersection
+  Finding near_folds;          ///< edge-adjacent pairs folded to less than near_fold_deg (not intersecting)
+  std::size_t faces_involved = 0;     ///< distinct faces in intersecting pairs
+  std::size_t candidate_pairs = 0;    ///< box-overlapping pairs given to the exact test
+  std::size_t faces_tested = 0;       ///< faces in the tree (valid, finite, non-degenerate, not duplicate)
+  double seconds = 0.0;               ///< wall time
+};
+
+/// Runs the test on all faces that have valid indices, finite coordinates, non-collinear
+/// vertices and are not duplicates of an earlier face (those are reported by other checks).
+SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const SelfIntersectionParams& params = {});
+
+namespace detail {
+/// Same, on the faces with use_face[f] != 0 (which must satisfy the conditions above).
+/// `canonical[v]` maps each vertex to the first vertex at the same position.
+SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const std::vector<std::uint8_t>& use_face,
+                                               const std::vector<int>& canonical,
+                                               const SelfIntersectionParams& params);
+/// canonical[v] = lowest vertex index at exactly the same position as v (non-finite: itself).
+std::vector<int> canonical_vertices(const TriangleMesh& mesh);
+}  // namespace detail
+
+nlohmann::json to_json(const SelfIntersectionReport& report);
+
+}  // namespace ctmesh::check

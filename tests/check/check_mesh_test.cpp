@@ -1,0 +1,271 @@
+// check_mesh() on the defect corpus (each defect found by exactly the right checks), the
+// self-intersection broad phase against brute force, near folds, statistics and the gate.
+#include "check/check_mesh.h"
+#include "check/predicates.h"
+#include "core/errors.h"
+#include "defects.h"
+#include "shapes.h"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <random>
+
+using namespace ctmesh;
+using namespace ctmesh::check;
+using Eigen::Vector3d;
+
+namespace {
+
+std::set<std::string> checks_fired(const CheckReport& r) {
+  std::set<std::string> s;
+  const TopologyReport& t = r.topology;
+  auto add = [&s](const char* name, const Finding& f) {
+    if (f.count > 0) s.insert(name);
+  };
+  add("out_of_range_faces", t.out_of_range_faces);
+  add("repeated_index_faces", t.repeated_index_faces);
+  add("duplicate_faces", t.duplicate_faces);
+  add("unreferenced_vertices", t.unreferenced_vertices);
+  add("boundary_edges", t.boundary_edges);
+  add("non_manifold_edges", t.non_manifold_edges);
+  add("inconsistent_edges", t.inconsistent_edges);
+  add("non_manifold_vertices", t.non_manifold_vertices);
+  add("t_junctions", t.t_junctions);
+  add("non_finite_vertices", r.non_finite_vertices);
+  add("duplicate_vertices", r.duplicate_vertices);
+  add("degenerate_faces", r.degenerate_faces);
+  add("inward_shells", r.inward_shells);
+  add("tiny_shells", r.tiny_shells);
+  add("self_intersections", r.self_intersections.intersecting_pairs);
+  add("near_folds", r.self_intersections.near_folds);
+  return s;
+}
+
+std::string join(const std::set<std::string>& s) {
+  std::string out;
+  for (const auto& x : s) out += x + " ";
+  return out;
+}
+
+}  // namespace
+
+TEST(CheckMesh, DefectCorpusEachFoundByExactlyTheRightCheck) {
+  for (const auto& dc : test::defect_corpus()) {
+    const CheckReport r = check_mesh(dc.mesh);
+    EXPECT_EQ(join(checks_fired(r)), join(dc.expected)) << dc.name;
+    const GateResult g = apply_gate(r, GateParams::for_profile(Profile::kPrint));
+    EXPECT_EQ(g.passed, dc.expected.empty()) << dc.name;
+  }
+}
+
+TEST(CheckMesh, LocatesTheDefects) {
+  const auto corpus = test::defect_corpus();
+  auto find = [&](const std::string& name) {
+    for (const auto& c : corpus)
+      if (c.name == name) return c.mesh;
+    ADD_FAILURE() << name;
+    return TriangleMesh{};
+  };
+  {
+    const CheckReport r = check_mesh(find("t_junction"));
+    ASSERT_EQ(r.topology.t_junctions.count, 1u);
+    EXPECT_NEAR((r.topology.t_junctions.examples[0].position_mm - Vector3d(1, 1, 0)).norm(), 0.0, 1e-15);
+    ASSERT_EQ(r.topology.holes.size(), 1u);
+    EXPECT_NEAR(r.topology.holes[0].perimeter_mm, 4 * std::sqrt(2.0), 1e-12);
+  }
+  {
+    const CheckReport r = check_mesh(find("nan_vertex"));
+    ASSERT_EQ(r.non_finite_vertices.count, 1u);
+    EXPECT_EQ(r.non_finite_vertices.examples[0].vertices[0], 7);
+  }
+  {
+    const CheckReport r = check_mesh(find("overlapping_shells"));
+    EXPECT_GT(r.self_intersections.intersecting_pairs.count, 10u);
+    // Every reported position lies on both spheres' intersection circle (x = 5, |yz| = √75),
+    // up to the chordal error of the tessellation.
+    for (const auto& l : r.self_intersections.intersecting_pairs.examples) {
+      EXPECT_NEAR(l.position_mm.norm(), 10.0, 0.3);
+      EXPECT_NEAR((l.position_mm - Vector3d(10, 0.3, 0.2)).norm(), 10.0, 0.3);
+      EXPECT_NE(r.topology.components.face_component[l.faces[0]], r.topology.components.face_component[l.faces[1]]);
+    }
+  }
+  {
+    const CheckReport r = check_mesh(find("clean_cavity"));
+    ASSERT_EQ(r.nesting_depth.size(), 2u);
+    EXPECT_EQ(r.nesting_depth[0], 0);
+    EXPECT_EQ(r.nesting_depth[1], 1);
+    EXPECT_NEAR(r.volume_mm3, r.topology.component_info[0].signed_volume_mm3 + r.topology.component_info[1].signed_volume_mm3,
+                1e-9);
+  }
+}
+
+TEST(CheckMesh, BroadPhaseMatchesBruteForce) {
+  // A crumpled sphere: vertices moved randomly by up to 60 % of the edge length, so that many
+  // non-adjacent and adjacent faces intersect. The tree must find exactly the brute-force pairs.
+  TriangleMesh m = test::icosphere(10.0, 6);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (auto& p : m.vertices) p += 1.2 * Vector3d(u(rng), u(rng), u(rng));
+  CheckParams params;
+  params.max_examples = 1000000;
+  params.near_fold_deg = 0;
+  const CheckReport r = check_mesh(m, params);
+  std::size_t brute = 0;
+  const int nf = static_cast<int>(m.triangles.size());
+  for (int f = 0; f < nf; ++f)
+    for (int g = f + 1; g < nf; ++g) {
+      const auto &a = m.triangles[f], &b = m.triangles[g];
+      int shared = 0, sa = -1, sb = -1, sa2 = -1, sb2 = -1;
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j)
+          if (a[i] == b[j]) {
+            if (shared == 0) { sa = i; sb = j; } else { sa2 = i; sb2 = j; }
+            ++shared;
+          }
+      const auto& P = m.vertices;
+      bool hit = false;
+      if (shared == 0) {
+        hit = triangles_intersect(P[a[0]], P[a[1]], P[a[2]], P[b[0]], P[b[1]], P[b[2]]);
+      } else if (shared == 1) {
+        hit = segment_triangle_intersect(P[a[(sa + 1) % 3]], P[a[(sa + 2) % 3]], P[b[0]], P[b[1]], P[b[2]]) ||
+              segment_triangle_intersect(P[b[(sb + 1) % 3]], P[b[(sb + 2) % 3]], P[a[0]], P[a[1]], P[a[2]]);
+      } else {
+        // Shared edge: intersect only when coplanar and folded; random coordinates never are.
+        (void)sa2;
+        (void)sb2;
+        hit = orient3d(P[a[0]], P[a[1]], P[a[2]], P[b[3 - sb - sb2]]) == 0;
+      }
+      brute += hit;
+    }
+  EXPECT_GT(brute, 0u);
+  EXPECT_EQ(r.self_intersections.intersecting_pairs.count, brute);
+  EXPECT_LT(r.self_intersections.candidate_pairs, static_cast<std::size_t>(nf) * 40);
+}
+
+TEST(CheckMesh, NearFoldAndExactFold) {
+  // Two faces on the edge (0,0,0)–(1,0,0); the second opens by 0.05° from the first.
+  const double a = 0.05 * M_PI / 180;
+  TriangleMesh m;
+  m.vertices = {{0, 0, 0}, {1, 0, 0}, {0.5, 1, 0}, {0.5, std::cos(a), std::sin(a)}};
+  m.triangles = {{0, 1, 2}, {1, 0, 3}};
+  CheckReport r = check_mesh(m);
+  EXPECT_EQ(r.self_intersections.near_folds.count, 1u);
+  EXPECT_EQ(r.self_intersections.intersecting_pairs.count, 0u);
+  // At 0.2° it is no longer near (tolerance 0.1°).
+  const double b = 0.2 * M_PI / 180;
+  m.vertices[3] = {0.5, std::cos(b), std::sin(b)};
+  EXPECT_EQ(check_mesh(m).self_intersections.near_folds.count, 0u);
+  // Exactly coplanar on the same side: a real (folded) intersection.
+  m.vertices[3] = {0.3, 1, 0};
+  r = check_mesh(m);
+  EXPECT_EQ(r.self_intersections.intersecting_pairs.count, 1u);
+  EXPECT_EQ(r.self_intersections.near_folds.count, 0u);
+  // Coplanar on the other side: flat, fine.
+  m.vertices[3] = {0.3, -1, 0};
+  EXPECT_EQ(check_mesh(m).self_intersections.intersecting_pairs.count, 0u);
+}
+
+TEST(CheckMesh, DegenerateFacesAndStatistics) {
+  TriangleMesh m;
+  m.vertices = {{0, 0, 0}, {1, 0, 0}, {0.5, std::sqrt(3.0) / 2, 0}, {3, 0, 0}, {4, 0, 0}, {5, 1e-5, 0}};
+  m.triangles = {{0, 1, 2}, {3, 4, 5}};  // equilateral, and a needle with ρ ≈ 4e-5
+  CheckParams p;
+  p.radius_ratio_bins = 20;
+  const CheckReport r = check_mesh(m, p);
+  EXPECT_EQ(r.degenerate_faces.count, 1u);
+  EXPECT_EQ(r.degenerate_faces.examples.at(0).faces[0], 1);
+  EXPECT_EQ(r.quality.faces, 2u);
+  EXPECT_EQ(r.quality.worst_face, 1);
+  EXPECT_NEAR(r.quality.radius_ratio_min, radius_ratio(m.vertices[3], m.vertices[4], m.vertices[5]), 1e-15);
+  ASSERT_EQ(r.quality.radius_ratio_histogram.size(), 20u);
+  EXPECT_EQ(r.quality.radius_ratio_histogram.front(), 1u);
+  EXPECT_EQ(r.quality.radius_ratio_histogram.back(), 1u);
+  EXPECT_NEAR(r.quality.edge_min_mm, 1.0, 1e-12);
+  EXPECT_NEAR(r.quality.min_angle_deg, min_angle_deg(m.vertices[3], m.vertices[4], m.vertices[5]), 1e-12);
+  EXPECT_NEAR(r.area_mm2, std::sqrt(3.0) / 4 + 0.5e-5, 1e-12);
+}
+
+TEST(CheckMesh, SphereStatistics) {
+  const TriangleMesh s = test::icosphere(10.0, 8);
+  const CheckReport r = check_mesh(s);
+  const GateResult g = apply_gate(r, GateParams::for_profile(Profile::kFem));
+  EXPECT_TRUE(g.passed) << format_report(r, &g);
+  EXPECT_GT(r.quality.radius_ratio_min, 0.8);  // geodesic spheres are nearly equilateral
+  EXPECT_GE(r.quality.radius_ratio_p5, r.quality.radius_ratio_min);
+  EXPECT_LE(r.quality.radius_ratio_p5, r.quality.radius_ratio_median);
+  std::size_t total = 0;
+  for (auto n : r.quality.radius_ratio_histogram) total += n;
+  EXPECT_EQ(total, s.triangles.size());
+  EXPECT_NEAR(r.bbox.extent_mm().x(), 20.0, 1e-9);
+  EXPECT_EQ(r.topology.component_info[0].genus.value_or(-1), 0);
+  const nlohmann::json j = to_json(r);
+  EXPECT_EQ(j["quality"]["radius_ratio"]["histogram"].size(), 10u);
+  EXPECT_EQ(j["components"][0]["nesting_depth"], 0);
+  EXPECT_TRUE(j["self_intersection_free"].get<bool>());
+}
+
+TEST(Gate, RulesThresholdsAndOverrides) {
+  TriangleMesh m = test::icosphere(10.0, 4);
+  m.triangles.erase(m.triangles.begin());
+  const CheckReport r = check_mesh(m);
+  GateParams print = GateParams::for_profile(Profile::kPrint);
+  GateResult g = apply_gate(r, print);
+  ASSERT_FALSE(g.passed);
+  ASSERT_EQ(g.violations.size(), 1u);
+  EXPECT_EQ(g.violations[0].rule, "closed");
+  EXPECT_FALSE(g.violations[0].where.empty());
+  print.require_closed = false;
+  EXPECT_TRUE(apply_gate(r, print).passed);
+
+  // fem thresholds on a clean but coarse mesh: the torus with 48 × 4 segments has long thin faces.
+  const CheckReport t = check_mesh(test::torus(10, 3, 48, 4));
+  EXPECT_TRUE(apply_gate(t, GateParams::for_profile(Profile::kPrint)).passed);
+  GateParams fem = GateParams::for_profile(Profile::kFem);
+  g = apply_gate(t, fem);
+  EXPECT_FALSE(g.passed);
+  bool saw_rr = false;
+  for (const auto& v : g.violations) saw_rr = saw_rr || v.rule.rfind("min_", 0) == 0;
+  EXPECT_TRUE(saw_rr) << nlohmann::json(to_json(g)).dump();
+  fem.min_radius_ratio = 0;
+  fem.min_radius_ratio_p5 = 0;
+  fem.min_angle_deg = 0;
+  EXPECT_TRUE(apply_gate(t, fem).passed);
+
+  EXPECT_FALSE(apply_gate(check_mesh(TriangleMesh{}), print).passed);
+  EXPECT_EQ(apply_gate(check_mesh(TriangleMesh{}), print).violations.at(0).rule, "empty");
+  GateParams bad;
+  bad.min_angle_deg = 70;
+  EXPECT_THROW(bad.validate(), InvalidParameter);
+  EXPECT_THROW(parse_profile("cnc"), InvalidParameter);
+  EXPECT_EQ(parse_profile("fem"), Profile::kFem);
+  CheckParams cp;
+  cp.degenerate_radius_ratio = 1.5;
+  EXPECT_THROW(cp.validate(), InvalidParameter);
+  // Skipping the self-intersection test makes the gate fail rather than pass silently.
+  CheckParams no_si;
+  no_si.self_intersections = false;
+  const GateResult skipped = apply_gate(check_mesh(test::icosphere(5, 2), no_si), GateParams::for_profile(Profile::kPrint));
+  EXPECT_FALSE(skipped.passed);
+  EXPECT_EQ(skipped.violations.at(0).rule, "self_intersections");
+}
+
+TEST(Gate, DocumentedDefaults) {
+  const CheckParams c;
+  EXPECT_TRUE(c.self_intersections);
+  EXPECT_EQ(c.near_fold_deg, 0.1);
+  EXPECT_EQ(c.degenerate_radius_ratio, 1e-3);
+  EXPECT_EQ(c.degenerate_area_mm2, 1e-10);
+  EXPECT_EQ(c.tiny_shell_volume_mm3, 1.0);
+  EXPECT_EQ(c.tiny_shell_fraction, 1e-3);
+  EXPECT_EQ(c.radius_ratio_bins, 10);
+  const GateParams f = GateParams::for_profile(Profile::kFem);
+  EXPECT_EQ(f.min_radius_ratio, 0.1);
+  EXPECT_EQ(f.min_radius_ratio_p5, 0.4);
+  EXPECT_EQ(f.min_angle_deg, 5.0);
+  EXPECT_TRUE(f.require_no_near_folds);
+  const GateParams p = GateParams::for_profile(Profile::kPrint);
+  EXPECT_EQ(p.min_radius_ratio, 0.0);
+  EXPECT_FALSE(p.require_no_near_folds);
+}

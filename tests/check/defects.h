@@ -1,0 +1,28 @@
+#pragma once
+/// \file defects.h
+/// The defect corpus of tests/check: each mesh carries exactly one kind of defect on an
+/// otherwise clean closed shape (geometry in defects.cpp comments).
+
+#include "core/mesh.h"
+
+#include <set>
+#include <string>
+#include <vector>
+
+namespace ctmesh::test {
+
+struct DefectCase {
+  std::string name;
+  TriangleMesh mesh;
+  /// The checks (names as in checks_fired()) that must fire, and no others.
+  std::set<std::string> expected;
+};
+
+/// hole, flipped_patch, duplicate_face, bow_tie, fin, overlapping_shells, fold, t_junction,
+/// tiny_shell, inward_shell, nan_vertex; plus clean shapes with an empty expectation.
+std::vector<DefectCase> defect_corpus();
+
+/// Removes vertices no face references (renumbering the faces).
+TriangleMesh compact(const TriangleMesh& mesh);
+
+}  // namespace ctmesh::test
