@@ -1,0 +1,50 @@
+// ctmesh_surface_bench: measured figures of reconstruct_surface() against the analytic truth
+// for phantom shapes (sphere, torus, vertebra) at 0.352×0.352×{1.0, 0.5} mm, noise 20 HU,
+// random rotation. Not a unit test (a few seconds per case); prints one line per case.
+// Usage: ctmesh_surface_bench [shape ...]   (default: sphere torus vertebra)
+#include "e2e.h"
+
+#include <cstdio>
+#include <iostream>
+#include <string>
+#include <vector>
+
+using namespace ctmesh;
+using namespace ctmesh::surface;
+using namespace ctmesh::surface::test;
+
+int main(int argc, char** argv) {
+  std::vector<std::string> shapes;
+  for (int i = 1; i < argc; ++i) shapes.emplace_back(argv[i]);
+  if (shapes.empty()) shapes = {"sphere", "torus", "vertebra"};
+  std::printf("| shape | dz mm | closed | genus (truth) | mean mm | RMS mm | max mm | normal RMS deg | dV %% | dA %% | rr mean | rr min | rr>0.8 | tris | MC tris | ratio | points s | MC s | surface s |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+  for (const auto& name : shapes) {
+    for (double dz : {1.0, 0.5}) {
+      phantom::PhantomParams pp;
+      pp.shape = phantom::shape_kind_from_string(name);
+      if (pp.shape == phantom::ShapeKind::sphere) pp.dims.radius_mm = 6.0;
+      pp.spacing_mm = {0.352, 0.352, dz};
+      pp.noise_hu = 20.0;
+      pp.seed = 3;
+      const E2eRun r = run_e2e(pp);
+      double ref_a = r.ph.truth.has_closed_form_measures() ? r.ph.truth.exact_area_mm2() : 0.0;
+      double ref_v = r.ph.truth.has_closed_form_measures() ? r.ph.truth.exact_volume_mm3() : r.ph.report.exact_volume_mm3;
+      if (!r.ph.truth.has_closed_form_measures()) {
+        const phantom::SurfaceMeasure sm = phantom::measure_surface(r.ph.truth, 0.1);
+        ref_a = sm.area_extrapolated_mm2;
+        ref_v = sm.volume_extrapolated_mm3;
+      }
+      const TruthQuality q = truth_quality(r.result.mesh, r.ph.volume.grid, r.ph.truth, ref_v, ref_a);
+      std::printf("| %s | %.1f | %s | %d (%d) | %.4f | %.4f | %.3f | %.2f | %+.3f | %+.3f | %.3f | %.3f | %.3f | %zu | %zu | %.2f | %.2f | %.2f | %.2f |\n",
+                  name.c_str(), dz, q.closed_oriented ? "yes" : "NO", q.genus, r.ph.truth.genus(), q.dist_mean,
+                  q.dist_rms, q.dist_max, q.normal_rms_deg, 100 * q.volume_err, 100 * q.area_err, q.rr_mean,
+                  q.rr_min, q.rr_above_08, q.triangles, r.carrier.triangles.size(),
+                  static_cast<double>(q.triangles) / static_cast<double>(r.carrier.triangles.size()), r.seconds_points,
+                  r.seconds_mc, r.seconds_surface);
+      std::fflush(stdout);
+      if (argc > 1 && std::string(argv[1]) == "-v") std::cerr << nlohmann::json(to_json(r.result.report)).dump(1) << "\n";
+    }
+  }
+  return 0;
+}
