@@ -4,6 +4,8 @@
 // Usage: ctmesh_surface_bench [shape ...]   (default: sphere torus vertebra)
 #include "e2e.h"
 
+#include <nlohmann/json.hpp>
+
 #include <cstdio>
 #include <iostream>
 #include <string>
