@@ -3,6 +3,7 @@
 #include "core/errors.h"
 #include "core/timer.h"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 #include <string>
@@ -18,19 +19,22 @@ namespace {
 }
 
 /// Means of u over φ >= 0 and φ < 0; a side with no pixel keeps the previous value.
-void region_means(const float* u, const float* phi, std::size_t n, double& c1, double& c2) {
+void region_means(const float* u, const float* phi, const unsigned char* active, std::size_t n, double& c1,
+                  double& c2) {
   double s1 = 0, s2 = 0;
-  std::size_t n1 = 0;
+  std::size_t n1 = 0, n2 = 0;
   for (std::size_t p = 0; p < n; ++p) {
+    if (active && !active[p]) continue;
     if (phi[p] >= 0.0f) {
       s1 += u[p];
       ++n1;
     } else {
       s2 += u[p];
+      ++n2;
     }
   }
   if (n1 > 0) c1 = s1 / static_cast<double>(n1);
-  if (n1 < n) c2 = s2 / static_cast<double>(n - n1);
+  if (n2 > 0) c2 = s2 / static_cast<double>(n2);
 }
 
 }  // namespace
@@ -47,7 +51,8 @@ void ChanVeseParams::validate() const {
   if (!(std::isfinite(tolerance_px) && tolerance_px >= 0)) bad("tolerance_px", tolerance_px, "finite and >= 0");
 }
 
-ChanVeseSliceStats chan_vese_2d(const float* u, int w, int h, float* phi, const ChanVeseParams& params) {
+ChanVeseSliceStats chan_vese_2d(const float* u, int w, int h, float* phi, const ChanVeseParams& params,
+                                const unsigned char* active) {
   params.validate();
   if (w < 1 || h < 1 || u == nullptr || phi == nullptr)
     throw InvalidParameter("chan_vese_2d: image size " + std::to_string(w) + "x" + std::to_string(h) +
@@ -63,9 +68,11 @@ ChanVeseSliceStats chan_vese_2d(const float* u, int w, int h, float* phi, const 
   const double delta_scale = params.dt * eps / M_PI;
   const double eps2 = eps * eps;
 
+  std::size_t n_active = n;
+  if (active) n_active = static_cast<std::size_t>(std::count_if(active, active + n, [](unsigned char a) { return a != 0; }));
   ChanVeseSliceStats st;
   double c1 = 0, c2 = 0;
-  region_means(u, phi, n, c1, c2);
+  region_means(u, phi, active, n, c1, c2);
   for (int it = 0; it < params.iterations; ++it) {
     double sum_sq = 0;
     for (int y = 0; y < h; ++y) {
@@ -74,7 +81,9 @@ ChanVeseSliceStats chan_vese_2d(const float* u, int w, int h, float* phi, const 
       const float* up = y > 0 ? row - w : row;         // N (y - 1)
       const float* down = y + 1 < h ? row + w : row;   // S (y + 1)
       const float* urow = u + static_cast<std::size_t>(y) * static_cast<std::size_t>(w);
+      const unsigned char* arow = active ? active + static_cast<std::size_t>(y) * static_cast<std::size_t>(w) : nullptr;
       for (int x = 0; x < w; ++x) {
+        if (arow && !arow[x]) continue;
         const double p0 = row[x];
         const double pE = x + 1 < w ? row[x + 1] : p0;
         const double pW = x > 0 ? row[x - 1] : p0;
@@ -95,13 +104,14 @@ ChanVeseSliceStats chan_vese_2d(const float* u, int w, int h, float* phi, const 
         sum_sq += (p1 - p0) * (p1 - p0);
       }
     }
-    region_means(u, phi, n, c1, c2);
+    region_means(u, phi, active, n, c1, c2);
     st.iterations = it + 1;
-    st.rms_change_px = std::sqrt(sum_sq / static_cast<double>(n));
+    st.rms_change_px = n_active ? std::sqrt(sum_sq / static_cast<double>(n_active)) : 0.0;
     if (params.tolerance_px > 0 && st.iterations >= 2 && st.rms_change_px <= params.tolerance_px) break;
   }
   if (c1 < c2) {
-    for (std::size_t p = 0; p < n; ++p) phi[p] = -phi[p];
+    for (std::size_t p = 0; p < n; ++p)
+      if (!active || active[p]) phi[p] = -phi[p];
     std::swap(c1, c2);
     st.negated = true;
   }

@@ -45,8 +45,12 @@ struct ChanVeseSliceStats {
 /// term explicitly, replicated borders; c1, c2 are recomputed after every sweep (an empty
 /// side keeps its previous mean). Afterwards, if c1 < c2, φ is negated (§3.5) so that the
 /// inside is the bright region.
+/// When `active` is given (w·h flags), only pixels with active != 0 are evolved and enter
+/// c1, c2 and the RMS change (a narrow band around the bone); the others keep their φ and act
+/// as fixed neighbours.
 /// \pre u and phi hold w·h finite values, w, h >= 1.
 /// \throws InvalidParameter for invalid params or sizes.
-ChanVeseSliceStats chan_vese_2d(const float* u, int w, int h, float* phi, const ChanVeseParams& params = {});
+ChanVeseSliceStats chan_vese_2d(const float* u, int w, int h, float* phi, const ChanVeseParams& params = {},
+                                const unsigned char* active = nullptr);
 
 }  // namespace ctmesh::segment

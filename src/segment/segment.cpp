@@ -90,8 +90,9 @@ int nearest_slice(const Grid& g, double z) {
 }
 
 /// Runs Chan–Vese on every slice (§3); fills `mask` (in: initial threshold mask, out: CV mask)
-/// and `phi`.
-void run_chan_vese(const Volume& vol, const SegmentParams& p, Mask& mask, std::vector<float>& phi,
+/// and `phi`. With a body mask, only initial pixels inside the body seed the contour (so a
+/// couch or table neither widens the ROI nor drags c2 towards air).
+void run_chan_vese(const Volume& vol, const SegmentParams& p, const Mask* body, Mask& mask, std::vector<float>& phi,
                    ChanVeseSummary& sum) {
   const Grid& g = vol.grid;
   const int nx = g.nx, ny = g.ny, nz = g.nz;
@@ -116,6 +117,7 @@ void run_chan_vese(const Volume& vol, const SegmentParams& p, Mask& mask, std::v
   const int mx = static_cast<int>(std::ceil(p.roi_margin_mm / g.spacing_x_mm));
   const int my = static_cast<int>(std::ceil(p.roi_margin_mm / g.spacing_y_mm));
   const float clip = static_cast<float>(p.init_clip_px);
+  const double pixel_mm = std::sqrt(g.spacing_x_mm * g.spacing_y_mm);  // band width in pixels
 
   std::vector<ChanVeseSliceStats> stats(static_cast<std::size_t>(nz));
   std::vector<char> ran(static_cast<std::size_t>(nz), 0);
@@ -123,6 +125,10 @@ void run_chan_vese(const Volume& vol, const SegmentParams& p, Mask& mask, std::v
 
   tbb::parallel_for(0, nz, [&](int k) {
     std::uint8_t* m = mask.labels.data() + plane * static_cast<std::size_t>(k);
+    if (body) {
+      const std::uint8_t* b = body->labels.data() + plane * static_cast<std::size_t>(k);
+      for (std::size_t v = 0; v < plane; ++v) m[v] = m[v] && b[v];
+    }
     int i0 = nx, i1 = -1, j0 = ny, j1 = -1;
     for (int j = 0; j < ny; ++j)
       for (int i = 0; i < nx; ++i)
@@ -132,7 +138,7 @@ void run_chan_vese(const Volume& vol, const SegmentParams& p, Mask& mask, std::v
           j0 = std::min(j0, j);
           j1 = std::max(j1, j);
         }
-    if (i1 < 0) return;  // no bone in this slice: nothing to initialise from
+    if (i1 < 0) return;  // no bone in this slice: nothing to initialise from (mask stays empty)
     i0 = std::max(0, i0 - mx);
     i1 = std::min(nx - 1, i1 + mx);
     j0 = std::max(0, j0 - my);
@@ -154,16 +160,24 @@ void run_chan_vese(const Volume& vol, const SegmentParams& p, Mask& mask, std::v
     cv::Mat d_in, d_out;
     cv::distanceTransform(inside, d_in, cv::DIST_L2, cv::DIST_MASK_PRECISE);
     cv::distanceTransform(outside, d_out, cv::DIST_L2, cv::DIST_MASK_PRECISE);
+    // Narrow band: pixels within roi_margin_mm of the initial mask are evolved and define
+    // c1 / c2 (§3.4: c2 then describes the tissue next to the bone, not air or distant organs).
     std::vector<float> roi_phi(u.size());
+    std::vector<unsigned char> band(u.size());
+    std::size_t band_px = 0;
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x) {
-        const float val = inside.at<std::uint8_t>(y, x) ? d_in.at<float>(y, x) : -d_out.at<float>(y, x);
-        roi_phi[static_cast<std::size_t>(x) + static_cast<std::size_t>(w) * y] = std::clamp(val, -clip, clip);
+        const bool in = inside.at<std::uint8_t>(y, x) != 0;
+        const float val = in ? d_in.at<float>(y, x) : -d_out.at<float>(y, x);
+        const std::size_t r = static_cast<std::size_t>(x) + static_cast<std::size_t>(w) * y;
+        roi_phi[r] = std::clamp(val, -clip, clip);
+        band[r] = in || d_out.at<float>(y, x) * pixel_mm <= p.roi_margin_mm;
+        band_px += band[r];
       }
     const std::size_t kk = static_cast<std::size_t>(k);
-    stats[kk] = chan_vese_2d(u.data(), w, h, roi_phi.data(), p.chan_vese);
+    stats[kk] = chan_vese_2d(u.data(), w, h, roi_phi.data(), p.chan_vese, band.data());
     ran[kk] = 1;
-    roi_px[kk] = u.size();
+    roi_px[kk] = band_px;
 
     // Mask = φ >= 0, then 2-D components below min_slice_component_px removed (4-connected).
     cv::Mat cvm(h, w, CV_8U);
@@ -236,6 +250,8 @@ void SegmentParams::validate() const {
   if (!std::isnan(body_threshold) && !(std::isfinite(body_threshold) && body_threshold < threshold))
     bad("body_threshold", body_threshold, "NaN (automatic) or finite and below threshold");
   if (!(std::isfinite(body_opening_mm) && body_opening_mm >= 0)) bad("body_opening_mm", body_opening_mm, "finite and >= 0");
+  if (!(body_min_part_mm2 >= 0)) bad("body_min_part_mm2", body_min_part_mm2, ">= 0 (infinity allowed)");
+  if (!(min_body_coverage >= 0 && min_body_coverage <= 1)) bad("min_body_coverage", min_body_coverage, "in [0, 1]");
   if (!(max_outside_body_fraction >= 0 && max_outside_body_fraction <= 1))
     bad("max_outside_body_fraction", max_outside_body_fraction, "in [0, 1]");
   chan_vese.validate();
@@ -280,7 +296,10 @@ Mask body_mask(const Volume& vol, const BodyMaskParams& p, BodyMaskStats* stats)
                              ? cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * rx + 1, 2 * ry + 1))
                              : cv::Mat();
   const float thr = static_cast<float>(st.threshold);
-  std::vector<std::size_t> counts(static_cast<std::size_t>(g.nz), 0);
+  const float bone = static_cast<float>(p.bone_threshold);
+  const double pixel_mm2 = g.spacing_x_mm * g.spacing_y_mm;
+  std::vector<std::size_t> counts(static_cast<std::size_t>(g.nz), 0), extra(static_cast<std::size_t>(g.nz), 0);
+  std::vector<std::size_t> above_all(static_cast<std::size_t>(g.nz), 0), above_inside(static_cast<std::size_t>(g.nz), 0);
   try {
     tbb::parallel_for(0, g.nz, [&](int k) {
       const std::size_t off = plane * static_cast<std::size_t>(k);
@@ -298,10 +317,30 @@ Mask body_mask(const Volume& vol, const BodyMaskParams& p, BodyMaskStats* stats)
           best = c;
         }
       if (best == 0) return;
+      // Body parts: the largest component, plus large components that are mostly soft tissue.
+      std::vector<char> part(static_cast<std::size_t>(n), 0);
+      part[static_cast<std::size_t>(best)] = 1;
+      std::vector<std::size_t> tissue(static_cast<std::size_t>(n), 0);
+      for (int j = 0; j < ny; ++j)
+        for (int i = 0; i < nx; ++i) {
+          const int c = lab.at<int>(j, i);
+          if (c > 0 && vol.values[off + static_cast<std::size_t>(i) + static_cast<std::size_t>(nx) * j] <= bone)
+            ++tissue[static_cast<std::size_t>(c)];
+        }
+      std::size_t parts = 0;
+      for (int c = 1; c < n; ++c) {
+        const double area = cst.at<int>(c, cv::CC_STAT_AREA);
+        if (c == best || area * pixel_mm2 < p.min_part_mm2) continue;
+        if (2 * tissue[static_cast<std::size_t>(c)] >= static_cast<std::size_t>(area)) {
+          part[static_cast<std::size_t>(c)] = 1;
+          ++parts;
+        }
+      }
+      extra[static_cast<std::size_t>(k)] = parts;
       // Holes: 4-connected background components not touching the image border.
       cv::Mat bg(ny, nx, CV_8U);
       for (int j = 0; j < ny; ++j)
-        for (int i = 0; i < nx; ++i) bg.at<std::uint8_t>(j, i) = lab.at<int>(j, i) == best ? 0 : 255;
+        for (int i = 0; i < nx; ++i) bg.at<std::uint8_t>(j, i) = part[static_cast<std::size_t>(lab.at<int>(j, i))] ? 0 : 255;
       cv::Mat blab;
       const int nb = cv::connectedComponents(bg, blab, 4, CV_32S);
       std::vector<char> open(static_cast<std::size_t>(nb), 0);
@@ -313,10 +352,13 @@ Mask body_mask(const Volume& vol, const BodyMaskParams& p, BodyMaskStats* stats)
         open[static_cast<std::size_t>(blab.at<int>(j, 0))] = 1;
         open[static_cast<std::size_t>(blab.at<int>(j, nx - 1))] = 1;
       }
-      std::size_t cnt = 0;
+      std::size_t cnt = 0, above = 0, above_in = 0;
       for (int j = 0; j < ny; ++j)
         for (int i = 0; i < nx; ++i) {
           const int b = blab.at<int>(j, i);
+          const bool is_above = vol.values[off + static_cast<std::size_t>(i) + static_cast<std::size_t>(nx) * j] > thr;
+          above += is_above;
+          above_in += is_above && (b == 0 || !open[static_cast<std::size_t>(b)]);
           const bool body = b == 0 || !open[static_cast<std::size_t>(b)];  // label 0 = the body itself
           if (body) {
             out.labels[off + static_cast<std::size_t>(i) + static_cast<std::size_t>(nx) * j] = 1;
@@ -324,17 +366,24 @@ Mask body_mask(const Volume& vol, const BodyMaskParams& p, BodyMaskStats* stats)
           }
         }
       counts[static_cast<std::size_t>(k)] = cnt;
+      above_all[static_cast<std::size_t>(k)] = above;
+      above_inside[static_cast<std::size_t>(k)] = above_in;
     });
   } catch (const cv::Exception& e) {
     throw ExternalToolError(std::string("body_mask: OpenCV failed: ") + e.what());
   }
   const std::vector<double> thick = slice_thickness_mm(g);
+  std::size_t above_sum = 0, above_in_sum = 0;
   for (int k = 0; k < g.nz; ++k) {
+    above_sum += above_all[static_cast<std::size_t>(k)];
+    above_in_sum += above_inside[static_cast<std::size_t>(k)];
     const std::size_t c = counts[static_cast<std::size_t>(k)];
     st.voxels += c;
+    st.extra_parts += extra[static_cast<std::size_t>(k)];
     st.volume_mm3 += static_cast<double>(c) * g.spacing_x_mm * g.spacing_y_mm * thick[static_cast<std::size_t>(k)];
     if (c == 0) ++st.empty_slices;
   }
+  st.coverage = above_sum ? static_cast<double>(above_in_sum) / static_cast<double>(above_sum) : 0.0;
   if (stats) *stats = st;
   return out;
 }
@@ -359,9 +408,34 @@ SegmentResult segment(const Volume& vol, const SegmentParams& p) {
   for (std::size_t v = 0; v < n; ++v) mask.labels[v] = vol.values[v] > thr ? 1 : 0;
   rep.voxels_above_threshold = static_cast<std::size_t>(std::count(mask.labels.begin(), mask.labels.end(), 1));
 
+  Mask body;
+  if (p.selection == Selection::body) {
+    BodyMaskParams bp;
+    bp.threshold = p.body_threshold;
+    bp.bone_threshold = p.threshold;
+    bp.opening_mm = p.body_opening_mm;
+    bp.min_part_mm2 = p.body_min_part_mm2;
+    body = body_mask(vol, bp, &rep.body);
+  }
+  Selection selection = p.selection;
+  if (selection == Selection::body) {
+    std::size_t in = 0;
+    for (std::size_t v = 0; v < n; ++v) in += mask.labels[v] && body.labels[v];
+    rep.body.bone_inside_fraction =
+        rep.voxels_above_threshold ? static_cast<double>(in) / static_cast<double>(rep.voxels_above_threshold) : 1.0;
+    rep.body.used = rep.body.coverage >= p.min_body_coverage;
+    if (!rep.body.used) {
+      std::ostringstream os;
+      os << "body outline not found: the body mask holds only " << 100.0 * rep.body.coverage
+         << " % of the voxels above the body threshold " << rep.body.threshold
+         << " (no visible skin/fat outline?); components were selected by volume only (min_volume)";
+      rep.warnings.push_back(os.str());
+      selection = Selection::min_volume;
+    }
+  }
   if (p.method == Method::chan_vese) {
     try {
-      run_chan_vese(vol, p, mask, res.level_set, rep.chan_vese);
+      run_chan_vese(vol, p, rep.body.used ? &body : nullptr, mask, res.level_set, rep.chan_vese);
     } catch (const cv::Exception& e) {
       throw ExternalToolError(std::string("segment: OpenCV failed in Chan-Vese: ") + e.what());
     }
@@ -377,14 +451,6 @@ SegmentResult segment(const Volume& vol, const SegmentParams& p) {
   std::vector<ComponentInfo> info(nc);
   std::vector<Eigen::Vector3d> centroid(nc, Eigen::Vector3d::Zero());
   std::vector<std::size_t> outside(nc, 0);
-  Mask body;
-  if (p.selection == Selection::body) {
-    BodyMaskParams bp;
-    bp.threshold = p.body_threshold;
-    bp.bone_threshold = p.threshold;
-    bp.opening_mm = p.body_opening_mm;
-    body = body_mask(vol, bp, &rep.body);
-  }
   for (int k = 0; k < g.nz; ++k)
     for (int j = 0; j < g.ny; ++j)
       for (int i = 0; i < g.nx; ++i) {
@@ -404,7 +470,7 @@ SegmentResult segment(const Volume& vol, const SegmentParams& p) {
   }
 
   // Selection.
-  switch (p.selection) {
+  switch (selection) {
     case Selection::body:
       for (auto& ci : info) {
         if (ci.outside_body_fraction > p.max_outside_body_fraction) ci.fate = ComponentFate::outside_body;
@@ -566,7 +632,11 @@ nlohmann::json to_json(const SegmentReport& r) {
                {"threshold_source", r.body.threshold_source},
                {"voxels", r.body.voxels},
                {"volume_mm3", r.body.volume_mm3},
-               {"empty_slices", r.body.empty_slices}};
+               {"empty_slices", r.body.empty_slices},
+               {"extra_parts", r.body.extra_parts},
+               {"bone_inside_fraction", r.body.bone_inside_fraction},
+               {"coverage", r.body.coverage},
+               {"used", r.body.used}};
   const ChanVeseSummary& cv = r.chan_vese;
   json cvj = {{"run", cv.run}};
   if (cv.run) {

@@ -5,10 +5,11 @@
 /// Steps of segment():
 /// 1. Initial mask `value > threshold` (units of the volume: HU, or raw scanner / display units).
 /// 2. Method::chan_vese only: per slice (in parallel with TBB), the Chan–Vese flow of
-///    chan_vese.h on the bone window of the slice, restricted to a region of interest
-///    (bounding box of the initial mask dilated by roi_margin_mm), initialised with the
-///    pixel signed distance of the initial mask clipped to ±init_clip_px; mask = φ >= 0;
-///    2-D components below min_slice_component_px pixels are removed (§3.5).
+///    chan_vese.h on the bone window of the slice, restricted to a narrow band (pixels within
+///    roi_margin_mm of the initial mask; with Selection::body only initial pixels inside the
+///    body count), initialised with the pixel signed distance of the initial mask clipped to
+///    ±init_clip_px; mask = φ >= 0; 2-D components below min_slice_component_px pixels are
+///    removed (§3.5).
 /// 3. 3-D components (6-connectivity) and their selection (Selection). The default keeps
 ///    the components inside the patient's body: those with most voxels outside the body
 ///    mask (the PET/CT couch, a table, objects beside the patient) are dropped, and so are
@@ -74,9 +75,21 @@ struct SegmentParams {
   /// thin bridges (couch pads, clothing, skin folds) before the largest 2-D component is kept.
   /// Default 3 mm. >= 0 (0 = no opening).
   double body_opening_mm = 3.0;
+  /// Besides the largest 2-D body component of a slice, other components at least this large
+  /// (mm²) that are mostly soft tissue (at least half of their pixels at or below `threshold`)
+  /// also count as body: arms lying apart from the trunk. A couch or table is mostly denser
+  /// material or thinner than the opening, so it is not. Default 1500 mm²; infinity keeps only
+  /// the largest component. >= 0.
+  double body_min_part_mm2 = 1500.0;
   /// Selection::body drops a component when more than this fraction of its voxels lies outside
   /// the body mask. Default 0.5 ("most voxels outside"). In [0, 1].
   double max_outside_body_fraction = 0.5;
+  /// Selection::body: when the body mask holds less than this fraction of the voxels above the
+  /// body threshold (BodyMaskStats::coverage), the body outline is judged not found (e.g. a
+  /// display-windowed export where fat, muscle and air are all 0, like LIDC2: coverage 0.34,
+  /// against 0.95 for the TotalSegmentator slab with its couch and 0.99 for vtk_headsq); then
+  /// the selection falls back to min_volume with a warning. Default 0.8. In [0, 1].
+  double min_body_coverage = 0.8;
 
   /// Chan–Vese flow parameters (paper defaults, 8-bit intensity scale; see chan_vese.h).
   ChanVeseParams chan_vese;
@@ -85,8 +98,9 @@ struct SegmentParams {
   /// range [min, max] for raw volumes. Otherwise finite, window_lo < window_hi.
   double window_lo = std::numeric_limits<double>::quiet_NaN();
   double window_hi = std::numeric_limits<double>::quiet_NaN();  ///< see window_lo
-  /// Chan–Vese: margin (mm) added around the bounding box of a slice's initial mask to form
-  /// its region of interest (§3.4); c2 then describes nearby tissue. Default 10 mm. >= 0.
+  /// Chan–Vese: width (mm) of the band around a slice's initial mask that is evolved and over
+  /// which c1, c2 are taken (§3.4: c2 then describes the tissue next to the bone rather than
+  /// air and distant organs). The contour cannot grow beyond it. Default 10 mm. >= 0.
   double roi_margin_mm = 10.0;
   /// Chan–Vese: the initial φ (pixel signed distance of the initial mask) is clipped to
   /// ±init_clip_px. Default 10 (§3.5). > 0.
@@ -120,6 +134,13 @@ struct BodyMaskStats {
   std::size_t voxels = 0;
   double volume_mm3 = 0;
   int empty_slices = 0;         ///< slices without any body pixel
+  std::size_t extra_parts = 0;  ///< 2-D components kept besides the largest one (summed over slices)
+  double bone_inside_fraction = 0;  ///< fraction of the voxels above the bone threshold inside the body mask
+  /// Fraction of the voxels above the body threshold that the body mask holds. A real body
+  /// outline holds nearly all of them (only a couch, clothing and noise lie outside); when the
+  /// body threshold only picks up fragments (no visible outline) it is small.
+  double coverage = 0;
+  bool used = false;            ///< false when the body outline was judged not found (fallback)
 };
 
 /// Summary of the per-slice Chan–Vese runs.
@@ -135,7 +156,7 @@ struct ChanVeseSummary {
   int slices_negated = 0;
   double c1_mean = 0, c2_mean = 0;  ///< mean over slices, 8-bit window scale
   double seconds_per_slice_mean = 0, seconds_per_slice_max = 0;
-  double roi_fraction = 0;        ///< processed ROI pixels / all pixels of the run slices
+  double roi_fraction = 0;        ///< evolved band pixels / all pixels of the run slices
   std::vector<int> slice_index;   ///< per run slice: k
   std::vector<ChanVeseSliceStats> slices;  ///< per run slice, same order
 };
@@ -185,12 +206,14 @@ struct BodyMaskParams {
   double threshold = std::numeric_limits<double>::quiet_NaN();  ///< see SegmentParams::body_threshold
   double bone_threshold = 200.0;  ///< used by the automatic threshold of raw volumes
   double opening_mm = 3.0;        ///< see SegmentParams::body_opening_mm
+  double min_part_mm2 = 1500.0;   ///< see SegmentParams::body_min_part_mm2
 };
 
 /// The patient's body outline per slice: `value > threshold`, opened with an elliptic disc of
-/// radius opening_mm, largest 8-connected 2-D component, holes filled. Slices in parallel.
+/// radius opening_mm, the largest 8-connected 2-D component plus the other large, mostly
+/// soft-tissue components (min_part_mm2: arms), holes filled. Slices in parallel.
 /// A couch or table joined to the body only through air (or thin pads removed by the opening)
-/// is not part of it; nor are arms lying apart from the trunk.
+/// is not part of it.
 /// \throws InvalidInput if the volume is invalid.
 Mask body_mask(const Volume& volume, const BodyMaskParams& params, BodyMaskStats* stats = nullptr);
 

@@ -1,1 +1,1 @@
-ctmesh_add_test(segment SOURCES segment_test.cpp LIBS ctmesh::segment nlohmann_json::nlohmann_json)
+ctmesh_add_test(segment SOURCES segment_test.cpp LIBS ctmesh::segment ctmesh::io nlohmann_json::nlohmann_json)

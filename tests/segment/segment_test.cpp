@@ -2,6 +2,7 @@
 // Chan–Vese (scaling identity, noisy disc), and the real CT volumes when present.
 
 #include "core/errors.h"
+#include "io/read_volume.h"
 #include "segment/chan_vese.h"
 #include "segment/components.h"
 #include "segment/distance.h"
@@ -13,6 +14,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iostream>
 #include <limits>
 #include <random>
 
@@ -357,7 +359,7 @@ TEST(Segment, BoneOutsideBodyIsDropped) {
       for (int i = 0; i < 64; ++i)
         if (std::hypot(i - 32.0, j - 28.0) <= 22.0) v.values[v.grid.index(i, j, k)] = 30.f;
   paint_box(v, 28, 35, 24, 31, 1, 8, 600.f);  // bone 8x8x8 voxels, 1024 mm³
-  paint_box(v, 2, 61, 55, 60, 0, 9, 400.f);   // couch 60x6x10 voxels, 7200 mm³, gap of 4 rows
+  paint_box(v, 2, 61, 55, 57, 0, 9, 400.f);   // couch 60x3x10 voxels, 3600 mm³, gap of 4 rows
   // a thin foam pad bridging body and couch (at -200 HU, above the body threshold, 1 px wide)
   paint_box(v, 32, 32, 50, 54, 0, 9, -200.f);
   SegmentParams p;
@@ -366,7 +368,9 @@ TEST(Segment, BoneOutsideBodyIsDropped) {
   EXPECT_EQ(r.report.dropped_outside_body, 1u);
   EXPECT_EQ(r.report.components_kept, 1u);
   EXPECT_EQ(r.mask.at(30, 27, 5), 1);
-  EXPECT_EQ(r.mask.at(30, 57, 5), 0);
+  EXPECT_EQ(r.mask.at(30, 56, 5), 0);
+  EXPECT_TRUE(r.report.body.used);
+  EXPECT_GT(r.report.body.coverage, 0.8);
   ASSERT_EQ(r.report.components.size(), 2u);
   EXPECT_EQ(r.report.components[0].fate, ComponentFate::outside_body);  // largest = couch
   EXPECT_GT(r.report.components[0].outside_body_fraction, 0.99);
@@ -374,7 +378,7 @@ TEST(Segment, BoneOutsideBodyIsDropped) {
 
   p.selection = Selection::largest;
   r = run_segment(v, p);
-  EXPECT_EQ(r.mask.at(30, 57, 5), 1);
+  EXPECT_EQ(r.mask.at(30, 56, 5), 1);
   EXPECT_EQ(r.mask.at(30, 27, 5), 0);
 }
 
@@ -413,6 +417,28 @@ TEST(Segment, RawVolumeBodyThresholdFromOtsu) {
   EXPECT_EQ(r.report.components_kept, 1u);
   // body ≈ disc area π 15² ≈ 707 px per slice
   EXPECT_NEAR(static_cast<double>(r.report.body.voxels) / 8.0, 707.0, 40.0);
+}
+
+TEST(Segment, NoVisibleOutlineFallsBackToVolumeSelection) {
+  // Raw volume: everything 0 except three bone boxes (two big, one tiny). The body threshold
+  // only finds the bone itself, so the "largest 2-D component" is one box: coverage 0.5 < 0.8,
+  // the body mask is not used and components are selected by volume.
+  Volume v = make_volume(40, 40, 10, 1.0, 1.0, 2.0, 0.f);
+  v.unit = ValueUnit::raw;
+  paint_box(v, 5, 12, 5, 12, 1, 8, 200.f);
+  paint_box(v, 25, 32, 25, 32, 1, 8, 200.f);
+  paint_box(v, 20, 20, 5, 5, 4, 4, 200.f);
+  SegmentParams p;
+  p.threshold = 120;
+  const SegmentResult r = run_segment(v, p);
+  EXPECT_FALSE(r.report.body.used);
+  EXPECT_GT(r.report.body.coverage, 0.0);
+  EXPECT_LT(r.report.body.coverage, 0.5);  // at most one of the two boxes per slice
+  EXPECT_EQ(r.report.components_kept, 2u);
+  EXPECT_EQ(r.report.dropped_too_small, 1u);
+  EXPECT_EQ(r.report.dropped_outside_body, 0u);
+  ASSERT_EQ(r.report.warnings.size(), 1u);
+  EXPECT_NE(r.report.warnings[0].find("body outline not found"), std::string::npos);
 }
 
 // ---------------------------------------------------------------- Chan–Vese
@@ -568,4 +594,187 @@ TEST(Segment, ChanVeseOnNoisyCylinderMatchesTruth) {
   EXPECT_GT(cv.report.chan_vese.c1_mean, cv.report.chan_vese.c2_mean);
   const nlohmann::json j = to_json(cv.report);
   EXPECT_EQ(j["chan_vese"]["slices"].size(), 12u);
+}
+
+// ---------------------------------------------------------------- real CT volumes
+
+namespace {
+
+std::filesystem::path shared(const std::string& rel) { return ctmesh::test::shared_data_dir() / rel; }
+
+struct Overlap {
+  std::size_t total = 0, inside = 0;
+  double recall() const { return total ? static_cast<double>(inside) / static_cast<double>(total) : 0.0; }
+};
+
+/// Voxels of reference label(s) `ids` and how many of them the mask contains.
+Overlap label_overlap(const Volume& ref, const Mask& m, std::initializer_list<int> ids) {
+  Overlap o;
+  for (std::size_t v = 0; v < ref.values.size(); ++v) {
+    const int l = static_cast<int>(std::lround(ref.values[v]));
+    if (std::find(ids.begin(), ids.end(), l) == ids.end()) continue;
+    ++o.total;
+    o.inside += m.labels[v] != 0;
+  }
+  return o;
+}
+
+}  // namespace
+
+/// Counts voxels of `m` (or above `hu` in `ct` when m is null) in rows j >= j0.
+std::size_t count_rows_from(const Grid& g, int j0, const Mask* m, const Volume* ct = nullptr, float hu = 0) {
+  std::size_t n = 0;
+  for (int k = 0; k < g.nz; ++k)
+    for (int j = j0; j < g.ny; ++j)
+      for (int i = 0; i < g.nx; ++i)
+        n += m ? (m->at(i, j, k) != 0) : (ct->at(i, j, k) > hu);
+  return n;
+}
+
+const std::initializer_list<int> kVertebrae = {32, 33};  // T12, T11
+const std::initializer_list<int> kRibs = {97, 98, 99, 100, 101, 102, 103, 109, 110, 111, 112, 113, 114, 115};
+const std::initializer_list<int> kHumeri = {69, 70};
+
+class TotalSeg : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    if (!test::has_shared_data("totalseg_abdomen_dicom/dicom_uncompressed") ||
+        !test::has_shared_data("totalseg_abdomen_dicom/reference_seg.nrrd"))
+      return;
+    ct_ = new Volume(io::read_volume(shared("totalseg_abdomen_dicom/dicom_uncompressed")).volume);
+    ref_ = new Volume(io::read_volume(shared("totalseg_abdomen_dicom/reference_seg.nrrd")).volume);
+  }
+  static void TearDownTestSuite() {
+    delete ct_;
+    delete ref_;
+    ct_ = ref_ = nullptr;
+  }
+  void SetUp() override {
+    CTMESH_REQUIRE_SHARED_DATA("totalseg_abdomen_dicom/dicom_uncompressed");
+    CTMESH_REQUIRE_SHARED_DATA("totalseg_abdomen_dicom/reference_seg.nrrd");
+    ASSERT_NE(ct_, nullptr);
+    ASSERT_EQ(ct_->unit, ValueUnit::hounsfield);
+    ASSERT_EQ(ct_->grid.nx, ref_->grid.nx);
+    ASSERT_EQ(ct_->grid.ny, ref_->grid.ny);
+    ASSERT_EQ(ct_->grid.nz, ref_->grid.nz);
+    ASSERT_LT((ct_->grid.origin_lps_mm - ref_->grid.origin_lps_mm).norm(), 0.1);
+  }
+  /// The couch lies below the body: rows j >= 440 (LPS y > -8 mm) hold couch shells only.
+  static constexpr int kCouchRow = 440;
+  static Volume* ct_;
+  static Volume* ref_;
+};
+Volume* TotalSeg::ct_ = nullptr;
+Volume* TotalSeg::ref_ = nullptr;
+
+TEST_F(TotalSeg, ThresholdRemovesCouchKeepsVertebrae) {
+  const SegmentResult r = run_segment(*ct_, SegmentParams{});  // 200 HU, body selection
+  const SegmentReport& rep = r.report;
+  EXPECT_TRUE(rep.body.used);
+  EXPECT_GT(rep.body.coverage, 0.9);
+  EXPECT_GE(rep.dropped_outside_body, 1u);
+  // The couch is there above the bone threshold, and none of it is kept.
+  EXPECT_GT(count_rows_from(ct_->grid, kCouchRow, nullptr, ct_, 200.f), 1000u);
+  EXPECT_EQ(count_rows_from(ct_->grid, kCouchRow, &r.mask), 0u);
+  // Vertebrae: the threshold can only find their voxels above 200 HU (about 57 %: the
+  // cancellous median is about 220 HU); nearly all of those must be kept.
+  Overlap above;
+  for (std::size_t v = 0; v < ref_->values.size(); ++v) {
+    const int l = static_cast<int>(std::lround(ref_->values[v]));
+    if (l != 32 && l != 33) continue;
+    ++above.total;
+    above.inside += ct_->values[v] > 200.f;
+  }
+  const Overlap vert = label_overlap(*ref_, r.mask, kVertebrae);
+  const Overlap ribs = label_overlap(*ref_, r.mask, kRibs);
+  const Overlap hum = label_overlap(*ref_, r.mask, kHumeri);
+  RecordProperty("vertebra_recall", std::to_string(vert.recall()));
+  std::cout << "threshold 200 HU: vertebra recall " << vert.recall() << " (above 200 HU: " << above.recall()
+            << "), ribs " << ribs.recall() << ", humeri " << hum.recall() << ", " << rep.seconds << " s\n";
+  EXPECT_GT(vert.total, 10000u);
+  EXPECT_GT(vert.recall(), 0.95 * above.recall());
+  EXPECT_GT(ribs.recall(), 0.5);
+  EXPECT_GT(hum.recall(), 0.5);  // arms lie apart from the trunk but are body parts
+
+  // "Keep the largest" is not what the default does, and the default is not "keep all".
+  SegmentParams all;
+  all.selection = Selection::min_volume;
+  const SegmentResult everything = run_segment(*ct_, all);
+  EXPECT_GT(count_rows_from(ct_->grid, kCouchRow, &everything.mask), 1000u);
+}
+
+TEST_F(TotalSeg, ChanVeseKeepsCancellousBoneWithoutCouch) {
+  SegmentParams p;
+  p.method = Method::chan_vese;
+  const SegmentResult r = run_segment(*ct_, p);
+  const ChanVeseSummary& cv = r.report.chan_vese;
+  EXPECT_TRUE(cv.run);
+  EXPECT_EQ(cv.slices_run, ct_->grid.nz);
+  EXPECT_LT(cv.roi_fraction, 0.3);  // the narrow band, not the whole field of view
+  EXPECT_GT(cv.c1_mean, cv.c2_mean);
+  EXPECT_EQ(count_rows_from(ct_->grid, kCouchRow, &r.mask), 0u);
+  const Overlap vert = label_overlap(*ref_, r.mask, kVertebrae);
+  const Overlap ribs = label_overlap(*ref_, r.mask, kRibs);
+  std::cout << "Chan-Vese: vertebra recall " << vert.recall() << ", ribs " << ribs.recall() << ", "
+            << cv.seconds_per_slice_mean << " s/slice (max " << cv.seconds_per_slice_max << "), band "
+            << cv.roi_fraction << ", iterations " << cv.iterations_mean << ", total " << r.report.seconds << " s\n";
+  // λ2 = 7 ≫ λ1 moves the boundary towards the soft-tissue mean (§3.4): cancellous bone
+  // below 200 HU is included.
+  EXPECT_GT(vert.recall(), 0.9);
+  EXPECT_GT(ribs.recall(), 0.9);
+  // ... and it does not spread over the body: the mask stays within 3x the threshold mask.
+  EXPECT_LT(r.report.voxels, 3 * r.report.voxels_above_threshold);
+  ASSERT_EQ(r.level_set.size(), ct_->values.size());
+}
+
+TEST(RealData, Lidc2SpineKeptAt120) {
+  CTMESH_REQUIRE_SHARED_DATA("lidc2_chest/lidc2.nrrd");
+  const Volume ct = io::read_volume(shared("lidc2_chest/lidc2.nrrd")).volume;
+  ASSERT_EQ(ct.unit, ValueUnit::raw);
+  SegmentParams p;
+  p.threshold = 120;
+  const SegmentResult r = run_segment(ct, p);
+  // Fat, muscle and air are all 0 in this display-windowed export: no body outline exists,
+  // which the coverage test detects (instead of keeping only what lies in the heart's blob).
+  EXPECT_FALSE(r.report.body.used);
+  EXPECT_LT(r.report.body.coverage, 0.6);
+  ASSERT_FALSE(r.report.warnings.empty());
+  // Spine: the posterior midline (k runs head to feet, j = anterior, so small j is posterior).
+  // In every slice the vertebra lies in i in [100, 156], j in [30, 110]; it must be in the mask
+  // in nearly every slice, as one long component.
+  int slices_with_spine = 0;
+  for (int k = 0; k < ct.grid.nz; ++k) {
+    int n = 0;
+    for (int j = 30; j <= 110; ++j)
+      for (int i = 100; i <= 156; ++i) n += r.mask.at(i, j, k);
+    slices_with_spine += n >= 20;
+  }
+  std::cout << "LIDC2 at 120: spine in " << slices_with_spine << " of " << ct.grid.nz << " slices, kept "
+            << r.report.components_kept << " of " << r.report.components_found << " components, " << r.report.seconds
+            << " s\n";
+  EXPECT_GE(slices_with_spine, 0.9 * ct.grid.nz);
+  ASSERT_FALSE(r.report.components.empty());
+  EXPECT_EQ(r.report.components[0].fate, ComponentFate::kept);
+}
+
+TEST(RealData, HeadsqSkullKeptAt1150) {
+  CTMESH_REQUIRE_SHARED_DATA("vtk_headsq/headsq.nrrd");
+  const Volume ct = io::read_volume(shared("vtk_headsq/headsq.nrrd")).volume;
+  ASSERT_EQ(ct.unit, ValueUnit::raw);
+  SegmentParams p;
+  p.threshold = 1150;
+  const SegmentResult r = run_segment(ct, p);
+  EXPECT_TRUE(r.report.body.used);
+  EXPECT_EQ(r.report.body.threshold_source, "otsu below bone threshold");
+  // Otsu between air and soft tissue lands near the skin level of the VTK examples (500).
+  EXPECT_GT(r.report.body.threshold, 300);
+  EXPECT_LT(r.report.body.threshold, 800);
+  EXPECT_GT(r.report.body.coverage, 0.95);
+  ASSERT_FALSE(r.report.components.empty());
+  EXPECT_EQ(r.report.components[0].fate, ComponentFate::kept);
+  EXPECT_GT(r.report.components[0].volume_mm3, 300e3);  // skull + mandible + C-spine: measured 520 cm³
+  // Only small fragments at the skin may fall outside the outline.
+  EXPECT_LT(r.report.dropped_outside_body_mm3, 0.01 * r.report.volume_mm3);
+  // Small fragments are dropped (SOURCES.md: about 80 components at 1150).
+  EXPECT_GT(r.report.dropped_too_small, 10u);
 }
