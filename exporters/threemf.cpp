@@ -161,6 +161,82 @@ std::vector<std::vector<int>> split_objects(const TriangleMesh& mesh, const std:
   return objects;
 }
 
+using Float3 = std::array<float, 3>;
+
+Eigen::Vector3d as_vec(const Float3& p) { return Eigen::Vector3d(p[0], p[1], p[2]); }
+
+/// Generalised winding number of the closed triangle set `tris` around `q`: the sum of the
+/// solid angles of the triangles (Van Oosterom & Strackee 1983) over 4 pi; about 1 inside an
+/// outward-oriented closed shell, 0 outside.
+double winding_number(const TriangleMesh& mesh, const std::vector<Float3>& pos, const std::vector<int>& tris,
+                      const Eigen::Vector3d& q) {
+  double sum = 0.0;
+  for (int f : tris) {
+    const auto& t = mesh.triangles[f];
+    const Eigen::Vector3d a = as_vec(pos[t[0]]) - q, b = as_vec(pos[t[1]]) - q, c = as_vec(pos[t[2]]) - q;
+    const double la = a.norm(), lb = b.norm(), lc = c.norm();
+    const double num = a.dot(b.cross(c));
+    const double den = la * lb * lc + a.dot(b) * lc + b.dot(c) * la + c.dot(a) * lb;
+    sum += 2.0 * std::atan2(num, den);
+  }
+  return sum / (4.0 * 3.14159265358979323846);
+}
+
+/// Joins every inward-oriented shell (negative volume: a cavity) to the object of the smallest
+/// outward shell of the same region that encloses it, so that a cavity stays a hole in its
+/// bone instead of becoming a separate part (a slicer would turn an inside-out part into a
+/// solid). Shells enclosed by nothing stay objects of their own.
+std::vector<std::vector<int>> attach_cavities(const TriangleMesh& mesh, const std::vector<Float3>& pos,
+                                              std::vector<std::vector<int>> shells, const std::vector<int>& regions) {
+  const std::size_t n = shells.size();
+  std::vector<double> volume(n, 0.0);
+  std::vector<Eigen::AlignedBox3d> bbox(n);
+  for (std::size_t s = 0; s < n; ++s)
+    for (int f : shells[s]) {
+      const auto& t = mesh.triangles[f];
+      const Eigen::Vector3d a = as_vec(pos[t[0]]), b = as_vec(pos[t[1]]), c = as_vec(pos[t[2]]);
+      volume[s] += a.dot(b.cross(c)) / 6.0;
+      bbox[s].extend(a);
+      bbox[s].extend(b);
+      bbox[s].extend(c);
+    }
+  std::vector<std::size_t> outer_by_volume;
+  for (std::size_t s = 0; s < n; ++s)
+    if (volume[s] > 0.0) outer_by_volume.push_back(s);
+  std::sort(outer_by_volume.begin(), outer_by_volume.end(),
+            [&](std::size_t x, std::size_t y) { return volume[x] < volume[y]; });
+  std::vector<long> host(n, -1);
+  for (std::size_t s = 0; s < n; ++s) {
+    if (volume[s] >= 0.0) continue;
+    // The centroid of one of its triangles: on the cavity, off every other shell (shells that
+    // touched along an edge would be one component).
+    const auto& t = mesh.triangles[shells[s].front()];
+    const Eigen::Vector3d q = (as_vec(pos[t[0]]) + as_vec(pos[t[1]]) + as_vec(pos[t[2]])) / 3.0;
+    const int region = regions.empty() ? 0 : regions[shells[s].front()];
+    for (std::size_t o : outer_by_volume) {
+      if (volume[o] < -volume[s] || !bbox[o].contains(bbox[s])) continue;
+      if (!regions.empty() && regions[shells[o].front()] != region) continue;
+      if (winding_number(mesh, pos, shells[o], q) > 0.5) {
+        host[s] = static_cast<long>(o);
+        break;
+      }
+    }
+  }
+  std::vector<std::vector<int>> objects;
+  std::vector<long> object_of(n, -1);
+  for (std::size_t s = 0; s < n; ++s) {
+    if (host[s] >= 0) continue;
+    object_of[s] = static_cast<long>(objects.size());
+    objects.push_back(std::move(shells[s]));
+  }
+  for (std::size_t s = 0; s < n; ++s)
+    if (host[s] >= 0) {
+      auto& o = objects[object_of[host[s]]];
+      o.insert(o.end(), shells[s].begin(), shells[s].end());
+    }
+  return objects;
+}
+
 /// RAII owner of a zip archive being written; discards it unless closed.
 class ZipWriter {
  public:
@@ -261,7 +337,9 @@ ThreeMfReport write_3mf(const TriangleMesh& mesh, const std::filesystem::path& p
   }
   if (keep.empty()) throw InvalidInput(what + ": every triangle repeats a vertex index");
 
-  const auto objects = split_objects(mesh, keep, params.triangle_regions);
+  const auto shells = split_objects(mesh, keep, params.triangle_regions);
+  report.shells = shells.size();
+  const auto objects = attach_cavities(mesh, pos, shells, params.triangle_regions);
   report.objects = objects.size();
   report.creation_date = params.creation_date.empty() ? now_utc() : params.creation_date;
   std::tm tm_date{};
@@ -409,6 +487,7 @@ void write_3mf(const TriangleMesh& mesh, const std::filesystem::path& path, cons
 nlohmann::json to_json(const ThreeMfReport& r) {
   return nlohmann::json{{"format", "3mf"},
                         {"objects", r.objects},
+                        {"shells", r.shells},
                         {"vertices", r.vertices},
                         {"triangles", r.triangles},
                         {"degenerate_dropped", r.degenerate_dropped},

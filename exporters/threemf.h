@@ -8,9 +8,15 @@
 /// patient frame; LPS is right-handed with +z superior, which matches the 3MF build
 /// coordinate system with +z up, so no transform and no winding flip is needed).
 ///
-/// The mesh is split into one `<object type="model">` per connected component (triangles
-/// joined through shared edges) or, when per-triangle regions are given, per connected
-/// component of each region. With one object it is the build item itself; with several,
+/// The mesh is split into shells, the connected components (triangles joined through shared
+/// edges; with per-triangle regions, the connected components of each region). Every outward
+/// shell (positive signed volume) becomes one `<object type="model">`; every inward shell (a
+/// cavity, negative volume) goes into the object of the smallest outward shell of its region
+/// that encloses it (generalised winding number > 1/2 at a point of the cavity), so that it
+/// stays a hole in its bone: a slicer would turn an inside-out object of its own into a solid
+/// part. A cavity enclosed by nothing stays an object of its own. Cost: one winding-number
+/// pass over a candidate enclosing shell (bounding boxes filter) per cavity.
+/// With one object it is the build item itself; with several,
 /// a `<components>` object named after the title groups them and is the one build item,
 /// so a slicer loads the scan as one object with several parts.
 ///
@@ -66,7 +72,8 @@ struct ThreeMfParams {
 
 /// What write_3mf() wrote.
 struct ThreeMfReport {
-  std::size_t objects = 0;               ///< mesh objects (components) written
+  std::size_t objects = 0;               ///< mesh objects written (outer shells with their cavities)
+  std::size_t shells = 0;                ///< connected components (shells) found
   std::size_t vertices = 0;              ///< vertices written (summed over objects)
   std::size_t triangles = 0;             ///< triangles written
   std::size_t degenerate_dropped = 0;    ///< triangles with a repeated vertex index, not written

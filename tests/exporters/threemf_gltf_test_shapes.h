@@ -70,6 +70,12 @@ inline TriangleMesh merged(TriangleMesh a, const TriangleMesh& b) {
   return a;
 }
 
+/// The same surface with every triangle reversed (an inward shell: a cavity when enclosed).
+inline TriangleMesh inverted(TriangleMesh m) {
+  for (auto& t : m.triangles) std::swap(t[1], t[2]);
+  return m;
+}
+
 /// Divergence-theorem signed volume, mm^3.
 inline double signed_volume(const TriangleMesh& m) {
   double s = 0.0;

@@ -26,6 +26,7 @@ namespace {
 namespace fs = std::filesystem;
 using ctmesh::test::box;
 using ctmesh::test::icosphere;
+using ctmesh::test::inverted;
 using ctmesh::test::merged;
 using ctmesh::test::signed_volume;
 
@@ -350,6 +351,35 @@ TEST(ThreeMf, OneObjectPerConnectedComponentGroupedInOneBuildItem) {
   EXPECT_NEAR(signed_volume(by_id.at(group->component_ids[1])->mesh), 10.0 * 8.0 * 6.0, 1e-9);
 }
 
+TEST(ThreeMf, CavitiesStayInTheObjectThatEnclosesThem) {
+  const auto dir = test::scratch_dir();
+  const auto file = dir / "cavity.3mf";
+  // Shells in this order: an inward box with nothing around it (stays alone), the bone
+  // [0,10]^3, a far box [20,22]^3, the bone's cavity [3,7]^3 (inward), and a second cavity,
+  // an inward sphere of radius 1 near a corner of the bone, outside the first cavity.
+  const TriangleMesh lonely = inverted(box(Eigen::Vector3d(-30, -30, -30), Eigen::Vector3d(-29, -29, -29)));
+  const TriangleMesh bone = box(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(10, 10, 10));
+  const TriangleMesh far_box = box(Eigen::Vector3d(20, 20, 20), Eigen::Vector3d(22, 22, 22));
+  const TriangleMesh cavity = inverted(box(Eigen::Vector3d(3, 3, 3), Eigen::Vector3d(7, 7, 7)));
+  const TriangleMesh bubble = inverted(icosphere(1.0, 1, Eigen::Vector3d(8.5, 8.5, 1.5)));
+  const TriangleMesh all = merged(merged(merged(merged(lonely, bone), far_box), cavity), bubble);
+  const auto report = write_3mf(all, file, fixed_params());
+  EXPECT_EQ(report.shells, 5u);
+  EXPECT_EQ(report.objects, 3u);
+  EXPECT_NEAR(report.signed_volume_mm3, signed_volume(all), 1e-5);  // float32 vertices
+  ReadModel m = read_3mf(file);
+  std::vector<std::pair<std::size_t, double>> objects;  // triangles, volume
+  for (const auto& o : m.objects)
+    if (!o.mesh.triangles.empty()) objects.emplace_back(o.mesh.triangles.size(), signed_volume(o.mesh));
+  ASSERT_EQ(objects.size(), 3u);
+  EXPECT_EQ(objects[0].first, 12u);
+  EXPECT_NEAR(objects[0].second, -1.0, 1e-9);
+  EXPECT_EQ(objects[1].first, 12u + 12u + bubble.triangles.size());
+  EXPECT_NEAR(objects[1].second, 1000.0 - 64.0 + signed_volume(bubble), 1e-4);
+  EXPECT_EQ(objects[2].first, 12u);
+  EXPECT_NEAR(objects[2].second, 8.0, 1e-9);
+}
+
 TEST(ThreeMf, RegionsSplitObjectsAndNameThem) {
   const auto dir = test::scratch_dir();
   const auto file = dir / "regions.3mf";
@@ -550,6 +580,23 @@ TEST(ThreeMfPrusaSlicer, InfoOnSeveralComponentsSumsTheirVolumes) {
   ASSERT_EQ(info.exit_code, 0) << info.output;
   ASSERT_EQ(info.objects.size(), 2u) << info.output;
   for (auto& o : info.objects) EXPECT_EQ(o["manifold"], "yes") << info.output;
+  EXPECT_NEAR(info.total_volume(), signed_volume(mesh), 1e-3 * signed_volume(mesh)) << info.output;
+}
+
+TEST(ThreeMfPrusaSlicer, HollowSphereKeepsItsCavity) {
+  CTMESH_REQUIRE_PROGRAM("prusa-slicer");
+  const auto dir = test::scratch_dir();
+  const auto file = dir / "hollow.3mf";
+  const Eigen::Vector3d c(10, -20, 30);
+  const TriangleMesh mesh = merged(icosphere(12.0, 3, c), inverted(icosphere(7.0, 2, c)));
+  const auto report = write_3mf(mesh, file, fixed_params());
+  EXPECT_EQ(report.shells, 2u);
+  ASSERT_EQ(report.objects, 1u);
+  PrusaInfo info = prusa_info(file);
+  ASSERT_EQ(info.exit_code, 0) << info.output;
+  ASSERT_EQ(info.objects.size(), 1u) << info.output;
+  EXPECT_EQ(info.objects[0]["manifold"], "yes") << info.output;
+  // The volume of the shell between the spheres, not of the two solids.
   EXPECT_NEAR(info.total_volume(), signed_volume(mesh), 1e-3 * signed_volume(mesh)) << info.output;
 }
 
