@@ -23,6 +23,11 @@ struct ChanVeseParams {
   /// least 2 sweeps. Default 1e-3 (Getreuer's reference code); 0 runs exactly `iterations`
   /// sweeps as the paper does. >= 0.
   double tolerance_px = 1e-3;
+  /// Also stop when no pixel has changed side (φ >= 0 or not) for this many consecutive sweeps.
+  /// Default 0 = off (the paper runs a fixed number of sweeps). Without re-initialisation |φ|
+  /// keeps growing slowly, so the RMS test alone rarely stops a run early; this one does once
+  /// the contour is fixed. >= 0.
+  int stable_sweeps = 0;
   /// Throws InvalidParameter naming the field when one is out of range.
   void validate() const;
 };
@@ -32,6 +37,7 @@ struct ChanVeseSliceStats {
   int iterations = 0;         ///< sweeps run
   double rms_change_px = 0;   ///< RMS change of φ in the last sweep (pixels)
   std::size_t sign_changes = 0;  ///< pixels whose side (φ >= 0 or not) differs from the initial φ
+  int last_flip_sweep = 0;    ///< last sweep in which some pixel changed side (0: none ever did)
   double c1 = 0;              ///< final mean intensity inside (φ >= 0), image units
   double c2 = 0;              ///< final mean intensity outside, image units
   bool negated = false;       ///< φ was negated at the end because c1 < c2 (inside = bright)

@@ -203,7 +203,7 @@ void run_chan_vese(const Volume& vol, const SegmentParams& p, const Mask* body, 
 
   // Summary.
   std::size_t all_px = 0, roi_all = 0;
-  double it_sum = 0, c1s = 0, c2s = 0, secs = 0;
+  double it_sum = 0, flip_sum = 0, c1s = 0, c2s = 0, secs = 0;
   for (int k = 0; k < nz; ++k) {
     const std::size_t kk = static_cast<std::size_t>(k);
     if (!ran[kk]) continue;
@@ -215,6 +215,8 @@ void run_chan_vese(const Volume& vol, const SegmentParams& p, const Mask* body, 
     sum.iterations_min = std::min(sum.iterations_min, s.iterations);
     sum.iterations_max = std::max(sum.iterations_max, s.iterations);
     it_sum += s.iterations;
+    flip_sum += s.last_flip_sweep;
+    sum.last_flip_sweep_max = std::max(sum.last_flip_sweep_max, s.last_flip_sweep);
     sum.rms_change_px_max = std::max(sum.rms_change_px_max, s.rms_change_px);
     sum.sign_changes += s.sign_changes;
     sum.small_components_removed_px += removed[kk];
@@ -231,6 +233,7 @@ void run_chan_vese(const Volume& vol, const SegmentParams& p, const Mask* body, 
   if (sum.slices_run > 0) {
     const double n = sum.slices_run;
     sum.iterations_mean = it_sum / n;
+    sum.last_flip_sweep_mean = flip_sum / n;
     sum.c1_mean = c1s / n;
     sum.c2_mean = c2s / n;
     sum.seconds_per_slice_mean = secs / n;
@@ -645,6 +648,7 @@ nlohmann::json to_json(const SegmentReport& r) {
       const ChanVeseSliceStats& st = cv.slices[s];
       slices.push_back({{"k", cv.slice_index[s]},
                         {"iterations", st.iterations},
+                        {"last_flip_sweep", st.last_flip_sweep},
                         {"rms_change_px", st.rms_change_px},
                         {"sign_changes", st.sign_changes},
                         {"c1", st.c1},
@@ -658,6 +662,8 @@ nlohmann::json to_json(const SegmentReport& r) {
                 {"iterations_min", cv.iterations_min},
                 {"iterations_mean", cv.iterations_mean},
                 {"iterations_max", cv.iterations_max},
+                {"last_flip_sweep_mean", cv.last_flip_sweep_mean},
+                {"last_flip_sweep_max", cv.last_flip_sweep_max},
                 {"rms_change_px_max", cv.rms_change_px_max},
                 {"sign_changes", cv.sign_changes},
                 {"small_components_removed_px", cv.small_components_removed_px},

@@ -150,6 +150,8 @@ struct ChanVeseSummary {
   int slices_run = 0;       ///< slices with an initial mask (others stay empty)
   int iterations_min = 0, iterations_max = 0;
   double iterations_mean = 0;
+  int last_flip_sweep_max = 0;    ///< latest sweep in which a pixel changed side, over the slices
+  double last_flip_sweep_mean = 0;
   double rms_change_px_max = 0;   ///< largest last-sweep RMS change over the slices
   std::size_t sign_changes = 0;   ///< pixels whose side changed against the initial mask
   std::size_t small_components_removed_px = 0;

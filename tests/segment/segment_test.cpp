@@ -241,6 +241,7 @@ TEST(SegmentParams, DefaultsMatchTheHeader) {
   EXPECT_EQ(p.chan_vese.epsilon_px, 1.0);
   EXPECT_EQ(p.chan_vese.eta, 1e-8);
   EXPECT_EQ(p.chan_vese.tolerance_px, 1e-3);
+  EXPECT_EQ(p.chan_vese.stable_sweeps, 0);
   EXPECT_NO_THROW(p.validate());
 }
 
@@ -277,6 +278,15 @@ TEST(SegmentParams, ValidateNamesTheField) {
   p = {};
   p.chan_vese.epsilon_px = 0;
   expect_field(p, "epsilon_px");
+  p = {};
+  p.chan_vese.stable_sweeps = -1;
+  expect_field(p, "stable_sweeps");
+  p = {};
+  p.min_body_coverage = 2;
+  expect_field(p, "min_body_coverage");
+  p = {};
+  p.body_min_part_mm2 = std::nan("");
+  expect_field(p, "body_min_part_mm2");
   p = {};
   p.window_lo = 100;
   expect_field(p, "window_lo");
@@ -512,6 +522,7 @@ TEST(ChanVese, NoisyDiscIsRecovered) {
   EXPECT_NEAR(st.c1, 170, 10);
   EXPECT_NEAR(st.c2, 70, 10);
   EXPECT_GT(st.sign_changes, 200u);  // it really moved from the wrong initial disc
+  EXPECT_GT(st.last_flip_sweep, 0);
 }
 
 TEST(ChanVese, NegatesWhenInsideIsDark) {
@@ -554,6 +565,14 @@ TEST(ChanVese, ToleranceStopsWhenTheChangeIsSmall) {
   EXPECT_GE(early.iterations, 2);
   EXPECT_LE(early.rms_change_px, p.tolerance_px);
   EXPECT_EQ(early.sign_changes, 0u);
+
+  // Sign-stability stop: the contour never moves, so 5 stable sweeps end the run at sweep 5.
+  phi = phi0;
+  p.tolerance_px = 0;
+  p.stable_sweeps = 5;
+  const ChanVeseSliceStats stable = chan_vese_2d(u.data(), w, h, phi.data(), p);
+  EXPECT_EQ(stable.iterations, 5);
+  EXPECT_EQ(stable.last_flip_sweep, 0);
 }
 
 TEST(Segment, ChanVeseOnNoisyCylinderMatchesTruth) {
@@ -717,7 +736,8 @@ TEST_F(TotalSeg, ChanVeseKeepsCancellousBoneWithoutCouch) {
   const Overlap ribs = label_overlap(*ref_, r.mask, kRibs);
   std::cout << "Chan-Vese: vertebra recall " << vert.recall() << ", ribs " << ribs.recall() << ", "
             << cv.seconds_per_slice_mean << " s/slice (max " << cv.seconds_per_slice_max << "), band "
-            << cv.roi_fraction << ", iterations " << cv.iterations_mean << ", total " << r.report.seconds << " s\n";
+            << cv.roi_fraction << ", iterations " << cv.iterations_mean << ", last side change at sweep "
+            << cv.last_flip_sweep_mean << " (max " << cv.last_flip_sweep_max << "), total " << r.report.seconds << " s\n";
   // λ2 = 7 ≫ λ1 moves the boundary towards the soft-tissue mean (§3.4): cancellous bone
   // below 200 HU is included.
   EXPECT_GT(vert.recall(), 0.9);
