@@ -169,6 +169,15 @@ std::vector<std::uint8_t> inflate_all(const std::uint8_t* data, std::size_t size
 namespace {
 template <typename T>
 void decode_int(const std::uint8_t* data, std::size_t count, bool swap, float* out) {
+  if (!swap) {
+    // Native byte order: a plain converting loop the compiler vectorises.
+    for (std::size_t n = 0; n < count; ++n) {
+      T v;
+      std::memcpy(&v, data + n * sizeof(T), sizeof(T));
+      out[n] = static_cast<float>(v);
+    }
+    return;
+  }
   for (std::size_t n = 0; n < count; ++n) {
     std::uint8_t b[sizeof(T)];
     std::memcpy(b, data + n * sizeof(T), sizeof(T));
@@ -292,6 +301,24 @@ void decide_unit(Volume& volume, UnitHint hint, const std::string& hint_reason, 
   if (volume.unit == ValueUnit::raw)
     report.warnings.push_back("values do not look like HU (minimum " + std::to_string(lo) +
                               ", no air near -1000): marked raw; thresholds are in file units");
+}
+
+bool read_line(std::istream& in, std::string& line, std::size_t max_len, const fs::path& file) {
+  line.clear();
+  std::istream::sentry ok(in, true);
+  if (!ok) return false;
+  std::streambuf* sb = in.rdbuf();
+  while (true) {
+    const int c = sb->sbumpc();
+    if (c == std::char_traits<char>::eof()) {
+      in.setstate(std::ios::eofbit);
+      if (line.empty()) in.setstate(std::ios::failbit);
+      return !line.empty();
+    }
+    if (c == '\n') return true;
+    line.push_back(static_cast<char>(c));
+    if (line.size() > max_len) fail(file, "header line longer than " + std::to_string(max_len) + " bytes (not a text header)");
+  }
 }
 
 std::string lower(std::string s) {

@@ -6,6 +6,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <filesystem>
+#include <istream>
 #include <string>
 #include <vector>
 
@@ -57,6 +58,10 @@ void set_geometry(Grid& grid, const Eigen::Matrix3d& directions_lps, const Eigen
 enum class UnitHint { unknown, hounsfield, raw };
 void decide_unit(Volume& volume, UnitHint hint, const std::string& hint_reason, const ReadVolumeParams& params,
                  ReadVolumeReport& report);
+
+/// std::getline that refuses lines longer than `max_len` bytes (a binary file without
+/// newlines must not be read whole as one header line). Throws InvalidInput.
+bool read_line(std::istream& in, std::string& line, std::size_t max_len, const std::filesystem::path& file);
 
 /// Lower-case copy; trimmed copy.
 std::string lower(std::string s);

@@ -173,6 +173,20 @@ void decode_slice(const SliceHeader& h, float* out) {
   reader.SetFileName(h.file.c_str());
   if (!reader.Read()) fail(h.file, "GDCM cannot read the image");
   const gdcm::Image& img = reader.GetImage();
+  // GDCM accepts a native (uncompressed) PixelData element cut short by a truncated
+  // file; compare the stored length and the file size with Rows x Columns x BitsAllocated.
+  if (!reader.GetFile().GetHeader().GetDataSetTransferSyntax().IsEncapsulated()) {
+    const std::size_t need = static_cast<std::size_t>(h.rows) * static_cast<std::size_t>(h.cols) *
+                             static_cast<std::size_t>(std::max(1, h.bits_allocated / 8));
+    const gdcm::DataSet& ds = reader.GetFile().GetDataSet();
+    const gdcm::Tag pixel_tag(0x7fe0, 0x0010);
+    const gdcm::ByteValue* bv = ds.FindDataElement(pixel_tag) ? ds.GetDataElement(pixel_tag).GetByteValue() : nullptr;
+    std::error_code ec;
+    const auto size = fs::file_size(h.file, ec);
+    if (!bv || bv->GetLength() < need || ec || size < need)
+      fail(h.file, "pixel data is truncated (needs " + std::to_string(need) + " bytes for " + std::to_string(h.cols) +
+                       "x" + std::to_string(h.rows) + " pixels of " + std::to_string(h.bits_allocated) + " bits)");
+  }
   const gdcm::PixelFormat& pf = img.GetPixelFormat();
   if (pf.GetSamplesPerPixel() != 1) fail(h.file, "colour DICOM image (samples per pixel > 1) is not CT");
   if (img.GetDimension(0) != static_cast<unsigned>(h.cols) || img.GetDimension(1) != static_cast<unsigned>(h.rows))

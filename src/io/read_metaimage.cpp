@@ -16,6 +16,12 @@ namespace ctmesh::io::detail {
 namespace fs = std::filesystem;
 
 namespace {
+/// Longest header line accepted (space directions of a 3-D volume fit in a few hundred bytes;
+/// write_nrrd()'s ctmesh_slice_z_mm holds ~20 bytes per slice).
+constexpr std::size_t kMaxLine = std::size_t{1} << 20;
+}  // namespace
+
+namespace {
 
 Scalar meta_type(const std::string& t, const fs::path& file) {
   static const std::map<std::string, Scalar> types = {
@@ -52,7 +58,7 @@ Partial read_metaimage(const fs::path& file) {
   std::string line;
   std::size_t header_bytes = 0;
   bool have_data_file = false;
-  while (std::getline(in, line)) {
+  while (read_line(in, line, kMaxLine, file)) {
     header_bytes += line.size() + 1;
     if (header_bytes > (std::size_t{1} << 20)) fail(file, "MetaImage header longer than 1 MiB (no ElementDataFile)");
     if (!line.empty() && line.back() == '\r') line.pop_back();

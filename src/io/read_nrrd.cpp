@@ -18,6 +18,12 @@ namespace ctmesh::io::detail {
 namespace fs = std::filesystem;
 
 namespace {
+/// Longest header line accepted (space directions of a 3-D volume fit in a few hundred bytes;
+/// write_nrrd()'s ctmesh_slice_z_mm holds ~20 bytes per slice).
+constexpr std::size_t kMaxLine = std::size_t{1} << 20;
+}  // namespace
+
+namespace {
 
 Scalar parse_type(const std::string& raw, const fs::path& file) {
   const std::string t = lower(trim(raw));
@@ -93,14 +99,14 @@ Partial read_nrrd(const fs::path& file) {
   if (!in) fail(file, "cannot be opened for reading");
 
   std::string line;
-  if (!std::getline(in, line) || line.rfind("NRRD000", 0) != 0) fail(file, "not an NRRD file (no NRRD000x magic)");
+  if (!read_line(in, line, kMaxLine, file) || line.rfind("NRRD000", 0) != 0) fail(file, "not an NRRD file (no NRRD000x magic)");
   std::map<std::string, std::string> fields;
   std::map<std::string, std::string> keys;
   std::vector<std::string> list_files;
   bool in_list = false;
   std::size_t header_bytes = line.size() + 1;
   constexpr std::size_t kMaxHeader = std::size_t{4} << 20;  // a header is text: a few KiB in practice
-  while (std::getline(in, line)) {
+  while (read_line(in, line, kMaxLine, file)) {
     header_bytes += line.size() + 1;
     if (header_bytes > kMaxHeader) fail(file, "header is longer than 4 MiB (no blank line ends it)");
     if (!line.empty() && line.back() == '\r') line.pop_back();

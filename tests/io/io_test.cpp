@@ -640,6 +640,11 @@ TEST(ReadDicom, MixedSizesAndDuplicatesAreRefused) {
     return true;
   });
   expect_invalid(dir / "sizes", "mixed sizes");
+  // A slice whose pixel data is cut short.
+  fs::create_directories(dir / "cut");
+  const auto files = copy_series(dir / "cut", [](int, gdcm::DataSet&) { return true; });
+  fs::resize_file(files[4], fs::file_size(files[4]) - 100000);
+  EXPECT_THROW(io::read_volume(dir / "cut"), InvalidInput);
 }
 
 // ---------------------------------------------------------------- CLI
@@ -682,8 +687,25 @@ TEST(CliInfo, BadInputsExitTwoWithOneLineAndNoReport) {
   fs::create_directories(dir / "emptydir");
   fs::create_directories(dir / "txtdir");
   write_text_and_bytes(dir / "txtdir" / "a.txt", "abc");
+  std::vector<std::uint8_t> fb(8 * 4, 0);
+  const float nan = std::nanf("");
+  std::memcpy(fb.data() + 4, &nan, 4);
+  write_text_and_bytes(dir / "nan.nrrd", "NRRD0004\ntype: float\ndimension: 3\nsizes: 2 2 2\nendian: little\nencoding: raw\n\n", fb);
+  write_text_and_bytes(dir / "type.nrrd", "NRRD0004\ntype: quaternion\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n\n");
+  write_text_and_bytes(dir / "enc.nrrd", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: bzip2\n\n");
+  write_text_and_bytes(dir / "det.nhdr", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: gone.raw\n");
+  write_text_and_bytes(dir / "trunc.mha", "NDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n",
+                       std::vector<std::uint8_t>(3, 0));
+  auto nii = nifti_header(2, 2, 2, 2, 8);
+  nii.resize(352 + 5);
+  write_text_and_bytes(dir / "trunc.nii", "", nii);
+  write_text_and_bytes(dir / "binary.nrrd", "NRRD0004\n" + std::string(3u << 20, 'x'));  // no newline: not a header
+  fs::create_directories(dir / "mixed");
+  cv::imwrite((dir / "mixed" / "a.png").string(), cv::Mat(3, 4, CV_8U, cv::Scalar(1)));
+  cv::imwrite((dir / "mixed" / "b.png").string(), cv::Mat(4, 4, CV_8U, cv::Scalar(1)));
   for (const char* name : {"trunc.nrrd", "long.nrrd", "huge.nrrd", "garbage.nrrd", "random.bin", "empty.nii", "emptydir",
-                           "txtdir", "missing.nrrd"}) {
+                           "txtdir", "missing.nrrd", "nan.nrrd", "type.nrrd", "enc.nrrd", "det.nhdr", "trunc.mha",
+                           "trunc.nii", "binary.nrrd", "mixed"}) {
     std::string out;
     const fs::path report = dir / (std::string(name) + ".json");
     const int rc = test::run_command(test::ctmesh_exe().string() + " info --max-memory 1024 --report " + report.string() +
