@@ -10,6 +10,7 @@ ctmesh_add_library(exporters
   inp.cpp
   vtu.cpp
   msh.cpp
+  export_tets.cpp
   threemf.cpp
   gltf.cpp)
 target_link_libraries(ctmesh_exporters PUBLIC ctmesh::core)

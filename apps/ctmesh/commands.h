@@ -7,6 +7,10 @@
 namespace ctmesh::cli {
 
 void register_version(CLI::App& app);
+void register_mc(CLI::App& app);
 void register_info(CLI::App& app);
+void register_phantom(CLI::App& app);
+void register_reconstruct(CLI::App& app);
+void register_tetra(CLI::App& app);
 
 }  // namespace ctmesh::cli
