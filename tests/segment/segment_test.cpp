@@ -3,6 +3,7 @@
 
 #include "core/errors.h"
 #include "io/read_volume.h"
+#include "phantom/phantom.h"
 #include "segment/chan_vese.h"
 #include "segment/components.h"
 #include "segment/distance.h"
@@ -11,6 +12,7 @@
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <tbb/global_control.h>
 
 #include <algorithm>
 #include <cmath>
@@ -797,4 +799,81 @@ TEST(RealData, HeadsqSkullKeptAt1150) {
   EXPECT_LT(r.report.dropped_outside_body_mm3, 0.01 * r.report.volume_mm3);
   // Small fragments are dropped (SOURCES.md: about 80 components at 1150).
   EXPECT_GT(r.report.dropped_too_small, 10u);
+}
+
+// ---------------------------------------------------------------- phantoms (analytic truth)
+
+namespace {
+
+/// Truth voxelisation: voxel centres inside the analytic shape.
+std::vector<std::uint8_t> truth_mask(const phantom::PhantomResult& ph) {
+  const Grid& g = ph.volume.grid;
+  std::vector<std::uint8_t> t(g.voxel_count());
+  for (int k = 0; k < g.nz; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 0; i < g.nx; ++i) t[g.index(i, j, k)] = ph.truth.inside(g.to_lps(g.grid_mm(i, j, k)));
+  return t;
+}
+
+phantom::PhantomResult vertebra_phantom() {
+  phantom::PhantomParams pp = phantom::realistic_imaging();  // PSF 0.5 mm, noise 60 HU, 1 mm slices
+  pp.shape = phantom::ShapeKind::vertebra;
+  pp.spacing_mm = {0.6, 0.6, 1.0};
+  pp.seed = 3;
+  return phantom::make_phantom(pp);
+}
+
+}  // namespace
+
+TEST(Phantom, ChanVeseOnVertebraConvergesFromAnyThreshold) {
+  // Bone 1200 HU in tissue 40 HU with PSF and 60 HU noise. The partial-volume iso level is
+  // 620 HU; the default 200 HU threshold over-segments the blurred edge. Chan–Vese with the
+  // paper's λ2 = 7 puts its boundary near (c1 + √7 c2) / (1 + √7) ≈ 360 HU, whatever the
+  // initial threshold (measured at 0.5 mm: Dice to truth 0.907 threshold-200, 0.988
+  // threshold-620, CV 0.929 / 0.937 from the two initialisations).
+  const phantom::PhantomResult ph = vertebra_phantom();
+  const std::vector<std::uint8_t> truth = truth_mask(ph);
+  SegmentParams p;
+  const SegmentResult th200 = run_segment(ph.volume, p);
+  p.method = Method::chan_vese;
+  const SegmentResult cv200 = run_segment(ph.volume, p);
+  p.threshold = 620;
+  const SegmentResult cv620 = run_segment(ph.volume, p);
+  const double d_th = dice(th200.mask.labels, truth), d_cv200 = dice(cv200.mask.labels, truth),
+               d_cv620 = dice(cv620.mask.labels, truth), d_cv = dice(cv200.mask.labels, cv620.mask.labels);
+  const ChanVeseSummary& s = cv200.report.chan_vese;
+  std::cout << "vertebra phantom: Dice to truth: threshold-200 " << d_th << ", CV from 200 " << d_cv200
+            << ", CV from 620 " << d_cv620 << "; CV200 vs CV620 " << d_cv << "; " << s.seconds_per_slice_mean
+            << " s/slice, last side change at sweep " << s.last_flip_sweep_mean << " (mean) / " << s.last_flip_sweep_max
+            << " (max)\n";
+  EXPECT_GT(d_cv200, 0.9);
+  EXPECT_GT(d_cv620, 0.9);
+  EXPECT_GT(d_cv200, d_th);   // better than its own initialisation
+  EXPECT_GT(d_cv, 0.97);      // both initialisations reach nearly the same contour
+  EXPECT_EQ(cv200.report.components_kept, 1u);
+  EXPECT_GT(s.c1_mean, s.c2_mean);
+}
+
+TEST(Phantom, ChanVeseSlicesInParallelAreDeterministic) {
+  // Slices are independent: one thread or all threads give bit-identical level sets.
+  phantom::PhantomParams pp;
+  pp.shape = phantom::ShapeKind::torus;
+  pp.spacing_mm = {0.5, 0.5, 1.0};
+  pp.noise_hu = 60;
+  pp.psf_sigma_mm = 0.5;
+  const phantom::PhantomResult ph = phantom::make_phantom(pp);
+  SegmentParams p;
+  p.method = Method::chan_vese;
+  const SegmentResult many = run_segment(ph.volume, p);
+  SegmentResult one;
+  {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, 1);
+    one = run_segment(ph.volume, p);
+  }
+  ASSERT_EQ(many.level_set.size(), one.level_set.size());
+  EXPECT_TRUE(many.level_set == one.level_set);
+  EXPECT_TRUE(many.mask.labels == one.mask.labels);
+  EXPECT_EQ(many.report.chan_vese.slices_run, ph.volume.grid.nz);
+  // Tube radius 4 mm: the outward bias of λ2 = 7 (see above) costs more Dice here (0.87 measured).
+  EXPECT_GT(dice(many.mask.labels, truth_mask(ph)), 0.85);
 }
