@@ -12,7 +12,7 @@ struct ExportParams {
   /// binary STL and binary little-endian PLY. OBJ and OFF are always text.
   bool ascii = false;
   /// Free text naming where the mesh came from (input file, command); it goes into
-  /// the STL header / solid name, PLY and OFF comments and the OBJ header comment.
+  /// the STL header / solid name, a PLY comment and the OBJ header comment (OFF has none).
   /// Line breaks are replaced by spaces. Default empty.
   std::string source_description;
   /// Metadata of the formats that carry it (used by .3mf; title also names the glTF
