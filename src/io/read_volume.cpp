@@ -180,6 +180,9 @@ ReadVolumeResult read_volume(const fs::path& input, const ReadVolumeParams& para
 
   Volume& v = part.volume;
   v.source = input.string();
+  if (part.report.format != "image-stack" && (params.stack_spacing_given || params.stack_rescale_to_hu))
+    part.report.warnings.push_back("image-stack spacing/rescale ignored: " + part.report.format +
+                                   " input carries its own geometry and values");
   decide_unit(v, part.unit_hint, part.unit_reason, params, part.report);
   if (v.grid.nz > 1) {
     const double uneven = v.grid.slice_step_unevenness();

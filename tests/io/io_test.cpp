@@ -258,6 +258,23 @@ TEST(ReadNrrd, BadInputsThrowInvalidInputNamingFileAndReason) {
   expect_invalid(dir / "absent.nrrd", "not found");
 }
 
+TEST(ReadVolumeParams, StackOptionsOnAFileWithGeometryAreReportedIgnored) {
+  const fs::path p = test::scratch_dir() / "v.nrrd";
+  io::write_nrrd(test_volume(), p);
+  io::ReadVolumeParams params;
+  params.stack_spacing_mm = {2, 2, 2};
+  params.stack_spacing_given = true;
+  const auto r = io::read_volume(p, params);
+  EXPECT_DOUBLE_EQ(r.volume.grid.spacing_x_mm, 0.7);  // the file's geometry wins
+  bool warned = false;
+  for (const auto& w : r.report.warnings) warned |= w.find("ignored") != std::string::npos;
+  EXPECT_TRUE(warned);
+  params = {};
+  params.unit = io::UnitOverride::raw;
+  EXPECT_EQ(io::read_volume(p, params).volume.unit, ValueUnit::raw);
+  EXPECT_EQ(io::read_volume(p, params).report.unit_reason, "override");
+}
+
 TEST(ReadVolumeParams, DefaultsAndValidate) {
   const io::ReadVolumeParams p;
   EXPECT_EQ(p.stack_spacing_mm, (std::array<double, 3>{1.0, 1.0, 1.0}));
