@@ -1,8 +1,12 @@
-// Node indices are a function of the range sizes alone (median splits), so both halves can be
-// built concurrently into a pre-sized node array without synchronisation.
+// Faces are sorted along a Morton (Z-order) curve of their centroids, then every node splits
+// its range at the middle index (a linear BVH). Node indices are a function of the range sizes
+// alone, so both halves are built concurrently into a pre-sized node array.
 #include "check/aabb_tree.h"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
+#include <tbb/parallel_sort.h>
 
 #include <algorithm>
 #include <limits>
@@ -26,25 +30,61 @@ std::pair<int, int> node_counts(int n) {
 int node_count(int n) { return node_counts(n).first; }
 }  // namespace
 
+namespace {
+// Spreads the low 21 bits of x to every third bit.
+std::uint64_t spread(std::uint64_t x) {
+  x &= 0x1fffff;
+  x = (x | x << 32) & 0x1f00000000ffffULL;
+  x = (x | x << 16) & 0x1f0000ff0000ffULL;
+  x = (x | x << 8) & 0x100f00f00f00f00fULL;
+  x = (x | x << 4) & 0x10c30c30c30c30c3ULL;
+  x = (x | x << 2) & 0x1249249249249249ULL;
+  return x;
+}
+}  // namespace
+
 AabbTree::AabbTree(const TriangleMesh& mesh, const std::vector<std::uint8_t>& use_face) {
   const int nf = static_cast<int>(mesh.triangles.size());
   boxes_.resize(nf);
-  std::vector<Eigen::Vector3d> centroid(nf);
-  for (int f = 0; f < nf; ++f) {
-    if (!use_face[f]) continue;
-    const auto& t = mesh.triangles[f];
-    const auto &a = mesh.vertices[t[0]], &b = mesh.vertices[t[1]], &c = mesh.vertices[t[2]];
-    boxes_[f].lo = a.cwiseMin(b).cwiseMin(c);
-    boxes_[f].hi = a.cwiseMax(b).cwiseMax(c);
-    centroid[f] = (a + b + c) / 3.0;
-    items_.push_back(f);
-  }
+  for (int f = 0; f < nf; ++f)
+    if (use_face[f]) items_.push_back(f);
   if (items_.empty()) return;
-  nodes_.resize(node_count(static_cast<int>(items_.size())));
-  build(0, 0, static_cast<int>(items_.size()), centroid);
+  const int n = static_cast<int>(items_.size());
+  std::vector<Eigen::Vector3d> centroid(n);
+  tbb::parallel_for(tbb::blocked_range<int>(0, n, 8192), [&](const tbb::blocked_range<int>& r) {
+    for (int k = r.begin(); k < r.end(); ++k) {
+      const int f = items_[k];
+      const auto& t = mesh.triangles[f];
+      const auto &a = mesh.vertices[t[0]], &b = mesh.vertices[t[1]], &c = mesh.vertices[t[2]];
+      boxes_[f].lo = a.cwiseMin(b).cwiseMin(c);
+      boxes_[f].hi = a.cwiseMax(b).cwiseMax(c);
+      centroid[k] = (a + b + c) / 3.0;
+    }
+  });
+  Eigen::Vector3d lo = centroid[0], hi = lo;
+  for (const auto& c : centroid) {
+    lo = lo.cwiseMin(c);
+    hi = hi.cwiseMax(c);
+  }
+  const Eigen::Vector3d ext = (hi - lo).cwiseMax(Eigen::Vector3d::Constant(1e-300));
+  std::vector<std::pair<std::uint64_t, int>> keyed(n);
+  tbb::parallel_for(tbb::blocked_range<int>(0, n, 8192), [&](const tbb::blocked_range<int>& r) {
+    for (int k = r.begin(); k < r.end(); ++k) {
+      std::uint64_t code = 0;
+      for (int i = 0; i < 3; ++i) {
+        const double u = std::clamp((centroid[k][i] - lo[i]) / ext[i], 0.0, 1.0);
+        code |= spread(static_cast<std::uint64_t>(u * 2097151.0)) << i;
+      }
+      keyed[k] = {code, items_[k]};
+    }
+  });
+  tbb::parallel_sort(keyed.begin(), keyed.end());
+  for (int k = 0; k < n; ++k) items_[k] = keyed[k].second;
+  nodes_.resize(node_count(n));
+  build(0, 0, n);
 }
 
-void AabbTree::build(int node, int begin, int end, std::vector<Eigen::Vector3d>& centroid) {
+void AabbTree::build(int node, int begin, int end) {
   Node& n = nodes_[node];
   const int count = end - begin;
   if (count <= kLeafSize) {
@@ -57,28 +97,27 @@ void AabbTree::build(int node, int begin, int end, std::vector<Eigen::Vector3d>&
     }
     return;
   }
-  Eigen::Vector3d lo = centroid[items_[begin]], hi = lo;
-  for (int k = begin + 1; k < end; ++k) {
-    lo = lo.cwiseMin(centroid[items_[k]]);
-    hi = hi.cwiseMax(centroid[items_[k]]);
-  }
-  int axis = 0;
-  (hi - lo).maxCoeff(&axis);
   const int mid = begin + count / 2;
-  std::nth_element(items_.begin() + begin, items_.begin() + mid, items_.begin() + end,
-                   [&](int x, int y) { return centroid[x][axis] < centroid[y][axis]; });
   const int left = node + 1, right = node + 1 + node_count(mid - begin);
   n.first = left;
   n.right = right;
   n.count = 0;
   if (count > 20000) {
-    tbb::parallel_invoke([&] { build(left, begin, mid, centroid); }, [&] { build(right, mid, end, centroid); });
+    tbb::parallel_invoke([&] { build(left, begin, mid); }, [&] { build(right, mid, end); });
   } else {
-    build(left, begin, mid, centroid);
-    build(right, mid, end, centroid);
+    build(left, begin, mid);
+    build(right, mid, end);
   }
   n.box.lo = nodes_[left].box.lo.cwiseMin(nodes_[right].box.lo);
   n.box.hi = nodes_[left].box.hi.cwiseMax(nodes_[right].box.hi);
+}
+
+void AabbTree::parallel_2(const std::function<void()>& f, const std::function<void()>& g) {
+  tbb::parallel_invoke(f, g);
+}
+void AabbTree::parallel_3(const std::function<void()>& f, const std::function<void()>& g,
+                          const std::function<void()>& h) {
+  tbb::parallel_invoke(f, g, h);
 }
 
 bool AabbTree::hits(const Box& b, const Eigen::Vector3d& o, const Eigen::Vector3d& inv) {

@@ -1,7 +1,7 @@
 #pragma once
 /// \file aabb_tree.h
-/// Internal to ctmesh::check: a bounding-volume hierarchy over triangles (median split on the
-/// longest centroid axis, ≤ 4 triangles per leaf), built in parallel. Used for the
+/// Internal to ctmesh::check: a bounding-volume hierarchy over triangles (Morton-ordered
+/// centroids split at the middle index, ≤ 4 triangles per leaf), built in parallel. Used for the
 /// self-intersection broad phase and for ray parity (shell nesting).
 
 #include "core/mesh.h"
@@ -10,6 +10,7 @@
 #include <Eigen/Geometry>
 
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 namespace ctmesh::check::detail {
@@ -51,6 +52,14 @@ class AabbTree {
     }
   }
 
+  /// Calls visit(f, g) once for every unordered pair of distinct faces whose boxes overlap, by a
+  /// simultaneous descent of the tree against itself (each overlapping node pair visited once).
+  /// visit is called concurrently from several threads.
+  template <class F>
+  void self_pairs(const F& visit) const {
+    if (!nodes_.empty()) self_join(0, visit, 0);
+  }
+
   /// Calls visit(f) for every face whose box is hit by the ray origin + t·dir, t ≥ 0.
   template <class F>
   void ray(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, F&& visit) const {
@@ -79,8 +88,66 @@ class AabbTree {
     int count = 0;   ///< leaf: item count (> 0); inner: 0
     int right = 0;   ///< inner: right child
   };
+  static constexpr int kParallelDepth = 9;  // spawn tasks above this depth (2^9 subtrees)
+
+  template <class F>
+  void self_join(int a, const F& visit, int depth) const {
+    const Node& n = nodes_[a];
+    if (n.count > 0) {
+      for (int i = n.first; i < n.first + n.count; ++i)
+        for (int j = i + 1; j < n.first + n.count; ++j)
+          if (boxes_[items_[i]].overlaps(boxes_[items_[j]])) visit(items_[i], items_[j]);
+      return;
+    }
+    if (depth < kParallelDepth) {
+      parallel_3([&] { self_join(n.first, visit, depth + 1); }, [&] { self_join(n.right, visit, depth + 1); },
+                 [&] { cross(n.first, n.right, visit, depth + 1); });
+    } else {
+      self_join(n.first, visit, depth + 1);
+      self_join(n.right, visit, depth + 1);
+      cross(n.first, n.right, visit, depth + 1);
+    }
+  }
+
+  template <class F>
+  void cross(int a, int b, const F& visit, int depth) const {
+    const Node& A = nodes_[a];
+    const Node& B = nodes_[b];
+    if (!A.box.overlaps(B.box)) return;
+    if (A.count > 0 && B.count > 0) {
+      for (int i = A.first; i < A.first + A.count; ++i) {
+        const Box& bi = boxes_[items_[i]];
+        if (!bi.overlaps(B.box)) continue;
+        for (int j = B.first; j < B.first + B.count; ++j)
+          if (bi.overlaps(boxes_[items_[j]])) visit(items_[i], items_[j]);
+      }
+      return;
+    }
+    // Descend the inner node with the larger box (the only inner node if one is a leaf).
+    const bool split_a = B.count > 0 || (A.count == 0 && (A.box.hi - A.box.lo).sum() >= (B.box.hi - B.box.lo).sum());
+    if (split_a) {
+      if (depth < kParallelDepth)
+        parallel_2([&] { cross(A.first, b, visit, depth + 1); }, [&] { cross(A.right, b, visit, depth + 1); });
+      else {
+        cross(A.first, b, visit, depth + 1);
+        cross(A.right, b, visit, depth + 1);
+      }
+    } else {
+      if (depth < kParallelDepth)
+        parallel_2([&] { cross(a, B.first, visit, depth + 1); }, [&] { cross(a, B.right, visit, depth + 1); });
+      else {
+        cross(a, B.first, visit, depth + 1);
+        cross(a, B.right, visit, depth + 1);
+      }
+    }
+  }
+
+  // tbb::parallel_invoke, kept out of this header's includes.
+  static void parallel_2(const std::function<void()>& f, const std::function<void()>& g);
+  static void parallel_3(const std::function<void()>& f, const std::function<void()>& g, const std::function<void()>& h);
+
   static bool hits(const Box& b, const Eigen::Vector3d& o, const Eigen::Vector3d& inv);
-  void build(int node, int begin, int end, std::vector<Eigen::Vector3d>& centroid);
+  void build(int node, int begin, int end);
 
   std::vector<Box> boxes_;   // per face (unused faces: empty)
   std::vector<int> items_;

@@ -28,16 +28,16 @@ double radius_ratio(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Ei
 }
 
 double min_angle_deg(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
+  // The smallest angle is opposite the shortest side: one atan2 instead of three.
   const Eigen::Vector3d p[3] = {a, b, c};
-  double best = 180.0;
-  for (int i = 0; i < 3; ++i) {
-    const Eigen::Vector3d u = p[(i + 1) % 3] - p[i], v = p[(i + 2) % 3] - p[i];
-    if (!(u.squaredNorm() > 0.0) || !(v.squaredNorm() > 0.0)) return 0.0;
-    const double ang = std::atan2(u.cross(v).norm(), u.dot(v)) * (180.0 / M_PI);
-    if (!std::isfinite(ang)) return 0.0;
-    best = std::min(best, ang);
-  }
-  return std::min(best, 60.0);
+  double side[3];
+  for (int i = 0; i < 3; ++i) side[i] = (p[(i + 2) % 3] - p[(i + 1) % 3]).squaredNorm();  // opposite p[i]
+  if (!(side[0] > 0.0) || !(side[1] > 0.0) || !(side[2] > 0.0)) return 0.0;
+  const int i = side[0] <= side[1] ? (side[0] <= side[2] ? 0 : 2) : (side[1] <= side[2] ? 1 : 2);
+  const Eigen::Vector3d u = p[(i + 1) % 3] - p[i], v = p[(i + 2) % 3] - p[i];
+  const double ang = std::atan2(u.cross(v).norm(), u.dot(v)) * (180.0 / M_PI);
+  if (!std::isfinite(ang)) return 0.0;
+  return std::min(ang, 60.0);
 }
 
 BoundingBox bounding_box(const TriangleMesh& mesh) {

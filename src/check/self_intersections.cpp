@@ -1,5 +1,4 @@
-// Broad phase: one box query per face, in the tree's leaf order (cache-coherent), each pair
-// tested once (j > i). Narrow phase: exact predicates, with shared vertices decided on
+// Broad phase: the tree joined with itself (each overlapping pair of boxes once, in parallel). Narrow phase: exact predicates, with shared vertices decided on
 // canonical ids so that coincident vertices with different indices also count as shared.
 #include "check/self_intersections.h"
 
@@ -60,14 +59,18 @@ struct Tri {
   int id[3];
 };
 
-double opening_angle_deg(const Eigen::Vector3d& p, const Eigen::Vector3d& q, const Eigen::Vector3d& c,
-                         const Eigen::Vector3d& d) {
-  const Eigen::Vector3d e = (q - p).normalized();
-  const Eigen::Vector3d u = (c - p) - e * e.dot(c - p), w = (d - p) - e * e.dot(d - p);
-  return std::atan2(u.cross(w).norm(), u.dot(w)) * (180.0 / M_PI);
+// True when the opening angle between the half-planes of (p, q, c) and (p, q, d) about the
+// edge pq is below the angle whose tangent is tan_max (no trigonometry per pair).
+bool folded_below(const Eigen::Vector3d& p, const Eigen::Vector3d& q, const Eigen::Vector3d& c,
+                  const Eigen::Vector3d& d, double tan_max) {
+  const Eigen::Vector3d e = q - p;
+  const double ee = e.squaredNorm();
+  const Eigen::Vector3d u = (c - p) - e * (e.dot(c - p) / ee), w = (d - p) - e * (e.dot(d - p) / ee);
+  const double cosine = u.dot(w);
+  return cosine > 0 && u.cross(w).norm() < tan_max * cosine;
 }
 
-PairResult test_pair(const Tri& A, const Tri& B, double near_fold_deg) {
+PairResult test_pair(const Tri& A, const Tri& B, double tan_fold) {
   int sa[3], sb[3], shared = 0;
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j)
@@ -105,7 +108,7 @@ PairResult test_pair(const Tri& A, const Tri& B, double near_fold_deg) {
       }
       return PairResult::kNone;
     }
-    if (near_fold_deg > 0 && opening_angle_deg(p, q, c, d) < near_fold_deg) return PairResult::kNearFold;
+    if (tan_fold > 0 && folded_below(p, q, c, d, tan_fold)) return PairResult::kNearFold;
     return PairResult::kNone;
   }
   return PairResult::kIntersect;  // three shared positions: coincident triangles
@@ -146,8 +149,7 @@ SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const s
   Stopwatch watch;
   SelfIntersectionReport rep;
   const AabbTree tree(mesh, use_face);
-  const auto& items = tree.items();
-  rep.faces_tested = items.size();
+  rep.faces_tested = tree.items().size();
   auto tri = [&](int f) {
     Tri t;
     for (int k = 0; k < 3; ++k) {
@@ -162,18 +164,13 @@ SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const s
     std::size_t candidates = 0;
   };
   tbb::enumerable_thread_specific<Local> locals;
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, items.size(), 2048), [&](const tbb::blocked_range<std::size_t>& r) {
+  const double tan_fold = std::tan(params.near_fold_deg * M_PI / 180.0);
+  tree.self_pairs([&](int f, int g) {
     Local& local = locals.local();
-    for (std::size_t k = r.begin(); k < r.end(); ++k) {
-      const int f = items[k];
-      const Tri A = tri(f);
-      tree.query(tree.face_box(f), [&](int g) {
-        if (g <= f) return;
-        ++local.candidates;
-        const PairResult res = test_pair(A, tri(g), params.near_fold_deg);
-        if (res != PairResult::kNone) local.hits.push_back({f, g, res});
-      });
-    }
+    ++local.candidates;
+    if (f > g) std::swap(f, g);
+    const PairResult res = test_pair(tri(f), tri(g), tan_fold);
+    if (res != PairResult::kNone) local.hits.push_back({f, g, res});
   });
   std::vector<Hit> hits;
   for (auto& l : locals) {

@@ -1,3 +1,8 @@
 ctmesh_add_test(check
   SOURCES measures_topology_test.cpp predicates_test.cpp check_mesh_test.cpp shapes.cpp defects.cpp
   LIBS ctmesh::check)
+
+# Benchmark, not registered with ctest: ctmesh_check_bench [frequency] [repeats].
+add_executable(ctmesh_check_bench check_bench.cpp shapes.cpp)
+target_link_libraries(ctmesh_check_bench PRIVATE ctmesh::check)
+ctmesh_set_warnings(ctmesh_check_bench)
