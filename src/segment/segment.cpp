@@ -550,6 +550,17 @@ SegmentResult segment(const Volume& vol, const SegmentParams& p) {
     }
   }
   if (p.fill_cavities) rep.cavity_voxels_filled = fill_cavities(res.mask);
+  if (!res.level_set.empty()) {
+    // Keep "φ >= 0 exactly on the final mask": voxels that the selection dropped or the cavity
+    // filling added change side with a magnitude of one pixel, so contour extraction on φ
+    // sees no dropped components and no cavity walls.
+    for (std::size_t v = 0; v < n; ++v) {
+      const bool in = res.mask.labels[v] != 0;
+      float& f = res.level_set[v];
+      if (in && f < 0.0f) f = 1.0f;
+      else if (!in && f >= 0.0f) f = -1.0f;
+    }
+  }
 
   for (int k = 0; k < g.nz; ++k) {
     const std::size_t off = static_cast<std::size_t>(k) * static_cast<std::size_t>(g.nx) * static_cast<std::size_t>(g.ny);

@@ -191,8 +191,10 @@ struct SegmentReport {
 
 struct SegmentResult {
   Mask mask;  ///< 1 = selected bone, 0 = background; the volume's grid
-  /// Chan–Vese φ per voxel (pixels, >= 0 inside, before selection), same layout as the
-  /// volume; empty for Method::threshold.
+  /// Chan–Vese φ per voxel (pixels, >= 0 inside), same layout as the volume; empty for
+  /// Method::threshold. φ >= 0 exactly where mask == 1: where the selection dropped a voxel or
+  /// cavity filling added one, φ was set to −1 / +1. Outside a slice's band φ = −init_clip_px.
+  /// No re-initialisation: |φ| grows away from the contour, only its zero level is meaningful.
   std::vector<float> level_set;
   SegmentReport report;
 };

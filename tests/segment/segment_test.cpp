@@ -602,6 +602,8 @@ TEST(Segment, ChanVeseOnNoisyCylinderMatchesTruth) {
   p.method = Method::threshold;
   SegmentResult th = run_segment(v, p);
   ASSERT_EQ(cv.level_set.size(), v.values.size());
+  for (std::size_t i = 0; i < v.values.size(); ++i)
+    ASSERT_EQ(cv.level_set[i] >= 0.0f, cv.mask.labels[i] != 0) << "voxel " << i;
   EXPECT_TRUE(cv.report.chan_vese.run);
   EXPECT_EQ(cv.report.chan_vese.slices_run, 12);
   // The paper's length weight (μ = 0.1·255² per pixel) fills the concave stair corners of a
@@ -747,6 +749,9 @@ TEST_F(TotalSeg, ChanVeseKeepsCancellousBoneWithoutCouch) {
   // ... and it does not spread over the body: the mask stays within 3x the threshold mask.
   EXPECT_LT(r.report.voxels, 3 * r.report.voxels_above_threshold);
   ASSERT_EQ(r.level_set.size(), ct_->values.size());
+  std::size_t mismatched = 0;
+  for (std::size_t i = 0; i < r.level_set.size(); ++i) mismatched += (r.level_set[i] >= 0.0f) != (r.mask.labels[i] != 0);
+  EXPECT_EQ(mismatched, 0u);
 }
 
 TEST(RealData, Lidc2SpineKeptAt120) {
