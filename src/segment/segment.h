@@ -11,11 +11,21 @@
 ///    ±init_clip_px; mask = φ >= 0; 2-D components below min_slice_component_px pixels are
 ///    removed (§3.5).
 /// 3. 3-D components (6-connectivity) and their selection (Selection). The default keeps
-///    the components inside the patient's body: those with most voxels outside the body
-///    mask (the PET/CT couch, a table, objects beside the patient) are dropped, and so are
-///    components smaller than min_component_mm3. "Keep the largest" is not the default
-///    because on real data the largest component above a bone threshold can be the couch.
+///    the components inside the patient's body (body_mask(): trunk plus arms): those with
+///    most voxels outside it (the PET/CT couch, a table, objects beside the patient) are
+///    dropped, and so are components smaller than min_component_mm3. "Keep the largest" is
+///    not the default because on real data the largest component above a bone threshold can
+///    be the couch. When the volume shows no body outline (BodyMaskStats::coverage below
+///    min_body_coverage, e.g. display-windowed exports with fat = air = 0) the default falls
+///    back to min_volume and says so in the report's warnings.
 /// 4. Optional cavity filling (fill_cavities, components.h).
+///
+/// Measured on the real volumes of ../shared/data (tests/segment): TotalSegmentator slab at
+/// 200 HU: couch removed, 99 % of the T11/T12 voxels above 200 HU kept (recall 0.55 of the
+/// labels: their cancellous median is about 220 HU), humeri 0.76; Chan–Vese: vertebra recall
+/// 0.93, ribs 0.95 (λ2 = 7 moves the boundary to about 70–100 HU there, so contrast vessels
+/// next to bone, e.g. part of the aorta, join the mask). LIDC2 at 120: no outline (coverage
+/// 0.34), spine kept in 131 of 133 slices. vtk_headsq at 1150: body threshold 562 (Otsu).
 
 #include "core/volume.h"
 #include "segment/chan_vese.h"
