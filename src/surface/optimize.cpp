@@ -1,6 +1,7 @@
 #include "surface/optimize.h"
 
 #include "core/errors.h"
+#include "check/self_intersections.h"
 #include "core/timer.h"
 #include "surface/internal.h"
 
@@ -29,6 +30,7 @@ void OptimizeParams::validate() const {
   if (!(flip_max_dihedral_deg > 0 && flip_max_dihedral_deg <= 180)) fail("flip_max_dihedral_deg", flip_max_dihedral_deg, "(0, 180]");
   if (!(triangle_budget_rel >= 0 && std::isfinite(triangle_budget_rel))) fail("triangle_budget_rel", triangle_budget_rel, "[0, inf)");
   if (split_passes < 1) fail("split_passes", split_passes, "[1, inf)");
+  if (untangle_rounds < 0) fail("untangle_rounds", untangle_rounds, "[0, inf)");
 }
 
 namespace {
@@ -180,7 +182,12 @@ class Optimiser {
     if (quota == 0) return 0;
     std::vector<Vec> pos = positions();
     const std::vector<Vec> n = vertex_normals();
-    project_all(pos, n, false);  // refresh curvature at the current positions (positions unchanged below)
+    // Curvatures come from the last re-projection (flips keep vertex ids and positions);
+    // refit only if none is available for the current vertex set.
+    if (kappa_.size() != pos.size()) {
+      std::vector<Vec> tmp = pos;
+      project_all(tmp, n, false);
+    }
     struct Cand {
       double pri;
       int e;
@@ -284,6 +291,41 @@ OptimizeResult detail::run_optimize(const detail::CoverSolver& solver, const Tri
   }
   if (params.chord_sag_offset) opt.sag_offset();
   res.mesh = to_triangle_mesh(hm);
+  // Untangling: vertices of self-intersecting triangles (and their 1-rings) move halfway to
+  // their 1-ring centroid; the exact test of src/check decides, so the loop stops only on
+  // a clean mesh or after untangle_rounds.
+  check::SelfIntersectionParams sip;
+  sip.max_examples = std::numeric_limits<std::size_t>::max() / 2;
+  for (int round = 0; round <= params.untangle_rounds; ++round) {
+    const check::SelfIntersectionReport si = check::find_self_intersections(res.mesh, sip);
+    if (round == 0) rep.self_intersections_found = si.intersecting_pairs.count;
+    rep.self_intersections_left = si.intersecting_pairs.count;
+    if (si.intersecting_pairs.count == 0 || round == params.untangle_rounds) break;
+    ++rep.untangle_rounds;
+    std::vector<char> sel(hm.n_vertices(), 0);
+    for (const auto& loc : si.intersecting_pairs.examples)
+      for (int f : loc.faces) {
+        if (f < 0) continue;
+        for (auto v : hm.fv_range(HalfedgeMesh::FaceHandle(f))) {
+          sel[static_cast<std::size_t>(v.idx())] = 1;
+          for (auto w : hm.vv_range(v)) sel[static_cast<std::size_t>(w.idx())] = 1;
+        }
+      }
+    std::vector<HalfedgeMesh::Point> next(hm.n_vertices());
+    for (auto v : hm.vertices()) {
+      next[static_cast<std::size_t>(v.idx())] = hm.point(v);
+      if (!sel[static_cast<std::size_t>(v.idx())]) continue;
+      HalfedgeMesh::Point c(0, 0, 0);
+      int k = 0;
+      for (auto w : hm.vv_range(v)) {
+        c += hm.point(w);
+        ++k;
+      }
+      if (k) next[static_cast<std::size_t>(v.idx())] = 0.5 * hm.point(v) + 0.5 * (c / k);
+    }
+    for (auto v : hm.vertices()) hm.set_point(v, next[static_cast<std::size_t>(v.idx())]);
+    res.mesh = to_triangle_mesh(hm);
+  }
   rep.triangles_out = res.mesh.triangles.size();
   rep.seconds = sw.seconds();
   return res;
@@ -309,6 +351,9 @@ nlohmann::json to_json(const OptimizeReport& r) {
                         {"projection_failures", r.projection_failures},
                         {"mean_projection_mm", r.mean_projection_mm},
                         {"mean_sag_offset_mm", r.mean_sag_offset_mm},
+                        {"self_intersections_found", r.self_intersections_found},
+                        {"self_intersections_left", r.self_intersections_left},
+                        {"untangle_rounds", r.untangle_rounds},
                         {"seconds", r.seconds}};
 }
 

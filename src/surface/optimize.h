@@ -30,6 +30,8 @@ struct OptimizeParams {
   int split_passes = 3;
   /// Moves each vertex outward by H·ē²/8 at the end (chord sag of an inscribed triangle). Default true.
   bool chord_sag_offset = true;
+  /// Rounds of local Laplacian untangling of self-intersecting triangles at the end, >= 0. Default 8.
+  int untangle_rounds = 8;
 
   /// \throws InvalidParameter naming the first field outside its range.
   void validate() const;
@@ -44,6 +46,9 @@ struct OptimizeReport {
   std::size_t projection_failures = 0;  ///< vertex fits that failed (vertex kept in place)
   double mean_projection_mm = 0.0;      ///< mean move of the last re-projection
   double mean_sag_offset_mm = 0.0;      ///< mean |H·ē²/8|
+  std::size_t self_intersections_found = 0;  ///< intersecting triangle pairs before untangling
+  std::size_t self_intersections_left = 0;   ///< after untangling (0 is the target)
+  int untangle_rounds = 0;                   ///< untangling rounds run
   double seconds = 0.0;
 };
 

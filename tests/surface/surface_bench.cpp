@@ -1,8 +1,10 @@
 // ctmesh_surface_bench: measured figures of reconstruct_surface() against the analytic truth
 // for phantom shapes (sphere, torus, vertebra) at 0.352×0.352×{1.0, 0.5} mm, noise 20 HU,
 // random rotation. Not a unit test (a few seconds per case); prints one line per case.
-// Usage: ctmesh_surface_bench [shape ...]   (default: sphere torus vertebra)
+// Usage: ctmesh_surface_bench [--k N] [--dz MM] [--no-sag] [--t-err X] [shape ...]
+//        (default: sphere torus vertebra at dz 1.0 and 0.5)
 #include "e2e.h"
+#include "check/self_intersections.h"
 
 #include <nlohmann/json.hpp>
 
@@ -17,19 +19,28 @@ using namespace ctmesh::surface::test;
 
 int main(int argc, char** argv) {
   std::vector<std::string> shapes;
-  for (int i = 1; i < argc; ++i) shapes.emplace_back(argv[i]);
+  SurfaceParams sp;
+  std::vector<double> dzs = {1.0, 0.5};
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--k" && i + 1 < argc) sp.optimize.projection_neighbours = std::stoi(argv[++i]);
+    else if (a == "--dz" && i + 1 < argc) dzs = {std::stod(argv[++i])};
+    else if (a == "--no-sag") sp.optimize.chord_sag_offset = false;
+    else if (a == "--t-err" && i + 1 < argc) sp.cover.t_err = std::stod(argv[++i]);
+    else shapes.push_back(a);
+  }
   if (shapes.empty()) shapes = {"sphere", "torus", "vertebra"};
   std::printf("| shape | dz mm | closed | genus (truth) | mean mm | RMS mm | max mm | normal RMS deg | dV %% | dA %% | rr mean | rr min | rr>0.8 | tris | MC tris | ratio | points s | MC s | surface s |\n");
   std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (const auto& name : shapes) {
-    for (double dz : {1.0, 0.5}) {
+    for (double dz : dzs) {
       phantom::PhantomParams pp;
       pp.shape = phantom::shape_kind_from_string(name);
       if (pp.shape == phantom::ShapeKind::sphere) pp.dims.radius_mm = 6.0;
       pp.spacing_mm = {0.352, 0.352, dz};
       pp.noise_hu = 20.0;
       pp.seed = 3;
-      const E2eRun r = run_e2e(pp);
+      const E2eRun r = run_e2e(pp, sp);
       double ref_a = r.ph.truth.has_closed_form_measures() ? r.ph.truth.exact_area_mm2() : 0.0;
       double ref_v = r.ph.truth.has_closed_form_measures() ? r.ph.truth.exact_volume_mm3() : r.ph.report.exact_volume_mm3;
       if (!r.ph.truth.has_closed_form_measures()) {
@@ -44,8 +55,20 @@ int main(int argc, char** argv) {
                   q.rr_min, q.rr_above_08, q.triangles, r.carrier.triangles.size(),
                   static_cast<double>(q.triangles) / static_cast<double>(r.carrier.triangles.size()), r.seconds_points,
                   r.seconds_mc, r.seconds_surface);
+      double ar = 0, af = 0, sf = 0, maxf = 0;
+      for (const auto& x : r.raw.points) ar += std::abs(r.ph.truth.signed_distance_mm(r.ph.volume.grid.to_lps(x)));
+      for (const auto& x : r.filtered.points) {
+        const double d = r.ph.truth.signed_distance_mm(r.ph.volume.grid.to_lps(x));
+        af += std::abs(d);
+        sf += d;
+        maxf = std::max(maxf, std::abs(d));
+      }
+      std::printf("|   input points | %zu | raw mean |d| %.4f | filtered mean |d| %.4f, signed %+.4f, max %.3f | self-intersecting pairs %zu | surface %.2f s (cover %.2f, dual %.2f, optimise %.2f) |\n",
+                  r.filtered.size(), ar / r.raw.size(), af / r.filtered.size(), sf / r.filtered.size(), maxf,
+                  check::find_self_intersections(r.result.mesh).intersecting_pairs.count,
+                  r.result.report.seconds, r.result.report.cover.seconds, r.result.report.connectivity.seconds,
+                  r.result.report.optimize.seconds);
       std::fflush(stdout);
-      if (argc > 1 && std::string(argv[1]) == "-v") std::cerr << nlohmann::json(to_json(r.result.report)).dump(1) << "\n";
     }
   }
   return 0;

@@ -5,6 +5,7 @@
 
 #include "analytic.h"
 #include "e2e.h"
+#include "check/self_intersections.h"
 #include "core/errors.h"
 
 #include <gtest/gtest.h>
@@ -417,6 +418,7 @@ TEST(ReconstructSurface, PhantomSphereEndToEnd) {
   }
   EXPECT_TRUE(q.closed_oriented);
   EXPECT_EQ(q.genus, 0);
+  EXPECT_EQ(check::find_self_intersections(r.result.mesh).intersecting_pairs.count, 0u);
   EXPECT_LE(q.triangles, static_cast<std::size_t>(0.6 * static_cast<double>(r.carrier.triangles.size())) + 2);
   // Issue targets: mean <= 0.020, RMS <= 0.030, max <= 0.12 mm, normals <= 3 deg, |dV| <= 0.3 %,
   // |dA| <= 1 %, rr mean >= 0.9, min >= 0.3, >= 90 % above 0.8. Measured (seed 7): mean 0.024,
