@@ -15,6 +15,10 @@
 #include <regex>
 #include <sstream>
 
+#ifdef CTMESH_HAVE_LIB3MF
+#include <Model/COM/NMR_DLLInterfaces.h>
+#endif
+
 #include "core/errors.h"
 #include "exporters/export.h"
 #include "exporters/threemf_gltf_test_shapes.h"
@@ -513,6 +517,77 @@ TEST(ThreeMf, UnwritableDirectoryThrowsIoErrorAndKeepsTheOldFile) {
   bad.triangles[0][0] = -1;
   EXPECT_THROW(write_3mf(bad, file), InvalidInput);
   EXPECT_EQ(slurp(file), "old");
+}
+
+// ---------------------------------------------------------------- lib3mf as reference reader
+
+TEST(ThreeMfLib3mf, ReferenceReaderAcceptsThePackageWithoutWarnings) {
+#ifndef CTMESH_HAVE_LIB3MF
+  GTEST_SKIP() << "lib3mf-dev (the 3MF Consortium's reader, Debian package lib3mf-dev) was not found at "
+                  "configure time";
+#else
+  const auto dir = test::scratch_dir();
+  const auto file = dir / "parts.3mf";
+  // Two bones, one of them hollow: 3 shells, 2 mesh objects + the grouping object.
+  const TriangleMesh mesh = merged(merged(icosphere(9.0, 2), inverted(icosphere(4.0, 1))),
+                                   box(Eigen::Vector3d(20, 0, 0), Eigen::Vector3d(30, 10, 10)));
+  ThreeMfParams p = fixed_params();
+  p.title = "two bones";
+  ASSERT_EQ(write_3mf(mesh, file, p).objects, 2u);
+  using namespace NMR;
+  PLib3MFModel* model = nullptr;
+  ASSERT_EQ(lib3mf_createmodel(&model), 0);
+  PLib3MFModelReader* reader = nullptr;
+  ASSERT_EQ(lib3mf_model_queryreader(model, "3mf", &reader), 0);
+  const auto hr = lib3mf_reader_readfromfileutf8(reader, file.c_str());
+  EXPECT_EQ(hr, 0);
+  DWORD warnings = 99;
+  lib3mf_reader_getwarningcount(reader, &warnings);
+  for (DWORD i = 0; i < warnings; ++i) {
+    DWORD code = 0;
+    char buf[512] = {0};
+    ULONG need = 0;
+    lib3mf_reader_getwarningutf8(reader, i, &code, buf, sizeof buf, &need);
+    ADD_FAILURE() << "lib3mf warning " << code << ": " << buf;
+  }
+  EXPECT_EQ(warnings, 0u);
+  DWORD unit = 99;
+  lib3mf_model_getunit(model, &unit);
+  EXPECT_EQ(unit, static_cast<DWORD>(MODELUNIT_MILLIMETER));
+  std::map<std::string, std::string> meta;
+  DWORD nmeta = 0;
+  lib3mf_model_getmetadatacount(model, &nmeta);
+  for (DWORD i = 0; i < nmeta; ++i) {
+    char k[256] = {0}, v[256] = {0};
+    ULONG n = 0;
+    lib3mf_model_getmetadatakeyutf8(model, i, k, sizeof k, &n);
+    lib3mf_model_getmetadatavalueutf8(model, i, v, sizeof v, &n);
+    meta[k] = v;
+  }
+  EXPECT_EQ(meta["Title"], "two bones");
+  EXPECT_EQ(meta["CreationDate"], "2026-12-14T01:02:03Z");
+  PLib3MFModelResourceIterator* it = nullptr;
+  ASSERT_EQ(lib3mf_model_getmeshobjects(model, &it), 0);
+  BOOL more = 0;
+  std::vector<DWORD> triangles;
+  int manifold = 0;
+  while (lib3mf_resourceiterator_movenext(it, &more) == 0 && more) {
+    PLib3MFModelResource* r = nullptr;
+    lib3mf_resourceiterator_getcurrent(it, &r);
+    DWORD nt = 0;
+    lib3mf_meshobject_gettrianglecount(r, &nt);
+    triangles.push_back(nt);
+    BOOL ok = 0;
+    lib3mf_meshobject_ismanifoldandoriented(r, &ok);
+    manifold += ok ? 1 : 0;
+    lib3mf_release(r);
+  }
+  EXPECT_EQ(triangles, (std::vector<DWORD>{320 + 80, 12}));
+  EXPECT_EQ(manifold, 2);
+  lib3mf_release(it);
+  lib3mf_release(reader);
+  lib3mf_release(model);
+#endif
 }
 
 // ---------------------------------------------------------------- PrusaSlicer as consumer
