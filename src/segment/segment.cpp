@@ -118,6 +118,9 @@ void run_chan_vese(const Volume& vol, const SegmentParams& p, const Mask* body, 
   const int my = static_cast<int>(std::ceil(p.roi_margin_mm / g.spacing_y_mm));
   const float clip = static_cast<float>(p.init_clip_px);
   const double pixel_mm = std::sqrt(g.spacing_x_mm * g.spacing_y_mm);  // band width in pixels
+  ChanVeseParams cvp = p.chan_vese;
+  if (p.mu_reference_pixel_mm > 0) cvp.mu *= p.mu_reference_pixel_mm / pixel_mm;
+  sum.mu = cvp.mu;
 
   std::vector<ChanVeseSliceStats> stats(static_cast<std::size_t>(nz));
   std::vector<char> ran(static_cast<std::size_t>(nz), 0);
@@ -175,7 +178,7 @@ void run_chan_vese(const Volume& vol, const SegmentParams& p, const Mask* body, 
         band_px += band[r];
       }
     const std::size_t kk = static_cast<std::size_t>(k);
-    stats[kk] = chan_vese_2d(u.data(), w, h, roi_phi.data(), p.chan_vese, band.data());
+    stats[kk] = chan_vese_2d(u.data(), w, h, roi_phi.data(), cvp, band.data());
     ran[kk] = 1;
     roi_px[kk] = band_px;
 
@@ -267,6 +270,8 @@ void SegmentParams::validate() const {
   }
   if (!(std::isfinite(roi_margin_mm) && roi_margin_mm >= 0)) bad("roi_margin_mm", roi_margin_mm, "finite and >= 0");
   if (!(std::isfinite(init_clip_px) && init_clip_px > 0)) bad("init_clip_px", init_clip_px, "finite and > 0");
+  if (!(std::isfinite(mu_reference_pixel_mm) && mu_reference_pixel_mm >= 0))
+    bad("mu_reference_pixel_mm", mu_reference_pixel_mm, "finite and >= 0");
   if (min_slice_component_px < 0) bad("min_slice_component_px", min_slice_component_px, ">= 0");
 }
 
@@ -669,6 +674,7 @@ nlohmann::json to_json(const SegmentReport& r) {
     }
     cvj.update({{"window_lo", cv.window_lo},
                 {"window_hi", cv.window_hi},
+                {"mu", cv.mu},
                 {"slices_run", cv.slices_run},
                 {"iterations_min", cv.iterations_min},
                 {"iterations_mean", cv.iterations_mean},

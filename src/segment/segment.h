@@ -115,6 +115,12 @@ struct SegmentParams {
   /// Chan–Vese: the initial φ (pixel signed distance of the initial mask) is clipped to
   /// ±init_clip_px. Default 10 (§3.5). > 0.
   double init_clip_px = 10.0;
+  /// Chan–Vese: length is measured in pixels, so the same μ regularises more in millimetres on
+  /// coarser pixels. When > 0, μ is multiplied by mu_reference_pixel_mm / h (h = in-plane pixel
+  /// size, geometric mean of x and y) to keep the physical regularisation of a scanner with
+  /// that pixel size: 0.352 reproduces the seed paper's (ALGORITHMS.md §3.3). Default 0 = μ as
+  /// given (literal paper value per pixel). >= 0.
+  double mu_reference_pixel_mm = 0.0;
   /// Chan–Vese: 2-D components (4-connected) smaller than this are removed per slice.
   /// Default 5 pixels (§3.5). >= 0.
   int min_slice_component_px = 5;
@@ -157,6 +163,7 @@ struct BodyMaskStats {
 struct ChanVeseSummary {
   bool run = false;
   double window_lo = 0, window_hi = 0;  ///< window used, volume units
+  double mu = 0;            ///< length weight used (after mu_reference_pixel_mm scaling)
   int slices_run = 0;       ///< slices with an initial mask (others stay empty)
   int iterations_min = 0, iterations_max = 0;
   double iterations_mean = 0;

@@ -244,6 +244,15 @@ TEST(SegmentParams, DefaultsMatchTheHeader) {
   EXPECT_EQ(p.chan_vese.eta, 1e-8);
   EXPECT_EQ(p.chan_vese.tolerance_px, 1e-3);
   EXPECT_EQ(p.chan_vese.stable_sweeps, 0);
+  EXPECT_EQ(p.mu_reference_pixel_mm, 0.0);
+  EXPECT_EQ(p.roi_margin_mm, 10.0);
+  EXPECT_EQ(p.init_clip_px, 10.0);
+  EXPECT_EQ(p.min_slice_component_px, 5);
+  EXPECT_EQ(p.body_min_part_mm2, 1500.0);
+  EXPECT_EQ(p.min_body_coverage, 0.8);
+  EXPECT_EQ(p.max_outside_body_fraction, 0.5);
+  EXPECT_EQ(p.seed_search_mm, 5.0);
+  EXPECT_TRUE(std::isnan(p.window_lo) && std::isnan(p.window_hi));
   EXPECT_NO_THROW(p.validate());
 }
 
@@ -297,6 +306,9 @@ TEST(SegmentParams, ValidateNamesTheField) {
   p = {};
   p.init_clip_px = 0;
   expect_field(p, "init_clip_px");
+  p = {};
+  p.mu_reference_pixel_mm = -1;
+  expect_field(p, "mu_reference_pixel_mm");
   p = {};
   p.selection = Selection::at_point;
   p.seed_point_lps_mm.x() = std::nan("");
@@ -617,6 +629,18 @@ TEST(Segment, ChanVeseOnNoisyCylinderMatchesTruth) {
   EXPECT_GT(cv.report.chan_vese.c1_mean, cv.report.chan_vese.c2_mean);
   const nlohmann::json j = to_json(cv.report);
   EXPECT_EQ(j["chan_vese"]["slices"].size(), 12u);
+  EXPECT_DOUBLE_EQ(cv.report.chan_vese.mu, 0.1 * 255 * 255);
+
+  // μ in millimetres: at 0.8 mm pixels, reference 0.352 mm scales μ by 0.44, which is the
+  // same run as giving that μ directly.
+  p.method = Method::chan_vese;
+  p.mu_reference_pixel_mm = 0.352;
+  const SegmentResult scaled = run_segment(v, p);
+  EXPECT_NEAR(scaled.report.chan_vese.mu, 0.1 * 255 * 255 * 0.352 / 0.8, 1e-6);
+  p.mu_reference_pixel_mm = 0;
+  p.chan_vese.mu = 0.1 * 255 * 255 * 0.352 / 0.8;
+  const SegmentResult direct = run_segment(v, p);
+  EXPECT_TRUE(scaled.level_set == direct.level_set);
 }
 
 // ---------------------------------------------------------------- real CT volumes
