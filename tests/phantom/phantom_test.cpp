@@ -4,12 +4,17 @@
 #include "phantom/phantom.h"
 
 #include "core/errors.h"
+#include "io/read_volume.h"
+#include "support/test_paths.h"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
 #include <cmath>
 #include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <random>
 #include <vector>
 
@@ -292,10 +297,19 @@ TEST(Vertebra, ClosestPointIsAFootPointToHighAccuracy) {
 TEST(Vertebra, ReferenceMeasuresAgreeWithACoarseRecomputation) {
   const Shape v = Shape::vertebra();
   ASSERT_GT(v.exact_volume_mm3(), 0.0);
-  const SurfaceMeasure m = measure_surface(v, 0.2);
-  // At steps 0.2 / 0.1 mm the extrapolated values are within ~1e-3 of the fine reference.
-  EXPECT_NEAR(m.volume_extrapolated_mm3, v.exact_volume_mm3(), 1e-3 * v.exact_volume_mm3());
-  EXPECT_NEAR(m.area_extrapolated_mm2, v.exact_area_mm2(), 1e-3 * v.exact_area_mm2());
+  const SurfaceMeasure m = measure_surface(v, 0.3);
+  // At steps 0.3 / 0.15 mm the extrapolated values were measured within 5e-6 of the
+  // reference (from 0.1 / 0.05 mm); the unextrapolated ones are ~3e-4 (volume) off.
+  EXPECT_NEAR(m.volume_extrapolated_mm3, v.exact_volume_mm3(), 1e-4 * v.exact_volume_mm3());
+  EXPECT_NEAR(m.area_extrapolated_mm2, v.exact_area_mm2(), 1e-4 * v.exact_area_mm2());
+  EXPECT_LT(m.closure_residual_mm2, 1e-6);  // closed, consistently oriented mesh
+  // An independent estimate: the supersampled voxel occupancy of make_phantom() at 0.25 mm.
+  PhantomParams p;
+  p.shape = ShapeKind::vertebra;
+  p.spacing_mm = {0.25, 0.25, 0.25};
+  p.noise_hu = 0.0;
+  p.supersample = 4;
+  EXPECT_NEAR(make_phantom(p).report.occupied_volume_mm3, v.exact_volume_mm3(), 1e-4 * v.exact_volume_mm3());
   // Scale: volume ~ s^3, area ~ s^2.
   EXPECT_NEAR(Shape::vertebra(2.0).exact_volume_mm3(), 8.0 * v.exact_volume_mm3(), 1e-9 * v.exact_volume_mm3());
   EXPECT_NEAR(Shape::vertebra(2.0).exact_area_mm2(), 4.0 * v.exact_area_mm2(), 1e-9 * v.exact_area_mm2());
@@ -489,6 +503,70 @@ TEST(MakePhantom, TruthJsonDescribesTheVolume) {
   const Vec3 q(1.0, 2.0, -1.0);
   EXPECT_NEAR(s.signed_distance_mm(q), r.truth.signed_distance_mm(q), 1e-12);
   EXPECT_NEAR(j.at("truth").at("pose").at("angle_deg").get<double>(), 10.0, 1e-9);
+}
+
+
+// --- the command ----------------------------------------------------------------------------
+
+std::string slurp(const std::filesystem::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
+TEST(PhantomCommand, WritesTheVolumeAndTheTruthBesideIt) {
+  if (!std::filesystem::exists(test::ctmesh_exe())) GTEST_SKIP() << "ctmesh executable not built";
+  const std::filesystem::path dir = test::scratch_dir();
+  const std::string exe = test::ctmesh_exe().string();
+  std::string out;
+  const std::string args = " phantom --shape torus --spacing 0.5,0.5,1.0 --noise-hu 20 --rotate-deg 10 --seed 7 --quiet -o ";
+  ASSERT_EQ(test::run_command(exe + args + (dir / "a.nrrd").string(), &out), 0) << out;
+  ASSERT_EQ(test::run_command(exe + args + (dir / "b.nrrd").string(), &out), 0) << out;
+  ASSERT_TRUE(std::filesystem::exists(dir / "a.json"));
+  EXPECT_EQ(slurp(dir / "a.nrrd"), slurp(dir / "b.nrrd"));  // deterministic bytes
+  const nlohmann::json truth = nlohmann::json::parse(slurp(dir / "a.json"));
+  const Shape shape = shape_from_json(truth);
+  EXPECT_EQ(shape.kind(), ShapeKind::torus);
+  EXPECT_EQ(truth.at("truth").at("genus").get<int>(), 1);
+  // The volume read back has the grid of the truth file, and its voxel sum the exact volume.
+  const io::ReadVolumeResult r = io::read_volume(dir / "a.nrrd");
+  const Grid& g = r.volume.grid;
+  EXPECT_EQ(g.nx, truth.at("grid").at("dims_vox").at(0).get<int>());
+  EXPECT_NEAR(g.origin_lps_mm.x(), truth.at("grid").at("origin_lps_mm").at(0).get<double>(), 1e-6);
+  double sum = 0.0;
+  for (float v : r.volume.values) sum += (v - 40.0) / (1200.0 - 40.0);
+  EXPECT_NEAR(sum * 0.5 * 0.5 * 1.0, shape.exact_volume_mm3(), 5e-3 * shape.exact_volume_mm3());  // noise 20 HU
+  // Voxels well inside the truth are bone in the file (frame conventions agree).
+  int checked = 0;
+  for (int k = 0; k < g.nz; k += 3)
+    for (int j = 0; j < g.ny; j += 7)
+      for (int i = 0; i < g.nx; i += 7) {
+        const double d = shape.signed_distance_mm(g.to_lps(g.grid_mm(i, j, k)));
+        if (d < -1.0) {
+          EXPECT_GT(r.volume.at(i, j, k), 1000.0f);
+          ++checked;
+        }
+        if (d > 1.0) EXPECT_LT(r.volume.at(i, j, k), 200.0f);
+      }
+  EXPECT_GT(checked, 20);
+}
+
+TEST(PhantomCommand, ExitCodes) {
+  if (!std::filesystem::exists(test::ctmesh_exe())) GTEST_SKIP() << "ctmesh executable not built";
+  const std::filesystem::path dir = test::scratch_dir();
+  const std::string exe = test::ctmesh_exe().string();
+  std::string out;
+  EXPECT_EQ(test::run_command(exe + " phantom --shape cube -o " + (dir / "x.nrrd").string(), &out), 2) << out;
+  EXPECT_EQ(test::run_command(exe + " phantom --shape sphere -o " + (dir / "x.stl").string(), &out), 2) << out;
+  EXPECT_EQ(test::run_command(exe + " phantom --noise-hu -3 -o " + (dir / "x.nrrd").string(), &out), 2) << out;
+  EXPECT_NE(out.find("noise_hu"), std::string::npos) << out;
+  EXPECT_EQ(test::run_command(exe + " phantom --dims 10,10,10 -o " + (dir / "x.nrrd").string(), &out), 2) << out;
+  EXPECT_EQ(test::run_command(exe + " phantom --spacing 1,1,1 -o " + (dir / "no/such/dir/x.nrrd").string(), &out), 3) << out;
+  EXPECT_FALSE(std::filesystem::exists(dir / "x.nrrd"));
+  EXPECT_FALSE(std::filesystem::exists(dir / "x.json"));
+  for (const auto& e : std::filesystem::directory_iterator(dir))  // no temporaries left behind
+    ADD_FAILURE() << "left behind: " << e.path();
+  EXPECT_EQ(test::run_command(exe + " phantom --help", &out), 0);
+  EXPECT_NE(out.find("--realistic"), std::string::npos);
 }
 
 }  // namespace
