@@ -2,6 +2,7 @@ add_executable(ctmesh
   main.cpp
   cli.cpp
   cmd_version.cpp
+  cmd_check.cpp
   cmd_mc.cpp
   cmd_info.cpp
   cmd_phantom.cpp

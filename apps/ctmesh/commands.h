@@ -7,6 +7,7 @@
 namespace ctmesh::cli {
 
 void register_version(CLI::App& app);
+void register_check(CLI::App& app);
 void register_mc(CLI::App& app);
 void register_info(CLI::App& app);
 void register_phantom(CLI::App& app);

@@ -25,6 +25,7 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", std::string("ctmesh ") + CTMESH_VERSION);
   for (cli::Register reg : {
            &cli::register_version,
+           &cli::register_check,
            &cli::register_mc,
            &cli::register_info,
            &cli::register_phantom,
