@@ -1,5 +1,6 @@
 ctmesh_add_test(exporters SOURCES exporters_test.cpp LIBS ctmesh::exporters ctmesh::meshio OpenMeshCore)
-ctmesh_add_test(threemf SOURCES threemf_test.cpp LIBS ctmesh::exporters LibZip::LibZip nlohmann_json::nlohmann_json)
+# threemf/gltf: io + mc only for the real-data tests (head CT skull from ../shared/data).
+ctmesh_add_test(threemf SOURCES threemf_test.cpp LIBS ctmesh::exporters ctmesh::io ctmesh::mc LibZip::LibZip nlohmann_json::nlohmann_json)
 # Optional: the 3MF Consortium's reference reader (Debian lib3mf-dev 1.8) as one more consumer.
 find_path(CTMESH_LIB3MF_INCLUDE_DIR Model/COM/NMR_DLLInterfaces.h PATH_SUFFIXES lib3mf)
 find_library(CTMESH_LIB3MF_LIBRARY NAMES 3MF)
@@ -8,5 +9,5 @@ if(CTMESH_LIB3MF_INCLUDE_DIR AND CTMESH_LIB3MF_LIBRARY)
   target_link_libraries(ctmesh_threemf_tests PRIVATE ${CTMESH_LIB3MF_LIBRARY})
   target_compile_definitions(ctmesh_threemf_tests PRIVATE CTMESH_HAVE_LIB3MF)
 endif()
-ctmesh_add_test(gltf SOURCES gltf_test.cpp LIBS ctmesh::exporters TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json)
+ctmesh_add_test(gltf SOURCES gltf_test.cpp LIBS ctmesh::exporters ctmesh::io ctmesh::mc TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json)
 ctmesh_add_test(fe_exporters SOURCES fe_test.cpp LIBS ctmesh::exporters ctmesh::tetmesh)

@@ -19,6 +19,8 @@
 
 #include "core/errors.h"
 #include "exporters/export.h"
+#include "io/read_volume.h"
+#include "mc/marching_cubes.h"
 #include "exporters/threemf_gltf_test_shapes.h"
 #include "support/test_paths.h"
 
@@ -428,6 +430,28 @@ TEST(GltfValidator, GlbAndGltfHaveNoErrorsAndNoWarnings) {
     EXPECT_EQ(v.errors, 0) << name << "\n" << v.output;
     EXPECT_EQ(v.warnings, 0) << name << "\n" << v.output;
   }
+}
+
+TEST(GltfValidator, RealHeadCtSkullIsValid) {
+  CTMESH_REQUIRE_SHARED_DATA("vtk_headsq/headsq.nrrd");
+  fs::path module_dir;
+  const std::string why = ensure_validator(&module_dir);
+  if (!why.empty()) GTEST_SKIP() << why;
+  const auto dir = test::scratch_dir();
+  const Volume vol = io::read_volume(test::shared_data_dir() / "vtk_headsq" / "headsq.nrrd").volume;
+  mc::McParams mp;
+  mp.threshold = 1150.0;  // bone (SOURCES.md)
+  const TriangleMesh mesh = to_patient_frame(mc::marching_cubes(vol, mp).mesh, vol.grid);
+  const auto report = write_gltf(mesh, dir / "skull.glb");
+  EXPECT_EQ(report.triangles, mesh.triangles.size());
+  const Validation v = validate_file(module_dir, dir / "skull.glb");
+  EXPECT_EQ(v.exit_code, 0) << v.output;
+  EXPECT_EQ(v.errors, 0) << v.output;
+  EXPECT_EQ(v.warnings, 0) << v.output;
+  const tinygltf::Model m = load(dir / "skull.glb");
+  const auto& prim = m.meshes[0].primitives[0];
+  EXPECT_EQ(m.accessors[prim.attributes.at("POSITION")].count, mesh.vertices.size());
+  EXPECT_EQ(m.accessors[prim.indices].count, 3 * mesh.triangles.size());
 }
 
 TEST(GltfValidator, NegativeControlWrongMaxIsAnError) {

@@ -21,6 +21,8 @@
 
 #include "core/errors.h"
 #include "exporters/export.h"
+#include "io/read_volume.h"
+#include "mc/marching_cubes.h"
 #include "exporters/threemf_gltf_test_shapes.h"
 #include "support/test_paths.h"
 
@@ -673,6 +675,32 @@ TEST(ThreeMfPrusaSlicer, HollowSphereKeepsItsCavity) {
   EXPECT_EQ(info.objects[0]["manifold"], "yes") << info.output;
   // The volume of the shell between the spheres, not of the two solids.
   EXPECT_NEAR(info.total_volume(), signed_volume(mesh), 1e-3 * signed_volume(mesh)) << info.output;
+}
+
+TEST(ThreeMfPrusaSlicer, RealHeadCtSkullIsManifoldWithTheSameVolume) {
+  CTMESH_REQUIRE_PROGRAM("prusa-slicer");
+  CTMESH_REQUIRE_SHARED_DATA("vtk_headsq/headsq.nrrd");
+  const auto dir = test::scratch_dir();
+  const Volume vol = io::read_volume(test::shared_data_dir() / "vtk_headsq" / "headsq.nrrd").volume;
+  mc::McParams mp;
+  mp.threshold = 1150.0;  // bone (SOURCES.md)
+  const TriangleMesh mesh = to_patient_frame(mc::marching_cubes(vol, mp).mesh, vol.grid);
+  ThreeMfParams p = fixed_params();
+  p.voxel_spacing = "3.2 x 3.2 x 1.5 mm";
+  const auto report = write_3mf(mesh, dir / "skull.3mf", p);
+  // About 80 shells at this threshold (SOURCES.md); cavities join their bones.
+  EXPECT_GT(report.shells, 50u);
+  EXPECT_LT(report.objects, report.shells);
+  PrusaInfo info = prusa_info(dir / "skull.3mf");
+  ASSERT_EQ(info.exit_code, 0) << info.output.substr(0, 2000);
+  EXPECT_EQ(info.objects.size(), report.objects);
+  std::size_t facets = 0;
+  for (auto& o : info.objects) {
+    EXPECT_EQ(o["manifold"], "yes");
+    facets += std::stoul(o["number_of_facets"]);
+  }
+  EXPECT_EQ(facets, mesh.triangles.size());
+  EXPECT_NEAR(info.total_volume(), signed_volume(mesh), 1e-3 * signed_volume(mesh));
 }
 
 TEST(ThreeMfPrusaSlicer, InfoSeesAnOpenBoxAsNotManifold) {
