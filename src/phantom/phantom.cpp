@@ -259,16 +259,24 @@ PhantomResult make_phantom(const PhantomParams& params) {
     for (int a = 0; a < 3; ++a) blur_axis(vol.values, grid, a, params.psf_sigma_mm / spacing[a]);
   }
 
-  // Fractions -> HU, then seeded noise in voxel order (serial, so bytes are reproducible).
+  // Fractions -> HU, then seeded noise.
   const double bone = params.bone_hu, tissue = params.tissue_hu;
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, vol.values.size()), [&](const tbb::blocked_range<std::size_t>& r) {
     for (std::size_t idx = r.begin(); idx < r.end(); ++idx)
       vol.values[idx] = static_cast<float>(tissue + (bone - tissue) * vol.values[idx]);
   });
   if (params.noise_hu > 0.0) {
-    std::mt19937_64 rng(mix(params.seed ^ 0x6E6F697365ull));  // "noise"
-    std::normal_distribution<double> gauss(0.0, params.noise_hu);
-    for (float& v : vol.values) v = static_cast<float>(v + gauss(rng));
+    // One stream per slice, seeded from (seed, slice): reproducible bytes whatever the
+    // thread count, and the slices are generated in parallel.
+    const std::size_t slice_size = static_cast<std::size_t>(n[0]) * static_cast<std::size_t>(n[1]);
+    tbb::parallel_for(tbb::blocked_range<int>(0, n[2]), [&](const tbb::blocked_range<int>& r) {
+      for (int k = r.begin(); k < r.end(); ++k) {
+        std::mt19937_64 rng(mix(mix(params.seed ^ 0x6E6F697365ull) + static_cast<std::uint64_t>(k)));  // "noise"
+        std::normal_distribution<double> gauss(0.0, params.noise_hu);
+        float* v = vol.values.data() + static_cast<std::size_t>(k) * slice_size;
+        for (std::size_t idx = 0; idx < slice_size; ++idx) v[idx] = static_cast<float>(v[idx] + gauss(rng));
+      }
+    });
   }
   rep.seconds = watch.seconds();
   return result;

@@ -14,6 +14,13 @@
 /// Frames: the volume's Grid has identity axes, so LPS = grid frame + origin. Every
 /// Shape method takes and returns LPS millimetres. The shape is rotated, not the grid,
 /// so that surfaces are not axis-aligned.
+///
+/// Measured (tests/phantom, this machine): the voxel sum sum((v - tissue) / (bone - tissue))
+/// x voxel volume matches the exact volume to ~1e-5 relative without noise (vertebra at
+/// 0.352 x 0.352 x 1.0 mm: 7963.61 vs 7963.70 mm^3); numerical measures reproduce the
+/// closed forms of sphere / torus / ellipsoid to ~1e-6; a 512 x 512 x 300 vertebra phantom
+/// (scale 2.5, 0.352 x 0.352 x 0.5 mm) takes ~20 s on a heavily shared 2-core machine
+/// (user time ~12 s), dominated by the subsampling of the ~2e5 surface voxels.
 
 #include "core/volume.h"
 

@@ -8,6 +8,7 @@
 #include "support/test_paths.h"
 
 #include <gtest/gtest.h>
+#include <tbb/global_control.h>
 #include <nlohmann/json.hpp>
 
 #include <cmath>
@@ -394,6 +395,12 @@ TEST(MakePhantom, SameSeedSameBytesOtherSeedOtherPose) {
   ASSERT_EQ(a.volume.values.size(), b.volume.values.size());
   EXPECT_EQ(0, std::memcmp(a.volume.values.data(), b.volume.values.data(), a.volume.values.size() * sizeof(float)));
   EXPECT_EQ(a.truth.rotation(), b.truth.rotation());
+  {
+    // Same bytes with one thread (noise streams are per slice, not per thread).
+    tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+    const PhantomResult serial = make_phantom(p);
+    EXPECT_EQ(0, std::memcmp(a.volume.values.data(), serial.volume.values.data(), a.volume.values.size() * sizeof(float)));
+  }
   p.seed = 43;
   const PhantomResult c = make_phantom(p);
   EXPECT_GT((c.truth.rotation() - a.truth.rotation()).norm(), 1e-3);
