@@ -1,6 +1,6 @@
 ctmesh_add_test(check
-  SOURCES measures_topology_test.cpp predicates_test.cpp check_mesh_test.cpp shapes.cpp defects.cpp
-  LIBS ctmesh::check)
+  SOURCES measures_topology_test.cpp predicates_test.cpp check_mesh_test.cpp check_cli_test.cpp shapes.cpp defects.cpp
+  LIBS ctmesh::check ctmesh::meshio)
 
 # Benchmark, not registered with ctest: ctmesh_check_bench [frequency] [repeats].
 add_executable(ctmesh_check_bench check_bench.cpp shapes.cpp)

@@ -2,7 +2,11 @@
 
 #include "shapes.h"
 
+#include <Eigen/Geometry>
+
 #include <cmath>
+#include <cstdio>
+#include <stdexcept>
 #include <limits>
 
 namespace ctmesh::test {
@@ -18,6 +22,22 @@ TriangleMesh compact(const TriangleMesh& mesh) {
       }
   for (const auto& t : mesh.triangles) out.triangles.push_back({map[t[0]], map[t[1]], map[t[2]]});
   return out;
+}
+
+void write_ascii_stl(const std::string& path, const TriangleMesh& mesh) {
+  FILE* f = std::fopen(path.c_str(), "w");
+  if (!f) throw std::runtime_error("cannot write " + path);
+  std::fprintf(f, "solid test\n");
+  for (const auto& t : mesh.triangles) {
+    const Eigen::Vector3d &a = mesh.vertices[t[0]], &b = mesh.vertices[t[1]], &c = mesh.vertices[t[2]];
+    Eigen::Vector3d n = (b - a).cross(c - a);
+    if (n.norm() > 0) n.normalize();
+    std::fprintf(f, "facet normal %.9g %.9g %.9g\n outer loop\n", n.x(), n.y(), n.z());
+    for (const Eigen::Vector3d* p : {&a, &b, &c}) std::fprintf(f, "  vertex %.9g %.9g %.9g\n", p->x(), p->y(), p->z());
+    std::fprintf(f, " endloop\nendfacet\n");
+  }
+  std::fprintf(f, "endsolid test\n");
+  std::fclose(f);
 }
 
 std::vector<DefectCase> defect_corpus() {

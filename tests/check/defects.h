@@ -25,4 +25,7 @@ std::vector<DefectCase> defect_corpus();
 /// Removes vertices no face references (renumbering the faces).
 TriangleMesh compact(const TriangleMesh& mesh);
 
+/// Writes an ASCII STL with 9 significant digits (test-side writer, independent of exporters/).
+void write_ascii_stl(const std::string& path, const TriangleMesh& mesh);
+
 }  // namespace ctmesh::test
