@@ -65,7 +65,10 @@ class Optimiser {
   }
 
   /// Re-projects the given positions onto local fits; stores curvature; returns positions.
-  void project_all(std::vector<Vec>& pos, const std::vector<Vec>& normals, bool record) {
+  /// `max_move` (optional, per position): a projection that would move farther is not applied
+  /// (it would cross a thin plate or fold the mesh; seen on coarse real CT).
+  void project_all(std::vector<Vec>& pos, const std::vector<Vec>& normals, bool record,
+                   const std::vector<double>* max_move = nullptr) {
     const std::size_t nv = pos.size();
     kappa_.assign(nv, 0.0);
     mean_h_.assign(nv, 0.0);
@@ -82,7 +85,7 @@ class Optimiser {
         }
         const Vec q = f.project(pos[i]);
         // Guard against a fit that would throw the vertex far away (bad support).
-        if ((q - pos[i]).norm() > 4 * f.scale) {
+        if ((q - pos[i]).norm() > 4 * f.scale || (max_move && (q - pos[i]).norm() > (*max_move)[i])) {
           failed[i] = 1;
           fit_normal_[i] = normals[i];
           continue;
@@ -137,8 +140,23 @@ class Optimiser {
         pos[i] = old[i] + p_.relax_lambda * (d - d.dot(n[i]) * n[i]);
       }
     });
-    project_all(pos, n, true);
+    project_all(pos, n, true, &half_mean_edges(old));
     set_positions(pos);
+  }
+
+  /// Half the mean incident edge length per vertex (the projection move limit).
+  const std::vector<double>& half_mean_edges(const std::vector<Vec>& pos) {
+    limit_.assign(pos.size(), std::numeric_limits<double>::infinity());
+    for (auto v : m_.vertices()) {
+      double s = 0;
+      int k = 0;
+      for (auto w : m_.vv_range(v)) {
+        s += (pos[static_cast<std::size_t>(w.idx())] - pos[static_cast<std::size_t>(v.idx())]).norm();
+        ++k;
+      }
+      if (k) limit_[static_cast<std::size_t>(v.idx())] = 0.5 * s / k;
+    }
+    return limit_;
   }
 
   static double angle_at(const Vec& apex, const Vec& a, const Vec& b) {
@@ -215,13 +233,15 @@ class Optimiser {
     }
     // New vertex: the edge midpoint projected onto the fit around it.
     std::vector<Vec> mid(chosen.size()), mid_n(chosen.size());
+    std::vector<double> mid_limit(chosen.size());
     for (std::size_t q = 0; q < chosen.size(); ++q) {
       const auto h = m_.halfedge_handle(HalfedgeMesh::EdgeHandle(chosen[q]), 0);
       const int a = m_.from_vertex_handle(h).idx(), b = m_.to_vertex_handle(h).idx();
       mid[q] = 0.5 * (pos[static_cast<std::size_t>(a)] + pos[static_cast<std::size_t>(b)]);
       mid_n[q] = (n[static_cast<std::size_t>(a)] + n[static_cast<std::size_t>(b)]).normalized();
+      mid_limit[q] = 0.25 * (pos[static_cast<std::size_t>(a)] - pos[static_cast<std::size_t>(b)]).norm();
     }
-    project_all(mid, mid_n, false);
+    project_all(mid, mid_n, false, &mid_limit);
     for (std::size_t q = 0; q < chosen.size(); ++q) m_.split(HalfedgeMesh::EdgeHandle(chosen[q]), om(mid[q]));
     rep_.splits += chosen.size();
     return chosen.size();
@@ -231,7 +251,7 @@ class Optimiser {
   void sag_offset() {
     std::vector<Vec> pos = positions();
     const std::vector<Vec> n = vertex_normals();
-    project_all(pos, n, true);
+    project_all(pos, n, true, &half_mean_edges(pos));
     double s = 0;
     for (auto v : m_.vertices()) {
       const std::size_t i = static_cast<std::size_t>(v.idx());
@@ -243,7 +263,8 @@ class Optimiser {
       }
       if (k == 0) continue;
       el /= k;
-      const double d = mean_h_[i] * el * el / 8.0;
+      // The sag of a chord of length ē is at most ē/2 (semicircle); larger |H·ē²/8| is a bad fit.
+      const double d = std::clamp(mean_h_[i] * el * el / 8.0, -0.1 * el, 0.1 * el);
       s += std::abs(d);
       pos[i] += d * fit_normal_[i];
     }
@@ -256,7 +277,7 @@ class Optimiser {
   HalfedgeMesh& m_;
   const OptimizeParams& p_;
   OptimizeReport& rep_;
-  std::vector<double> kappa_, mean_h_;
+  std::vector<double> kappa_, mean_h_, limit_;
   std::vector<Vec> fit_normal_;
 };
 

@@ -4,6 +4,8 @@
 // Usage: ctmesh_surface_bench [--k N] [--dz MM] [--no-sag] [--t-err X] [shape ...]
 //        (default: sphere torus vertebra at dz 1.0 and 0.5)
 #include "e2e.h"
+#include "io/read_volume.h"
+#include "support/test_paths.h"
 #include "check/self_intersections.h"
 
 #include <nlohmann/json.hpp>
@@ -28,6 +30,43 @@ int main(int argc, char** argv) {
     else if (a == "--no-sag") sp.optimize.chord_sag_offset = false;
     else if (a == "--t-err" && i + 1 < argc) sp.cover.t_err = std::stod(argv[++i]);
     else shapes.push_back(a);
+  }
+  if (shapes.size() == 1 && shapes[0] == "headsq") {
+    // Real data smoke run: VTK headsq (3.2 x 3.2 x 1.5 mm, bone threshold 1150), ../shared/data.
+    const auto path = ctmesh::test::shared_data_dir() / "vtk_headsq" / "headsq.nrrd";
+    if (!std::filesystem::exists(path)) {
+      std::printf("skipped: %s not present\n", path.string().c_str());
+      return 0;
+    }
+    const Volume vol = io::read_volume(path).volume;
+    const double iso = 1150;
+    Stopwatch sw;
+    Mask mask;
+    mask.grid = vol.grid;
+    mask.labels.resize(vol.values.size());
+    for (std::size_t i = 0; i < vol.values.size(); ++i) mask.labels[i] = vol.values[i] > iso ? 1 : 0;
+    pointcloud::ContourParams cp;
+    cp.iso_value = iso;
+    const auto contours = pointcloud::extract_points(vol, mask, nullptr, cp);
+    const pointcloud::OrientationField field{&vol.grid, &vol.values, false};
+    const auto normals = pointcloud::estimate_normals(contours.cloud, &field);
+    const PointCloud filtered = pointcloud::bilateral_filter(normals.cloud, &field).cloud;
+    const double t_points = sw.seconds();
+    mc::McParams mp;
+    mp.threshold = iso;
+    const TriangleMesh carrier = mc::marching_cubes(vol, mp).mesh;
+    sw.restart();
+    const SurfaceResult res = reconstruct_surface(filtered, carrier, sp);
+    const double t_surface = sw.seconds();
+    const auto tc = truth_quality(carrier, vol.grid, phantom::Shape::sphere(1.0), 0, 0);
+    const auto tr = truth_quality(res.mesh, vol.grid, phantom::Shape::sphere(1.0), 0, 0);
+    std::printf("headsq: points %zu (%.2f s), MC %zu tris euler %ld closed %d -> surface %zu tris euler %ld closed %d, "
+                "self-intersecting pairs %zu, rr mean %.3f min %.3f, %.2f s\n%s\n",
+                filtered.size(), t_points, carrier.triangles.size(), tc.euler, tc.closed_oriented,
+                res.mesh.triangles.size(), tr.euler, tr.closed_oriented,
+                check::find_self_intersections(res.mesh).intersecting_pairs.count, tr.rr_mean, tr.rr_min, t_surface,
+                nlohmann::json(to_json(res.report)).dump().c_str());
+    return 0;
   }
   if (shapes.empty()) shapes = {"sphere", "torus", "vertebra"};
   std::printf("| shape | dz mm | closed | genus (truth) | mean mm | RMS mm | max mm | normal RMS deg | dV %% | dA %% | rr mean | rr min | rr>0.8 | tris | MC tris | ratio | points s | MC s | surface s |\n");
