@@ -185,6 +185,69 @@ TEST(ReadNrrd, BigEndianRasIsMappedToLps) {
   EXPECT_EQ(r.volume.unit, ValueUnit::hounsfield);  // min -1000: air present
 }
 
+/// Encodes `values` as type T in the given byte order.
+template <typename T>
+std::vector<std::uint8_t> encode(const std::vector<double>& values, bool big_endian) {
+  std::vector<std::uint8_t> out;
+  for (double v : values) {
+    const T t = static_cast<T>(v);
+    std::uint8_t b[sizeof(T)];
+    std::memcpy(b, &t, sizeof(T));
+    if (big_endian) std::reverse(b, b + sizeof(T));  // the test host is little endian
+    out.insert(out.end(), b, b + sizeof(T));
+  }
+  return out;
+}
+
+TEST(ReadNrrd, EveryScalarTypeInBothByteOrders) {
+  const fs::path dir = test::scratch_dir();
+  const std::vector<double> u = {0, 1, 7, 100, 3, 127, 42, 5};
+  const std::vector<double> sgn = {-128, -1, 0, 1, 7, 100, -50, 127};
+  const std::vector<double> fl = {-1000.5, 0.25, 3, 1e4, -2, 7.75, 0, 1};
+  struct Case {
+    const char* type;
+    std::function<std::vector<std::uint8_t>(bool)> bytes;
+    const std::vector<double>* expect;
+  };
+  const std::vector<Case> cases = {
+      {"uchar", [&](bool be) { return encode<std::uint8_t>(u, be); }, &u},
+      {"signed char", [&](bool be) { return encode<std::int8_t>(sgn, be); }, &sgn},
+      {"short", [&](bool be) { return encode<std::int16_t>(sgn, be); }, &sgn},
+      {"unsigned short", [&](bool be) { return encode<std::uint16_t>(u, be); }, &u},
+      {"int", [&](bool be) { return encode<std::int32_t>(sgn, be); }, &sgn},
+      {"uint", [&](bool be) { return encode<std::uint32_t>(u, be); }, &u},
+      {"longlong", [&](bool be) { return encode<std::int64_t>(sgn, be); }, &sgn},
+      {"ulonglong", [&](bool be) { return encode<std::uint64_t>(u, be); }, &u},
+      {"float", [&](bool be) { return encode<float>(fl, be); }, &fl},
+      {"double", [&](bool be) { return encode<double>(fl, be); }, &fl},
+  };
+  for (const auto& c : cases)
+    for (bool be : {false, true}) {
+      const fs::path p = dir / (std::string(be ? "be_" : "le_") + c.type + ".nrrd");
+      write_text_and_bytes(p,
+                           std::string("NRRD0004\ntype: ") + c.type + "\ndimension: 3\nsizes: 2 2 2\nendian: " +
+                               (be ? "big" : "little") + "\nencoding: raw\n\n",
+                           c.bytes(be));
+      const auto r = io::read_volume(p);
+      for (int n = 0; n < 8; ++n) ASSERT_EQ(r.volume.values[n], static_cast<float>((*c.expect)[n])) << p << " " << n;
+    }
+}
+
+TEST(ReadImageStack, SixteenBitTiff) {
+  const fs::path dir = test::scratch_dir();
+  for (int k = 0; k < 3; ++k) {
+    cv::Mat m(2, 5, CV_16U, cv::Scalar(static_cast<double>(30000 + k)));
+    m.at<std::uint16_t>(1, 4) = 65535;
+    ASSERT_TRUE(cv::imwrite((dir / ("t" + std::to_string(k) + ".tif")).string(), m));
+  }
+  const auto r = io::read_volume(dir);
+  EXPECT_EQ(r.report.format, "image-stack");
+  EXPECT_EQ(r.volume.grid.nx, 5);
+  EXPECT_EQ(r.volume.grid.ny, 2);
+  EXPECT_EQ(r.volume.at(0, 0, 2), 30002.0f);
+  EXPECT_EQ(r.volume.at(4, 1, 0), 65535.0f);
+}
+
 TEST(ReadNrrd, DetachedHeaderGzipAndAscii) {
   const fs::path dir = test::scratch_dir();
   std::vector<std::uint8_t> raw;
