@@ -423,6 +423,26 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
           if (!keep_sparse(i, j, far)) continue;
           double t;
           Eigen::Vector3d n;
+          // Partial-volume height (grey source): with slice voxels spanning the midpoints
+          // between slice centres, the bone fraction of the column summed over the two voxels
+          // k, k+1 is the height of the surface above voxel k's lower boundary (exact for a
+          // plane under box slice profiles and any symmetric blur that stays in the window).
+          // Bone and tissue levels come from the window ends k-1 and k+2.
+          double pv_z = std::numeric_limits<double>::quiet_NaN();
+          if (params.source == Source::grey && params.gap_height == ContourParams::GapHeight::partial_volume && k >= 1 &&
+              k + 2 < g.nz) {
+            const auto& zs = g.slice_z_mm;
+            const std::size_t kk = static_cast<std::size_t>(k);
+            const bool in_below = f0 > 0;
+            const double vin = f[g.index(i, j, in_below ? k - 1 : k + 2)], vout = f[g.index(i, j, in_below ? k + 2 : k - 1)];
+            if (vin > 0 && vout < 0) {
+              auto frac = [&](double v) { return std::clamp((v - vout) / (vin - vout), 0.0, 1.0); };
+              const double tk = 0.5 * (zs[kk + 1] - zs[kk - 1]), tk1 = 0.5 * (zs[kk + 2] - zs[kk]);
+              const double zr = in_below ? 0.5 * (zs[kk - 1] + zs[kk]) + frac(f0) * tk + frac(f1) * tk1
+                                         : 0.5 * (zs[kk + 1] + zs[kk + 2]) - frac(f1) * tk1 - frac(f0) * tk;
+              if (zr >= z0 - 0.5 * tk && zr <= z1 + 0.5 * tk1) pv_z = zr;
+            }
+          }
           if (both && m_count > 2) {
             // Root of the Lagrange interpolant in [z_k, z_{k+1}] (signs differ at the ends) by
             // bisection, then its gradient: weights on the in-plane gradients, derivative in z.
@@ -475,6 +495,7 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
           }
           const double len = n.norm();
           n = len > 0 ? Eigen::Vector3d(n / len) : Eigen::Vector3d(0, 0, f0 > 0 ? 1.0 : -1.0);
+          if (std::isfinite(pv_z)) t = (pv_z - z0) / dz;  // position from the partial volume, normal from the shape
           out.points.emplace_back(q.x(), q.y(), z0 + t * dz);
           out.normals.push_back(n);
           out.source.push_back(PointSource::gap);

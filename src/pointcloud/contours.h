@@ -39,6 +39,10 @@ struct ContourParams {
     shape_based,
     /// Linear crossing of the field (grey values or level set) along the pixel column.
     field_linear,
+    /// Grey source: the bone fraction of the column's two voxels (levels from the samples one
+    /// slice beyond), i.e. the partial-volume height; exact for planes under box slice profiles.
+    /// Normals and the fallback (window outside the grid, ends not saturated) as shape_based.
+    partial_volume,
   };
   GapHeight gap_height = GapHeight::shape_based;  ///< default shape_based (measured: see the tests)
   /// Gap and cap samples farther than 2 * stride pixels from the slice contours are kept

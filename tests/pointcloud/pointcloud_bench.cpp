@@ -21,6 +21,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <string>
 #include <vector>
@@ -61,6 +62,25 @@ Stats measure(const PointCloud& c, const Grid& g, const phantom::Shape& truth, i
   return s;
 }
 
+// Gap-sample error binned by the truth normal's |n_z| (1 = surface parallel to the slices).
+void gap_bins(const PointCloud& c, const Grid& g, const phantom::Shape& truth) {
+  double sum[5] = {0, 0, 0, 0, 0}, mx[5] = {0, 0, 0, 0, 0};
+  std::size_t n[5] = {0, 0, 0, 0, 0};
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    if (c.source[i] != PointSource::gap) continue;
+    const Eigen::Vector3d p = g.to_lps(c.points[i]);
+    const double nz = std::abs((g.axes.transpose() * truth.normal(p)).z());
+    const int b = std::min(4, static_cast<int>(nz * 5));
+    const double d = std::abs(truth.signed_distance_mm(p));
+    sum[b] += d;
+    mx[b] = std::max(mx[b], d);
+    ++n[b];
+  }
+  std::printf("  gap |d| by |n_z|:");
+  for (int b = 0; b < 5; ++b) std::printf("  [%.1f,%.1f) n=%zu mean %.3f max %.3f", b / 5.0, (b + 1) / 5.0, n[b], n[b] ? sum[b] / n[b] : 0.0, mx[b]);
+  std::printf("\n");
+}
+
 void print(const char* what, const Stats& s) {
   std::printf("  %-28s n=%7zu  mean|d| %.4f  mean d %+.4f  rms %.4f  max %.4f mm  normal rms %5.2f deg\n", what, s.n,
               s.mean_abs, s.mean_signed, s.rms, s.max_abs, s.normal_rms_deg);
@@ -85,6 +105,7 @@ int main(int argc, char** argv) {
       {"vertebra, 0.5 mm, 20 HU", phantom::ShapeKind::vertebra, 0.5, 20.0, 0.0},
   };
   if (quick) cases.resize(2);
+  if (argc > 1 && std::strcmp(argv[1], "--case") == 0 && argc > 2) cases = {cases[static_cast<std::size_t>(std::atoi(argv[2]))]};
   for (const Case& c : cases) {
     Stopwatch clock;
     phantom::PhantomParams pp;
@@ -109,6 +130,18 @@ int main(int argc, char** argv) {
     print("contour points (C)", measure(pts.cloud, g, ph.truth, 0));
     print("gap samples (C)", measure(pts.cloud, g, ph.truth, 1));
     print("cap samples (C)", measure(pts.cloud, g, ph.truth, 2));
+    gap_bins(pts.cloud, g, ph.truth);
+    {
+      pointcloud::ContourParams lin = cp;
+      lin.gap_height = pointcloud::ContourParams::GapHeight::field_linear;
+      const PointCloud lc = pointcloud::extract_points(ph.volume, seg.mask, nullptr, lin).cloud;
+      print("gap samples, field_linear", measure(lc, g, ph.truth, 1));
+      gap_bins(lc, g, ph.truth);
+      lin.gap_height = pointcloud::ContourParams::GapHeight::partial_volume;
+      const PointCloud pc = pointcloud::extract_points(ph.volume, seg.mask, nullptr, lin).cloud;
+      print("gap samples, partial_volume", measure(pc, g, ph.truth, 1));
+      gap_bins(pc, g, ph.truth);
+    }
 
     const std::vector<float> sd = segment::signed_distance_mm(seg.mask);
     const pointcloud::OrientationField field{&g, &sd, true};

@@ -1,0 +1,179 @@
+// `ctmesh reconstruct INPUT -o OUT.{stl,ply,obj,off,...}`: the seed paper's pipeline
+// (pipeline/reconstruct.h): segmentation, sub-pixel contours with gap / cap samples,
+// normals, bilateral filter, spherical cover + connectivity on the marching-cubes carrier,
+// then the validity check of the final mesh. Exit 1 when the mesh fails the print gate
+// (closed, manifold, outward oriented, no self-intersections); the mesh is written anyway
+// so that it can be inspected, and the report names the failed rules.
+
+#include <cstdio>
+#include <filesystem>
+#include <sstream>
+
+#include "commands.h"
+#include "core/errors.h"
+#include "core/memory.h"
+#include "exporters/export.h"
+#include "io/read_volume.h"
+#include "pipeline/reconstruct.h"
+
+namespace ctmesh::cli {
+
+namespace {
+
+struct ReconstructOptions {
+  std::string input;
+  std::string output;
+  double threshold_hu = 200.0;
+  std::string segment = "threshold";
+  std::string selection = "body";
+  double t_err = 1e-5;
+  double t_a = 0.0;  // 0: from the slice step
+  int k = 10;
+  std::string bilateral = "compensated";
+  int passes = 3;
+  bool no_gap_samples = false;
+  bool no_optimize = false;
+  bool ascii = false;
+  std::string spacing;
+  double max_memory_mib = 0;
+  CommonOptions common;
+};
+
+void run_reconstruct(const ReconstructOptions& o) {
+  apply_common_options(o.common);
+  if (o.max_memory_mib < 0) throw InvalidParameter("--max-memory must be >= 0");
+  if (o.max_memory_mib > 0) set_memory_budget_bytes(static_cast<std::size_t>(o.max_memory_mib * 1048576.0));
+  const std::filesystem::path out(o.output);
+  if (!exporters::is_supported_mesh_path(out)) {
+    std::string list;
+    for (const auto& e : exporters::supported_mesh_extensions()) list += (list.empty() ? "" : ", ") + e;
+    throw InvalidParameter("-o " + o.output + ": unsupported mesh extension (use one of " + list + ")");
+  }
+  // Fail before a long run when the output folder does not exist.
+  const std::filesystem::path dir = out.has_parent_path() ? out.parent_path() : std::filesystem::path(".");
+  if (!std::filesystem::is_directory(dir)) throw IoError(o.output + ": output folder " + dir.string() + " does not exist");
+
+  pipeline::ReconstructParams p;
+  p.segment.threshold = o.threshold_hu;
+  if (o.segment == "threshold") p.segment.method = segment::Method::threshold;
+  else p.segment.method = segment::Method::chan_vese;
+  if (o.selection == "body") p.segment.selection = segment::Selection::body;
+  else if (o.selection == "largest") p.segment.selection = segment::Selection::largest;
+  else p.segment.selection = segment::Selection::min_volume;
+  p.contours.gap_samples = !o.no_gap_samples;
+  p.normals.neighbourhood.k = o.k;
+  p.normals.neighbourhood.own_slice = std::min(4, o.k);
+  p.bilateral.neighbourhood = p.normals.neighbourhood;
+  p.use_bilateral = o.bilateral != "off";
+  p.bilateral.mode = o.bilateral == "literal" ? pointcloud::BilateralParams::Mode::literal
+                                              : pointcloud::BilateralParams::Mode::compensated;
+  p.bilateral.passes = o.passes;
+  p.surface.cover.t_err = o.t_err;
+  if (o.t_a > 0) {
+    p.t_a_from_slice_step = false;
+    p.surface.cover.t_a = o.t_a;
+  }
+  p.surface.use_optimize = !o.no_optimize;
+  p.validate();
+
+  io::ReadVolumeParams rp;
+  if (!o.spacing.empty()) {
+    rp.stack_spacing_mm = parse_triple(o.spacing, "--spacing");
+    rp.stack_spacing_given = true;
+  }
+  const io::ReadVolumeResult in = io::read_volume(o.input, rp);
+  const pipeline::ReconstructResult r = pipeline::run_reconstruction(in.volume, p);
+
+  exporters::ExportParams ep;
+  ep.ascii = o.ascii;
+  ep.source_description = "ctmesh reconstruct " + o.input;
+  const Grid& g = in.volume.grid;
+  std::ostringstream sp;
+  sp << g.spacing_x_mm << " x " << g.spacing_y_mm << " x " << g.mean_slice_step_mm() << " mm";
+  ep.voxel_spacing = sp.str();
+  exporters::write_mesh(r.mesh, out, ep);
+
+  const check::GateResult gate = check::apply_gate(r.report.check, check::GateParams::for_profile(check::Profile::kPrint));
+  nlohmann::json j;
+  j["input"] = o.input;
+  j["output"] = o.output;
+  j["read"] = io::to_json(in.report);
+  j["reconstruct"] = pipeline::to_json(r.report);
+  j["gate"] = check::to_json(gate);
+
+  const auto& rep = r.report;
+  const auto& c = rep.check;
+  std::ostringstream h;
+  char line[256];
+  h << o.input << " -> " << o.output << "\n";
+  std::snprintf(line, sizeof line, "  segment     %s, threshold %g: %zu voxels, %.1f mm3 (%.2f s)\n",
+                segment::to_string(p.segment.method), o.threshold_hu, rep.segment.voxels, rep.segment.volume_mm3,
+                rep.seconds_segment);
+  h << line;
+  std::snprintf(line, sizeof line, "  points      %zu contour + %zu gap + %zu cap on %zu contours (%.2f s)\n",
+                rep.contours.contour_points, rep.contours.gap_points, rep.contours.cap_points, rep.contours.contours,
+                rep.seconds_points);
+  h << line;
+  std::snprintf(line, sizeof line, "  normals     %zu outliers removed, %zu unreliable (%.2f s)\n",
+                rep.normals.outliers_distance + rep.normals.outliers_variation, rep.normals.unreliable, rep.seconds_normals);
+  h << line;
+  if (rep.bilateral_run) {
+    std::snprintf(line, sizeof line, "  bilateral   %s, %d passes, sigma_c %.3f / sigma_s %.3f mm: mean move %.4f, max %.4f mm (%.2f s)\n",
+                  o.bilateral.c_str(), rep.bilateral.passes, rep.sigma_c_mm, rep.sigma_s_mm,
+                  rep.bilateral.mean_displacement_mm, rep.bilateral.max_displacement_mm, rep.seconds_bilateral);
+    h << line;
+  }
+  std::snprintf(line, sizeof line, "  surface     %zu spheres (T_err %g, T_a %g), %zu vertices, %zu triangles (carrier %.2f s, cover+mesh %.2f s)\n",
+                rep.surface.cover.spheres, p.surface.cover.t_err, rep.t_a, rep.vertices, rep.triangles,
+                rep.seconds_carrier, rep.seconds_surface);
+  h << line;
+  if (rep.check_run) {
+    std::snprintf(line, sizeof line, "  check       closed %s, manifold %s, oriented %s, self-intersections %zu, area %.1f mm2, volume %.1f mm3\n",
+                  c.closed() ? "yes" : "no", c.manifold() ? "yes" : "no", c.oriented() && c.outward() ? "yes" : "no",
+                  c.self_intersections.intersecting_pairs.count, c.area_mm2, c.volume_mm3);
+    h << line;
+  }
+  std::snprintf(line, sizeof line, "  total       %.2f s\n", rep.seconds_total);
+  h << line;
+  for (const auto& v : gate.violations) h << "  FAILED " << v.rule << ": " << v.message << "\n";
+  emit_report(o.common, j, h.str());
+  if (!gate.passed) {
+    std::fprintf(stderr, "ctmesh reconstruct: %s: the mesh fails the print gate (%s)\n", o.output.c_str(),
+                 gate.violations.empty() ? "?" : gate.violations.front().rule.c_str());
+    throw CLI::RuntimeError(kCheckFailed);
+  }
+}
+
+}  // namespace
+
+void register_reconstruct(CLI::App& app) {
+  auto opts = std::make_shared<ReconstructOptions>();
+  auto* cmd = app.add_subcommand("reconstruct",
+                                 "CT volume -> smooth, watertight triangle mesh (the seed paper's pipeline; ALGORITHMS.md)");
+  cmd->add_option("input", opts->input,
+                  "Volume: .nrrd/.nhdr, .mha/.mhd, .nii/.nii.gz, a DICOM folder, or a folder/glob of PNG/TIFF slices")
+      ->required();
+  cmd->add_option("-o,--output", opts->output, "Output mesh (.stl, .ply, .obj, .off, .3mf, .glb, .gltf)")->required();
+  cmd->add_option("--threshold", opts->threshold_hu, "Bone threshold in the volume's units, HU for CT (default 200)");
+  cmd->add_option("--segment", opts->segment, "Segmentation: threshold or chan-vese (default threshold)")
+      ->check(CLI::IsMember({"threshold", "chan-vese"}));
+  cmd->add_option("--selection", opts->selection,
+                  "Components kept: body (inside the body outline, default), largest, or all (every one >= 100 mm3)")
+      ->check(CLI::IsMember({"body", "largest", "all"}));
+  cmd->add_option("--terr", opts->t_err, "Cover error threshold T_err, > 0 (default 1e-5)");
+  cmd->add_option("--ta", opts->t_a, "Cover support factor T_a, > 0 (default: 3 if the slice step <= 0.6 mm, else 2)");
+  cmd->add_option("--k", opts->k, "Neighbours for normals and the bilateral filter, >= 3 (default 10, 4 on the own slice)");
+  cmd->add_option("--bilateral", opts->bilateral,
+                  "Point filter: compensated (default, volume-preserving), literal (the paper's, shrinks ~3 %) or off")
+      ->check(CLI::IsMember({"compensated", "literal", "off"}));
+  cmd->add_option("--passes", opts->passes, "Bilateral passes, >= 0 (default 3)");
+  cmd->add_flag("--no-gap-samples", opts->no_gap_samples, "Contours only (the paper literally; 19 deg normal error measured)");
+  cmd->add_flag("--no-optimize", opts->no_optimize, "Skip the mesh optimisation of ALGORITHMS.md 9.5");
+  cmd->add_flag("--ascii", opts->ascii, "Text STL / PLY instead of binary");
+  cmd->add_option("--spacing", opts->spacing, "Image stacks only: voxel size X,Y,Z in mm");
+  cmd->add_option("--max-memory", opts->max_memory_mib, "Memory budget in MiB (default 75 % of physical memory)");
+  add_common_options(*cmd, opts->common);
+  cmd->callback([opts]() { run_reconstruct(*opts); });
+}
+
+}  // namespace ctmesh::cli

@@ -1,0 +1,149 @@
+#include "pipeline/reconstruct.h"
+
+#include "core/errors.h"
+#include "core/timer.h"
+#include "segment/distance.h"
+
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <string>
+
+namespace ctmesh::pipeline {
+
+void ReconstructParams::validate() const {
+  segment.validate();
+  contours.validate();
+  normals.validate();
+  bilateral.validate();
+  carrier.validate();
+  surface.validate();
+  check.validate();
+  if (!(sigma_c_px > 0) || !std::isfinite(sigma_c_px))
+    throw InvalidParameter("ReconstructParams.sigma_c_px must be > 0, got " + std::to_string(sigma_c_px));
+  if (!(sigma_s_px > 0) || !std::isfinite(sigma_s_px))
+    throw InvalidParameter("ReconstructParams.sigma_s_px must be > 0, got " + std::to_string(sigma_s_px));
+}
+
+nlohmann::json to_json(const ReconstructReport& r) {
+  nlohmann::json j;
+  j["segment"] = segment::to_json(r.segment);
+  j["contours"] = pointcloud::to_json(r.contours);
+  j["normals"] = pointcloud::to_json(r.normals);
+  j["bilateral"] = r.bilateral_run ? pointcloud::to_json(r.bilateral) : nlohmann::json(nullptr);
+  j["bilateral_sigma_c_mm"] = r.sigma_c_mm;
+  j["bilateral_sigma_s_mm"] = r.sigma_s_mm;
+  j["carrier"] = mc::to_json(r.carrier);
+  j["surface"] = surface::to_json(r.surface);
+  j["t_a"] = r.t_a;
+  j["check"] = r.check_run ? check::to_json(r.check) : nlohmann::json(nullptr);
+  j["points_raw"] = r.points_raw;
+  j["points_filtered"] = r.points_filtered;
+  j["vertices"] = r.vertices;
+  j["triangles"] = r.triangles;
+  j["mirrored_grid"] = r.mirrored_grid;
+  j["seconds"] = {{"segment", r.seconds_segment}, {"points", r.seconds_points}, {"normals", r.seconds_normals},
+                  {"bilateral", r.seconds_bilateral}, {"carrier", r.seconds_carrier}, {"surface", r.seconds_surface},
+                  {"check", r.seconds_check}, {"total", r.seconds_total}};
+  return j;
+}
+
+ReconstructResult run_reconstruction(const Volume& volume, const ReconstructParams& params) {
+  params.validate();
+  volume.validate();
+  Stopwatch total;
+  ReconstructResult result;
+  ReconstructReport& rep = result.report;
+  const Grid& g = volume.grid;
+  const std::string where = volume.source.empty() ? std::string("volume") : volume.source;
+
+  // B: segmentation.
+  Stopwatch clock;
+  segment::SegmentResult seg = segment::segment(volume, params.segment);
+  rep.segment = seg.report;
+  rep.seconds_segment = clock.seconds();
+  if (seg.report.voxels == 0)
+    throw InvalidInput(where + ": no bone selected above the threshold " + std::to_string(params.segment.threshold) +
+                       " (" + std::string(to_string(volume.unit)) + "); lower --threshold or change the selection");
+
+  // C: contours and points.
+  clock.restart();
+  pointcloud::ContourParams cp = params.contours;
+  const bool have_level_set = !seg.level_set.empty() && seg.level_set.size() == g.voxel_count();
+  if (params.contour_source_auto) {
+    cp.source = (params.segment.method == segment::Method::chan_vese && have_level_set)
+                    ? pointcloud::ContourParams::Source::level_set
+                    : pointcloud::ContourParams::Source::grey;
+    cp.iso_value = params.segment.threshold;
+  }
+  pointcloud::ContourResult pts = pointcloud::extract_points(volume, seg.mask, have_level_set ? &seg.level_set : nullptr, cp);
+  rep.contours = pts.report;
+  rep.points_raw = pts.cloud.size();
+  rep.seconds_points = clock.seconds();
+  if (pts.cloud.size() < 10) throw InvalidInput(where + ": the selected bone is too small to reconstruct (" +
+                                                std::to_string(pts.cloud.size()) + " surface points)");
+
+  // E: normals, oriented by the mask's 3-D signed distance (§6.3).
+  clock.restart();
+  const std::vector<float> sd = segment::signed_distance_mm(seg.mask);
+  const pointcloud::OrientationField field{&seg.mask.grid, &sd, true};
+  pointcloud::NormalResult nr = pointcloud::estimate_normals(pts.cloud, &field, params.normals);
+  rep.normals = nr.report;
+  rep.seconds_normals = clock.seconds();
+
+  // F: bilateral filter.
+  clock.restart();
+  PointCloud filtered;
+  if (params.use_bilateral) {
+    pointcloud::BilateralParams bp = params.bilateral;
+    if (params.bilateral_sigmas_from_pixels) {
+      const double h = std::min(g.spacing_x_mm, g.spacing_y_mm);
+      bp.sigma_c_mm = params.sigma_c_px * h;
+      bp.sigma_s_mm = params.sigma_s_px * h;
+    }
+    bp.normals = params.normals;
+    pointcloud::BilateralResult br = pointcloud::bilateral_filter(nr.cloud, &field, bp);
+    rep.bilateral = br.report;
+    rep.bilateral_run = true;
+    rep.sigma_c_mm = bp.sigma_c_mm;
+    rep.sigma_s_mm = bp.sigma_s_mm;
+    filtered = std::move(br.cloud);
+  } else {
+    filtered = std::move(nr.cloud);
+  }
+  rep.points_filtered = filtered.size();
+  rep.seconds_bilateral = clock.seconds();
+
+  // Carrier: marching cubes of the selected mask (closed, same topology as the selection).
+  clock.restart();
+  mc::McParams mp = params.carrier;
+  const mc::McResult carrier = mc::marching_cubes(seg.mask, mp);
+  rep.carrier = carrier.report;
+  rep.seconds_carrier = clock.seconds();
+
+  // G + H: spherical cover, connectivity, optimisation.
+  clock.restart();
+  surface::SurfaceParams sp = params.surface;
+  if (params.t_a_from_slice_step) sp.cover.t_a = g.nz >= 2 && g.mean_slice_step_mm() <= 0.6 ? 3.0 : 2.0;
+  rep.t_a = sp.cover.t_a;
+  surface::SurfaceResult surf = surface::reconstruct_surface(filtered, carrier.mesh, sp);
+  rep.surface = surf.report;
+  rep.seconds_surface = clock.seconds();
+
+  // To the patient frame (winding flipped for mirrored grids), then I: validity.
+  rep.mirrored_grid = g.mirrored();
+  result.mesh = to_patient_frame(std::move(surf.mesh), g);
+  rep.vertices = result.mesh.vertices.size();
+  rep.triangles = result.mesh.triangles.size();
+  if (params.run_check) {
+    clock.restart();
+    rep.check = check::check_mesh(result.mesh, params.check);
+    rep.check_run = true;
+    rep.seconds_check = clock.seconds();
+  }
+  result.points = std::move(filtered);
+  rep.seconds_total = total.seconds();
+  return result;
+}
+
+}  // namespace ctmesh::pipeline

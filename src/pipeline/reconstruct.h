@@ -1,0 +1,86 @@
+#pragma once
+/// \file reconstruct.h
+/// The reconstruction pipeline of the seed paper, stages B–I of ALGORITHMS.md §1:
+/// segmentation → sub-pixel contours + gap / cap samples → normals → bilateral filter →
+/// marching-cubes carrier → spherical cover + connectivity (+ optimisation) → validity check.
+/// One call chains the stages and gathers their reports; the mesh comes back in the LPS
+/// patient frame.
+
+#include "check/check_mesh.h"
+#include "core/mesh.h"
+#include "core/point_cloud.h"
+#include "core/volume.h"
+#include "mc/marching_cubes.h"
+#include "pointcloud/bilateral.h"
+#include "pointcloud/contours.h"
+#include "pointcloud/normals.h"
+#include "segment/segment.h"
+#include "surface/reconstruct_surface.h"
+
+#include <nlohmann/json_fwd.hpp>
+
+namespace ctmesh::pipeline {
+
+/// Parameters of run_reconstruction(): one struct per stage plus the derived-value switches.
+struct ReconstructParams {
+  segment::SegmentParams segment;        ///< stage B (threshold 200 HU by default)
+  /// Stage C. `source` and `iso_value` are overridden when `contour_source_auto` is true.
+  pointcloud::ContourParams contours;
+  /// true (default): contours on the grey values at the segmentation threshold for
+  /// Method::threshold, on the Chan–Vese level set for Method::chan_vese (ALGORITHMS.md §4.1).
+  bool contour_source_auto = true;
+  pointcloud::NormalParams normals;      ///< stage E
+  pointcloud::BilateralParams bilateral; ///< stage F (curvature-compensated by default)
+  bool use_bilateral = true;             ///< run stage F (default true; false for ablations)
+  /// true (default): σ_c = sigma_c_px · h and σ_s = sigma_s_px · h with h the in-plane pixel
+  /// spacing (§7.3, the paper's 3 and 2 read as pixels); false: use bilateral.sigma_*_mm as given.
+  bool bilateral_sigmas_from_pixels = true;
+  double sigma_c_px = 3.0;  ///< > 0, used when bilateral_sigmas_from_pixels
+  double sigma_s_px = 2.0;  ///< > 0, used when bilateral_sigmas_from_pixels
+  /// Carrier for the connectivity (§9): marching cubes of the selected mask. Its threshold
+  /// and mode are set by the pipeline (mask input: level 0.5).
+  mc::McParams carrier;
+  surface::SurfaceParams surface;  ///< stages G + H
+  /// true (default): T_a = 3 when the mean slice step <= 0.6 mm, else 2 (§14 [P]); false: as given.
+  bool t_a_from_slice_step = true;
+  bool run_check = true;          ///< stage I: check::check_mesh() on the final mesh (default true)
+  check::CheckParams check;       ///< stage I parameters
+
+  /// \throws InvalidParameter naming the first bad field (of this struct or a stage's struct).
+  void validate() const;
+};
+
+/// Per-stage reports, counts and times.
+struct ReconstructReport {
+  segment::SegmentReport segment;
+  pointcloud::ContourReport contours;
+  pointcloud::NormalReport normals;
+  pointcloud::BilateralReport bilateral;
+  bool bilateral_run = false;
+  double sigma_c_mm = 0, sigma_s_mm = 0;  ///< bilateral widths used
+  mc::McReport carrier;
+  surface::SurfaceReport surface;
+  double t_a = 0;                         ///< T_a used
+  bool check_run = false;
+  check::CheckReport check;               ///< of the final mesh (patient frame)
+  std::size_t points_raw = 0;             ///< after stage C
+  std::size_t points_filtered = 0;        ///< after stages E + F (input of the cover)
+  std::size_t vertices = 0, triangles = 0;
+  bool mirrored_grid = false;             ///< winding flipped when mapping to the patient frame
+  double seconds_segment = 0, seconds_points = 0, seconds_normals = 0, seconds_bilateral = 0,
+         seconds_carrier = 0, seconds_surface = 0, seconds_check = 0, seconds_total = 0;
+};
+nlohmann::json to_json(const ReconstructReport& report);
+
+struct ReconstructResult {
+  TriangleMesh mesh;              ///< LPS patient frame, mm, counter-clockwise seen from outside
+  PointCloud points;              ///< filtered oriented points, grid frame (input of the cover)
+  ReconstructReport report;
+};
+
+/// Runs the whole reconstruction on a CT volume.
+/// \throws InvalidParameter for bad params; InvalidInput for an invalid volume or when the
+///         segmentation selects nothing (no bone above the threshold).
+ReconstructResult run_reconstruction(const Volume& volume, const ReconstructParams& params = {});
+
+}  // namespace ctmesh::pipeline
