@@ -327,11 +327,16 @@ OptimizeResult detail::run_optimize(const detail::CoverSolver& solver, const Tri
     for (const auto& loc : si.intersecting_pairs.examples)
       for (int f : loc.faces) {
         if (f < 0) continue;
-        for (auto v : hm.fv_range(HalfedgeMesh::FaceHandle(f))) {
-          sel[static_cast<std::size_t>(v.idx())] = 1;
-          for (auto w : hm.vv_range(v)) sel[static_cast<std::size_t>(w.idx())] = 1;
-        }
+        for (auto v : hm.fv_range(HalfedgeMesh::FaceHandle(f))) sel[static_cast<std::size_t>(v.idx())] = 1;
       }
+    // The smoothed region grows by one ring every 4 rounds (stubborn tangles need more room).
+    for (int ring = 0; ring < 1 + round / 4; ++ring) {
+      std::vector<char> grown = sel;
+      for (auto v : hm.vertices())
+        if (sel[static_cast<std::size_t>(v.idx())])
+          for (auto w : hm.vv_range(v)) grown[static_cast<std::size_t>(w.idx())] = 1;
+      sel.swap(grown);
+    }
     std::vector<HalfedgeMesh::Point> next(hm.n_vertices());
     for (auto v : hm.vertices()) {
       next[static_cast<std::size_t>(v.idx())] = hm.point(v);
