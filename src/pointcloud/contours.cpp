@@ -375,7 +375,7 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
   std::vector<SliceOutput> gaps(static_cast<std::size_t>(g.nz));
   if (params.gap_samples && g.nz >= 2) {
     std::vector<std::unique_ptr<SliceContourDistance>> dist(static_cast<std::size_t>(g.nz));
-    const bool subpixel = params.source != Source::mask && params.gap_height == ContourParams::GapHeight::shape_based;
+    const bool subpixel = params.source != Source::mask && params.gap_height != ContourParams::GapHeight::field_linear;
     if (subpixel)
       tbb::parallel_for(0, g.nz, [&](int k) {
         dist[static_cast<std::size_t>(k)] = std::make_unique<SliceContourDistance>(slices[static_cast<std::size_t>(k)]);

@@ -44,7 +44,10 @@ struct ContourParams {
     /// Normals and the fallback (window outside the grid, ends not saturated) as shape_based.
     partial_volume,
   };
-  GapHeight gap_height = GapHeight::shape_based;  ///< default shape_based (measured: see the tests)
+  /// Default partial_volume. *Measured* (ctmesh_pointcloud_bench, 1.0 mm slices, 20 HU): gap
+  /// samples' mean |d| to the truth 0.019 mm on the torus, 0.028 mm on the vertebra, against
+  /// 0.047 / 0.052 (field_linear) and 0.10 / 0.13 (shape_based).
+  GapHeight gap_height = GapHeight::partial_volume;
   /// Gap and cap samples farther than 2 * stride pixels from the slice contours are kept
   /// only on every `sample_stride_px`-th column and row, >= 1 (1 keeps all). Default 2.
   int sample_stride_px = 2;

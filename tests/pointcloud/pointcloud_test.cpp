@@ -193,6 +193,7 @@ TEST(Contours, DefaultsAndValidation) {
   EXPECT_TRUE(p.gap_samples);
   EXPECT_TRUE(p.cap_samples);
   EXPECT_EQ(p.sample_stride_px, 2);
+  EXPECT_EQ(p.gap_height, ContourParams::GapHeight::partial_volume);
   ContourParams bad;
   bad.sample_stride_px = 0;
   EXPECT_THROW(bad.validate(), InvalidParameter);
@@ -251,13 +252,18 @@ TEST(Contours, ShapeBasedGapHeightsBeatTheLinearColumnCrossing) {
   const auto [vol, mask] = sphere_volume(20.0);
   ContourParams p;
   p.iso_value = kIsoHu;
+  const Accuracy pv = accuracy(extract_points(vol, mask, nullptr, p).cloud, kSphere, static_cast<int>(PointSource::gap));
+  p.gap_height = ContourParams::GapHeight::shape_based;
   const Accuracy shape = accuracy(extract_points(vol, mask, nullptr, p).cloud, kSphere, static_cast<int>(PointSource::gap));
   p.gap_height = ContourParams::GapHeight::field_linear;
   const Accuracy lin = accuracy(extract_points(vol, mask, nullptr, p).cloud, kSphere, static_cast<int>(PointSource::gap));
   std::printf("gap samples: shape-based mean |d| %.4f mm normal %.2f deg; linear column crossing %.4f mm %.2f deg\n",
               shape.mean_abs_mm, shape.normal_rms_deg, lin.mean_abs_mm, lin.normal_rms_deg);
+  std::printf("gap samples: partial-volume (default) mean |d| %.4f mm, mean d %+.4f\n", pv.mean_abs_mm, pv.mean_signed_mm);
   EXPECT_LT(shape.mean_abs_mm, lin.mean_abs_mm);
   EXPECT_LT(shape.mean_abs_mm, 0.05);
+  EXPECT_LT(pv.mean_abs_mm, lin.mean_abs_mm);
+  EXPECT_LT(std::abs(pv.mean_signed_mm), 0.02);
 }
 
 TEST(Contours, GreyBeatsBinaryMaskContours) {
