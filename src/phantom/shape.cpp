@@ -73,13 +73,23 @@ double sd_segment(const Vec3& q, const Vec3& a, const Vec3& b, double radius) {
   return (q - (a + t * ab)).norm() - radius;
 }
 
+// smin(f, b) == f exactly when b >= f + k, so a primitive whose bounding-sphere distance
+// (a lower bound of its SDF) is already >= f + k is skipped: same values, less work far
+// from a part.
+bool can_skip(double f, const Vec3& q, const Vec3& centre, double radius) {
+  return (q - centre).norm() - radius >= f + kBlendWidth;
+}
+
 double vertebra_field(const Vec3& q_scaled, double scale) {
   const Vec3 q = q_scaled / scale;  // the scale-1 geometry; distances scale back below
   double f = sd_rounded_cylinder(q, kBodyRadius, kBodyHalfHeight, kBodyRounding);
-  f = smin(f, sd_torus(q - Vec3(0.0, kArchCenterY, 0.0), kArchMajor, kArchMinor), kBlendWidth);
-  {
+  const Vec3 arch_centre(0.0, kArchCenterY, 0.0);
+  if (!can_skip(f, q, arch_centre, kArchMajor + kArchMinor))
+    f = smin(f, sd_torus(q - arch_centre, kArchMajor, kArchMinor), kBlendWidth);
+  const Vec3 plate_centre(0.0, kPlateCenterY, kPlateCenterZ);
+  if (!can_skip(f, q, plate_centre, Vec3(kPlateHalfX, kPlateHalfY, kPlateHalfZ).norm())) {
     const double c = std::cos(kPlateTiltDeg * kPi / 180.0), s = std::sin(kPlateTiltDeg * kPi / 180.0);
-    const Vec3 d = q - Vec3(0.0, kPlateCenterY, kPlateCenterZ);
+    const Vec3 d = q - plate_centre;
     // Plate frame: x, then y/z rotated by the tilt about x (inverse rotation applied).
     const Vec3 u(d.x(), c * d.y() + s * d.z(), -s * d.y() + c * d.z());
     f = smin(f, sd_rounded_box(u, Vec3(kPlateHalfX, kPlateHalfY, kPlateHalfZ), kPlateRounding), kBlendWidth);
@@ -87,6 +97,7 @@ double vertebra_field(const Vec3& q_scaled, double scale) {
   for (double side : {-1.0, 1.0}) {
     const Vec3 a(side * kProcessRoot.x(), kProcessRoot.y(), kProcessRoot.z());
     const Vec3 b(side * kProcessTip.x(), kProcessTip.y(), kProcessTip.z());
+    if (can_skip(f, q, 0.5 * (a + b), 0.5 * (b - a).norm() + kProcessRadius)) continue;
     f = smin(f, sd_segment(q, a, b, kProcessRadius), kBlendWidth);
   }
   return f * scale;
