@@ -9,6 +9,7 @@
 #include <tbb/parallel_sort.h>
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 #include <utility>
 
@@ -41,6 +42,24 @@ std::uint64_t spread(std::uint64_t x) {
   x = (x | x << 2) & 0x1249249249249249ULL;
   return x;
 }
+Eigen::Vector3f round_down(const Eigen::Vector3d& v) {
+  Eigen::Vector3f r;
+  for (int i = 0; i < 3; ++i) {
+    float f = static_cast<float>(v[i]);
+    if (static_cast<double>(f) > v[i]) f = std::nextafter(f, -std::numeric_limits<float>::infinity());
+    r[i] = f;
+  }
+  return r;
+}
+Eigen::Vector3f round_up(const Eigen::Vector3d& v) {
+  Eigen::Vector3f r;
+  for (int i = 0; i < 3; ++i) {
+    float f = static_cast<float>(v[i]);
+    if (static_cast<double>(f) < v[i]) f = std::nextafter(f, std::numeric_limits<float>::infinity());
+    r[i] = f;
+  }
+  return r;
+}
 }  // namespace
 
 AabbTree::AabbTree(const TriangleMesh& mesh, const std::vector<std::uint8_t>& use_face) {
@@ -56,8 +75,8 @@ AabbTree::AabbTree(const TriangleMesh& mesh, const std::vector<std::uint8_t>& us
       const int f = items_[k];
       const auto& t = mesh.triangles[f];
       const auto &a = mesh.vertices[t[0]], &b = mesh.vertices[t[1]], &c = mesh.vertices[t[2]];
-      boxes_[f].lo = a.cwiseMin(b).cwiseMin(c);
-      boxes_[f].hi = a.cwiseMax(b).cwiseMax(c);
+      boxes_[f].lo = round_down(a.cwiseMin(b).cwiseMin(c));
+      boxes_[f].hi = round_up(a.cwiseMax(b).cwiseMax(c));
       centroid[k] = (a + b + c) / 3.0;
     }
   });

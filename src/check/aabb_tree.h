@@ -15,8 +15,10 @@
 
 namespace ctmesh::check::detail {
 
+/// Single-precision box, rounded outward from the exact double extents (conservative: the exact
+/// predicates decide; smaller boxes halve the memory traffic of the traversal).
 struct Box {
-  Eigen::Vector3d lo, hi;
+  Eigen::Vector3f lo, hi;
   bool overlaps(const Box& o) const {
     return lo.x() <= o.hi.x() && o.lo.x() <= hi.x() && lo.y() <= o.hi.y() && o.lo.y() <= hi.y() &&
            lo.z() <= o.hi.z() && o.lo.z() <= hi.z();

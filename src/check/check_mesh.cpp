@@ -115,7 +115,6 @@ CheckReport check_mesh(const TriangleMesh& mesh, const CheckParams& params) {
   double rho_sum = 0, edge_sum = 0;
   std::size_t ge09 = 0, lt03 = 0;
   q.radius_ratio_min = q.min_angle_deg = q.edge_min_mm = q.area_min_mm2 = std::numeric_limits<double>::infinity();
-  std::vector<std::uint8_t> degenerate(nf, 0);
   for (int f = 0; f < nf; ++f) {
     if (!measurable[f]) continue;
     const FaceMeasure& x = m[f];
@@ -140,7 +139,6 @@ CheckReport check_mesh(const TriangleMesh& mesh, const CheckParams& params) {
     rep.area_mm2 += x.area;
     rep.volume_mm3 += volume_term[f];
     if (x.rho < params.degenerate_radius_ratio || x.area < params.degenerate_area_mm2) {
-      degenerate[f] = 1;
       const auto& t = mesh.triangles[f];
       rep.degenerate_faces.add(
           Location{{f, -1}, {-1, -1}, (mesh.vertices[t[0]] + mesh.vertices[t[1]] + mesh.vertices[t[2]]) / 3.0}, kmax);
