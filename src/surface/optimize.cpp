@@ -329,8 +329,9 @@ OptimizeResult detail::run_optimize(const detail::CoverSolver& solver, const Tri
         if (f < 0) continue;
         for (auto v : hm.fv_range(HalfedgeMesh::FaceHandle(f))) sel[static_cast<std::size_t>(v.idx())] = 1;
       }
-    // The smoothed region grows by one ring every 4 rounds (stubborn tangles need more room).
-    for (int ring = 0; ring < 1 + round / 4; ++ring) {
+    // One ring around the offending faces (measured on headsq: growing the region with the
+    // rounds left 90 pairs instead of 60).
+    for (int ring = 0; ring < 1; ++ring) {
       std::vector<char> grown = sel;
       for (auto v : hm.vertices())
         if (sel[static_cast<std::size_t>(v.idx())])

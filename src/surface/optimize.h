@@ -30,8 +30,8 @@ struct OptimizeParams {
   int split_passes = 3;
   /// Moves each vertex outward by H·ē²/8 at the end (chord sag of an inscribed triangle). Default true.
   bool chord_sag_offset = true;
-  /// Rounds of local Laplacian untangling of self-intersecting triangles at the end, >= 0. Default 20.
-  int untangle_rounds = 20;
+  /// Rounds of local Laplacian untangling of self-intersecting triangles at the end, >= 0. Default 8.
+  int untangle_rounds = 8;
 
   /// \throws InvalidParameter naming the first field outside its range.
   void validate() const;

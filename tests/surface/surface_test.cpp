@@ -421,10 +421,11 @@ TEST(ReconstructSurface, PhantomSphereEndToEnd) {
   EXPECT_EQ(check::find_self_intersections(r.result.mesh).intersecting_pairs.count, 0u);
   EXPECT_LE(q.triangles, static_cast<std::size_t>(0.6 * static_cast<double>(r.carrier.triangles.size())) + 2);
   // Issue targets: mean <= 0.020, RMS <= 0.030, max <= 0.12 mm, normals <= 3 deg, |dV| <= 0.3 %,
-  // |dA| <= 1 %, rr mean >= 0.9, min >= 0.3, >= 90 % above 0.8. Measured (seed 7): mean 0.024,
-  // RMS 0.032, dV -0.52 %: MISSED, because the input contour points themselves sit 0.021 mm
-  // inside the sphere on average (printed above) and the surface follows its points. The bounds
-  // below for those three are regression bounds, not the targets; all others are the targets.
+  // |dA| <= 1 %, rr mean >= 0.9, min >= 0.3, >= 90 % above 0.8. Measured (seed 7) with the
+  // committed pointcloud stage of 03:10 UTC: mean 0.024, RMS 0.032, dV -0.52 % (the input points
+  // sat 0.021 mm inside); with the pointcloud work in progress at 04:10 UTC: mean 0.013, RMS 0.019,
+  // dV -0.10 %, all targets met. The surface follows its points, so the bounds below for those
+  // three stay regression bounds that hold for both inputs; all others are the targets.
   EXPECT_LT(q.dist_mean, 0.03);
   EXPECT_LT(q.dist_rms, 0.04);
   EXPECT_LT(q.dist_max, 0.12);
