@@ -14,7 +14,14 @@
 #include "core/errors.h"
 #include "core/mesh.h"
 #include "core/volume.h"
+#include "exporters/export.h"
 #include "mc/marching_cubes.h"
+#include "meshio/read_mesh.h"
+#include "phantom/phantom.h"
+#include "support/test_paths.h"
+#include <nlohmann/json.hpp>
+#include <fstream>
+#include <regex>
 
 namespace ctmesh {
 namespace {
@@ -367,6 +374,136 @@ TEST(MarchingCubes, InvalidInputIsRefused) {
   const auto r = mc::marching_cubes(m);  // nothing inside: empty mesh, no error
   EXPECT_TRUE(r.mesh.empty());
   EXPECT_EQ(r.report.components, 0);
+}
+
+TEST(MarchingCubes, EveryPhantomShapeHasTheTruthsTopologyAndVolume) {
+  // CT-like phantoms (partial volume, 20 HU noise, seeded rotation) at 0.352 x 0.352 x 1.0 mm,
+  // threshold halfway between tissue and bone.
+  for (const auto kind : {phantom::ShapeKind::sphere, phantom::ShapeKind::torus, phantom::ShapeKind::ellipsoid,
+                          phantom::ShapeKind::capsule, phantom::ShapeKind::vertebra}) {
+    phantom::PhantomParams pp;
+    pp.shape = kind;
+    const auto ph = phantom::make_phantom(pp);
+    mc::McParams p;
+    p.threshold = 0.5 * (pp.bone_hu + pp.tissue_hu);
+    const auto r = mc::marching_cubes(ph.volume, p);
+    const std::string name = phantom::to_string(kind);
+    expect_valid_surface(r.mesh, name);
+    const auto topo = check::topology(r.mesh);
+    ASSERT_EQ(topo.component_info.size(), 1u) << name;
+    EXPECT_EQ(topo.component_info[0].genus.value_or(-1), ph.truth.genus()) << name;
+    const double exact = ph.truth.exact_volume_mm3();
+    EXPECT_NEAR(r.report.volume_mm3 / exact, 1.0, 0.01) << name << ": " << r.report.volume_mm3 << " vs " << exact;
+    // In the patient frame the surface is outward too and lies on the true surface.
+    const TriangleMesh lps = to_patient_frame(r.mesh, ph.volume.grid);
+    EXPECT_GT(check::signed_volume_mm3(lps), 0.0) << name;
+    double worst = 0.0;
+    for (const auto& q : lps.vertices) worst = std::max(worst, std::abs(ph.truth.signed_distance_mm(q)));
+    EXPECT_LT(worst, 0.5) << name << ": largest distance to the true surface";
+  }
+}
+
+/// Runs `admesh -e` (exact edge matching, no repair) and returns the "Original" column figures.
+std::map<std::string, int> admesh_report(const std::filesystem::path& stl) {
+  std::string out;
+  const int rc = test::run_command("admesh -e '" + stl.string() + "'", &out);
+  EXPECT_EQ(rc, 0) << out;
+  std::map<std::string, int> fig;
+  const std::regex line(R"(^(Number of facets|Facets with [123] disconnected edges?|Total disconnected facets|Degenerate facets|Facets reversed|Backwards edges|Edges fixed|Facets removed)\s*:\s*(\d+))");
+  std::istringstream in(out);
+  for (std::string l; std::getline(in, l);) {
+    std::smatch m;
+    if (std::regex_search(l, m, line)) fig[m[1]] = std::stoi(m[2]);
+  }
+  EXPECT_EQ(fig.count("Number of facets"), 1u) << out;
+  return fig;
+}
+
+void expect_admesh_clean(const std::filesystem::path& stl, std::size_t triangles) {
+  const auto fig = admesh_report(stl);
+  EXPECT_EQ(fig.at("Number of facets"), int(triangles));
+  for (const char* key : {"Facets with 1 disconnected edge", "Facets with 2 disconnected edges",
+                          "Facets with 3 disconnected edges", "Total disconnected facets", "Degenerate facets",
+                          "Facets reversed", "Backwards edges"})
+    EXPECT_EQ(fig.count(key) ? fig.at(key) : -1, 0) << key;
+}
+
+TEST(MarchingCubes, AdmeshFindsNoDefectInAPhantomStl) {
+  CTMESH_REQUIRE_PROGRAM("admesh");
+  phantom::PhantomParams pp;
+  pp.shape = phantom::ShapeKind::vertebra;
+  const auto ph = phantom::make_phantom(pp);
+  mc::McParams p;
+  p.threshold = 0.5 * (pp.bone_hu + pp.tissue_hu);
+  const auto r = mc::marching_cubes(ph.volume, p);
+  const auto dir = test::scratch_dir();
+  exporters::write_mesh(to_patient_frame(r.mesh, ph.volume.grid), dir / "vertebra.stl");
+  expect_admesh_clean(dir / "vertebra.stl", r.mesh.triangles.size());
+}
+
+// ---------------------------------------------------------------- the `ctmesh mc` command
+
+TEST(McCommand, HeadsqAtTheBoneThresholdIsAdmeshClean) {
+  CTMESH_REQUIRE_SHARED_DATA("vtk_headsq/headsq.nrrd");
+  CTMESH_REQUIRE_PROGRAM("admesh");
+  const auto dir = test::scratch_dir();
+  const auto in = test::shared_data_dir() / "vtk_headsq/headsq.nrrd";
+  std::string out;
+  const int rc = test::run_command(test::ctmesh_exe().string() + " mc '" + in.string() + "' --threshold 1150 -o '" +
+                                       (dir / "bone.stl").string() + "' --json --report '" + (dir / "r.json").string() + "'",
+                                   &out);
+  ASSERT_EQ(rc, 0) << out;
+  std::ifstream rf(dir / "r.json");
+  const auto j = nlohmann::json::parse(rf);
+  EXPECT_TRUE(j["topology"]["closed"].get<bool>());
+  EXPECT_TRUE(j["topology"]["manifold"].get<bool>());
+  EXPECT_TRUE(j["topology"]["oriented"].get<bool>());
+  const auto triangles = j["mc"]["triangles"].get<std::size_t>();
+  // SOURCES.md: about 78 k triangles in about 80 components at 1150 (with VTK's MC).
+  EXPECT_GT(triangles, 60000u);
+  EXPECT_LT(triangles, 100000u);
+  EXPECT_GT(j["mc"]["components"].get<int>(), 20);
+  EXPECT_GT(j["mc"]["volume_mm3"].get<double>(), 0.0);
+  const TriangleMesh back = meshio::read_mesh(dir / "bone.stl");
+  EXPECT_EQ(back.triangles.size(), triangles);
+  expect_admesh_clean(dir / "bone.stl", triangles);
+  // Keep the largest component only: one closed shell of positive volume.
+  ASSERT_EQ(test::run_command(test::ctmesh_exe().string() + " mc '" + in.string() +
+                                  "' -t 1150 --keep-largest --quiet -o '" + (dir / "skull.ply").string() + "' --report '" +
+                                  (dir / "s.json").string() + "'",
+                              &out),
+            0)
+      << out;
+  std::ifstream sf(dir / "s.json");
+  const auto s = nlohmann::json::parse(sf);
+  EXPECT_EQ(s["mc"]["components_kept"].get<int>(), 1);
+  EXPECT_EQ(s["topology"]["components"].get<int>(), 1);
+  EXPECT_EQ(meshio::read_mesh(dir / "skull.ply").triangles.size(), s["mc"]["triangles"].get<std::size_t>());
+}
+
+TEST(McCommand, ExitCodesAndNoPartialOutput) {
+  const auto dir = test::scratch_dir();
+  std::string out;
+  const std::string exe = test::ctmesh_exe().string();
+  // Missing --threshold, unknown output format, missing input: usage / input errors, exit 2.
+  EXPECT_EQ(test::run_command(exe + " mc x.nrrd -o '" + (dir / "a.stl").string() + "'", &out), 2) << out;
+  EXPECT_EQ(test::run_command(exe + " mc x.nrrd -t 100 -o '" + (dir / "a.xyz").string() + "'", &out), 2) << out;
+  EXPECT_NE(out.find("a.xyz"), std::string::npos) << out;
+  EXPECT_EQ(test::run_command(exe + " mc '" + (dir / "none.nrrd").string() + "' -t 100 -o '" + (dir / "a.stl").string() + "'", &out), 2)
+      << out;
+  EXPECT_NE(out.find("none.nrrd"), std::string::npos) << out;
+  EXPECT_TRUE(std::filesystem::is_empty(dir));
+  EXPECT_EQ(test::run_command(exe + " mc --help", &out), 0);
+  EXPECT_NE(out.find("--threshold"), std::string::npos);
+  CTMESH_REQUIRE_SHARED_DATA("vtk_headsq/headsq.nrrd");
+  const auto in = test::shared_data_dir() / "vtk_headsq/headsq.nrrd";
+  // Output directory missing: exit 3.
+  EXPECT_EQ(test::run_command(exe + " mc '" + in.string() + "' -t 1150 -o '" + (dir / "no/dir/a.stl").string() + "'", &out), 3)
+      << out;
+  // Threshold above every sample: no surface, exit 2, no file.
+  EXPECT_EQ(test::run_command(exe + " mc '" + in.string() + "' -t 100000 -o '" + (dir / "a.stl").string() + "'", &out), 2)
+      << out;
+  EXPECT_TRUE(std::filesystem::is_empty(dir));
 }
 
 }  // namespace
