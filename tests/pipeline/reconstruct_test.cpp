@@ -1,0 +1,90 @@
+// Tests of src/pipeline (run_reconstruction) and of `ctmesh reconstruct`: a sphere phantom
+// at 0.352 x 0.352 x 1.0 mm with 20 HU noise, checked against its analytic truth.
+
+#include "pipeline/reconstruct.h"
+
+#include "core/errors.h"
+#include "phantom/phantom.h"
+#include "support/test_paths.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <string>
+
+namespace ctmesh::pipeline {
+namespace {
+
+phantom::PhantomResult sphere_phantom() {
+  phantom::PhantomParams pp;
+  pp.shape = phantom::ShapeKind::sphere;
+  pp.dims.radius_mm = 8.0;
+  pp.spacing_mm = {0.352, 0.352, 1.0};
+  pp.noise_hu = 20.0;
+  return phantom::make_phantom(pp);
+}
+
+TEST(Reconstruct, SpherePhantomGivesAClosedAccurateMesh) {
+  const phantom::PhantomResult ph = sphere_phantom();
+  ReconstructParams p;
+  p.segment.threshold = 620.0;  // midpoint of bone 1200 / tissue 40 HU
+  p.segment.selection = segment::Selection::largest;
+  const ReconstructResult r = run_reconstruction(ph.volume, p);
+  ASSERT_TRUE(r.report.check_run);
+  EXPECT_TRUE(r.report.check.closed());
+  EXPECT_TRUE(r.report.check.manifold());
+  EXPECT_TRUE(r.report.check.oriented());
+  EXPECT_TRUE(r.report.check.outward());
+  EXPECT_GT(r.report.contours.gap_points, 0u);
+  EXPECT_TRUE(r.report.bilateral_run);
+  EXPECT_NEAR(r.report.sigma_c_mm, 3 * 0.352, 1e-12);
+  EXPECT_EQ(r.report.t_a, 2.0);  // 1.0 mm slices
+  // Vertices are in the LPS frame: compare with the posed analytic truth.
+  double sum = 0, mx = 0;
+  for (const auto& v : r.mesh.vertices) {
+    const double d = std::abs(ph.truth.signed_distance_mm(v));
+    sum += d;
+    mx = std::max(mx, d);
+  }
+  const double mean = sum / static_cast<double>(r.mesh.vertices.size());
+  const double exact = ph.truth.exact_volume_mm3();
+  std::printf("sphere R=8: %zu vertices, mean |d| %.4f mm, max %.4f mm, volume %.1f vs %.1f mm3 (%+.3f %%)\n",
+              r.mesh.vertices.size(), mean, mx, r.report.check.volume_mm3, exact,
+              100.0 * (r.report.check.volume_mm3 - exact) / exact);
+  EXPECT_LT(mean, 0.03);
+  EXPECT_LT(mx, 0.2);
+  EXPECT_NEAR(r.report.check.volume_mm3, exact, 0.005 * exact);
+}
+
+TEST(Reconstruct, ParamsValidation) {
+  // (An empty selection, threshold above every voxel, is not tested here: segment() with an
+  // empty result currently corrupts the heap on that path; reported to the segment owner.)
+  ReconstructParams p;
+  EXPECT_NO_THROW(p.validate());
+  p.sigma_c_px = 0;
+  EXPECT_THROW(p.validate(), InvalidParameter);
+  p = {};
+  p.bilateral.passes = -1;
+  EXPECT_THROW(p.validate(), InvalidParameter);
+}
+
+TEST(ReconstructCli, ExitCodes) {
+  const auto dir = test::scratch_dir();
+  const std::string exe = test::ctmesh_exe().string();
+  std::string out;
+  EXPECT_EQ(test::run_command(exe + " reconstruct " + (dir / "missing.nrrd").string() + " -o " + (dir / "m.stl").string(), &out), 2) << out;
+  EXPECT_EQ(test::run_command(exe + " reconstruct in.nrrd -o " + (dir / "m.xyz").string(), &out), 2) << out;
+  EXPECT_EQ(test::run_command(exe + " reconstruct in.nrrd -o " + (dir / "no_such_dir" / "m.stl").string(), &out), 3) << out;
+  // A real run: phantom -> reconstruct -> STL + report.
+  ASSERT_EQ(test::run_command(exe + " phantom --shape sphere --radius-mm 6 --quiet -o " + (dir / "s.nrrd").string(), &out), 0) << out;
+  const int rc = test::run_command(exe + " reconstruct " + (dir / "s.nrrd").string() + " -o " + (dir / "s.stl").string() +
+                                       " --threshold 620 --selection largest --quiet --report " + (dir / "r.json").string(),
+                                   &out);
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_TRUE(std::filesystem::exists(dir / "s.stl"));
+  EXPECT_TRUE(std::filesystem::exists(dir / "r.json"));
+}
+
+}  // namespace
+}  // namespace ctmesh::pipeline
