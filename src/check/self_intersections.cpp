@@ -129,6 +129,10 @@ Eigen::Vector3d intersection_point(const Tri& A, const Tri& B) {
       if (!segment_triangle_intersect(p, q, T.p[0], T.p[1], T.p[2])) continue;
       const double dp = n.dot(p - T.p[0]), dq = n.dot(q - T.p[0]);
       if (dp != dq) return p + (q - p) * (dp / (dp - dq));
+      // Coplanar: an endpoint inside the other triangle if there is one (a degenerate segment
+      // is a point-in-triangle test), else the segment's midpoint.
+      if (segment_triangle_intersect(p, p, T.p[0], T.p[1], T.p[2])) return p;
+      if (segment_triangle_intersect(q, q, T.p[0], T.p[1], T.p[2])) return q;
       return 0.5 * (p + q);
     }
   }

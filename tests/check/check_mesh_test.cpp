@@ -74,6 +74,9 @@ TEST(CheckMesh, LocatesTheDefects) {
     EXPECT_NEAR((r.topology.t_junctions.examples[0].position_mm - Vector3d(1, 1, 0)).norm(), 0.0, 1e-15);
     ASSERT_EQ(r.topology.holes.size(), 1u);
     EXPECT_NEAR(r.topology.holes[0].perimeter_mm, 4 * std::sqrt(2.0), 1e-12);
+    // The touching point reported for the self-intersection is the split point itself.
+    ASSERT_GE(r.self_intersections.intersecting_pairs.count, 1u);
+    EXPECT_NEAR((r.self_intersections.intersecting_pairs.examples[0].position_mm - Vector3d(1, 1, 0)).norm(), 0.0, 1e-12);
   }
   {
     const CheckReport r = check_mesh(find("nan_vertex"));
