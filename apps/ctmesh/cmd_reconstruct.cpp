@@ -30,7 +30,9 @@ struct ReconstructOptions {
   double t_a = 0.0;  // 0: from the slice step
   int k = 10;
   std::string bilateral = "compensated";
-  int passes = 3;
+  // 1, not the paper's 3: measured on the vertebra phantom (1.0 mm slices, 20 HU), the
+  // compensated filter moves the volume +0.004 % with 1 pass, +0.14 % with 2, +0.28 % with 3.
+  int passes = 1;
   bool no_gap_samples = false;
   bool no_optimize = false;
   bool ascii = false;
@@ -166,7 +168,7 @@ void register_reconstruct(CLI::App& app) {
   cmd->add_option("--bilateral", opts->bilateral,
                   "Point filter: compensated (default, volume-preserving), literal (the paper's, shrinks ~3 %) or off")
       ->check(CLI::IsMember({"compensated", "literal", "off"}));
-  cmd->add_option("--passes", opts->passes, "Bilateral passes, >= 0 (default 3)");
+  cmd->add_option("--passes", opts->passes, "Bilateral passes, >= 0 (default 1; the paper uses 3, which moves the volume ~0.3 %)");
   cmd->add_flag("--no-gap-samples", opts->no_gap_samples, "Contours only (the paper literally; 19 deg normal error measured)");
   cmd->add_flag("--no-optimize", opts->no_optimize, "Skip the mesh optimisation of ALGORITHMS.md 9.5");
   cmd->add_flag("--ascii", opts->ascii, "Text STL / PLY instead of binary");
