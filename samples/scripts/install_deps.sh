@@ -11,10 +11,14 @@ build_packages=(
   libcli11-dev nlohmann-json3-dev libgtest-dev
 )
 # Real consumers of our outputs, used by the tests (../shared/data/CLIENTS.md).
-client_packages=(admesh tetgen calculix-ccx prusa-slicer)
+client_packages=(admesh tetgen calculix-ccx prusa-slicer gmsh python3-meshio lib3mf-dev)
 
 want=("${build_packages[@]}")
-if [[ "${1:-build}" == "test" ]]; then want+=("${client_packages[@]}"); fi
+if [[ "${1:-build}" == "test" ]]; then
+  want+=("${client_packages[@]}")
+  # Node.js + npm for the Khronos glTF validator (npm package); keep a Node.js that is already there.
+  if ! command -v npm >/dev/null 2>&1; then want+=(nodejs npm); fi
+fi
 
 missing=()
 for p in "${want[@]}"; do

@@ -373,6 +373,25 @@ TEST(Segment, TwoBlobsSelectionModes) {
   EXPECT_EQ(j["components"].size(), 2u);
 }
 
+TEST(Segment, ThresholdAboveEveryValueGivesAnEmptyMaskWithoutCrashing) {
+  // Regression: an empty selection once corrupted the heap (free(): invalid pointer).
+  Volume v = make_volume(32, 32, 12, 1.0, 1.0, 1.5, -1000.f);
+  paint_box(v, 4, 27, 4, 27, 0, 11, 40.f);
+  paint_ball(v, {15, 15, 9}, 5.0, 700.f);
+  for (Selection s : {Selection::body, Selection::largest, Selection::min_volume}) {
+    for (Method m : {Method::threshold, Method::chan_vese}) {
+      SegmentParams p;
+      p.threshold = 5000;
+      p.selection = s;
+      p.method = m;
+      SegmentResult r = run_segment(v, p);
+      EXPECT_EQ(r.report.voxels, 0u);
+      EXPECT_EQ(std::count(r.mask.labels.begin(), r.mask.labels.end(), 1), 0);
+      EXPECT_FALSE(r.report.warnings.empty());
+    }
+  }
+}
+
 TEST(Segment, BoneOutsideBodyIsDropped) {
   // A "couch": a bright slab (400 HU) below the body, separated by a 4 mm air gap, bigger than
   // the bone inside the body. "largest" would keep the couch; the default keeps the bone.
