@@ -1,8 +1,8 @@
 ctmesh_add_test(check
-  SOURCES measures_topology_test.cpp predicates_test.cpp check_mesh_test.cpp check_cli_test.cpp shapes.cpp defects.cpp
+  SOURCES measures_topology_test.cpp predicates_test.cpp check_mesh_test.cpp check_cli_test.cpp defects.cpp
   LIBS ctmesh::check ctmesh::meshio)
 
 # Benchmark, not registered with ctest: ctmesh_check_bench [frequency] [repeats].
-add_executable(ctmesh_check_bench check_bench.cpp shapes.cpp)
-target_link_libraries(ctmesh_check_bench PRIVATE ctmesh::check)
+add_executable(ctmesh_check_bench check_bench.cpp)
+target_link_libraries(ctmesh_check_bench PRIVATE ctmesh::check ctmesh::test_support)
 ctmesh_set_warnings(ctmesh_check_bench)

@@ -3,7 +3,7 @@
 // 20·317² = 2,009,780 triangles. Prints the best wall time of each phase.
 #include "check/check_mesh.h"
 #include "core/timer.h"
-#include "shapes.h"
+#include "support/shapes.h"
 
 #include <algorithm>
 #include <cstdio>

@@ -3,7 +3,7 @@
 #include "check/check_mesh.h"
 #include "defects.h"
 #include "meshio/read_mesh.h"
-#include "shapes.h"
+#include "support/shapes.h"
 #include "support/test_paths.h"
 
 #include <gtest/gtest.h>

@@ -4,7 +4,7 @@
 #include "check/predicates.h"
 #include "core/errors.h"
 #include "defects.h"
-#include "shapes.h"
+#include "support/shapes.h"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>

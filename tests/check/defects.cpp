@@ -1,6 +1,6 @@
 #include "defects.h"
 
-#include "shapes.h"
+#include "support/shapes.h"
 
 #include <Eigen/Geometry>
 

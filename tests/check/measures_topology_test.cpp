@@ -2,7 +2,7 @@
 // hand-built defects whose geometry is given in the comments.
 #include "check/measures.h"
 #include "check/topology.h"
-#include "shapes.h"
+#include "support/shapes.h"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>

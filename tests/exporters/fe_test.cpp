@@ -15,6 +15,7 @@
 #include "exporters/inp.h"
 #include "exporters/msh.h"
 #include "exporters/vtu.h"
+#include "support/shapes.h"
 #include "support/test_paths.h"
 #include "tetmesh/second_order.h"
 #include "tetmesh/tetrahedralize.h"
@@ -22,13 +23,7 @@
 namespace ctmesh {
 namespace {
 
-TriangleMesh box(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) {
-  TriangleMesh m;
-  for (int i = 0; i < 8; ++i) m.vertices.emplace_back(i & 1 ? hi.x() : lo.x(), i & 2 ? hi.y() : lo.y(), i & 4 ? hi.z() : lo.z());
-  m.triangles = {{0, 2, 1}, {1, 2, 3}, {4, 5, 6}, {5, 7, 6}, {0, 1, 4}, {1, 5, 4},
-                 {2, 6, 3}, {3, 6, 7}, {0, 4, 2}, {2, 4, 6}, {1, 3, 5}, {3, 7, 5}};
-  return m;
-}
+using test::box;
 
 // A 10 x 10 x 50 mm bar along z, meshed with tets of at most 8 mm^3.
 TetMesh bar_mesh() {

@@ -1,7 +1,7 @@
 #pragma once
 /// \file shapes.h
-/// Analytic test meshes for tests/check (and the check benchmark): outward-oriented
-/// icospheres, cubes and tori, and the defect corpus whose geometry each builder describes.
+/// Analytic test meshes shared by the test runners (check, tetmesh, FE exporters) and the
+/// check benchmark: outward-oriented icospheres, boxes and tori.
 
 #include "core/mesh.h"
 
@@ -15,6 +15,9 @@ TriangleMesh icosphere(double radius_mm, int frequency, const Eigen::Vector3d& c
 
 /// Axis-aligned cube [min, min + size]³, 8 vertices, 12 triangles, outward.
 TriangleMesh cube(double size_mm, const Eigen::Vector3d& min_corner = Eigen::Vector3d::Zero());
+
+/// Axis-aligned box [lo, hi], 8 vertices, 12 triangles, outward (the same triangulation as cube()).
+TriangleMesh box(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi);
 
 /// Torus around the z axis (major radius R, minor r), nu × nv quads split in two, outward, genus 1.
 TriangleMesh torus(double major_mm, double minor_mm, int nu, int nv);

@@ -1,4 +1,4 @@
-#include "shapes.h"
+#include "support/shapes.h"
 
 #include <algorithm>
 #include <cmath>
@@ -50,9 +50,12 @@ TriangleMesh icosphere(double radius_mm, int frequency, const Eigen::Vector3d& c
   return m;
 }
 
-TriangleMesh cube(double s, const Eigen::Vector3d& o) {
+TriangleMesh cube(double s, const Eigen::Vector3d& o) { return box(o, o + Eigen::Vector3d::Constant(s)); }
+
+TriangleMesh box(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) {
   TriangleMesh m;
-  for (int i = 0; i < 8; ++i) m.vertices.push_back(o + s * Eigen::Vector3d(i & 1, (i >> 1) & 1, (i >> 2) & 1));
+  for (int i = 0; i < 8; ++i)
+    m.vertices.push_back(lo + (hi - lo).cwiseProduct(Eigen::Vector3d(i & 1, (i >> 1) & 1, (i >> 2) & 1)));
   // Vertex i has x = bit 0, y = bit 1, z = bit 2. Two triangles per face, outward.
   m.triangles = {{0, 2, 3}, {0, 3, 1},   // z = 0, normal -z
                  {4, 5, 7}, {4, 7, 6},   // z = 1, +z
