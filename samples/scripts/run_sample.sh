@@ -22,6 +22,6 @@ echo "== reconstruction" >&2
 echo "== quality gate" >&2
 "$ctmesh" check "$out/vertebra.stl" --profile print --report "$out/check_report.json"
 echo "== tetrahedral mesh" >&2
-"$ctmesh" tetra "$out/vertebra.stl" -o "$out/vertebra.inp" -o "$out/vertebra.vtu" --gate none \
+"$ctmesh" tetra "$out/vertebra.stl" -o "$out/vertebra.inp" -o "$out/vertebra.vtu" --gate print \
   --report "$out/tetra_report.json"
 echo "outputs in $out" >&2
