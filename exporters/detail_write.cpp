@@ -40,4 +40,22 @@ std::string one_line(const std::string& text) {
   return s;
 }
 
+void append_ascii_vertices_and_faces(std::string& out, const TriangleMesh& mesh) {
+  for (const auto& p : mesh.vertices) {
+    for (int d = 0; d < 3; ++d) {
+      if (d) out += ' ';
+      append_number(out, p[d]);
+    }
+    out += '\n';
+  }
+  for (const auto& t : mesh.triangles) {
+    out += '3';
+    for (int c = 0; c < 3; ++c) {
+      out += ' ';
+      append_number(out, static_cast<long long>(t[c]));
+    }
+    out += '\n';
+  }
+}
+
 }  // namespace ctmesh::exporters::detail

@@ -39,6 +39,10 @@ inline void append_number(std::string& out, long long value) {
   out.append(buf, res.ptr);
 }
 
+/// Appends one "x y z" line per vertex, then one "3 a b c" line per triangle (0-based):
+/// the shared body of ASCII PLY and OFF.
+void append_ascii_vertices_and_faces(std::string& out, const TriangleMesh& mesh);
+
 /// Appends the little-endian bytes of a trivially copyable value (the build hosts are little endian;
 /// export.cpp static_asserts it).
 template <class T>

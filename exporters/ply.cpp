@@ -27,21 +27,7 @@ void write_ply(const TriangleMesh& mesh, const std::filesystem::path& path, cons
       for (int c = 0; c < 3; ++c) detail::append_le<std::int32_t>(out, t[c]);
     }
   } else {
-    for (const auto& p : mesh.vertices) {
-      for (int d = 0; d < 3; ++d) {
-        if (d) out += ' ';
-        detail::append_number(out, p[d]);
-      }
-      out += '\n';
-    }
-    for (const auto& t : mesh.triangles) {
-      out += '3';
-      for (int c = 0; c < 3; ++c) {
-        out += ' ';
-        detail::append_number(out, static_cast<long long>(t[c]));
-      }
-      out += '\n';
-    }
+    detail::append_ascii_vertices_and_faces(out, mesh);
   }
   detail::write_bytes_atomically(path, out);
 }

@@ -15,6 +15,10 @@
 
 namespace ctmesh::io::detail {
 
+/// Longest header line accepted by the NRRD and MetaImage readers (space directions of a 3-D
+/// volume fit in a few hundred bytes; write_nrrd()'s ctmesh_slice_z_mm holds ~20 bytes per slice).
+inline constexpr std::size_t kMaxLine = std::size_t{1} << 20;
+
 /// Scalar sample types of the file formats.
 enum class Scalar { int8, uint8, int16, uint16, int32, uint32, int64, uint64, float32, float64 };
 

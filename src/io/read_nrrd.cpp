@@ -18,12 +18,6 @@ namespace ctmesh::io::detail {
 namespace fs = std::filesystem;
 
 namespace {
-/// Longest header line accepted (space directions of a 3-D volume fit in a few hundred bytes;
-/// write_nrrd()'s ctmesh_slice_z_mm holds ~20 bytes per slice).
-constexpr std::size_t kMaxLine = std::size_t{1} << 20;
-}  // namespace
-
-namespace {
 
 Scalar parse_type(const std::string& raw, const fs::path& file) {
   const std::string t = lower(trim(raw));
