@@ -95,8 +95,9 @@ void run_tetra(TetraOptions o) {
 
   const auto& q = result.report.quality;
   std::ostringstream human;
-  human << "tetra " << o.input << ": " << q.nodes << " nodes (" << result.mesh.nodes.size() << " with mid-edge), "
-        << q.tets << (o.order == 2 ? " C3D10" : " C3D4") << " tetrahedra, " << result.report.regions << " region(s)\n"
+  human << "tetra " << o.input << ": " << q.nodes << " nodes";
+  if (o.order == 2) human << " (" << result.mesh.nodes.size() << " with the mid-edge nodes)";
+  human << ", " << q.tets << (o.order == 2 ? " C3D10" : " C3D4") << " tetrahedra, " << result.report.regions << " region(s)\n"
         << "  radius-edge ratio min/mean/max " << q.radius_edge_min << " / " << q.radius_edge_mean << " / "
         << q.radius_edge_max << "\n  dihedral angle min/max " << q.dihedral_min_deg << " / " << q.dihedral_max_deg
         << " deg\n  volume: tets " << q.volume_sum_mm3 << " mm3, surface " << result.report.surface_volume_mm3
