@@ -1,6 +1,7 @@
 // make_phantom(): partial-volume voxelisation, slice integration, PSF and noise.
 
 #include "phantom/phantom.h"
+#include "phantom/format.h"
 
 #include "core/errors.h"
 #include "core/timer.h"
@@ -17,15 +18,9 @@
 namespace ctmesh::phantom {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
+using detail::kPi;
+using detail::num;
 using Vec3 = Eigen::Vector3d;
-
-std::string num(double v) {
-  std::ostringstream s;
-  s.precision(17);
-  s << v;
-  return s.str();
-}
 
 void bad(const std::string& field, const std::string& why) {
   throw InvalidParameter("PhantomParams::" + field + " " + why);

@@ -1,6 +1,7 @@
 // Analytic shapes of the phantoms: fields, closest points, exact measures, JSON.
 
 #include "phantom/phantom.h"
+#include "phantom/format.h"
 
 #include "core/errors.h"
 #include "phantom/ellipsoid_distance.h"
@@ -15,16 +16,9 @@
 namespace ctmesh::phantom {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
-
+using detail::kPi;
+using detail::num;
 using Vec3 = Eigen::Vector3d;
-
-std::string num(double v) {
-  std::ostringstream s;
-  s.precision(17);
-  s << v;
-  return s.str();
-}
 
 // ---- Vertebra geometry (scale 1, mm; x lateral, y posterior, z superior) ----------------
 // Every primitive is an exact signed distance; the smooth minimum of 1-Lipschitz functions
