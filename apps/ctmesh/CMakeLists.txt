@@ -7,7 +7,8 @@ add_executable(ctmesh
   cmd_info.cpp
   cmd_phantom.cpp
   cmd_reconstruct.cpp
-  cmd_tetra.cpp)
+  cmd_tetra.cpp
+  cmd_run.cpp)
 target_compile_features(ctmesh PRIVATE cxx_std_17)
 target_compile_definitions(ctmesh PRIVATE CTMESH_VERSION="${PROJECT_VERSION}")
 target_include_directories(ctmesh PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

@@ -6,6 +6,7 @@
 #include <cstring>
 #include <fstream>
 #include <iostream>
+#include <new>
 #include <sstream>
 #include <unistd.h>
 
@@ -38,6 +39,33 @@ void emit_report(const CommonOptions& options, const nlohmann::json& report, con
     std::cout << report.dump(2) << std::endl;
   else if (!options.quiet && !human.empty())
     std::cout << human << std::flush;
+}
+
+int exit_code_of_current_exception(std::string& message) {
+  try {
+    throw;
+  } catch (const InvalidParameter& e) {
+    message = std::string("invalid option: ") + e.what();
+    return kBadInput;
+  } catch (const InvalidInput& e) {
+    message = e.what();
+    return kBadInput;
+  } catch (const IoError& e) {
+    message = e.what();
+    return kOutputFailed;
+  } catch (const ExternalToolError& e) {
+    message = e.what();
+    return kInternal;
+  } catch (const std::bad_alloc&) {
+    message = "out of memory (see --max-memory)";
+    return kInternal;
+  } catch (const std::exception& e) {
+    message = std::string("internal error: ") + e.what();
+    return kInternal;
+  } catch (...) {
+    message = "internal error: unknown exception";
+    return kInternal;
+  }
 }
 
 std::array<double, 3> parse_triple(const std::string& text, const std::string& option) {

@@ -47,6 +47,13 @@ std::array<double, 3> parse_triple(const std::string& text, const std::string& o
 /// Lower-cased extension including the dot, with ".nii.gz"-style double extensions kept.
 std::string lower_extension(const std::filesystem::path& path);
 
+/// Maps the exception being handled (call inside a catch block) to the documented exit
+/// code and sets `message` to the one-line error text (without the "ctmesh: " prefix):
+/// InvalidParameter and InvalidInput -> kBadInput, IoError -> kOutputFailed,
+/// ExternalToolError, bad_alloc and anything else -> kInternal. Used by main() and by
+/// `ctmesh run --batch`, so a case in a batch fails with the same code as on its own.
+int exit_code_of_current_exception(std::string& message);
+
 /// The signature of a command registration function: adds the subcommand to `app`
 /// and sets its callback. The callback returns through the exception mapping in
 /// main.cpp or by throwing CLI::RuntimeError(code) for a non-zero exit without error.

@@ -31,6 +31,7 @@ int main(int argc, char** argv) {
            &cli::register_phantom,
            &cli::register_reconstruct,
            &cli::register_tetra,
+           &cli::register_run,
        })
     reg(app);
 
@@ -47,24 +48,11 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     std::cerr << "ctmesh: " << e.what() << " (see 'ctmesh --help')\n";
     return cli::kBadInput;
-  } catch (const ctmesh::InvalidParameter& e) {
-    std::cerr << "ctmesh: invalid option: " << e.what() << "\n";
-    return cli::kBadInput;
-  } catch (const ctmesh::InvalidInput& e) {
-    std::cerr << "ctmesh: " << e.what() << "\n";
-    return cli::kBadInput;
-  } catch (const ctmesh::IoError& e) {
-    std::cerr << "ctmesh: " << e.what() << "\n";
-    return cli::kOutputFailed;
-  } catch (const ctmesh::ExternalToolError& e) {
-    std::cerr << "ctmesh: " << e.what() << "\n";
-    return cli::kInternal;
-  } catch (const std::bad_alloc&) {
-    std::cerr << "ctmesh: out of memory (see --max-memory)\n";
-    return cli::kInternal;
-  } catch (const std::exception& e) {
-    std::cerr << "ctmesh: internal error: " << e.what() << "\n";
-    return cli::kInternal;
+  } catch (...) {
+    std::string message;
+    const int code = cli::exit_code_of_current_exception(message);
+    std::cerr << "ctmesh: " << message << "\n";
+    return code;
   }
   return cli::kOk;
 }

@@ -7,10 +7,16 @@ namespace ctmesh {
 namespace {
 std::atomic<bool> g_enabled{false};
 std::mutex g_draw_mutex;
+std::string g_prefix;  // guarded by g_draw_mutex
 }  // namespace
 
 void set_progress_enabled(bool enabled) { g_enabled.store(enabled); }
 bool progress_enabled() { return g_enabled.load(); }
+
+void set_progress_prefix(const std::string& prefix) {
+  std::lock_guard<std::mutex> lock(g_draw_mutex);
+  g_prefix = prefix;
+}
 
 Progress::Progress(std::string label, std::size_t total)
     : label_(std::move(label)), total_(total), start_(std::chrono::steady_clock::now()), enabled_(progress_enabled()) {
@@ -35,7 +41,8 @@ void Progress::draw(bool final) {
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
   const std::size_t done = final ? total_ : std::min(done_.load(), total_);
   const int percent = total_ ? static_cast<int>(100.0 * static_cast<double>(done) / static_cast<double>(total_)) : 100;
-  std::fprintf(stderr, "\r%-32s %3d%%  %6.1f s%s", label_.c_str(), percent, seconds, final ? "\n" : "");
+  const std::string label = g_prefix + label_;
+  std::fprintf(stderr, "\r%-44s %3d%%  %6.1f s%s", label.c_str(), percent, seconds, final ? "\n" : "");
   std::fflush(stderr);
 }
 

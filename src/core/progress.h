@@ -15,6 +15,10 @@ namespace ctmesh {
 void set_progress_enabled(bool enabled);
 bool progress_enabled();
 
+/// Text put before every progress label, e.g. "[3/8 tetra] " while `ctmesh run` is in its
+/// third of eight steps, so that a whole run reads as one display. Empty by default.
+void set_progress_prefix(const std::string& prefix);
+
 /// One progress line "label  42%" rewritten in place, at most ~10 times a second.
 class Progress {
  public:
