@@ -1,0 +1,115 @@
+#pragma once
+/// \file report.h
+/// One self-contained HTML page for the evaluation (ALGORITHMS §12.5): tables built generically from
+/// JSON documents (the `--json` output of `ctmesh compare`, `ctmesh check` and friends, so their
+/// schemas can evolve without touching this code), inline SVG figures (render::histogram_svg()),
+/// PNG pictures (render::render_mesh() + encode_png(), embedded as base64 data URIs) and an
+/// interactive 3D viewer of a GLB (exporters::write_gltf(), embedded as base64): a small WebGL
+/// viewer in plain JavaScript (no library) that parses the GLB, draws its indexed triangles with
+/// COLOR_0 when present, orbits with the mouse (drag), zooms with the wheel and switches between
+/// colour layers (e.g. mean curvature and radius-ratio quality).
+///
+/// Self-contained: nothing is loaded at view time. The page carries a Content-Security-Policy
+/// (`default-src 'none'`) so a browser refuses any network access, and no URL other than the SVG
+/// namespace name appears in it.
+///
+/// Generic JSON tables: an object becomes a two-column key/value table (nested objects nest); an
+/// array of objects becomes one table with a row per element and a column per key (nested objects
+/// flattened to dotted keys, e.g. "hausdorff.max_mm"), like the paper's Tables 1–2; an array of
+/// scalars is written inline (truncated after ReportParams::max_inline_items); numbers with 6
+/// significant digits; every string HTML-escaped (render::xml_escape()).
+///
+/// Viewer self-check (used by the headless-browser test): after the first frame the page reads the
+/// canvas back and writes `ok triangles=T vertices=V nonblank=N pixels=P` into the element
+/// `#viewer-status` (attribute data-status="ok"), or `error <message>` (data-status="error").
+
+#include <nlohmann/json.hpp>
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace ctmesh::report {
+
+/// A table made from any JSON value (see the file comment for the layout).
+struct Table {
+  std::string caption;  ///< heading above the table
+  nlohmann::json data;  ///< any JSON value
+};
+
+/// An inline SVG figure.
+struct Figure {
+  std::string caption;  ///< text under the figure
+  std::string svg;      ///< a complete <svg> element (e.g. render::histogram_svg()); inserted verbatim
+};
+
+/// A PNG picture.
+struct Picture {
+  std::string caption;            ///< text under the picture
+  std::vector<std::uint8_t> png;  ///< PNG bytes (render::encode_png())
+};
+
+/// One colour layer of the 3D viewer: a colour per GLB vertex (the order write_gltf() writes them:
+/// the mesh's vertex order).
+struct ColourLayer {
+  std::string name;    ///< button label, e.g. "mean curvature"
+  std::string legend;  ///< shown when selected, e.g. "blue -0.4 ... white 0 ... red +0.4 1/mm"
+  std::vector<std::array<float, 3>> colours;  ///< linear RGB in [0, 1], one per vertex
+};
+
+/// Everything the page shows, in this order: title, notes, viewer, pictures, figures, tables.
+struct ReportContent {
+  std::string title = "ctmesh report";  ///< page title and heading
+  std::vector<std::string> notes;       ///< paragraphs under the title (plain text, escaped)
+  std::vector<std::uint8_t> glb;        ///< binary glTF for the viewer; empty = no viewer
+  std::string glb_caption;              ///< text under the viewer
+  /// Colour layers of the viewer. The GLB's own COLOR_0 (if any) is shown first as "file colours";
+  /// a "plain" button shows the mesh grey.
+  std::vector<ColourLayer> colour_layers;
+  std::vector<Picture> pictures;
+  std::vector<Figure> figures;
+  std::vector<Table> tables;
+};
+
+/// Parameters of build_report().
+struct ReportParams {
+  int viewer_width_px = 720;            ///< 3D view canvas width, [64, 4096]
+  int viewer_height_px = 540;           ///< 3D view canvas height, [64, 4096]
+  std::size_t max_inline_items = 24;    ///< arrays of scalars longer than this are cut ("... (n items)"), ≥ 1
+  /// \throws InvalidParameter naming the field when out of range.
+  void validate() const;
+};
+
+/// What build_report() produced.
+struct ReportReport {
+  std::size_t html_bytes = 0;  ///< size of the page
+  std::size_t glb_bytes = 0;   ///< embedded GLB (before base64)
+  std::size_t tables = 0, figures = 0, pictures = 0, colour_layers = 0;
+  bool has_viewer = false;
+};
+
+struct ReportResult {
+  std::string html;
+  ReportReport report;
+};
+
+/// Builds the page.
+/// \throws InvalidParameter if `params` is invalid, or a colour layer has no colours or a
+///         component outside [0, 1], or the GLB does not start with the glTF magic.
+ReportResult build_report(const ReportContent& content, const ReportParams& params = {});
+
+/// The HTML of one generic JSON table (the file comment's layout), as build_report() embeds it.
+std::string json_to_html(const nlohmann::json& value, const ReportParams& params = {});
+
+/// Standard base64 (RFC 4648, with padding).
+std::string base64_encode(const std::uint8_t* data, std::size_t size);
+
+/// Writes `html` to `path` atomically. \throws IoError if it cannot be written.
+void write_report(const std::string& html, const std::filesystem::path& path);
+
+nlohmann::json to_json(const ReportReport& report);
+
+}  // namespace ctmesh::report
