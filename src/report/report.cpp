@@ -5,6 +5,7 @@
 
 #include "report/report.h"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <iomanip>
@@ -87,6 +88,10 @@ std::string array_html(const nlohmann::json& a, const ReportParams& p) {
       }
       rows.push_back(std::move(row));
     }
+    // JSON objects carry no key order (nlohmann::json sorts keys): put the columns that name a row first.
+    std::stable_partition(columns.begin(), columns.end(), [](const std::string& c) {
+      return c == "name" || c == "label" || c == "method" || c == "mesh" || c == "input" || c == "file";
+    });
     std::string s = "<table class=\"rows\"><thead><tr>";
     for (const auto& c : columns) s += "<th>" + xml_escape(c) + "</th>";
     s += "</tr></thead><tbody>";

@@ -15,13 +15,17 @@
 ///
 /// Generic JSON tables: an object becomes a two-column key/value table (nested objects nest); an
 /// array of objects becomes one table with a row per element and a column per key (nested objects
-/// flattened to dotted keys, e.g. "hausdorff.max_mm"), like the paper's Tables 1–2; an array of
+/// flattened to dotted keys, e.g. "hausdorff.max_mm"; keys in JSON order, which nlohmann::json makes
+/// alphabetical, except that name/label/method/mesh/input/file come first), like the paper's
+/// Tables 1–2; an array of
 /// scalars is written inline (truncated after ReportParams::max_inline_items); numbers with 6
 /// significant digits; every string HTML-escaped (render::xml_escape()).
 ///
 /// Viewer self-check (used by the headless-browser test): after the first frame the page reads the
-/// canvas back and writes `ok triangles=T vertices=V nonblank=N pixels=P` into the element
-/// `#viewer-status` (attribute data-status="ok"), or `error <message>` (data-status="error").
+/// canvas back and writes `ok mode=M triangles=T vertices=V nonblank=N pixels=P mean_red=R` into the
+/// element `#viewer-status` (attribute data-status="ok"; N = pixels differing from the white
+/// background, R = their mean red value), or `error <message>` (data-status="error"). The address
+/// fragment `#mode=plain`, `#mode=file` or `#mode=layerN` chooses the initial colours.
 
 #include <nlohmann/json.hpp>
 

@@ -262,14 +262,22 @@ inline constexpr const char* kViewerJs = R"JS(
     }, { passive: false });
     canvas.addEventListener('dblclick', function () { state.yaw = 0; state.pitch = 0; state.zoom = 1; draw(); });
 
+    // Initial colours: "#mode=plain|file|layerN" in the address when valid, else the file's, else layer 0.
     var first = layers.findIndex(function (l) { return l.ok; });
-    setColours(fileColours ? 'file' : (first >= 0 ? 'layer' + first : 'plain'));
+    var mode = fileColours ? 'file' : (first >= 0 ? 'layer' + first : 'plain');
+    var m = /mode=(plain|file|layer\d+)/.exec(location.hash);
+    if (m && (m[1] === 'plain' || (m[1] === 'file' && fileColours) ||
+              (m[1].indexOf('layer') === 0 && layers[+m[1].slice(5)] && layers[+m[1].slice(5)].ok))) mode = m[1];
+    setColours(mode);
 
-    // Self-check: count pixels that differ from the white background.
-    var w = canvas.width, h = canvas.height, px = new Uint8Array(w * h * 4), nonblank = 0;
+    // Self-check: count pixels that differ from the white background, and sum the red channel
+    // over them (tells colour modes apart).
+    var w = canvas.width, h = canvas.height, px = new Uint8Array(w * h * 4), nonblank = 0, red = 0;
     gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, px);
-    for (var i = 0; i < px.length; i += 4) if (px[i] !== 255 || px[i + 1] !== 255 || px[i + 2] !== 255) nonblank++;
-    setStatus('ok triangles=' + triangles + ' vertices=' + vertices + ' nonblank=' + nonblank + ' pixels=' + (w * h));
+    for (var i = 0; i < px.length; i += 4)
+      if (px[i] !== 255 || px[i + 1] !== 255 || px[i + 2] !== 255) { nonblank++; red += px[i]; }
+    setStatus('ok mode=' + mode + ' triangles=' + triangles + ' vertices=' + vertices + ' nonblank=' + nonblank +
+              ' pixels=' + (w * h) + ' mean_red=' + (nonblank ? (red / nonblank).toFixed(2) : 0));
   }
 
   try { main(); } catch (e) { setStatus('error ' + e.message); throw e; }
