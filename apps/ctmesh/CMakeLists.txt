@@ -8,7 +8,8 @@ add_executable(ctmesh
   cmd_phantom.cpp
   cmd_reconstruct.cpp
   cmd_tetra.cpp
-  cmd_run.cpp)
+  cmd_run.cpp
+  cmd_report.cpp)
 target_compile_features(ctmesh PRIVATE cxx_std_17)
 target_compile_definitions(ctmesh PRIVATE CTMESH_VERSION="${PROJECT_VERSION}")
 target_include_directories(ctmesh PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
@@ -19,3 +20,4 @@ target_link_libraries(ctmesh PRIVATE ctmesh::pipeline ctmesh::exporters)
 target_link_libraries(ctmesh PRIVATE ctmesh::tetmesh ctmesh::check ctmesh::meshio)
 target_link_libraries(ctmesh PRIVATE ctmesh::mc)
 ctmesh_set_warnings(ctmesh)
+target_link_libraries(ctmesh PRIVATE ctmesh::report)

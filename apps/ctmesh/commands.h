@@ -14,5 +14,6 @@ void register_phantom(CLI::App& app);
 void register_reconstruct(CLI::App& app);
 void register_tetra(CLI::App& app);
 void register_run(CLI::App& app);
+void register_report(CLI::App& app);
 
 }  // namespace ctmesh::cli

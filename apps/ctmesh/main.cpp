@@ -32,6 +32,7 @@ int main(int argc, char** argv) {
            &cli::register_reconstruct,
            &cli::register_tetra,
            &cli::register_run,
+           &cli::register_report,
        })
     reg(app);
 

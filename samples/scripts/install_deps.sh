@@ -11,7 +11,7 @@ build_packages=(
   libcli11-dev nlohmann-json3-dev libgtest-dev
 )
 # Real consumers of our outputs, used by the tests (../shared/data/CLIENTS.md).
-client_packages=(admesh tetgen calculix-ccx prusa-slicer gmsh python3-meshio lib3mf-dev)
+client_packages=(admesh tetgen calculix-ccx prusa-slicer gmsh python3-meshio lib3mf-dev chromium)
 
 want=("${build_packages[@]}")
 if [[ "${1:-build}" == "test" ]]; then

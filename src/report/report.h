@@ -36,6 +36,8 @@
 #include <string>
 #include <vector>
 
+#include "core/mesh.h"
+
 namespace ctmesh::report {
 
 /// A table made from any JSON value (see the file comment for the layout).
@@ -115,5 +117,52 @@ std::string base64_encode(const std::uint8_t* data, std::size_t size);
 void write_report(const std::string& html, const std::filesystem::path& path);
 
 nlohmann::json to_json(const ReportReport& report);
+
+// ---- The evaluation page of one mesh (used by `ctmesh report` and `ctmesh run`) ----
+
+/// Parameters of mesh_report().
+struct MeshReportParams {
+  std::string title = "ctmesh report";  ///< page title
+  /// Views of the curvature renders, each as render::parse_view() names it (anterior, posterior,
+  /// left/lateral, right, superior, inferior); at least one.
+  std::vector<std::string> views = {"anterior", "left", "superior"};
+  int render_width_px = 480;   ///< size of each render, [16, 4096]
+  int render_height_px = 480;  ///< [16, 4096]
+  int render_supersample = 3;  ///< anti-aliasing, [1, 8]
+  int histogram_bins = 10;     ///< radius-ratio histogram bins over [0, 1] (the paper's Figs 7–10 use 10), [1, 1000]
+  /// Fraction clipped at each end of the curvature colour range (curvature::CurvatureParams), [0, 0.5).
+  double curvature_clamp_percentile = 0.02;
+  /// Where to keep the GLB the viewer shows (written with exporters::write_gltf(), COLOR_0 = mean
+  /// curvature); empty (default) = a temporary file, removed after embedding.
+  std::filesystem::path glb_path;
+  ReportParams page;  ///< layout of the page
+  /// 	hrows InvalidParameter naming the field when out of range.
+  void validate() const;
+};
+
+/// A mesh with the name the page shows for it.
+struct NamedMesh {
+  std::string name;  ///< e.g. the file name
+  const TriangleMesh* mesh = nullptr;
+};
+
+struct MeshReportResult {
+  std::string html;    ///< the page
+  nlohmann::json log;  ///< what was computed: curvature ranges, render and page reports
+};
+
+/// Builds the evaluation page of `mesh` (ALGORITHMS §12.3–12.5): mean curvature
+/// (curvature::mean_curvature(), cotangent formula) colour-mapped on renders in every view of
+/// `params.views` (diverging map, the range of `mesh`'s clamped curvature, symmetric about 0; the
+/// same range for the reference, §12.4), one render coloured by per-vertex radius ratio
+/// (curvature::vertex_radius_ratio(), sequential map over [0, 1]), radius-ratio histograms
+/// (check::check_mesh() without the self-intersection test) of `mesh` and `reference`, a quality
+/// table of both, the 3D viewer of `mesh` (GLB with curvature colours; layers: mean curvature,
+/// radius ratio) and one generic table per entry of `tables` (e.g. `ctmesh compare --json`,
+/// `ctmesh check --json` outputs). `reference.mesh` may be null (no reference).
+/// 	hrows InvalidParameter if `params` is invalid; InvalidInput if a mesh has no triangle or a
+///         bad index; IoError if the GLB cannot be written.
+MeshReportResult mesh_report(const NamedMesh& mesh, const NamedMesh& reference, const std::vector<Table>& tables,
+                             const MeshReportParams& params = {});
 
 }  // namespace ctmesh::report

@@ -24,6 +24,7 @@
 
 #include "check/check_mesh.h"
 #include "core/errors.h"
+#include "exporters/export.h"
 #include "exporters/gltf.h"
 #include "render/render.h"
 #include "report/report.h"
@@ -302,6 +303,83 @@ TEST(ReportBrowser, LoadsWithoutConsoleErrorsAndDrawsTheGlb) {
     }
   EXPECT_GT(non_white, 0.05 * 720 * 540) << shot;
   EXPECT_GT(colours.size(), 30u) << "screenshot shows no colour-mapped mesh: " << shot;
+  std::cout << "[ screenshot ] " << shot.string() << "\n";
+}
+
+// The command end to end: mesh + reference + the JSON of `ctmesh check --json` and a compare-like
+// file -> one page with 7 renders (3 views x 2 meshes + quality), 2 histograms, the JSON tables;
+// bad inputs give exit 2 naming the file, an unwritable output exit 3. With chromium: the page
+// loads cleanly and its screenshot is kept (report_cli_screenshot.png).
+TEST(ReportCli, WritesThePageFromMeshesAndJson) {
+  if (!std::filesystem::exists(test::ctmesh_exe())) GTEST_SKIP() << "ctmesh executable not built";
+  const auto dir = test::scratch_dir();
+  TriangleMesh torus = test::torus(20.0, 7.0, 96, 48);
+  for (auto& v : torus.vertices) std::swap(v.y(), v.z());
+  torus = test::flipped(torus);
+  TriangleMesh coarse = test::torus(20.0, 7.0, 24, 12);
+  for (auto& v : coarse.vertices) std::swap(v.y(), v.z());
+  coarse = test::flipped(coarse);
+  exporters::write_mesh(torus, dir / "torus.ply");
+  exporters::write_mesh(coarse, dir / "coarse.stl");
+  const std::string exe = test::ctmesh_exe().string();
+  std::string out;
+  ASSERT_EQ(test::run_command(exe + " check --json " + (dir / "torus.ply").string() + " > " +
+                              (dir / "check.json").string()), 0);
+  std::ofstream(dir / "compare.json")
+      << R"({"reference": "coarse.stl", "meshes": [{"name": "torus.ply", "hausdorff": {"max_mm": 0.123, "rms_mm": 0.0456}}]})";
+  const auto html = dir / "report.html";
+  const std::string cmd = exe + " report " + (dir / "torus.ply").string() + " --reference " +
+                          (dir / "coarse.stl").string() + " --compare " + (dir / "compare.json").string() +
+                          " --check " + (dir / "check.json").string() + " --title 'Torus test' --size 320 --json -o " +
+                          html.string() + " --glb " + (dir / "torus.glb").string();
+  ASSERT_EQ(test::run_command(cmd, &out), 0) << out;
+  const nlohmann::json j = nlohmann::json::parse(out);
+  EXPECT_EQ(j["page"]["pictures"], 7);
+  EXPECT_EQ(j["page"]["figures"], 2);
+  EXPECT_EQ(j["page"]["tables"], 3);
+  EXPECT_GT(j["curvature_scale_per_mm"].get<double>(), 0.0);
+  EXPECT_TRUE(std::filesystem::exists(dir / "torus.glb"));
+  EXPECT_TRUE(j["glb"]["has_colors"].get<bool>());
+  const std::string h = read_text(html);
+  EXPECT_EQ(count(h, "<img "), 7u);
+  EXPECT_EQ(count(h, "<svg "), 2u);
+  EXPECT_NE(h.find("<th>hausdorff.rms_mm</th>"), std::string::npos) << "compare table";
+  EXPECT_NE(h.find("0.0456"), std::string::npos);
+  EXPECT_NE(h.find("Check (check.json)"), std::string::npos);
+  EXPECT_NE(h.find("<title>Torus test</title>"), std::string::npos);
+
+  // Bad inputs and outputs.
+  std::ofstream(dir / "broken.json") << "{ not json";
+  EXPECT_EQ(test::run_command(exe + " report " + (dir / "torus.ply").string() + " --compare " +
+                                  (dir / "broken.json").string() + " -o " + (dir / "x.html").string(), &out), 2);
+  EXPECT_NE(out.find("broken.json"), std::string::npos) << out;
+  EXPECT_EQ(test::run_command(exe + " report " + (dir / "missing.ply").string() + " -o " + (dir / "x.html").string(),
+                              &out), 2) << out;
+  EXPECT_EQ(test::run_command(exe + " report " + (dir / "torus.ply").string() + " --views front -o " +
+                              (dir / "x.html").string(), &out), 2) << out;
+  EXPECT_EQ(test::run_command(exe + " report " + (dir / "torus.ply").string() + " -o " +
+                              (dir / "nodir" / "x.html").string(), &out), 3) << out;
+  EXPECT_FALSE(std::filesystem::exists(dir / "x.html"));
+
+  if (!test::have_program("chromium")) GTEST_SKIP() << "'chromium' is not installed: page not opened in a browser";
+  const std::filesystem::path artefacts = std::filesystem::path(CTMESH_BINARY_DIR) / "test-artifacts" / "report";
+  std::filesystem::create_directories(artefacts);
+  std::filesystem::copy_file(html, artefacts / "report_cli.html", std::filesystem::copy_options::overwrite_existing);
+  const BrowserRun run = run_chromium(artefacts / "report_cli.html", "", dir, "cli");
+  ASSERT_EQ(run.exit_code, 0) << run.log;
+  EXPECT_TRUE(console_lines(run.log).empty()) << run.log;
+  const auto f = status_fields(run.dom);
+  ASSERT_EQ(f.count("ok"), 1u);
+  EXPECT_EQ(f.at("ok"), 1.0) << run.dom.substr(run.dom.find("viewer-status"), 300);
+  EXPECT_EQ(f.at("triangles"), static_cast<double>(torus.triangles.size()));
+  EXPECT_GT(f.at("nonblank") / f.at("pixels"), 0.10);
+  const auto shot = artefacts / "report_cli_screenshot.png";
+  std::filesystem::remove(shot);
+  ASSERT_EQ(test::run_command("{ timeout 180 chromium " + chromium_flags(dir / "profile-clishot") +
+                              " --window-size=1280,2400 --hide-scrollbars --screenshot='" + shot.string() + "' 'file://" +
+                              (artefacts / "report_cli.html").string() + "' > /dev/null 2>&1; }"),
+            0);
+  EXPECT_FALSE(cv::imread(shot.string(), cv::IMREAD_COLOR).empty()) << shot;
   std::cout << "[ screenshot ] " << shot.string() << "\n";
 }
 
