@@ -31,6 +31,8 @@ int main(int argc, char** argv) {
            &cli::register_phantom,
            &cli::register_reconstruct,
            &cli::register_tetra,
+           &cli::register_smooth,
+           &cli::register_compare,
        })
     reg(app);
 

@@ -2,15 +2,18 @@
 /// \file aabb_tree.h
 /// Internal to ctmesh::check: a bounding-volume hierarchy over triangles (Morton-ordered
 /// centroids split at the middle index, ≤ 4 triangles per leaf), built in parallel. Used for the
-/// self-intersection broad phase and for ray parity (shell nesting).
+/// self-intersection broad phase, for ray parity (shell nesting) and, through nearest(), for the
+/// exact point-to-surface distances of src/compare.
 
 #include "core/mesh.h"
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include <algorithm>
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <vector>
 
 namespace ctmesh::check::detail {
@@ -81,6 +84,56 @@ class AabbTree {
         stack[top++] = n.right;
       }
     }
+  }
+
+  /// Squared distance from p to the box (0 inside), in double from the float bounds.
+  static double distance_sq(const Box& b, const Eigen::Vector3d& p) {
+    double d = 0.0;
+    for (int i = 0; i < 3; ++i) {
+      const double lo = b.lo[i], hi = b.hi[i];
+      const double e = p[i] < lo ? lo - p[i] : (p[i] > hi ? p[i] - hi : 0.0);
+      d += e * e;
+    }
+    return d;
+  }
+
+  /// Nearest face to p: minimises face_distance_sq(f), which must return the exact squared
+  /// distance from p to face f (at least the box distance). Nodes are visited nearest box first
+  /// and pruned when their box is farther than the best so far, so the result is exact.
+  /// `best_sq` / `best_face` are the starting bound and its face (e.g. a neighbouring query's
+  /// answer: a warm start); returns the best face, or best_face when none is nearer.
+  template <class F>
+  int nearest(const Eigen::Vector3d& p, F&& face_distance_sq, double& best_sq, int best_face = -1) const {
+    if (nodes_.empty()) return best_face;
+    int stack[128];
+    int top = 0;
+    stack[top++] = 0;
+    while (top > 0) {
+      const Node& n = nodes_[stack[--top]];
+      if (distance_sq(n.box, p) >= best_sq) continue;
+      if (n.count > 0) {
+        for (int k = n.first; k < n.first + n.count; ++k) {
+          const int f = items_[k];
+          if (f == best_face || distance_sq(boxes_[f], p) >= best_sq) continue;
+          const double d = face_distance_sq(f);
+          if (d < best_sq) {
+            best_sq = d;
+            best_face = f;
+          }
+        }
+      } else {
+        // Push the farther child first so that the nearer one is searched first.
+        const double dl = distance_sq(nodes_[n.first].box, p), dr = distance_sq(nodes_[n.right].box, p);
+        if (dl <= dr) {
+          if (dr < best_sq) stack[top++] = n.right;
+          if (dl < best_sq) stack[top++] = n.first;
+        } else {
+          if (dl < best_sq) stack[top++] = n.first;
+          if (dr < best_sq) stack[top++] = n.right;
+        }
+      }
+    }
+    return best_face;
   }
 
  private:
