@@ -10,19 +10,20 @@
 # "Best" Laplacian iteration count: the paper chose it visually (11 for C1, 17 for the
 # scapula); here it is the count in LAPLACIAN_SWEEP with the lowest RMS distance to the true
 # surface (phantoms), measured with the same sampling as the tables. Real volumes use the count
-# chosen on the phantom with the nearest slice step.
+# chosen on the phantom with the nearest slice step. The paper's own counts (11 at 0.5 mm, 17 at
+# 1.0 mm) are listed too, as a second Laplacian row.
 # Also listed (not a method of the paper): grey-value MC, as a sub-voxel reference point.
 #
 # Usage: reproduce_paper.sh [OUTPUT_DIR]   (default out/paper at the repository root)
 # Environment: CTMESH (the executable; default build/apps/ctmesh/ctmesh, built if missing),
-#   LAPLACIAN_SWEEP (default "1 2 3 4 5 6 8 11 14 17 20 25 30"), SAMPLES_PER_MM2 (default 20),
+#   LAPLACIAN_SWEEP (default "1 2 3 4 5 6 8 11 14 17 20"), SAMPLES_PER_MM2 (default 20),
 #   SKIP_REAL=1 to skip the real volumes.
 # Output: OUTPUT_DIR/<case>/table.md per case and OUTPUT_DIR/tables.md with all of them.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
 out=${1:-$root/out/paper}
 ctmesh=${CTMESH:-${CTMESH_BUILD_DIR:-$root/build}/apps/ctmesh/ctmesh}
-sweep=${LAPLACIAN_SWEEP:-"1 2 3 4 5 6 8 11 14 17 20 25 30"}
+sweep=${LAPLACIAN_SWEEP:-"1 2 3 4 5 6 8 11 14 17 20"}
 density=${SAMPLES_PER_MM2:-20}
 data=${SHARED_DATA:-$root/../shared/data}
 if [[ ! -x $ctmesh ]]; then bash "$root/samples/scripts/build.sh"; fi
@@ -37,7 +38,9 @@ json_get() {  # json_get FILE PYTHON_EXPRESSION_ON_j
 # best_laplacian DIR MC TRUTH: runs the sweep, prints a Markdown table of it to DIR/sweep.md
 # and the best count on stdout.
 best_laplacian() {
-  local dir=$1 mc=$2 truth=$3 best="" best_rms=""
+  local dir=$1 mc=$2 truth=$3 best="" best_rms="" mc_volume
+  "$ctmesh" compare "$mc" --truth "$truth" --samples-per-mm2 "$density" --quiet --report "$dir/mc_truth.json"
+  mc_volume=$(json_get "$dir/mc_truth.json" "j['meshes'][0]['summary']['volume_mm3']")
   {
     echo "Laplacian (λ = 1, uniform) iteration sweep: distance to the true surface, $density samples/mm²."
     echo
@@ -46,12 +49,11 @@ best_laplacian() {
   } > "$dir/sweep.md"
   for n in $sweep; do
     "$ctmesh" smooth "$mc" --method laplacian --iterations "$n" -o "$dir/lap_$n.stl" --quiet
-    "$ctmesh" compare "$dir/lap_$n.stl" --reference "$mc" --truth "$truth" --no-symmetric \
-      --samples-per-mm2 "$density" --quiet --report "$dir/lap_$n.json"
+    "$ctmesh" compare "$dir/lap_$n.stl" --truth "$truth" --samples-per-mm2 "$density" --quiet --report "$dir/lap_$n.json"
     local rms mean dv
-    rms=$(json_get "$dir/lap_$n.json" "j['meshes'][1]['to_truth']['rms_mm']")
-    mean=$(json_get "$dir/lap_$n.json" "j['meshes'][1]['to_truth']['mean_mm']")
-    dv=$(json_get "$dir/lap_$n.json" "'%+.2f %%' % (100*j['meshes'][1]['volume_change_vs_reference'])")
+    rms=$(json_get "$dir/lap_$n.json" "j['meshes'][0]['to_truth']['rms_mm']")
+    mean=$(json_get "$dir/lap_$n.json" "j['meshes'][0]['to_truth']['mean_mm']")
+    dv=$(json_get "$dir/lap_$n.json" "'%+.2f %%' % (100*(j['meshes'][0]['summary']['volume_mm3']/$mc_volume-1))")
     printf '| %s | %.4f | %.4f | %s |\n' "$n" "$mean" "$rms" "$dv" >> "$dir/sweep.md"
     if [[ -z $best ]] || python3 -c "import sys; sys.exit(0 if float(sys.argv[1]) < float(sys.argv[2]) else 1)" "$rms" "$best_rms"; then
       best=$n
@@ -63,8 +65,8 @@ best_laplacian() {
 
 declare -A best_for_dz=()
 
-phantom_case() {  # phantom_case NAME DZ
-  local name=$1 dz=$2 dir="$out/$1"
+phantom_case() {  # phantom_case NAME DZ PAPER_LAPLACIAN_ITERATIONS
+  local name=$1 dz=$2 paper_n=$3 dir="$out/$1"
   mkdir -p "$dir"
   echo "== $name: vertebra phantom 0.352 x 0.352 x $dz mm" >&2
   "$ctmesh" phantom --shape vertebra --spacing "0.352,0.352,$dz" --noise-hu 20 --rotate-deg 10 --seed 1 \
@@ -80,19 +82,23 @@ phantom_case() {  # phantom_case NAME DZ
   best=$(best_laplacian "$dir" "$dir/mc.stl" "$truth")
   best_for_dz[$dz]=$best
   cp "$dir/lap_$best.stl" "$dir/laplacian_best.stl"
+  [[ -f $dir/lap_$paper_n.stl ]] ||
+    "$ctmesh" smooth "$dir/mc.stl" --method laplacian --iterations "$paper_n" -o "$dir/lap_$paper_n.stl" --quiet
+  cp "$dir/lap_$paper_n.stl" "$dir/laplacian_paper.stl"
   echo "   ours (reconstruct)" >&2
   "$ctmesh" reconstruct "$dir/vertebra.nrrd" --threshold $thr -o "$dir/ours.stl" --report "$dir/ours_reconstruct.json" \
     --quiet || echo "   (reconstruct exited $?: see $dir/ours_reconstruct.json)" >&2
   echo "   compare" >&2
-  "$ctmesh" compare "$dir/fleishman.stl" "$dir/laplacian_best.stl" "$dir/ours.stl" "$dir/mc_grey.stl" \
-    --names "Fleishman (2 it.),Laplacian ($best it.),ours,MC grey values" \
+  "$ctmesh" compare "$dir/fleishman.stl" "$dir/laplacian_best.stl" "$dir/laplacian_paper.stl" "$dir/ours.stl" \
+    "$dir/mc_grey.stl" \
+    --names "Fleishman (2 it.),Laplacian (best: $best it.),Laplacian (paper: $paper_n it.),ours,MC grey values" \
     --reference "$dir/mc.stl" --truth "$truth" --samples-per-mm2 "$density" --markdown -o "$dir/table.md" \
     --report "$dir/compare.json" --quiet
   {
     echo "### $name: vertebra phantom, 0.352 × 0.352 × $dz mm, 20 HU noise, threshold $thr HU"
     echo
     echo "MC reference = marching cubes of the binary mask (\`ctmesh mc --binary\`). Laplacian: best of"
-    echo "the sweep below by RMS distance to the true surface ($best iterations)."
+    echo "the sweep below by RMS distance to the true surface ($best iterations), and the paper's count ($paper_n)."
     echo
     cat "$dir/table.md"
     echo
@@ -104,7 +110,8 @@ import json, sys
 j = json.load(open(sys.argv[1])); name = sys.argv[2]
 rows = {m['name']: m for m in j['meshes']}
 ours = rows['ours']; fl = [m for n, m in rows.items() if n.startswith('Fleishman')][0]
-lap = [m for n, m in rows.items() if n.startswith('Laplacian')][0]
+lap = [m for n, m in rows.items() if n.startswith('Laplacian (best')][0]
+lap_paper = [m for n, m in rows.items() if n.startswith('Laplacian (paper')][0]
 def t(m, k): return m['to_truth'][k]
 checks = [
   ("ours mean distance to truth < Fleishman and Laplacian", t(ours,'mean_mm') < min(t(fl,'mean_mm'), t(lap,'mean_mm')),
@@ -113,6 +120,11 @@ checks = [
    "%.4f vs %.4f / %.4f mm" % (t(ours,'rms_mm'), t(fl,'rms_mm'), t(lap,'rms_mm'))),
   ("Laplacian shrinks the volume by > 1 % (vs MC)", lap['volume_change_vs_reference'] < -0.01,
    "%+.2f %%" % (100*lap['volume_change_vs_reference'])),
+  ("(paper's iteration count) Laplacian shrinks the volume by > 1 % (vs MC)", lap_paper['volume_change_vs_reference'] < -0.01,
+   "%+.2f %%" % (100*lap_paper['volume_change_vs_reference'])),
+  ("(paper's iteration count) ours mean / RMS to truth < that Laplacian",
+   t(ours,'mean_mm') < t(lap_paper,'mean_mm') and t(ours,'rms_mm') < t(lap_paper,'rms_mm'),
+   "%.4f / %.4f vs %.4f / %.4f mm" % (t(ours,'mean_mm'), t(ours,'rms_mm'), t(lap_paper,'mean_mm'), t(lap_paper,'rms_mm'))),
   ("ours volume within 0.3 % of MC", abs(ours['volume_change_vs_reference']) <= 0.003,
    "%+.2f %%" % (100*ours['volume_change_vs_reference'])),
   ("ours highest mean radius ratio", all(ours['summary']['quality']['radius_ratio_mean'] >= m['summary']['quality']['radius_ratio_mean'] for m in j['meshes']),
@@ -159,8 +171,8 @@ real_case() {
   } >> "$all"
 }
 
-phantom_case c1_spacing 0.5
-phantom_case scapula_spacing 1.0
+phantom_case c1_spacing 0.5 11
+phantom_case scapula_spacing 1.0 17
 
 if [[ ${SKIP_REAL:-0} != 1 ]]; then
   [[ -f $data/vtk_headsq/headsq.nrrd ]] && real_case vtk_headsq "$data/vtk_headsq/headsq.nrrd" 1150 1.5
