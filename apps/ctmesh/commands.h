@@ -15,5 +15,7 @@ void register_reconstruct(CLI::App& app);
 void register_tetra(CLI::App& app);
 void register_run(CLI::App& app);
 void register_report(CLI::App& app);
+void register_smooth(CLI::App& app);
+void register_compare(CLI::App& app);
 
 }  // namespace ctmesh::cli

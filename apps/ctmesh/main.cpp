@@ -33,6 +33,8 @@ int main(int argc, char** argv) {
            &cli::register_tetra,
            &cli::register_run,
            &cli::register_report,
+           &cli::register_smooth,
+           &cli::register_compare,
        })
     reg(app);
 
