@@ -537,6 +537,41 @@ McResult marching_cubes(const Mask& mask, const McParams& params) {
   return finish(std::move(mesh), params, report, total);
 }
 
+McResult marching_cubes_within(const Volume& volume, const Mask& region, int margin_voxels, const McParams& params) {
+  params.validate();
+  volume.validate();
+  if (margin_voxels < 1) throw InvalidParameter("marching_cubes_within: margin_voxels must be >= 1");
+  const Grid& g = volume.grid;
+  if (region.grid.nx != g.nx || region.grid.ny != g.ny || region.grid.nz != g.nz ||
+      region.labels.size() != g.voxel_count())
+    throw InvalidInput("marching_cubes_within: the region's grid differs from the volume's");
+  // Dilate the region by a (2m+1)^3 box, separably (one pass per axis, each a running window).
+  std::vector<std::uint8_t> a(region.labels.size()), b(region.labels.size());
+  for (std::size_t i = 0; i < a.size(); ++i) a[i] = region.labels[i] != 0;
+  const int n[3] = {g.nx, g.ny, g.nz};
+  const std::size_t stride[3] = {1, static_cast<std::size_t>(g.nx), static_cast<std::size_t>(g.nx) * g.ny};
+  for (int axis = 0; axis < 3; ++axis) {
+    const int u = (axis + 1) % 3, v = (axis + 2) % 3;
+    for (int jv = 0; jv < n[v]; ++jv)
+      for (int ju = 0; ju < n[u]; ++ju) {
+        const std::size_t base = ju * stride[u] + jv * stride[v];
+        int count = 0;  // labelled samples in the window [t - m, t + m]
+        for (int t = 0; t < std::min(margin_voxels, n[axis]); ++t) count += a[base + t * stride[axis]];
+        for (int t = 0; t < n[axis]; ++t) {
+          if (t + margin_voxels < n[axis]) count += a[base + (t + margin_voxels) * stride[axis]];
+          if (t - margin_voxels - 1 >= 0) count -= a[base + (t - margin_voxels - 1) * stride[axis]];
+          b[base + t * stride[axis]] = count > 0;
+        }
+      }
+    std::swap(a, b);
+  }
+  Volume restricted = volume;
+  const float below = std::nextafter(static_cast<float>(params.threshold), -std::numeric_limits<float>::infinity());
+  for (std::size_t i = 0; i < a.size(); ++i)
+    if (!a[i]) restricted.values[i] = std::min(restricted.values[i], below);
+  return marching_cubes(restricted, params);
+}
+
 nlohmann::json to_json(const McReport& r) {
   return {{"voxels", r.voxels},
           {"vertices", r.vertices},

@@ -93,6 +93,15 @@ McResult marching_cubes(const Volume& volume, const McParams& params = {});
 /// \throws InvalidParameter if `params` is invalid; InvalidInput if the grid or the label count is invalid.
 McResult marching_cubes(const Mask& mask, const McParams& params = {});
 
+/// Marching cubes on the grey values, restricted to a region: samples farther than
+/// `margin_voxels` voxels (chessboard distance in index space) from every labelled voxel of
+/// `region` are treated as below the threshold. This is the marching-cubes reference of one
+/// selected bone (the couch, the table and other bones above the threshold are left out), at
+/// the sub-voxel accuracy of grey-value MC. `region` must have the volume's grid dimensions.
+/// \throws InvalidParameter if `params` is invalid or margin_voxels < 1; InvalidInput if the
+///         volume is invalid or the region's dimensions differ.
+McResult marching_cubes_within(const Volume& volume, const Mask& region, int margin_voxels, const McParams& params = {});
+
 nlohmann::json to_json(const McReport& report);
 
 }  // namespace ctmesh::mc

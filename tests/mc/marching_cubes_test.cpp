@@ -342,6 +342,39 @@ TEST(MarchingCubes, ComponentFilters) {
   expect_valid_surface(one.mesh, "largest");
 }
 
+TEST(MarchingCubes, WithinARegionKeepsOnlyTheSelectedBoneAtGreyAccuracy) {
+  // Two balls; the region marks the voxels of the first one only (as a segmentation would).
+  const Grid grid = box_grid(Eigen::Vector3d(20, 10, 10), 0.352, 0.5);
+  const Eigen::Vector3d a(5, 5, 5), b(14, 5, 5);
+  const Volume v = make_volume(grid, [&](const Eigen::Vector3d& p) {
+    return float(std::max(3.0 - (p - a).norm(), 2.0 - (p - b).norm()));
+  });
+  Mask region;
+  region.grid = grid;
+  region.labels.assign(grid.voxel_count(), 0);
+  for (int k = 0; k < grid.nz; ++k)
+    for (int j = 0; j < grid.ny; ++j)
+      for (int i = 0; i < grid.nx; ++i)
+        if ((grid.grid_mm(i, j, k) - a).norm() <= 3.0) region.labels[grid.index(i, j, k)] = 1;
+  mc::McParams p;
+  p.threshold = 0.0;
+  const auto within = mc::marching_cubes_within(v, region, 2, p);
+  EXPECT_EQ(within.report.components_kept, 1);
+  expect_valid_surface(within.mesh, "within");
+  // Grey-value accuracy, not the binary staircase: every vertex on the true sphere.
+  for (const auto& q : within.mesh.vertices) EXPECT_NEAR((q - a).norm(), 3.0, 0.05);
+  // The same surface as plain MC's component of that ball.
+  p.keep_largest_component = true;
+  const auto largest = mc::marching_cubes(v, p);
+  EXPECT_EQ(within.mesh.triangles.size(), largest.mesh.triangles.size());
+  EXPECT_NEAR(within.report.volume_mm3, largest.report.volume_mm3, 1e-9 * largest.report.volume_mm3);
+  // A margin of 0 voxels is refused, as is a region of another size.
+  EXPECT_THROW(mc::marching_cubes_within(v, region, 0, p), InvalidParameter);
+  Mask small = region;
+  small.grid.nx -= 1;
+  EXPECT_THROW(mc::marching_cubes_within(v, small, 2, p), InvalidInput);
+}
+
 TEST(MarchingCubes, CavityIsAnInnerShellWithNegativeVolume) {
   const Grid grid = box_grid(Eigen::Vector3d(14, 14, 14), 0.5, 0.5);
   const Eigen::Vector3d c(7, 7, 7);
