@@ -20,6 +20,7 @@
 
 #include "check/check_mesh.h"
 #include "commands.h"
+#include "compare/compare.h"
 #include "core/atomic_file.h"
 #include "core/errors.h"
 #include "core/memory.h"
@@ -28,7 +29,9 @@
 #include "exporters/export.h"
 #include "exporters/export_tets.h"
 #include "io/read_volume.h"
+#include "mc/marching_cubes.h"
 #include "pipeline/reconstruct.h"
+#include "report/report.h"
 #include "tetmesh/second_order.h"
 #include "tetmesh/tetrahedralize.h"
 
@@ -64,6 +67,7 @@ struct CaseResult {
   std::size_t triangles = 0;
   std::size_t tets = 0;
   std::vector<std::string> outputs;
+  std::string figures;  // one line of key figures for the summary
   nlohmann::json report;
 };
 
@@ -97,6 +101,14 @@ std::string format_bytes(std::uintmax_t n) {
   return buf;
 }
 
+void write_text(const fs::path& path, const std::string& text) {
+  write_file_atomically(path, [&](const fs::path& tmp) {
+    std::ofstream f(tmp);
+    f << text;
+    if (!f) throw IoError(path.string() + ": cannot write");
+  });
+}
+
 /// Runs one series into `dir`. Never throws for problems of the case itself: they end up in
 /// the result (status, exit code, one-line reason), so that a batch can go on.
 CaseResult run_case(const RunOptions& o, const std::string& input, const fs::path& dir) {
@@ -108,7 +120,7 @@ CaseResult run_case(const RunOptions& o, const std::string& input, const fs::pat
   nlohmann::json& j = c.report;
   j["input"] = input;
   j["out_dir"] = dir.string();
-  const int steps = o.no_tetra ? 5 : 7;
+  const int steps = o.no_tetra ? 6 : 8;
   int step = 0;
   const auto begin_step = [&](const char* what) {
     ++step;
@@ -200,6 +212,52 @@ CaseResult run_case(const RunOptions& o, const std::string& input, const fs::pat
         c.outputs.push_back(out.string());
       }
     }
+
+    begin_step("compare");
+    // The marching-cubes reference of the same selected bone, on the grey values (ALGORITHMS
+    // §11.1): what the reconstruction is measured against, as in the paper's Table 2.
+    mc::McParams mp;
+    mp.threshold = o.threshold_hu;
+    const mc::McResult mc_grid = mc::marching_cubes_within(in.volume, r.mask, 2, mp);
+    const TriangleMesh mc_mesh = to_patient_frame(mc_grid.mesh, in.volume.grid);
+    j["mc_reference"] = mc::to_json(mc_grid.report);
+    {
+      exporters::ExportParams mcp = ep;
+      mcp.source_description = "ctmesh run " + input + ": marching-cubes reference";
+      mcp.title = c.name + "_mc";
+      const fs::path out = dir / (c.name + "_mc.stl");
+      exporters::write_mesh(mc_mesh, out, mcp);
+      c.outputs.push_back(out.string());
+    }
+    const compare::NamedMesh ours{"ctmesh", &r.mesh};
+    const compare::NamedMesh reference{"marching cubes", &mc_mesh};
+    const compare::CompareReport cmp = compare::compare_meshes({ours}, &reference, nullptr, {});
+    const nlohmann::json cmp_json = compare::to_json(cmp);
+    j["compare"] = cmp_json;
+    write_text(dir / "compare.json", cmp_json.dump(2) + "\n");
+    write_text(dir / "compare.md", compare::format_markdown(cmp));
+    c.outputs.push_back((dir / "compare.json").string());
+    for (const auto& row : cmp.rows)
+      if (!row.is_reference && row.to_reference) {
+        char line[200];
+        std::snprintf(line, sizeof line, "distance to marching cubes mean %.3f / RMS %.3f / max %.3f mm, volume %+.2f %%",
+                      row.to_reference->mean_mm, row.to_reference->rms_mm, row.to_reference->max_mm,
+                      100.0 * (row.summary.volume_mm3 / cmp.rows.front().summary.volume_mm3 - 1.0));
+        c.figures = line;
+      }
+    c.outputs.push_back((dir / "compare.md").string());
+
+    begin_step("report");
+    report::MeshReportParams rp2;
+    rp2.title = "ctmesh run: " + c.name;
+    const nlohmann::json check_json{{"check", check::to_json(r.report.check)},
+                                    {"gate_print", check::to_json(print_gate)},
+                                    {"gate_fem", check::to_json(fem_gate)}};
+    const report::MeshReportResult page =
+        report::mesh_report({c.name + " (ctmesh)", &r.mesh}, {c.name + " (marching cubes)", &mc_mesh},
+                            {{"Comparison with marching cubes", cmp_json}, {"Quality gate", check_json}}, rp2);
+    report::write_report(page.html, dir / "report.html");
+    c.outputs.push_back((dir / "report.html").string());
   } catch (const CLI::RuntimeError& e) {
     c.exit_code = e.get_exit_code();
   } catch (...) {
@@ -242,6 +300,7 @@ std::string human_summary(const CaseResult& c) {
   char t[32];
   std::snprintf(t, sizeof t, ", %.1f s\n", c.seconds);
   h << t;
+  if (!c.figures.empty()) h << "  " << c.figures << "\n";
   for (const auto& out : c.outputs) {
     std::error_code ec;
     const auto size = fs::file_size(out, ec);
@@ -279,14 +338,6 @@ std::string csv_field(const std::string& s) {
   std::string q = "\"";
   for (char ch : s) q += ch == '"' ? std::string("\"\"") : std::string(1, ch);
   return q + "\"";
-}
-
-void write_text(const fs::path& path, const std::string& text) {
-  write_file_atomically(path, [&](const fs::path& tmp) {
-    std::ofstream f(tmp);
-    f << text;
-    if (!f) throw IoError(path.string() + ": cannot write");
-  });
 }
 
 void run_batch(const RunOptions& o) {

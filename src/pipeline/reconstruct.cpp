@@ -142,6 +142,7 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
     rep.seconds_check = clock.seconds();
   }
   result.points = std::move(filtered);
+  result.mask = std::move(seg.mask);
   rep.seconds_total = total.seconds();
   return result;
 }

@@ -75,6 +75,7 @@ nlohmann::json to_json(const ReconstructReport& report);
 struct ReconstructResult {
   TriangleMesh mesh;              ///< LPS patient frame, mm, counter-clockwise seen from outside
   PointCloud points;              ///< filtered oriented points, grid frame (input of the cover)
+  Mask mask;                      ///< the selected segmentation (stage B), the volume's grid
   ReconstructReport report;
 };
 

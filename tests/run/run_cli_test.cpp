@@ -49,7 +49,21 @@ TEST(RunCli, OneSeriesWritesEveryOutput) {
   std::string log;
   const int rc = test::run_command(q(test::ctmesh_exe()) + " run --quiet --threshold 620 --order 1 " + q(vol) + " --out " + q(out), &log);
   ASSERT_EQ(rc, 0) << log;
-  for (const char* ext : {".stl", ".3mf", ".glb", ".inp", ".vtu"}) EXPECT_TRUE(fs::exists(out / (std::string("ball") + ext))) << ext;
+  for (const char* name : {"ball.stl", "ball.3mf", "ball.glb", "ball.inp", "ball.vtu", "ball_mc.stl", "compare.json",
+                           "compare.md", "report.html"})
+    EXPECT_TRUE(fs::exists(out / name)) << name;
+  // The comparison with the marching-cubes reference of the same ball: sub-voxel agreement.
+  const auto cmp = read_json(out / "compare.json");
+  ASSERT_TRUE(cmp.is_object());
+  ASSERT_EQ(cmp["meshes"].size(), 2u);  // the reference row, then ours
+  const auto& ours = cmp["meshes"][1];
+  EXPECT_EQ(ours["name"], "ctmesh");
+  EXPECT_LT(ours["to_reference"]["mean_mm"].get<double>(), 0.1);
+  EXPECT_LT(std::abs(ours["volume_change_vs_reference"].get<double>()), 0.02);
+  std::ifstream html(out / "report.html");
+  const std::string page((std::istreambuf_iterator<char>(html)), std::istreambuf_iterator<char>());
+  EXPECT_NE(page.find("<canvas"), std::string::npos);
+  EXPECT_NE(page.find("data:image/png;base64,"), std::string::npos);
   const auto j = read_json(out / "run.json");
   ASSERT_TRUE(j.is_object());
   EXPECT_EQ(j["status"], "ok");
