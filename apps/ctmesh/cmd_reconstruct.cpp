@@ -30,9 +30,7 @@ struct ReconstructOptions {
   double t_a = 0.0;  // 0: from the slice step
   int k = 10;
   std::string bilateral = "compensated";
-  // 1, not the paper's 3: measured on the vertebra phantom (1.0 mm slices, 20 HU), the
-  // compensated filter moves the volume +0.004 % with 1 pass, +0.14 % with 2, +0.28 % with 3.
-  int passes = 1;
+  int passes = pointcloud::BilateralParams{}.passes;  // the library default (1; see bilateral.h)
   bool no_gap_samples = false;
   bool no_optimize = false;
   bool ascii = false;

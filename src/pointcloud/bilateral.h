@@ -34,7 +34,11 @@ struct BilateralParams {
   NeighbourhoodParams neighbourhood;  ///< k = 10, slice-balanced 4 + 6 (§5, §7.3)
   /// Use Fleishman's ball ‖p_j − p_i‖ < 2 σ_c instead of the kNN neighbourhood (stronger).
   bool use_ball = false;
-  int passes = 3;  ///< >= 0; 0 returns the input unchanged. Default 3 [P].
+  /// Passes, >= 0; 0 returns the input unchanged. Default 1, not the paper's 3: *measured* on
+  /// the vertebra phantom (1.0 mm slices, 20 HU, full pipeline), the compensated filter moves the
+  /// volume by +0.004 % with 1 pass, +0.14 % with 2 and +0.28 % with 3 (`ctmesh reconstruct
+  /// --passes 3` reproduces the paper).
+  int passes = 1;
   /// Neighbours with n_i · n_j <= this are ignored (§5 gate against thin-plate mixing). [-1, 1].
   double compatibility_gate_cos = 0.5;
   /// Bound of one pass's displacement (mm), > 0: |d_i| is clamped to it. Default 0.25 mm

@@ -68,7 +68,7 @@ Components label_components(const Mask& mask, Connectivity connectivity, bool of
 
 std::size_t fill_cavities(Mask& mask) {
   check_mask(mask, "fill_cavities");
-  const Components bg = label_components(mask, Connectivity::twenty_six, true);
+  const Components bg = label_components(mask, Connectivity::six, true);
   const int nx = mask.grid.nx, ny = mask.grid.ny, nz = mask.grid.nz;
   std::vector<char> open(bg.count() + 1, 0);  // background components touching the border
   for (int k = 0; k < nz; ++k)

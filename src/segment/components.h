@@ -33,8 +33,11 @@ struct Components {
 Components label_components(const Mask& mask, Connectivity connectivity = Connectivity::six,
                             bool of_background = false);
 
-/// Fills the cavities of a mask: background regions (26-connected, the dual of the
-/// mask's 6-connectivity) that do not touch the border of the volume are set to 1.
+/// Fills the cavities of a mask: background regions (6-connected) that do not touch the
+/// border of the volume are set to 1. 6-connected background, not 26: marching cubes of the
+/// mask (the reconstruction's carrier) closes a pocket that leaks only through a voxel edge or
+/// corner into its own shell, so 26-connected filling left tiny inward shells that fail the
+/// print gate (*measured* on vtk_headsq at 1150: 3 extra carrier shells).
 /// A region open to the first or last slice (e.g. a spinal canal cut by the slab) is
 /// not a cavity. Returns the number of voxels filled.
 /// \throws InvalidInput if the mask's label count does not match its grid.

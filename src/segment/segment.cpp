@@ -250,6 +250,8 @@ void SegmentParams::validate() const {
   if (!std::isfinite(threshold)) bad("threshold", threshold, "finite");
   if (!(std::isfinite(min_component_mm3) && min_component_mm3 >= 0))
     bad("min_component_mm3", min_component_mm3, "finite and >= 0");
+  if (!(min_component_fraction >= 0 && min_component_fraction < 1))
+    bad("min_component_fraction", min_component_fraction, "in [0, 1)");
   if (selection == Selection::at_point && !seed_point_lps_mm.allFinite())
     throw InvalidParameter("SegmentParams.seed_point_lps_mm: must be finite for selection at_point");
   if (!(std::isfinite(seed_search_mm) && seed_search_mm >= 0)) bad("seed_search_mm", seed_search_mm, "finite and >= 0");
@@ -538,6 +540,14 @@ SegmentResult segment(const Volume& vol, const SegmentParams& p) {
         if (static_cast<std::int32_t>(c + 1) != chosen) info[c].fate = ComponentFate::not_selected;
       break;
     }
+  }
+  if (selection == Selection::body || selection == Selection::min_volume) {
+    double largest = 0;
+    for (const auto& ci : info)
+      if (ci.fate == ComponentFate::kept) largest = std::max(largest, ci.volume_mm3);
+    for (auto& ci : info)
+      if (ci.fate == ComponentFate::kept && ci.volume_mm3 < p.min_component_fraction * largest)
+        ci.fate = ComponentFate::too_small;
   }
 
   res.mask.grid = g;

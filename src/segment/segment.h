@@ -66,6 +66,11 @@ struct SegmentParams {
   /// Components below this volume are dropped by Selection::body and Selection::min_volume.
   /// Default 100 mm³ (0.1 ml: bone fragments, calcifications, noise). >= 0.
   double min_component_mm3 = 100.0;
+  /// Selection::body and Selection::min_volume also drop components below this fraction of the
+  /// largest kept one. Default 2e-3: twice the print gate's tiny-shell fraction (check::CheckParams,
+  /// 1e-3), because the smooth surface of a small component encloses less than its voxels; a
+  /// kept component then never fails the gate as a tiny shell (headsq: 12 did). In [0, 1).
+  double min_component_fraction = 2e-3;
   /// Selection::at_point: a point in the LPS patient frame (mm) inside the wanted component.
   Eigen::Vector3d seed_point_lps_mm = Eigen::Vector3d::Zero();
   /// Selection::at_point: when the seed voxel is not bone, the nearest bone voxel within this

@@ -72,6 +72,7 @@ class CoverSolver {
   CoverParams params_;
   PointIndex index_;
   std::vector<double> weight_;  ///< w_i, mm²
+  std::vector<double> thickness_;  ///< local thickness per point (inf when none found), mm
   double diag_ = 1.0, r_min_ = 0.3, r_max_ = 1.0, spacing_ = 0.1;
 };
 

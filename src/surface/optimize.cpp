@@ -1,6 +1,7 @@
 #include "surface/optimize.h"
 
 #include "core/errors.h"
+#include "check/measures.h"
 #include "check/self_intersections.h"
 #include "core/timer.h"
 #include "surface/internal.h"
@@ -142,6 +143,7 @@ class Optimiser {
     });
     project_all(pos, n, true, &half_mean_edges(old));
     set_positions(pos);
+    guard(old);
   }
 
   /// Half the mean incident edge length per vertex (the projection move limit).
@@ -241,8 +243,14 @@ class Optimiser {
       mid_n[q] = (n[static_cast<std::size_t>(a)] + n[static_cast<std::size_t>(b)]).normalized();
       mid_limit[q] = 0.25 * (pos[static_cast<std::size_t>(a)] - pos[static_cast<std::size_t>(b)]).norm();
     }
+    const std::vector<Vec> plain_mid = mid;
     project_all(mid, mid_n, false, &mid_limit);
     for (std::size_t q = 0; q < chosen.size(); ++q) m_.split(HalfedgeMesh::EdgeHandle(chosen[q]), om(mid[q]));
+    // Fallback positions for the guard: old vertices where they were, new ones at the plain
+    // midpoint (on the split edge, so the split alone cannot create an intersection).
+    std::vector<Vec> fallback = pos;
+    fallback.insert(fallback.end(), plain_mid.begin(), plain_mid.end());
+    if (fallback.size() == m_.n_vertices()) guard(fallback, true);
     rep_.splits += chosen.size();
     return chosen.size();
   }
@@ -269,7 +277,146 @@ class Optimiser {
       pos[i] += d * fit_normal_[i];
     }
     rep_.mean_sag_offset_mm = m_.n_vertices() ? s / static_cast<double>(m_.n_vertices()) : 0.0;
+    const std::vector<Vec> before = positions();
     set_positions(pos);
+    guard(before);
+  }
+
+  /// Intersection guard of the optimisation: after a move (vertex positions `before` → now),
+  /// vertices of faces that take part in an intersecting pair that did not exist before go back
+  /// to `before`, until no new pair is left. The optimisation so never adds self-intersections
+  /// to the dual it starts from (*measured* on vtk_headsq: 159 in the dual became 692 unguarded).
+  /// `faces_changed`: connectivity changed since the last test (splits), compare counts only.
+  void guard(const std::vector<Vec>& before, bool faces_changed = false) {
+    if (!guard_on_) return;
+    check::SelfIntersectionParams sip;
+    sip.max_examples = std::numeric_limits<std::size_t>::max() / 2;
+    sip.near_fold_deg = 0;
+    for (int it = 0; it < 50; ++it) {
+      const check::SelfIntersectionReport si = check::find_self_intersections(to_triangle_mesh(m_), sip);
+      ++rep_.guard_tests;
+      std::vector<std::pair<int, int>> now;
+      for (const auto& loc : si.intersecting_pairs.examples) now.push_back({loc.faces[0], loc.faces[1]});
+      std::sort(now.begin(), now.end());
+      std::size_t reverted = 0;
+      for (const auto& pr : now) {
+        if (!faces_changed && std::binary_search(known_pairs_.begin(), known_pairs_.end(), pr)) continue;
+        for (int f : {pr.first, pr.second})
+          for (auto v : m_.fv_range(HalfedgeMesh::FaceHandle(f))) {
+            const std::size_t i = static_cast<std::size_t>(v.idx());
+            if (i < before.size() && ev(m_.point(v)) != before[i]) {
+              m_.set_point(v, om(before[i]));
+              ++reverted;
+            }
+          }
+      }
+      rep_.guard_reverts += reverted;
+      if (reverted == 0) {
+        known_pairs_ = std::move(now);
+        return;
+      }
+      faces_changed = false;
+    }
+  }
+
+  /// Starts the guard from the current mesh's intersecting pairs.
+  void start_guard() {
+    guard_on_ = true;
+    check::SelfIntersectionParams sip;
+    sip.max_examples = std::numeric_limits<std::size_t>::max() / 2;
+    sip.near_fold_deg = 0;
+    const check::SelfIntersectionReport si = check::find_self_intersections(to_triangle_mesh(m_), sip);
+    known_pairs_.clear();
+    for (const auto& loc : si.intersecting_pairs.examples) known_pairs_.push_back({loc.faces[0], loc.faces[1]});
+    std::sort(known_pairs_.begin(), known_pairs_.end());
+    rep_.self_intersections_dual = known_pairs_.size();
+  }
+
+  /// Flips the longest edge of near-degenerate faces (ρ < sliver_rr) when both new faces keep
+  /// the orientation and the smaller ρ of the pair grows. Valences stay >= 3. Returns flips.
+  std::size_t sliver_flips(double sliver_rr) {
+    std::size_t done = 0;
+    for (int pass = 0; pass < 5; ++pass) {
+      std::size_t this_pass = 0;
+      for (auto f : m_.faces()) {
+        const auto h0 = m_.halfedge_handle(f);
+        const auto h1 = m_.next_halfedge_handle(h0), h2 = m_.next_halfedge_handle(h1);
+        const Vec a = ev(m_.point(m_.from_vertex_handle(h0))), b = ev(m_.point(m_.to_vertex_handle(h0))),
+                  c = ev(m_.point(m_.to_vertex_handle(h1)));
+        if (check::radius_ratio(a, b, c) >= sliver_rr) continue;
+        // Longest edge of f.
+        HalfedgeMesh::HalfedgeHandle hl = h0;
+        double best = (b - a).squaredNorm();
+        if ((c - b).squaredNorm() > best) { best = (c - b).squaredNorm(); hl = h1; }
+        if ((a - c).squaredNorm() > best) { hl = h2; }
+        const auto e = m_.edge_handle(hl);
+        if (!m_.is_flip_ok(e)) continue;
+        const auto g0 = m_.halfedge_handle(e, 0), g1 = m_.halfedge_handle(e, 1);
+        const auto vi = m_.from_vertex_handle(g0), vj = m_.to_vertex_handle(g0);
+        const auto vk = m_.to_vertex_handle(m_.next_halfedge_handle(g0));
+        const auto vl = m_.to_vertex_handle(m_.next_halfedge_handle(g1));
+        if (m_.valence(vi) <= 3 || m_.valence(vj) <= 3) continue;
+        const Vec pi = ev(m_.point(vi)), pj = ev(m_.point(vj)), pk = ev(m_.point(vk)), pl = ev(m_.point(vl));
+        const double before = std::min(check::radius_ratio(pi, pj, pk), check::radius_ratio(pj, pi, pl));
+        const double after = std::min(check::radius_ratio(pk, pi, pl), check::radius_ratio(pl, pj, pk));
+        if (!(after > before)) continue;
+        const Vec n0 = (pj - pi).cross(pk - pi), n1 = (pi - pj).cross(pl - pj);
+        const Vec ref = n0.norm() > n1.norm() ? n0 : n1;
+        const Vec na = (pi - pk).cross(pl - pk), nb = (pj - pl).cross(pk - pl);
+        if (na.dot(ref) <= 0 || nb.dot(ref) <= 0 || na.dot(nb) <= 0) continue;
+        m_.flip(e);
+        ++this_pass;
+      }
+      done += this_pass;
+      if (this_pass == 0) break;
+    }
+    return done;
+  }
+
+  /// Final untangling (§9.4 second bullet, §10): the exact test of src/check finds the
+  /// intersecting pairs; the vertices of those faces and their 1-rings move halfway to their
+  /// 1-ring centroid. Slivers are flipped first. Stops on a clean mesh or after untangle_rounds.
+  /// (*Measured* on headsq: an extra outward push along the normals, meant to separate crossing
+  /// sheets of thin plates, made it diverge: narrow gaps between bones close instead.)
+  void untangle() {
+    check::SelfIntersectionParams sip;
+    sip.max_examples = std::numeric_limits<std::size_t>::max() / 2;
+    sip.near_fold_deg = 0;
+    for (int round = 0; round <= p_.untangle_rounds; ++round) {
+      rep_.sliver_flips += sliver_flips(0.05);
+      const TriangleMesh tm = to_triangle_mesh(m_);
+      const check::SelfIntersectionReport si = check::find_self_intersections(tm, sip);
+      if (round == 0) rep_.self_intersections_found = si.intersecting_pairs.count;
+      rep_.self_intersections_left = si.intersecting_pairs.count;
+      if (si.intersecting_pairs.count == 0 || round == p_.untangle_rounds) break;
+      ++rep_.untangle_rounds;
+      std::vector<char> core(m_.n_vertices(), 0);
+      for (const auto& loc : si.intersecting_pairs.examples)
+        for (int f : loc.faces) {
+          if (f < 0) continue;
+          for (auto v : m_.fv_range(HalfedgeMesh::FaceHandle(f))) core[static_cast<std::size_t>(v.idx())] = 1;
+        }
+      // One ring around the offending faces (measured on headsq: growing the region or taking
+      // full steps collapses thin parts and leaves more pairs).
+      std::vector<char> sel = core;
+      for (auto v : m_.vertices())
+        if (core[static_cast<std::size_t>(v.idx())])
+          for (auto w : m_.vv_range(v)) sel[static_cast<std::size_t>(w.idx())] = 1;
+      const std::vector<Vec> old = positions();
+      std::vector<Vec> next = old;
+      for (auto v : m_.vertices()) {
+        const std::size_t i = static_cast<std::size_t>(v.idx());
+        if (!sel[i]) continue;
+        Vec c = Vec::Zero();
+        int k = 0;
+        for (auto w : m_.vv_range(v)) {
+          c += old[static_cast<std::size_t>(w.idx())];
+          ++k;
+        }
+        if (k) next[i] = 0.5 * old[i] + 0.5 * (c / k);
+      }
+      set_positions(next);
+    }
   }
 
  private:
@@ -278,6 +425,8 @@ class Optimiser {
   const OptimizeParams& p_;
   OptimizeReport& rep_;
   std::vector<double> kappa_, mean_h_, limit_;
+  bool guard_on_ = false;
+  std::vector<std::pair<int, int>> known_pairs_;  ///< intersecting face pairs at the last guard test
   std::vector<Vec> fit_normal_;
 };
 
@@ -293,6 +442,7 @@ OptimizeResult detail::run_optimize(const detail::CoverSolver& solver, const Tri
   rep.triangle_budget = static_cast<std::size_t>(params.triangle_budget_rel * static_cast<double>(carrier_triangles));
   HalfedgeMesh hm = to_halfedge(mesh);
   Optimiser opt(solver, hm, params, rep);
+  if (params.intersection_guard) opt.start_guard();
   for (int r = 0; r < params.rounds_before_split; ++r, ++rep.rounds) {
     opt.flips();
     opt.relax();
@@ -311,48 +461,8 @@ OptimizeResult detail::run_optimize(const detail::CoverSolver& solver, const Tri
     opt.relax();
   }
   if (params.chord_sag_offset) opt.sag_offset();
+  opt.untangle();
   res.mesh = to_triangle_mesh(hm);
-  // Untangling: vertices of self-intersecting triangles (and their 1-rings) move halfway to
-  // their 1-ring centroid; the exact test of src/check decides, so the loop stops only on
-  // a clean mesh or after untangle_rounds.
-  check::SelfIntersectionParams sip;
-  sip.max_examples = std::numeric_limits<std::size_t>::max() / 2;
-  for (int round = 0; round <= params.untangle_rounds; ++round) {
-    const check::SelfIntersectionReport si = check::find_self_intersections(res.mesh, sip);
-    if (round == 0) rep.self_intersections_found = si.intersecting_pairs.count;
-    rep.self_intersections_left = si.intersecting_pairs.count;
-    if (si.intersecting_pairs.count == 0 || round == params.untangle_rounds) break;
-    ++rep.untangle_rounds;
-    std::vector<char> sel(hm.n_vertices(), 0);
-    for (const auto& loc : si.intersecting_pairs.examples)
-      for (int f : loc.faces) {
-        if (f < 0) continue;
-        for (auto v : hm.fv_range(HalfedgeMesh::FaceHandle(f))) sel[static_cast<std::size_t>(v.idx())] = 1;
-      }
-    // One ring around the offending faces (measured on headsq: growing the region with the
-    // rounds left 90 pairs instead of 60).
-    for (int ring = 0; ring < 1; ++ring) {
-      std::vector<char> grown = sel;
-      for (auto v : hm.vertices())
-        if (sel[static_cast<std::size_t>(v.idx())])
-          for (auto w : hm.vv_range(v)) grown[static_cast<std::size_t>(w.idx())] = 1;
-      sel.swap(grown);
-    }
-    std::vector<HalfedgeMesh::Point> next(hm.n_vertices());
-    for (auto v : hm.vertices()) {
-      next[static_cast<std::size_t>(v.idx())] = hm.point(v);
-      if (!sel[static_cast<std::size_t>(v.idx())]) continue;
-      HalfedgeMesh::Point c(0, 0, 0);
-      int k = 0;
-      for (auto w : hm.vv_range(v)) {
-        c += hm.point(w);
-        ++k;
-      }
-      if (k) next[static_cast<std::size_t>(v.idx())] = 0.5 * hm.point(v) + 0.5 * (c / k);
-    }
-    for (auto v : hm.vertices()) hm.set_point(v, next[static_cast<std::size_t>(v.idx())]);
-    res.mesh = to_triangle_mesh(hm);
-  }
   rep.triangles_out = res.mesh.triangles.size();
   rep.seconds = sw.seconds();
   return res;
@@ -381,6 +491,10 @@ nlohmann::json to_json(const OptimizeReport& r) {
                         {"self_intersections_found", r.self_intersections_found},
                         {"self_intersections_left", r.self_intersections_left},
                         {"untangle_rounds", r.untangle_rounds},
+                        {"sliver_flips", r.sliver_flips},
+                        {"self_intersections_dual", r.self_intersections_dual},
+                        {"guard_tests", r.guard_tests},
+                        {"guard_reverts", r.guard_reverts},
                         {"seconds", r.seconds}};
 }
 

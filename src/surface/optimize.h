@@ -30,8 +30,12 @@ struct OptimizeParams {
   int split_passes = 3;
   /// Moves each vertex outward by H·ē²/8 at the end (chord sag of an inscribed triangle). Default true.
   bool chord_sag_offset = true;
-  /// Rounds of local Laplacian untangling of self-intersecting triangles at the end, >= 0. Default 8.
-  int untangle_rounds = 8;
+  /// Reject vertex moves that create new self-intersecting pairs (exact test after every
+  /// relaxation, split pass and the sag offset). Default true.
+  bool intersection_guard = true;
+  /// Rounds of local Laplacian untangling of self-intersecting triangles at the end, >= 0.
+  /// Default 30 (headsq needs 12).
+  int untangle_rounds = 30;
 
   /// \throws InvalidParameter naming the first field outside its range.
   void validate() const;
@@ -49,6 +53,9 @@ struct OptimizeReport {
   std::size_t self_intersections_found = 0;  ///< intersecting triangle pairs before untangling
   std::size_t self_intersections_left = 0;   ///< after untangling (0 is the target)
   int untangle_rounds = 0;                   ///< untangling rounds run
+  std::size_t self_intersections_dual = 0;   ///< intersecting pairs of the input (dual) mesh
+  std::size_t guard_tests = 0, guard_reverts = 0;  ///< intersection-guard tests and vertex reverts
+  std::size_t sliver_flips = 0;              ///< flips of faces with radius ratio < 0.05 during untangling
   double seconds = 0.0;
 };
 

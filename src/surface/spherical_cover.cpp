@@ -32,6 +32,9 @@ void CoverParams::validate() const {
   require(t_a >= 1 && std::isfinite(t_a), "t_a", t_a, "[1, inf)");
   require(r_min_mm > 0 && std::isfinite(r_min_mm), "r_min_mm", r_min_mm, "(0, inf)");
   require(r_max_rel > 0 && r_max_rel <= 1, "r_max_rel", r_max_rel, "(0, 1]");
+  require(max_radius_thickness_rel >= 0 && std::isfinite(max_radius_thickness_rel), "max_radius_thickness_rel",
+          max_radius_thickness_rel, "[0, inf)");
+  require(thickness_neighbours >= 2, "thickness_neighbours", thickness_neighbours, "[2, inf)");
   require(cover_factor > 0 && cover_factor <= 1, "cover_factor", cover_factor, "(0, 1]");
   require(normal_gate_cos >= -1 && normal_gate_cos < 1, "normal_gate_cos", normal_gate_cos, "[-1, 1)");
   require(weight_neighbours >= 1, "weight_neighbours", weight_neighbours, "[1, inf)");
@@ -131,6 +134,22 @@ CoverSolver::CoverSolver(const PointCloud& cloud, const CoverParams& params)
       nn[i] = d2.size() > 1 ? std::sqrt(d2[1]) : 0.0;
     }
   });
+  thickness_.assign(n, std::numeric_limits<double>::infinity());
+  if (params.max_radius_thickness_rel > 0 && cloud.has_normals()) {
+    const std::size_t kt = static_cast<std::size_t>(params.thickness_neighbours);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n), [&](const tbb::blocked_range<std::size_t>& r) {
+      std::vector<std::size_t> idx;
+      std::vector<double> d2;
+      for (std::size_t i = r.begin(); i != r.end(); ++i) {
+        index_.knn(cloud.points[i], kt, idx, d2);
+        for (std::size_t q = 1; q < idx.size(); ++q)
+          if (cloud.normals[idx[q]].dot(cloud.normals[i]) < -0.5) {
+            thickness_[i] = std::sqrt(d2[q]);
+            break;
+          }
+      }
+    });
+  }
   double s = 0;
   for (double v : nn) s += v;  // sequential sum: deterministic
   spacing_ = n ? s / static_cast<double>(n) : 0.0;
@@ -180,7 +199,9 @@ Sphere CoverSolver::solve(std::size_t ci, double r_cap_mm, bool* mls_failed) con
   const Eigen::Vector3d c = cloud_.points[ci];
   const Eigen::Vector3d nc = cloud_.normals[ci];
   const double t_a = params_.t_a;
-  const double rmax = std::min(r_max_, r_cap_mm);
+  double rmax = std::min(r_max_, r_cap_mm);
+  if (params_.max_radius_thickness_rel > 0 && std::isfinite(thickness_[ci]))
+    rmax = std::min(rmax, std::max(params_.max_radius_thickness_rel * thickness_[ci], 0.5 * r_min_));
 
   std::vector<std::size_t> kidx;
   std::vector<double> kd2;

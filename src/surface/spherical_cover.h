@@ -37,6 +37,14 @@ struct CoverParams {
   double r_min_mm = 0.3;
   /// Largest radius relative to the bounding-box diagonal L, in (0, 1]. Default 0.05.
   double r_max_rel = 0.05;
+  /// Local-feature-size limit: a sphere's radius is at most this fraction of the thickness at
+  /// its centre (distance to the nearest of the `thickness_neighbours` nearest points whose
+  /// normal faces the other way, n_i·n_j < −0.5), and at least r_min_mm / 2. Triangles longer
+  /// than a thin plate is thick let its two sheets cross (*measured* on vtk_headsq, 3.2 mm pixels:
+  /// 655 intersecting pairs before untangling without the limit). [0, inf); 0 disables. Default 0.5.
+  double max_radius_thickness_rel = 0.5;
+  /// Neighbours searched for the thickness, >= 2. Default 32.
+  int thickness_neighbours = 32;
   /// Shrink factor α: a sphere covers points within α·r, in (0, 1]. Default 1.
   double cover_factor = 1.0;
   /// Normal gate: support points need n_j·n_c > this, in [-1, 1). Default 0.5 (thin plates).

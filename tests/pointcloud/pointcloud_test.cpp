@@ -453,7 +453,7 @@ TEST(Bilateral, DefaultsAndValidation) {
   EXPECT_EQ(p.mode, BilateralParams::Mode::compensated);
   EXPECT_EQ(p.sigma_c_mm, 1.056);
   EXPECT_EQ(p.sigma_s_mm, 0.704);
-  EXPECT_EQ(p.passes, 3);
+  EXPECT_EQ(p.passes, 1);
   EXPECT_EQ(p.compatibility_gate_cos, 0.5);
   EXPECT_EQ(p.max_step_mm, 0.25);
   EXPECT_FALSE(p.use_ball);
@@ -512,6 +512,7 @@ TEST(Bilateral, CompensatedDoesNotShrinkTheSphereLiteralDoes) {
   const OrientationField field{&s.vol.grid, &s.vol.values, false};
   const Accuracy before = accuracy(s.normals.cloud, kSphere);
   BilateralParams p;
+  p.passes = 3;  // the paper's count: the compensated form must not shrink even then
   const BilateralResult comp = bilateral_filter(s.normals.cloud, &field, p);
   p.mode = BilateralParams::Mode::literal;
   const BilateralResult lit = bilateral_filter(s.normals.cloud, &field, p);

@@ -4,6 +4,7 @@
 #include "core/errors.h"
 #include "io/read_volume.h"
 #include "phantom/phantom.h"
+#include "mc/marching_cubes.h"
 #include "segment/chan_vese.h"
 #include "segment/components.h"
 #include "segment/distance.h"
@@ -134,9 +135,9 @@ TEST(Components, FillCavitiesFillsEnclosedButNotOpenRegions) {
   EXPECT_EQ(count(tube), before);
 }
 
-TEST(Components, DiagonalLeakIsNotACavity) {
-  // A cavity connected to the outside only through a voxel corner is open for the
-  // 26-connected background (the dual of 6-connected bone), so it stays empty.
+TEST(Components, DiagonalLeakIsACavityLikeMarchingCubesSeesIt) {
+  // A cavity connected to the outside only through a voxel corner is closed off by marching
+  // cubes of the mask (its own shell), so it is filled; a face-connected leak is not.
   Mask m;
   m.grid = Grid::uniform(7, 7, 7, 1, 1, 1);
   m.labels.assign(m.grid.voxel_count(), 0);
@@ -150,8 +151,16 @@ TEST(Components, DiagonalLeakIsNotACavity) {
   // Remove the shell's corner voxel (5,5,5): it touches the cavity voxel (4,4,4) only by a
   // corner and the outside by faces, so the cavity becomes open diagonally.
   leaky.labels[m.grid.index(5, 5, 5)] = 0;
+  Mask open_face = m;
+  open_face.labels[m.grid.index(3, 3, 5)] = 0;  // the cavity opens through a face
+  mc::McParams mp;
+  const int shells_before = mc::marching_cubes(leaky, mp).report.components;
+  EXPECT_EQ(shells_before, 2) << "marching cubes closes the corner-leaking pocket";
   EXPECT_EQ(fill_cavities(m), 27u);
-  EXPECT_EQ(fill_cavities(leaky), 0u);
+  EXPECT_EQ(fill_cavities(leaky), 27u);
+  EXPECT_EQ(mc::marching_cubes(leaky, mp).report.components, 1);
+  EXPECT_EQ(fill_cavities(open_face), 0u);
+  EXPECT_EQ(mc::marching_cubes(open_face, mp).report.components, 1);
 }
 
 // ---------------------------------------------------------------- distance
