@@ -1,5 +1,7 @@
 #include "pipeline/reconstruct.h"
 
+#include "check/measures.h"
+
 #include "core/errors.h"
 #include "core/timer.h"
 #include "segment/distance.h"
@@ -42,11 +44,57 @@ nlohmann::json to_json(const ReconstructReport& r) {
   j["vertices"] = r.vertices;
   j["triangles"] = r.triangles;
   j["mirrored_grid"] = r.mirrored_grid;
+  j["tiny_shells_dropped"] = r.tiny_shells_dropped;
   j["seconds"] = {{"segment", r.seconds_segment}, {"points", r.seconds_points}, {"normals", r.seconds_normals},
                   {"bilateral", r.seconds_bilateral}, {"carrier", r.seconds_carrier}, {"surface", r.seconds_surface},
                   {"check", r.seconds_check}, {"total", r.seconds_total}};
   return j;
 }
+
+namespace {
+std::size_t drop_tiny_shells(TriangleMesh& mesh, const check::CheckParams& cp) {
+  const check::Components comp = check::face_components(mesh);
+  if (comp.count <= 1) return 0;
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  for (const auto& v : mesh.vertices) centre += v;
+  centre /= static_cast<double>(std::max<std::size_t>(mesh.vertices.size(), 1));
+  std::vector<double> vol(static_cast<std::size_t>(comp.count), 0.0);
+  for (std::size_t f = 0; f < mesh.triangles.size(); ++f) {
+    const auto& t = mesh.triangles[f];
+    vol[static_cast<std::size_t>(comp.face_component[f])] += check::signed_volume_term_mm3(
+        mesh.vertices[static_cast<std::size_t>(t[0])], mesh.vertices[static_cast<std::size_t>(t[1])],
+        mesh.vertices[static_cast<std::size_t>(t[2])], centre);
+  }
+  double largest = 0;
+  for (double v : vol) largest = std::max(largest, std::abs(v));
+  const double limit = std::max(cp.tiny_shell_volume_mm3, cp.tiny_shell_fraction * largest);
+  std::vector<char> drop(vol.size(), 0);
+  std::size_t dropped = 0;
+  for (std::size_t c = 0; c < vol.size(); ++c)
+    if (std::abs(vol[c]) < limit && std::abs(vol[c]) < largest) {
+      drop[c] = 1;
+      ++dropped;
+    }
+  if (dropped == 0) return 0;
+  TriangleMesh out;
+  std::vector<int> remap(mesh.vertices.size(), -1);
+  for (std::size_t f = 0; f < mesh.triangles.size(); ++f) {
+    if (drop[static_cast<std::size_t>(comp.face_component[f])]) continue;
+    std::array<int, 3> t = mesh.triangles[f];
+    for (int& v : t) {
+      int& r = remap[static_cast<std::size_t>(v)];
+      if (r < 0) {
+        r = static_cast<int>(out.vertices.size());
+        out.vertices.push_back(mesh.vertices[static_cast<std::size_t>(v)]);
+      }
+      v = r;
+    }
+    out.triangles.push_back(t);
+  }
+  mesh = std::move(out);
+  return dropped;
+}
+}  // namespace
 
 ReconstructResult run_reconstruction(const Volume& volume, const ReconstructParams& params) {
   params.validate();
@@ -130,6 +178,9 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   rep.surface = surf.report;
   rep.seconds_surface = clock.seconds();
 
+  // Shells that the print gate would call tiny (a rib fragment whose smooth surface encloses
+  // much less than its voxels, *measured* on LIDC2) are dropped, with the gate's own thresholds.
+  rep.tiny_shells_dropped = drop_tiny_shells(surf.mesh, params.check);
   // To the patient frame (winding flipped for mirrored grids), then I: validity.
   rep.mirrored_grid = g.mirrored();
   result.mesh = to_patient_frame(std::move(surf.mesh), g);

@@ -66,6 +66,7 @@ struct ReconstructReport {
   std::size_t points_raw = 0;             ///< after stage C
   std::size_t points_filtered = 0;        ///< after stages E + F (input of the cover)
   std::size_t vertices = 0, triangles = 0;
+  std::size_t tiny_shells_dropped = 0;    ///< output shells below the gate's tiny-shell volume, removed
   bool mirrored_grid = false;             ///< winding flipped when mapping to the patient frame
   double seconds_segment = 0, seconds_points = 0, seconds_normals = 0, seconds_bilateral = 0,
          seconds_carrier = 0, seconds_surface = 0, seconds_check = 0, seconds_total = 0;

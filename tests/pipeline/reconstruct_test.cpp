@@ -5,6 +5,7 @@
 
 #include "core/errors.h"
 #include "phantom/phantom.h"
+#include "io/read_volume.h"
 #include "support/test_paths.h"
 
 #include <gtest/gtest.h>
@@ -84,6 +85,28 @@ TEST(ReconstructCli, ExitCodes) {
   EXPECT_EQ(rc, 0) << out;
   EXPECT_TRUE(std::filesystem::exists(dir / "s.stl"));
   EXPECT_TRUE(std::filesystem::exists(dir / "r.json"));
+}
+
+
+// Real data at 3.2 x 3.2 x 1.5 mm (thin skull plates, cavities leaking through voxel corners,
+// bone fragments): the mesh must pass the print gate by itself (no repair step). Before the
+// intersection guard, the 6-connected cavity fill and the tiny-shell drop it ended with 60-85
+// intersecting pairs, inward tiny shells and degenerate faces.
+TEST(Reconstruct, HeadsqPassesThePrintGate) {
+  CTMESH_REQUIRE_SHARED_DATA("vtk_headsq/headsq.nrrd");
+  const Volume vol = io::read_volume(test::shared_data_dir() / "vtk_headsq" / "headsq.nrrd").volume;
+  ReconstructParams p;
+  p.segment.threshold = 1150;
+  const ReconstructResult r = run_reconstruction(vol, p);
+  ASSERT_TRUE(r.report.check_run);
+  const check::GateResult gate = check::apply_gate(r.report.check, check::GateParams::for_profile(check::Profile::kPrint));
+  for (const auto& v : gate.violations) ADD_FAILURE() << v.rule << ": " << v.message;
+  EXPECT_TRUE(gate.passed);
+  EXPECT_EQ(r.report.surface.optimize.self_intersections_left, 0u);
+  // The optimisation may not add intersections to the dual it starts from.
+  EXPECT_LE(r.report.surface.optimize.self_intersections_found, r.report.surface.optimize.self_intersections_dual);
+  // Volume close to the carrier's (marching cubes of the same selection, a staircase).
+  EXPECT_NEAR(r.report.check.volume_mm3 / r.report.carrier.volume_mm3, 1.0, 0.15);
 }
 
 }  // namespace
