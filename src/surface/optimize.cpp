@@ -388,21 +388,9 @@ class Optimiser {
       const check::SelfIntersectionReport si = check::find_self_intersections(tm, sip);
       if (round == 0) rep_.self_intersections_found = si.intersecting_pairs.count;
       rep_.self_intersections_left = si.intersecting_pairs.count;
-      // Faces the print gate calls degenerate (ρ < 1e-3; with a margin) that no flip fixed are
-      // relaxed like the intersecting ones (measured: 41 on totalseg, 109 on LIDC2 otherwise).
-      std::vector<char> core(m_.n_vertices(), 0);
-      std::size_t slivers = 0;
-      for (auto f : m_.faces()) {
-        auto h = m_.halfedge_handle(f);
-        const Vec a = ev(m_.point(m_.from_vertex_handle(h))), b = ev(m_.point(m_.to_vertex_handle(h))),
-                  c = ev(m_.point(m_.to_vertex_handle(m_.next_halfedge_handle(h))));
-        if (check::radius_ratio(a, b, c) >= 0.01) continue;
-        ++slivers;
-        for (auto v : m_.fv_range(f)) core[static_cast<std::size_t>(v.idx())] = 1;
-      }
-      rep_.slivers_left = slivers;
-      if ((si.intersecting_pairs.count == 0 && slivers == 0) || round == p_.untangle_rounds) break;
+      if (si.intersecting_pairs.count == 0 || round == p_.untangle_rounds) break;
       ++rep_.untangle_rounds;
+      std::vector<char> core(m_.n_vertices(), 0);
       for (const auto& loc : si.intersecting_pairs.examples)
         for (int f : loc.faces) {
           if (f < 0) continue;
@@ -504,7 +492,6 @@ nlohmann::json to_json(const OptimizeReport& r) {
                         {"self_intersections_left", r.self_intersections_left},
                         {"untangle_rounds", r.untangle_rounds},
                         {"sliver_flips", r.sliver_flips},
-                        {"slivers_left", r.slivers_left},
                         {"self_intersections_dual", r.self_intersections_dual},
                         {"guard_tests", r.guard_tests},
                         {"guard_reverts", r.guard_reverts},

@@ -34,8 +34,8 @@ struct OptimizeParams {
   /// relaxation, split pass and the sag offset). Default true.
   bool intersection_guard = true;
   /// Rounds of local Laplacian untangling of self-intersecting triangles at the end, >= 0.
-  /// Default 60 (headsq needs 12; LIDC2 had 248 pairs left after 30).
-  int untangle_rounds = 60;
+  /// Default 30 (headsq needs 12).
+  int untangle_rounds = 30;
 
   /// \throws InvalidParameter naming the first field outside its range.
   void validate() const;
@@ -55,8 +55,7 @@ struct OptimizeReport {
   int untangle_rounds = 0;                   ///< untangling rounds run
   std::size_t self_intersections_dual = 0;   ///< intersecting pairs of the input (dual) mesh
   std::size_t guard_tests = 0, guard_reverts = 0;  ///< intersection-guard tests and vertex reverts
-  std::size_t sliver_flips = 0;
-  std::size_t slivers_left = 0;              ///< faces with radius ratio < 0.01 after untangling              ///< flips of faces with radius ratio < 0.05 during untangling
+  std::size_t sliver_flips = 0;              ///< flips of faces with radius ratio < 0.05 during untangling
   double seconds = 0.0;
 };
 
