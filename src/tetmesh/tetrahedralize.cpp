@@ -210,6 +210,73 @@ RawTetResult run_tetgen_isolated(tetgenio& in, const std::string& switches) {
   return raw;
 }
 
+// Generalised winding number of a closed oriented surface at p (Jacobson et al. 2013): the
+// sum of the signed solid angles of its triangles (Van Oosterom & Strackee 1983) over 4 pi.
+// 1 inside the solid, 0 outside and inside a cavity (an inward shell cancels its outer shell).
+double winding_number(const TriangleMesh& surface, const Eigen::Vector3d& p) {
+  double sum = 0;
+  for (const auto& t : surface.triangles) {
+    const Eigen::Vector3d a = surface.vertices[static_cast<std::size_t>(t[0])] - p;
+    const Eigen::Vector3d b = surface.vertices[static_cast<std::size_t>(t[1])] - p;
+    const Eigen::Vector3d c = surface.vertices[static_cast<std::size_t>(t[2])] - p;
+    const double la = a.norm(), lb = b.norm(), lc = c.norm();
+    const double num = a.dot(b.cross(c));
+    const double den = la * lb * lc + a.dot(b) * lc + b.dot(c) * la + c.dot(a) * lb;
+    sum += 2.0 * std::atan2(num, den);
+  }
+  return sum / (4.0 * kPi);
+}
+
+// TetGen fills every region bounded by facets, cavities included. Drops the tets of the
+// regions whose winding number is 0 (sampled at the centroid of the region's largest tet),
+// renumbers the remaining regions from 1 and drops the nodes no tet uses any more.
+std::size_t remove_cavity_regions(const TriangleMesh& surface, TetMesh& mesh) {
+  int regions = 0;
+  for (int r : mesh.tet_region) regions = std::max(regions, r);
+  if (regions < 2) return 0;  // a cavity needs an outer shell around it: at least two regions
+  std::vector<double> best(static_cast<std::size_t>(regions) + 1, -1.0);
+  std::vector<std::size_t> sample(static_cast<std::size_t>(regions) + 1, 0);
+  for (std::size_t t = 0; t < mesh.tets.size(); ++t) {
+    const auto& q = mesh.tets[t];
+    const double v = tet_signed_volume(mesh.nodes[q[0]], mesh.nodes[q[1]], mesh.nodes[q[2]], mesh.nodes[q[3]]);
+    const auto r = static_cast<std::size_t>(mesh.tet_region[t]);
+    if (v > best[r]) best[r] = v, sample[r] = t;
+  }
+  std::vector<int> new_id(static_cast<std::size_t>(regions) + 1, 0);
+  int kept = 0;
+  std::size_t removed = 0;
+  for (int r = 1; r <= regions; ++r) {
+    if (best[static_cast<std::size_t>(r)] < 0) continue;
+    const auto& q = mesh.tets[sample[static_cast<std::size_t>(r)]];
+    const Eigen::Vector3d c = 0.25 * (mesh.nodes[q[0]] + mesh.nodes[q[1]] + mesh.nodes[q[2]] + mesh.nodes[q[3]]);
+    if (winding_number(surface, c) > 0.5) new_id[static_cast<std::size_t>(r)] = ++kept;
+    else ++removed;
+  }
+  if (!removed) return 0;
+  std::vector<int> node_id(mesh.nodes.size(), -1);
+  std::size_t out = 0;
+  for (std::size_t t = 0; t < mesh.tets.size(); ++t) {
+    const int r = new_id[static_cast<std::size_t>(mesh.tet_region[t])];
+    if (!r) continue;
+    mesh.tets[out] = mesh.tets[t];
+    mesh.tet_region[out] = r;
+    for (int v : mesh.tets[out]) node_id[static_cast<std::size_t>(v)] = 0;
+    ++out;
+  }
+  mesh.tets.resize(out);
+  mesh.tet_region.resize(out);
+  std::size_t nodes = 0;
+  for (std::size_t i = 0; i < mesh.nodes.size(); ++i)
+    if (node_id[i] == 0) {
+      node_id[i] = static_cast<int>(nodes);
+      mesh.nodes[nodes++] = mesh.nodes[i];
+    }
+  mesh.nodes.resize(nodes);
+  for (auto& q : mesh.tets)
+    for (int& v : q) v = node_id[static_cast<std::size_t>(v)];
+  return removed;
+}
+
 }  // namespace
 
 void TetParams::validate() const {
@@ -318,7 +385,10 @@ TetResult tetrahedralize(const TriangleMesh& surface, const TetParams& params) {
   // TetGen 1.5 crashes (segfaults) on some invalid inputs instead of throwing, and
   // may call exit(). It therefore runs in a forked child process that streams its
   // result back through a pipe; a crash becomes an ExternalToolError, never ours.
+  Stopwatch step;
   const RawTetResult raw = run_tetgen_isolated(in, report.switches);
+  report.seconds_tetgen = step.seconds();
+  step.restart();
 
   TetMesh& mesh = result.mesh;
   mesh.nodes.resize(raw.points.size() / 3);
@@ -344,10 +414,16 @@ TetResult tetrahedralize(const TriangleMesh& surface, const TetParams& params) {
       mesh.tet_region[t] = it->second;
     }
   }
-  report.regions = std::max<std::size_t>(1, region_ids.size());
+  report.cavity_regions_removed = remove_cavity_regions(surface, mesh);
+  report.regions = std::max<std::size_t>(1, region_ids.size() - report.cavity_regions_removed);
+  if (report.cavity_regions_removed && mesh.tets.empty())
+    throw ExternalToolError("TetGen produced tetrahedra only inside cavities (is the surface outward oriented?)");
   find_boundary(mesh);
   report.boundary_faces = mesh.boundary_faces.size();
+  report.seconds_boundary = step.seconds();
+  step.restart();
   report.quality = tet_quality(mesh);
+  report.seconds_quality = step.seconds();
   if (report.surface_volume_mm3 != 0)
     report.volume_relative_difference =
         (report.quality.volume_sum_mm3 - report.surface_volume_mm3) / report.surface_volume_mm3;
@@ -375,7 +451,11 @@ nlohmann::json to_json(const TetReport& r) {
           {"inverted_from_tetgen", r.inverted_from_tetgen},
           {"surface_volume_mm3", r.surface_volume_mm3},
           {"volume_relative_difference", r.volume_relative_difference},
-          {"seconds", r.seconds}};
+          {"cavity_regions_removed", r.cavity_regions_removed},
+          {"seconds", r.seconds},
+          {"seconds_tetgen", r.seconds_tetgen},
+          {"seconds_boundary", r.seconds_boundary},
+          {"seconds_quality", r.seconds_quality}};
 }
 
 }  // namespace ctmesh::tetmesh

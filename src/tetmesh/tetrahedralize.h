@@ -56,7 +56,13 @@ struct TetReport {
   std::size_t inverted_from_tetgen = 0;  ///< tets TetGen returned with negative orientation (re-oriented)
   double surface_volume_mm3 = 0;     ///< enclosed volume of the input surface (divergence theorem)
   double volume_relative_difference = 0;  ///< (sum of tet volumes - surface volume) / surface volume
-  double seconds = 0;
+  /// Regions TetGen filled that lie inside a cavity shell (generalised winding number 0 at
+  /// a tet there); their tets are dropped so that cavities stay empty.
+  std::size_t cavity_regions_removed = 0;
+  double seconds = 0;                ///< wall time of tetrahedralize()
+  double seconds_tetgen = 0;         ///< of it: TetGen in the child process, including the transfer back
+  double seconds_boundary = 0;       ///< of it: boundary faces and regions
+  double seconds_quality = 0;        ///< of it: tet_quality()
 };
 
 struct TetResult {

@@ -11,3 +11,7 @@ if(CTMESH_LIB3MF_INCLUDE_DIR AND CTMESH_LIB3MF_LIBRARY)
 endif()
 ctmesh_add_test(gltf SOURCES gltf_test.cpp LIBS ctmesh::exporters ctmesh::io ctmesh::mc TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json)
 ctmesh_add_test(fe_exporters SOURCES fe_test.cpp LIBS ctmesh::exporters ctmesh::tetmesh)
+# The CalculiX cylinder test runs the ctmesh executable (phantom, reconstruct, tetra).
+if(TARGET ctmesh)
+  add_dependencies(ctmesh_fe_exporters_tests ctmesh)
+endif()

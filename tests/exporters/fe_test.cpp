@@ -4,7 +4,11 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
+
 #include <cmath>
+#include <cstdio>
+#include <limits>
 #include <fstream>
 #include <map>
 #include <regex>
@@ -12,6 +16,7 @@
 #include <sstream>
 
 #include "core/errors.h"
+#include "core/timer.h"
 #include "exporters/inp.h"
 #include "exporters/msh.h"
 #include "exporters/vtu.h"
@@ -113,6 +118,13 @@ TEST(InpWriter, EmptyMeshIsRefusedWithoutOutput) {
   EXPECT_FALSE(std::filesystem::exists(dir / "x.inp"));
 }
 
+// Abaqus face corners (0-based positions in the element's node list) and mid-side nodes.
+const std::map<std::string, std::array<int, 3>> kFaceCorners = {
+    {"S1", {0, 1, 2}}, {"S2", {0, 3, 1}}, {"S3", {1, 3, 2}}, {"S4", {2, 3, 0}}};
+const std::map<std::string, std::array<int, 3>> kFaceMids = {
+    {"S1", {4, 5, 6}}, {"S2", {7, 8, 4}}, {"S3", {8, 9, 5}}, {"S4", {9, 7, 6}}};
+const std::map<std::string, int> kFaceMissingCorner = {{"S1", 3}, {"S2", 2}, {"S3", 0}, {"S4", 1}};
+
 // Uniaxial tension of the bar in CalculiX: bottom (z = 0) held in z (plus two nodes
 // against rigid motion), pressure -F/A on the top faces. Linear and quadratic tets
 // both contain the exact linear displacement field, so uz(top) = F L / (E A).
@@ -124,13 +136,11 @@ double solve_bar_with_ccx(const TetMesh& mesh, const std::filesystem::path& dir,
   const std::string text = read_text(inp);
   const InpDeck deck = parse_inp(text);
   // Top faces from ctmesh's OUTER surface: faces whose nodes all have z = 50.
-  static const std::map<std::string, std::array<int, 3>> face_nodes = {
-      {"S1", {0, 1, 2}}, {"S2", {0, 3, 1}}, {"S3", {1, 3, 2}}, {"S4", {2, 3, 0}}};
   std::map<std::string, std::vector<int>> top;
   for (const auto& [elset, label] : deck.surface)
     for (int e : deck.elsets.at(elset)) {
       bool all_top = true;
-      for (int c : face_nodes.at(label)) all_top = all_top && std::abs(deck.nodes.at(deck.elements.at(e)[static_cast<std::size_t>(c)]).z() - 50.0) < 1e-9;
+      for (int c : kFaceCorners.at(label)) all_top = all_top && std::abs(deck.nodes.at(deck.elements.at(e)[static_cast<std::size_t>(c)]).z() - 50.0) < 1e-9;
       if (all_top) top[label].push_back(e);
     }
   std::vector<int> bottom, top_nodes;
@@ -193,6 +203,220 @@ TEST(InpWriter, CalculixSolvesUniaxialTensionExactly) {
   tetmesh::make_second_order(quadratic, {});
   const double uz10 = solve_bar_with_ccx(quadratic, dir, "c3d10");
   EXPECT_NEAR(uz10, expected, 0.01 * expected) << "C3D10";
+}
+
+// ---------------------------------------------------------------------------------------
+// CalculiX on a reconstructed cylinder phantom: phantom -> `ctmesh reconstruct` ->
+// `ctmesh tetra -o x.inp [--order 2]` -> a load deck that only adds sets, boundary
+// conditions and the load to ctmesh's deck -> `ccx`.
+
+// Cross-section area of a linear tet mesh at the plane z = c (sum over tets of the
+// triangle or quadrilateral where the plane cuts the tet).
+double section_area_mm2(const InpDeck& deck, double c) {
+  double area = 0;
+  for (const auto& [id, el] : deck.elements) {
+    std::array<Eigen::Vector3d, 4> p;
+    for (std::size_t i = 0; i < 4; ++i) p[i] = deck.nodes.at(el[i]);
+    std::vector<int> below, above;
+    for (int i = 0; i < 4; ++i) (p[static_cast<std::size_t>(i)].z() < c ? below : above).push_back(i);
+    if (below.empty() || above.empty()) continue;
+    auto cut = [&](int a, int b) {
+      const Eigen::Vector3d& pa = p[static_cast<std::size_t>(a)];
+      const Eigen::Vector3d& pb = p[static_cast<std::size_t>(b)];
+      const double t = (c - pa.z()) / (pb.z() - pa.z());
+      return Eigen::Vector2d(pa.x() + t * (pb.x() - pa.x()), pa.y() + t * (pb.y() - pa.y()));
+    };
+    std::vector<Eigen::Vector2d> poly;
+    if (below.size() == 2) {  // quadrilateral: cycle (b0 a0) (b0 a1) (b1 a1) (b1 a0)
+      poly = {cut(below[0], above[0]), cut(below[0], above[1]), cut(below[1], above[1]), cut(below[1], above[0])};
+    } else {
+      const auto& one = below.size() == 1 ? below : above;
+      const auto& three = below.size() == 1 ? above : below;
+      for (int o : three) poly.push_back(cut(one[0], o));
+    }
+    double twice = 0;
+    for (std::size_t i = 0; i < poly.size(); ++i) {
+      const auto& a = poly[i];
+      const auto& b = poly[(i + 1) % poly.size()];
+      twice += a.x() * b.y() - a.y() * b.x();
+    }
+    area += 0.5 * std::abs(twice);
+  }
+  return area;
+}
+
+struct AxialSolve {
+  int ccx_exit = -1;
+  std::size_t top_faces = 0, bottom_faces = 0, top_nodes = 0, bottom_nodes = 0;
+  double z_top_mm = 0, z_bottom_mm = 0;  ///< mean z of the loaded / supported face nodes
+  double applied_force_n = 0;            ///< pressure x projected area of the loaded faces
+  double reaction_n = 0;                 ///< total z reaction of the supported nodes (ccx)
+  double mean_uz_top_mm = 0;             ///< mean axial displacement of the loaded face nodes (ccx)
+  double compliance_per_mm = 0;          ///< integral of dz / A(z) from z_bottom to z_top (1/mm)
+  double area_mid_mm2 = 0;               ///< A at mid-height
+  double seconds = 0;
+};
+
+// Axial tension along z of the deck `inp_text` written by ctmesh. The loaded (top) and
+// supported (bottom) faces are the faces of ctmesh's *SURFACE OUTER whose outward normal
+// is within 25 deg of +z / -z (that excludes the rounded rims and the side). Bottom: the
+// nodes of the bottom faces are held in z only (a roller: free lateral Poisson contraction),
+// plus one node in x, y and one in y against rigid motion in the plane. Top: a uniform
+// tensile pressure F / A_proj on the top faces (A_proj = their projected area), so the
+// stress is uniaxial and a bar of section A(z) stretches by F / E * integral dz / A(z).
+// With `clamp_bottom` the bottom nodes are held in x, y and z instead.
+AxialSolve solve_axial_tension(const std::string& inp_text, const std::filesystem::path& dir, const std::string& name,
+                               double force_n, bool clamp_bottom = false) {
+  AxialSolve r;
+  const InpDeck deck = parse_inp(inp_text);
+  const bool quadratic = deck.element_type == "C3D10";
+  double zmin = std::numeric_limits<double>::infinity(), zmax = -zmin;
+  for (const auto& [id, p] : deck.nodes) {
+    zmin = std::min(zmin, p.z());
+    zmax = std::max(zmax, p.z());
+  }
+  const double zmid = 0.5 * (zmin + zmax), cos_tol = std::cos(25.0 * M_PI / 180.0);
+  std::map<std::string, std::vector<int>> top;  // face label -> elements
+  std::set<int> top_nodes, bottom_nodes;
+  double projected = 0;
+  for (const auto& [elset, label] : deck.surface)
+    for (int e : deck.elsets.at(elset)) {
+      const auto& el = deck.elements.at(e);
+      const auto& f = kFaceCorners.at(label);
+      const Eigen::Vector3d a = deck.nodes.at(el[static_cast<std::size_t>(f[0])]);
+      const Eigen::Vector3d b = deck.nodes.at(el[static_cast<std::size_t>(f[1])]);
+      const Eigen::Vector3d c = deck.nodes.at(el[static_cast<std::size_t>(f[2])]);
+      const Eigen::Vector3d o = deck.nodes.at(el[static_cast<std::size_t>(kFaceMissingCorner.at(label))]);
+      Eigen::Vector3d n = 0.5 * (b - a).cross(c - a);  // area vector
+      if (n.dot(o - a) > 0) n = -n;                   // outward: away from the opposite corner
+      const double cosz = n.z() / n.norm();
+      const double zc = (a.z() + b.z() + c.z()) / 3.0;
+      const bool is_top = cosz > cos_tol && zc > zmid, is_bottom = cosz < -cos_tol && zc < zmid;
+      if (!is_top && !is_bottom) continue;
+      std::vector<int> nodes;
+      for (int i : f) nodes.push_back(el[static_cast<std::size_t>(i)]);
+      if (quadratic)
+        for (int i : kFaceMids.at(label)) nodes.push_back(el[static_cast<std::size_t>(i)]);
+      if (is_top) {
+        top[label].push_back(e);
+        projected += n.z();
+        ++r.top_faces;
+        top_nodes.insert(nodes.begin(), nodes.end());
+      } else {
+        ++r.bottom_faces;
+        bottom_nodes.insert(nodes.begin(), nodes.end());
+      }
+    }
+  r.top_nodes = top_nodes.size();
+  r.bottom_nodes = bottom_nodes.size();
+  if (top_nodes.empty() || bottom_nodes.empty()) return r;
+  for (int id : top_nodes) r.z_top_mm += deck.nodes.at(id).z() / static_cast<double>(top_nodes.size());
+  for (int id : bottom_nodes) r.z_bottom_mm += deck.nodes.at(id).z() / static_cast<double>(bottom_nodes.size());
+  // Rigid-body supports in the bottom plane: the node nearest the bottom centre (x, y),
+  // and the bottom node farthest from it along x (y).
+  Eigen::Vector2d centre = Eigen::Vector2d::Zero();
+  for (int id : bottom_nodes) centre += deck.nodes.at(id).head<2>() / static_cast<double>(bottom_nodes.size());
+  int pin = -1, roller = -1;
+  double best = std::numeric_limits<double>::infinity(), far = -1;
+  for (int id : bottom_nodes) {
+    const double d = (deck.nodes.at(id).head<2>() - centre).norm();
+    if (d < best) best = d, pin = id;
+  }
+  for (int id : bottom_nodes) {
+    const double dx = std::abs(deck.nodes.at(id).x() - deck.nodes.at(pin).x());
+    if (dx > far) far = dx, roller = id;
+  }
+  const double pressure = force_n / projected;
+  r.applied_force_n = force_n;
+  std::ostringstream job;
+  job << inp_text << "*NSET, NSET=LOAD_TOP\n";
+  for (int id : top_nodes) job << id << "\n";
+  job << "*NSET, NSET=LOAD_BOTTOM\n";
+  for (int id : bottom_nodes) job << id << "\n";
+  for (const auto& [label, els] : top) {
+    job << "*ELSET, ELSET=LOAD_TOP_" << label << "\n";
+    for (int e : els) job << e << "\n";
+  }
+  job << "*BOUNDARY\n";
+  if (clamp_bottom) job << "LOAD_BOTTOM, 1, 3\n";
+  else job << "LOAD_BOTTOM, 3, 3\n" << pin << ", 1, 2\n" << roller << ", 2, 2\n";
+  job << "*STEP\n*STATIC\n*DLOAD\n";
+  job.precision(17);
+  for (const auto& [label, els] : top) job << "LOAD_TOP_" << label << ", P" << label.substr(1) << ", " << -pressure << "\n";
+  job << "*NODE PRINT, NSET=LOAD_TOP\nU\n*NODE PRINT, NSET=LOAD_BOTTOM, TOTALS=ONLY\nRF\n*END STEP\n";
+  std::ofstream(dir / (name + ".inp")) << job.str();
+  std::string out;
+  Stopwatch clock;
+  r.ccx_exit = test::run_command("cd " + dir.string() + " && OMP_NUM_THREADS=2 ccx -i " + name, &out);
+  r.seconds = clock.seconds();
+  EXPECT_EQ(r.ccx_exit, 0) << out.substr(out.size() > 4000 ? out.size() - 4000 : 0);
+  // .dat: "displacements (vx,vy,vz) for set LOAD_TOP ..." rows "id ux uy uz";
+  //       "total force (fx,fy,fz) for set LOAD_BOTTOM ..." one row "fx fy fz".
+  std::ifstream dat(dir / (name + ".dat"));
+  std::string line, section;
+  double sum = 0;
+  std::size_t count = 0;
+  while (std::getline(dat, line)) {
+    if (line.find("displacements") != std::string::npos) { section = "u"; continue; }
+    if (line.find("total force") != std::string::npos) { section = "rf"; continue; }
+    std::istringstream ls(line);
+    if (section == "u") {
+      long id;
+      double ux, uy, uz;
+      if (ls >> id >> ux >> uy >> uz) sum += uz, ++count;
+    } else if (section == "rf") {
+      double fx, fy, fz;
+      if (ls >> fx >> fy >> fz) r.reaction_n = fz, section.clear();
+    }
+  }
+  EXPECT_EQ(count, top_nodes.size());
+  r.mean_uz_top_mm = count ? sum / static_cast<double>(count) : 0.0;
+  // Compliance of the bar as meshed: midpoint rule over 400 sections.
+  const int stations = 400;
+  const double dz = (r.z_top_mm - r.z_bottom_mm) / stations;
+  for (int i = 0; i < stations; ++i) r.compliance_per_mm += dz / section_area_mm2(deck, r.z_bottom_mm + (i + 0.5) * dz);
+  r.area_mid_mm2 = section_area_mm2(deck, 0.5 * (r.z_bottom_mm + r.z_top_mm));
+  return r;
+}
+
+TEST(InpWriter, CalculixStretchesAReconstructedCylinderPhantom) {
+  CTMESH_REQUIRE_PROGRAM("ccx");
+  const auto dir = test::scratch_dir();
+  const std::string exe = test::ctmesh_exe().string();
+  // Cylinder r = 5 mm, length 40 mm, axis along z (the slice direction), 0.352 x 0.352 x 0.5 mm
+  // voxels with 20 HU noise; bone 1200 / tissue 40 HU, threshold at the midpoint 620 HU.
+  const double radius = 5.0, length = 40.0, e_mpa = 17000.0, force_n = 1000.0;
+  std::string out;
+  ASSERT_EQ(test::run_command(exe + " phantom --shape cylinder --radius-mm 5 --half-length-mm 20 --spacing 0.352,0.352,0.5"
+                                    " --noise-hu 20 --rotate-deg 0 --quiet -o " + (dir / "cyl.nrrd").string(), &out), 0) << out;
+  ASSERT_EQ(test::run_command(exe + " reconstruct " + (dir / "cyl.nrrd").string() + " --threshold 620 --selection largest"
+                                    " --quiet -o " + (dir / "cyl.stl").string(), &out), 0) << out;
+  for (int order : {1, 2}) {
+    const std::string name = order == 1 ? "cyl_c3d4" : "cyl_c3d10";
+    const auto inp = dir / (name + ".inp");
+    ASSERT_EQ(test::run_command(exe + " tetra " + (dir / "cyl.stl").string() + " --order " + std::to_string(order) +
+                                    " --youngs-mpa 17000 --poisson 0.3 --quiet -o " + inp.string(), &out), 0) << out;
+    const std::string text = read_text(inp);
+    const AxialSolve s = solve_axial_tension(text, dir, name + "_job", force_n);
+    ASSERT_EQ(s.ccx_exit, 0);
+    ASSERT_GT(s.top_faces, 0u);
+    ASSERT_GT(s.bottom_faces, 0u);
+    const double l = s.z_top_mm - s.z_bottom_mm;
+    const double expected = force_n / e_mpa * s.compliance_per_mm;           // F / E * int dz / A(z)
+    const double nominal = force_n * length / (e_mpa * M_PI * radius * radius);  // F L / (E A) of the phantom
+    const double mid = force_n * l / (e_mpa * s.area_mid_mm2);              // F L / (E A) as meshed, A at mid-height
+    std::printf("%s: %zu elements; top %zu faces / %zu nodes, bottom %zu / %zu; L %.4f mm, A(mid) %.4f mm2 "
+                "(pi r^2 %.4f); applied %.3f N, reaction %.3f N; mean uz %.6f mm vs F/E int dz/A %.6f (%+.3f %%), "
+                "F L/(E A_mid) %.6f (%+.3f %%), nominal %.6f (%+.3f %%); ccx %.1f s\n",
+                name.c_str(), parse_inp(text).elements.size(), s.top_faces, s.top_nodes, s.bottom_faces, s.bottom_nodes, l,
+                s.area_mid_mm2, M_PI * radius * radius, s.applied_force_n, -s.reaction_n, s.mean_uz_top_mm, expected,
+                100 * (s.mean_uz_top_mm / expected - 1), mid, 100 * (s.mean_uz_top_mm / mid - 1), nominal,
+                100 * (s.mean_uz_top_mm / nominal - 1), s.seconds);
+    EXPECT_NEAR(-s.reaction_n, force_n, 1e-2 * force_n) << name;  // the load is what we think it is
+    EXPECT_NEAR(l, length, 0.5) << name;                             // end faces where the phantom has them
+    EXPECT_NEAR(s.mean_uz_top_mm, expected, 0.05 * expected) << name;
+    EXPECT_NEAR(s.mean_uz_top_mm, nominal, 0.05 * nominal) << name;
+  }
 }
 
 TEST(VtuAndMshWriters, ReadBackByMeshio) {

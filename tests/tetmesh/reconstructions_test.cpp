@@ -1,0 +1,153 @@
+// TetGen on real reconstructions: the analytic phantoms (sphere, torus, vertebra,
+// cylinder) reconstructed by pipeline::run_reconstruction, and the real CT volumes of
+// ../shared/data (skipped when absent). Each surface goes through the fem gate first, as
+// `ctmesh tetra` does. A surface that passes must tetrahedralise without failure, without
+// inverted tets, with the tets filling exactly the enclosed volume (1e-9 relative; the
+// surface is preserved) and with the surface triangulation as the tet boundary. A surface
+// that fails the gate must be refused by `ctmesh tetra` (exit 1, the findings, no output):
+// the test prints which rule failed and why.
+
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "check/check_mesh.h"
+#include "check/measures.h"
+#include "core/timer.h"
+#include "exporters/export.h"
+#include "io/read_volume.h"
+#include "phantom/phantom.h"
+#include "pipeline/reconstruct.h"
+#include "support/test_paths.h"
+#include "tetmesh/second_order.h"
+#include "tetmesh/tetrahedralize.h"
+
+namespace ctmesh {
+namespace {
+
+std::string histogram_text(const std::vector<std::size_t>& h) {
+  std::string s;
+  for (std::size_t i = 0; i < h.size(); ++i) s += (i ? " " : "") + std::to_string(h[i]);
+  return s;
+}
+
+// Gate, then TetGen with the defaults of `ctmesh tetra`; prints the quality figures.
+void tetrahedralize_reconstruction(const std::string& label, const TriangleMesh& surface, double seconds_reconstruct) {
+  ASSERT_FALSE(surface.triangles.empty()) << label;
+  const auto checked = check::check_mesh(surface, {});
+  const auto gate = check::apply_gate(checked, check::GateParams::for_profile(check::Profile::kFem));
+  if (!gate.passed) {
+    std::string why;
+    for (const auto& v : gate.violations) why += " " + v.rule + " (" + v.message + ");";
+    std::printf("%s: %zu triangles, REFUSED by the fem gate:%s\n", label.c_str(), surface.triangles.size(), why.c_str());
+    // `ctmesh tetra` must refuse it too: exit 1, the findings on stderr, nothing written.
+    const auto dir = test::scratch_dir();
+    exporters::write_mesh(surface, dir / "s.off", {});
+    std::string out;
+    const int rc = test::run_command(test::ctmesh_exe().string() + " tetra " + (dir / "s.off").string() + " -o " +
+                                         (dir / "t.inp").string(), &out);
+    EXPECT_EQ(rc, 1) << out;
+    EXPECT_NE(out.find(gate.violations.front().rule), std::string::npos) << out;
+    EXPECT_FALSE(std::filesystem::exists(dir / "t.inp"));
+    return;
+  }
+  tetmesh::TetResult r;
+  ASSERT_NO_THROW(r = tetmesh::tetrahedralize(surface, {})) << label;
+  const auto& q = r.report.quality;
+  EXPECT_EQ(q.nonpositive_tets, 0u) << label;
+  EXPECT_EQ(r.report.inverted_from_tetgen, 0u) << label;
+  EXPECT_NEAR(r.report.volume_relative_difference, 0.0, 1e-9) << label;
+  EXPECT_EQ(r.report.boundary_faces, surface.triangles.size()) << label;
+  EXPECT_NEAR(q.volume_sum_mm3, checked.volume_mm3, 1e-9 * std::abs(checked.volume_mm3)) << label;
+  TetMesh quadratic = r.mesh;
+  Stopwatch clock;
+  const auto so = tetmesh::make_second_order(quadratic, {});
+  const double seconds_second_order = clock.seconds();
+  EXPECT_GT(so.min_jacobian_ratio, 0.0) << label;
+  std::printf(
+      "%s: %zu triangles (reconstruct %.1f s) -> %zu nodes, %zu tets, %zu region(s) (TetGen %s %.2f s)\n"
+      "  radius-edge min/mean/max %.3f / %.3f / %.3f, histogram from 0.6 by 0.1: %s\n"
+      "  dihedral min/max %.2f / %.2f deg, histogram by 10 deg: %s\n"
+      "  tet volume min/max %.3g / %.3g mm3, sum %.6f vs surface %.6f mm3 (rel %.1e)\n"
+      "  C3D10: %zu mid nodes, %zu curved, %zu kept straight, min Jacobian ratio %.3f (%.2f s)\n",
+      label.c_str(), surface.triangles.size(), seconds_reconstruct, q.nodes, q.tets, r.report.regions,
+      r.report.switches.c_str(), r.report.seconds, q.radius_edge_min, q.radius_edge_mean, q.radius_edge_max,
+      histogram_text(q.radius_edge_histogram).c_str(), q.dihedral_min_deg, q.dihedral_max_deg,
+      histogram_text(q.dihedral_histogram).c_str(), q.volume_min_mm3, q.volume_max_mm3, q.volume_sum_mm3,
+      r.report.surface_volume_mm3, r.report.volume_relative_difference, so.edges, so.curved, so.kept_straight,
+      so.min_jacobian_ratio, seconds_second_order);
+}
+
+void phantom_case(phantom::ShapeKind kind, const phantom::ShapeDims& dims, double slice_mm, const std::string& label) {
+  phantom::PhantomParams pp;
+  pp.shape = kind;
+  pp.dims = dims;
+  pp.spacing_mm = {0.352, 0.352, slice_mm};
+  pp.noise_hu = 20.0;
+  const auto ph = phantom::make_phantom(pp);
+  pipeline::ReconstructParams p;
+  p.segment.threshold = 620.0;  // midpoint of bone 1200 / tissue 40 HU
+  p.segment.selection = segment::Selection::largest;
+  Stopwatch clock;
+  const auto rec = pipeline::run_reconstruction(ph.volume, p);
+  tetrahedralize_reconstruction(label, rec.mesh, clock.seconds());
+}
+
+TEST(TetgenOnPhantoms, Sphere) {
+  phantom::ShapeDims d;
+  d.radius_mm = 6.0;
+  phantom_case(phantom::ShapeKind::sphere, d, 1.0, "sphere r 6 mm, 1.0 mm slices");
+}
+
+TEST(TetgenOnPhantoms, Torus) {
+  phantom::ShapeDims d;
+  d.major_radius_mm = 12.0;
+  d.minor_radius_mm = 4.0;
+  phantom_case(phantom::ShapeKind::torus, d, 1.0, "torus 12/4 mm, 1.0 mm slices");
+}
+
+TEST(TetgenOnPhantoms, Vertebra) {
+  phantom_case(phantom::ShapeKind::vertebra, {}, 1.0, "vertebra, 1.0 mm slices");
+}
+
+TEST(TetgenOnPhantoms, VertebraHalfMillimetreSlices) {
+  phantom_case(phantom::ShapeKind::vertebra, {}, 0.5, "vertebra, 0.5 mm slices");
+}
+
+TEST(TetgenOnPhantoms, Cylinder) {
+  phantom::ShapeDims d;
+  d.radius_mm = 5.0;
+  d.half_length_mm = 20.0;
+  phantom_case(phantom::ShapeKind::cylinder, d, 0.5, "cylinder r 5 mm x 40 mm, 0.5 mm slices");
+}
+
+void real_case(const std::string& relative, double threshold, const std::string& label) {
+  const auto path = test::shared_data_dir() / relative;
+  const auto volume = io::read_volume(path).volume;
+  pipeline::ReconstructParams p;  // the defaults of `ctmesh reconstruct` (body selection)
+  p.segment.threshold = threshold;
+  Stopwatch clock;
+  const auto rec = pipeline::run_reconstruction(volume, p);
+  tetrahedralize_reconstruction(label, rec.mesh, clock.seconds());
+}
+
+TEST(TetgenOnRealVolumes, Headsq) {
+  CTMESH_REQUIRE_SHARED_DATA("vtk_headsq/headsq.nrrd");
+  real_case("vtk_headsq/headsq.nrrd", 1150.0, "headsq at 1150");
+}
+
+TEST(TetgenOnRealVolumes, TotalsegAbdomen) {
+  CTMESH_REQUIRE_SHARED_DATA("totalseg_abdomen_dicom/dicom_uncompressed");
+  real_case("totalseg_abdomen_dicom/dicom_uncompressed", 200.0, "totalseg abdomen at 200 HU");
+}
+
+TEST(TetgenOnRealVolumes, Lidc2Chest) {
+  CTMESH_REQUIRE_SHARED_DATA("lidc2_chest/lidc2.nrrd");
+  real_case("lidc2_chest/lidc2.nrrd", 120.0, "lidc2 chest at 120");
+}
+
+}  // namespace
+}  // namespace ctmesh
