@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <charconv>
 #include <set>
 
 #include "core/errors.h"
@@ -26,11 +27,26 @@ void append_id_lines(std::string& out, const std::vector<long long>& ids) {
   }
 }
 
+// CalculiX reads a number field of at most 20 characters (longer ones stop it with
+// "*ERROR reading *NODE"). The shortest round-trip text fits for ordinary coordinates; a
+// longer one (17 digits with an exponent, e.g. 5.8776763783040253e-05) is shortened to the
+// most significant digits that fit: under 1e-13 relative with a two-digit exponent
+// (1e-11 with three).
+constexpr std::size_t kMaxField = 20;
+
+void append_field(std::string& out, double value) {
+  char buf[40];
+  auto res = std::to_chars(buf, buf + sizeof buf, value);
+  for (int digits = 16; static_cast<std::size_t>(res.ptr - buf) > kMaxField && digits > 0; --digits)
+    res = std::to_chars(buf, buf + sizeof buf, value, std::chars_format::scientific, digits);
+  out.append(buf, res.ptr);
+}
+
 void append_material(std::string& out, const Material& m) {
   out += "*MATERIAL, NAME=" + m.name + "\n*ELASTIC\n";
-  detail::append_number(out, m.youngs_modulus_mpa);
+  append_field(out, m.youngs_modulus_mpa);
   out += ", ";
-  detail::append_number(out, m.poisson_ratio);
+  append_field(out, m.poisson_ratio);
   out += "\n";
 }
 
@@ -53,7 +69,7 @@ void write_inp(const TetMesh& mesh, const std::filesystem::path& path, const FeE
     detail::append_number(out, static_cast<long long>(i + 1));
     for (int c = 0; c < 3; ++c) {
       out += ", ";
-      detail::append_number(out, mesh.nodes[i][c]);
+      append_field(out, mesh.nodes[i][c]);
     }
     out += "\n";
   }

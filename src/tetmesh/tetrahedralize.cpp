@@ -11,7 +11,6 @@
 #include <limits>
 #include <map>
 #include <sstream>
-#include <unordered_map>
 
 #include <cerrno>
 #include <cstdint>
@@ -42,7 +41,8 @@ std::string tetgen_reason(int code) {
 }
 
 // Switch string, e.g. "pq1.414/0a0.5YAQ": p = piecewise linear complex input,
-// q = quality bound, a = volume bound, Y = keep boundary, A = region attributes, Q = quiet.
+// q = quality bound, a = volume bound, Y = keep boundary, A = region attributes, Q = quiet,
+// n = neighbour list (for the boundary faces).
 std::string make_switches(const TetParams& p) {
   std::ostringstream s;
   s.imbue(std::locale::classic());
@@ -50,61 +50,45 @@ std::string make_switches(const TetParams& p) {
   if (p.min_dihedral_deg > 0) s << "/" << p.min_dihedral_deg;
   if (p.max_volume_mm3 > 0) s << "a" << p.max_volume_mm3;
   if (p.preserve_surface) s << "Y";
-  s << "AQ";
+  s << "AQn";
   return s.str();
 }
 
-struct FaceKey {
-  std::array<int, 3> v;
-  bool operator==(const FaceKey& o) const { return v == o.v; }
-};
-struct FaceKeyHash {
-  std::size_t operator()(const FaceKey& k) const {
-    std::size_t h = static_cast<std::size_t>(k.v[0]) * 73856093u;
-    h ^= static_cast<std::size_t>(k.v[1]) * 19349663u + (h << 6) + (h >> 2);
-    h ^= static_cast<std::size_t>(k.v[2]) * 83492791u + (h << 6) + (h >> 2);
-    return h;
+// Outward face opposite corner i of a positively oriented tet (a, b, c, d).
+std::array<int, 3> face_opposite(const std::array<int, 4>& t, int i) {
+  switch (i) {
+    case 0: return {t[1], t[2], t[3]};
+    case 1: return {t[0], t[3], t[2]};
+    case 2: return {t[0], t[1], t[3]};
+    default: return {t[0], t[2], t[1]};
   }
-};
-
-// Outward faces of a positively oriented tet (a, b, c, d).
-std::array<std::array<int, 3>, 4> outward_faces(const std::array<int, 4>& t) {
-  return {{{t[0], t[2], t[1]}, {t[0], t[1], t[3]}, {t[1], t[2], t[3]}, {t[0], t[3], t[2]}}};
 }
 
-void find_boundary(TetMesh& mesh) {
-  std::unordered_map<FaceKey, std::pair<int, std::array<int, 3>>, FaceKeyHash> count;
-  count.reserve(mesh.tets.size() * 3);
-  std::unordered_map<FaceKey, int, FaceKeyHash> seen;
-  seen.reserve(mesh.tets.size() * 3);
-  std::vector<std::pair<FaceKey, std::pair<int, std::array<int, 3>>>> order;
-  for (std::size_t t = 0; t < mesh.tets.size(); ++t) {
-    for (const auto& f : outward_faces(mesh.tets[t])) {
-      FaceKey k{f};
-      std::sort(k.v.begin(), k.v.end());
-      auto [it, inserted] = seen.emplace(k, 0);
-      ++it->second;
-      if (inserted) count.emplace(k, std::make_pair(static_cast<int>(t), f));
-    }
-  }
+// Boundary faces from TetGen's neighbour list (-n: neighbour i is opposite corner i, -1 on
+// the boundary), in the order of the owning tet: linear time, no face hashing (which took
+// ~20 s for a million tets). `kept[t]` false = tet t was dropped (a cavity), so its faces
+// with kept tets are boundary too. Tet indices in `neighbours` are the pre-compaction ones.
+void find_boundary(TetMesh& mesh, const std::vector<int>& neighbours, const std::vector<int>& old_to_new) {
   mesh.boundary_faces.clear();
   mesh.boundary_face_tet.clear();
-  // Deterministic order: by owning tet, then by face position.
-  std::vector<std::pair<int, std::array<int, 3>>> faces;
-  for (const auto& [k, n] : seen)
-    if (n == 1) faces.push_back(count.at(k));
-  std::sort(faces.begin(), faces.end());
-  for (const auto& [t, f] : faces) {
-    mesh.boundary_faces.push_back(f);
-    mesh.boundary_face_tet.push_back(t);
+  const std::size_t old_tets = old_to_new.size();
+  for (std::size_t old = 0; old < old_tets; ++old) {
+    const int t = old_to_new[old];
+    if (t < 0) continue;
+    for (int i = 0; i < 4; ++i) {
+      const int n = neighbours[4 * old + static_cast<std::size_t>(i)];
+      if (n >= 0 && static_cast<std::size_t>(n) < old_tets && old_to_new[static_cast<std::size_t>(n)] >= 0) continue;
+      mesh.boundary_faces.push_back(face_opposite(mesh.tets[static_cast<std::size_t>(t)], i));
+      mesh.boundary_face_tet.push_back(t);
+    }
   }
 }
-
 
 // What the TetGen child process sends back.
 struct RawTetResult {
   std::vector<double> points;      // 3 per node
   std::vector<int> tets;           // 4 per tet
+  std::vector<int> neighbours;     // 4 per tet: the tet opposite each corner, -1 on the boundary
   std::vector<double> attributes;  // 1 per tet, or empty
 };
 
@@ -145,6 +129,8 @@ bool write_all(int fd, const void* data, std::size_t bytes) {
   for (int t = 0; ok && t < out.numberoftetrahedra; ++t)
     ok = write_all(fd, out.tetrahedronlist + static_cast<std::size_t>(t) * static_cast<std::size_t>(out.numberofcorners),
                    sizeof(int) * 4);
+  ok = ok && out.neighborlist != nullptr &&
+       write_all(fd, out.neighborlist, sizeof(int) * 4 * static_cast<std::size_t>(out.numberoftetrahedra));
   for (int t = 0; ok && header[3] && t < out.numberoftetrahedra; ++t)
     ok = write_all(fd, out.tetrahedronattributelist + static_cast<std::size_t>(t) * static_cast<std::size_t>(out.numberoftetrahedronattributes),
                    sizeof(double));
@@ -191,7 +177,8 @@ RawTetResult run_tetgen_isolated(tetgenio& in, const std::string& switches) {
     throw ExternalToolError("TetGen failed (code " + std::to_string(header[0]) + "): " + tetgen_reason(static_cast<int>(header[0])));
   const auto np = static_cast<std::size_t>(header[1]);
   const auto nt = static_cast<std::size_t>(header[2]);
-  const std::size_t expected = sizeof header + np * 3 * sizeof(double) + nt * 4 * sizeof(int) + (header[3] ? nt * sizeof(double) : 0);
+  const std::size_t expected =
+      sizeof header + np * 3 * sizeof(double) + 2 * nt * 4 * sizeof(int) + (header[3] ? nt * sizeof(double) : 0);
   if (header[1] < 0 || header[2] < 0 || bytes.size() != expected)
     throw ExternalToolError("TetGen's result was truncated (exit status " + std::to_string(WEXITSTATUS(status)) + ")");
   if (nt == 0 || np == 0) throw ExternalToolError("TetGen produced no tetrahedra (is the surface closed and outward oriented?)");
@@ -203,6 +190,9 @@ RawTetResult run_tetgen_isolated(tetgenio& in, const std::string& switches) {
   raw.tets.resize(nt * 4);
   std::memcpy(raw.tets.data(), p, raw.tets.size() * sizeof(int));
   p += raw.tets.size() * sizeof(int);
+  raw.neighbours.resize(nt * 4);
+  std::memcpy(raw.neighbours.data(), p, raw.neighbours.size() * sizeof(int));
+  p += raw.neighbours.size() * sizeof(int);
   if (header[3]) {
     raw.attributes.resize(nt);
     std::memcpy(raw.attributes.data(), p, nt * sizeof(double));
@@ -230,7 +220,10 @@ double winding_number(const TriangleMesh& surface, const Eigen::Vector3d& p) {
 // TetGen fills every region bounded by facets, cavities included. Drops the tets of the
 // regions whose winding number is 0 (sampled at the centroid of the region's largest tet),
 // renumbers the remaining regions from 1 and drops the nodes no tet uses any more.
-std::size_t remove_cavity_regions(const TriangleMesh& surface, TetMesh& mesh) {
+// old_to_new[t] = new index of tet t, or -1 when it was dropped.
+std::size_t remove_cavity_regions(const TriangleMesh& surface, TetMesh& mesh, std::vector<int>& old_to_new) {
+  old_to_new.resize(mesh.tets.size());
+  for (std::size_t t = 0; t < mesh.tets.size(); ++t) old_to_new[t] = static_cast<int>(t);
   int regions = 0;
   for (int r : mesh.tet_region) regions = std::max(regions, r);
   if (regions < 2) return 0;  // a cavity needs an outer shell around it: at least two regions
@@ -257,6 +250,7 @@ std::size_t remove_cavity_regions(const TriangleMesh& surface, TetMesh& mesh) {
   std::size_t out = 0;
   for (std::size_t t = 0; t < mesh.tets.size(); ++t) {
     const int r = new_id[static_cast<std::size_t>(mesh.tet_region[t])];
+    old_to_new[t] = r ? static_cast<int>(out) : -1;
     if (!r) continue;
     mesh.tets[out] = mesh.tets[t];
     mesh.tet_region[out] = r;
@@ -397,6 +391,7 @@ TetResult tetrahedralize(const TriangleMesh& surface, const TetParams& params) {
   const std::size_t ntets = raw.tets.size() / 4;
   mesh.tets.resize(ntets);
   mesh.tet_region.assign(ntets, 1);
+  std::vector<int> neighbours = raw.neighbours;
   std::map<long, int> region_ids;  // TetGen attribute -> dense id from 1, in order of first appearance
   for (std::size_t t = 0; t < ntets; ++t) {
     std::array<int, 4> tet{raw.tets[4 * t], raw.tets[4 * t + 1], raw.tets[4 * t + 2], raw.tets[4 * t + 3]};
@@ -405,6 +400,7 @@ TetResult tetrahedralize(const TriangleMesh& surface, const TetParams& params) {
         throw ExternalToolError("TetGen returned a tetrahedron with a node index out of range");
     if (tet_signed_volume(mesh.nodes[tet[0]], mesh.nodes[tet[1]], mesh.nodes[tet[2]], mesh.nodes[tet[3]]) < 0) {
       std::swap(tet[2], tet[3]);
+      std::swap(neighbours[4 * t + 2], neighbours[4 * t + 3]);  // neighbour i is opposite corner i
       ++report.inverted_from_tetgen;
     }
     mesh.tets[t] = tet;
@@ -414,11 +410,12 @@ TetResult tetrahedralize(const TriangleMesh& surface, const TetParams& params) {
       mesh.tet_region[t] = it->second;
     }
   }
-  report.cavity_regions_removed = remove_cavity_regions(surface, mesh);
+  std::vector<int> old_to_new;
+  report.cavity_regions_removed = remove_cavity_regions(surface, mesh, old_to_new);
   report.regions = std::max<std::size_t>(1, region_ids.size() - report.cavity_regions_removed);
   if (report.cavity_regions_removed && mesh.tets.empty())
     throw ExternalToolError("TetGen produced tetrahedra only inside cavities (is the surface outward oriented?)");
-  find_boundary(mesh);
+  find_boundary(mesh, neighbours, old_to_new);
   report.boundary_faces = mesh.boundary_faces.size();
   report.seconds_boundary = step.seconds();
   step.restart();

@@ -108,8 +108,43 @@ TEST(InpWriter, SetsAndSurfaceMatchTheMesh) {
     const double d = std::min({p.x(), 10 - p.x(), p.y(), 10 - p.y(), p.z(), 50 - p.z()});
     EXPECT_NEAR(d, 0.0, 1e-9) << "node " << id;
   }
-  // Node coordinates survive the text round trip exactly.
-  for (std::size_t i = 0; i < mesh.nodes.size(); ++i) EXPECT_EQ(deck.nodes.at(static_cast<int>(i) + 1), mesh.nodes[i]);
+  // Node coordinates survive the text round trip (exactly, or to 1e-13 where a field had to be shortened).
+  for (std::size_t i = 0; i < mesh.nodes.size(); ++i)
+    for (int c = 0; c < 3; ++c)
+      EXPECT_NEAR(deck.nodes.at(static_cast<int>(i) + 1)[c], mesh.nodes[i][c], 1e-13 * std::max(1.0, std::abs(mesh.nodes[i][c])));
+}
+
+TEST(InpWriter, NumberFieldsFitCalculixTwentyCharacters) {
+  // CalculiX stops with "*ERROR reading *NODE" on a field longer than 20 characters, which the
+  // shortest round-trip text of e.g. 5.8776763783040253e-05 is (22).
+  TetMesh mesh;
+  mesh.nodes = {{5.8776763783040253e-05, -1.2345678901234567e-100, 4.861586877461727},
+                {1.0, 0.0, 0.0}, {0.0, 1.0, -2.0000000000000004}, {-0.33333333333333331, -3.0e300, 1.0}};
+  mesh.tets = {{0, 1, 2, 3}};
+  const auto path = test::scratch_dir() / "fields.inp";
+  exporters::write_inp(mesh, path, {});
+  const InpDeck deck = parse_inp(read_text(path));
+  std::istringstream in(read_text(path));
+  std::string line, keyword;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '*') {
+      if (!line.empty() && line.rfind("**", 0) != 0) keyword = line;
+      continue;
+    }
+    if (keyword == "*HEADING") continue;  // free text
+    std::stringstream ls(line);
+    std::string field;
+    while (std::getline(ls, field, ',')) {
+      const auto b = field.find_first_not_of(' ');
+      EXPECT_LE(field.size() - (b == std::string::npos ? field.size() : b), 20u) << line;
+    }
+  }
+  for (std::size_t i = 0; i < mesh.nodes.size(); ++i)
+    for (int c = 0; c < 3; ++c)
+      EXPECT_NEAR(deck.nodes.at(static_cast<int>(i) + 1)[c], mesh.nodes[i][c],
+                  (std::abs(mesh.nodes[i][c]) < 1e-99 || std::abs(mesh.nodes[i][c]) > 1e99 ? 1e-11 : 1e-13) *
+                      std::abs(mesh.nodes[i][c]))
+          << i << " " << c;
 }
 
 TEST(InpWriter, EmptyMeshIsRefusedWithoutOutput) {

@@ -103,6 +103,30 @@ TEST(Tetrahedralize, TwoShellsGiveTwoRegions) {
   for (const auto& [region, vol] : volume_by_region) EXPECT_NEAR(vol, 125.0, 1e-9) << "region " << region;
 }
 
+TEST(Tetrahedralize, CavityStaysEmpty) {
+  // A 10 mm cube with a 4 mm cubic cavity (inward-oriented inner shell): TetGen fills both
+  // regions; the cavity's tets must be dropped, leaving 1000 - 64 mm^3 in one region.
+  const TriangleMesh hollow = test::concat(box({0, 0, 0}, {10, 10, 10}), test::flipped(box({3, 3, 3}, {7, 7, 7})));
+  const auto r = tetmesh::tetrahedralize(hollow, {});
+  EXPECT_EQ(r.report.cavity_regions_removed, 1u);
+  EXPECT_EQ(r.report.regions, 1u);
+  EXPECT_NEAR(r.report.quality.volume_sum_mm3, 936.0, 1e-9 * 936.0);
+  EXPECT_NEAR(r.report.volume_relative_difference, 0.0, 1e-9);
+  EXPECT_EQ(r.report.boundary_faces, 24u);  // both shells, preserved
+  for (int region : r.mesh.tet_region) EXPECT_EQ(region, 1);
+  for (const auto& t : r.mesh.tets) {  // no tet inside the cavity
+    const Eigen::Vector3d c = 0.25 * (r.mesh.nodes[t[0]] + r.mesh.nodes[t[1]] + r.mesh.nodes[t[2]] + r.mesh.nodes[t[3]]);
+    EXPECT_FALSE((c.array() > 3.0).all() && (c.array() < 7.0).all()) << c.transpose();
+  }
+  // Every node is used by a tet (the cavity's interior nodes were dropped with it).
+  std::vector<char> used(r.mesh.nodes.size(), 0);
+  for (const auto& t : r.mesh.tets)
+    for (int v : t) used[static_cast<std::size_t>(v)] = 1;
+  EXPECT_EQ(std::count(used.begin(), used.end(), 0), 0);
+  TriangleMesh boundary{r.mesh.nodes, r.mesh.boundary_faces};
+  EXPECT_NEAR(check::signed_volume_mm3(boundary), 936.0, 1e-9);
+}
+
 TEST(Tetrahedralize, SelfIntersectingSurfaceIsAClearError) {
   // Two boxes that overlap: their union surface intersects itself.
   TriangleMesh two = box({0, 0, 0}, {5, 5, 5});
