@@ -414,6 +414,46 @@ AxialSolve solve_axial_tension(const std::string& inp_text, const std::filesyste
   return r;
 }
 
+// The load case itself, on an exact 96-gon prism (r 5 mm, 40 mm) tet-meshed by TetGen: with
+// the roller support the stress is uniaxial and C3D4 reproduces F L / (E A) (A = the
+// polygon's area) to rounding; clamping the bottom (x, y, z held) restrains the Poisson
+// contraction there and makes the bar stiffer (measured -0.73 %).
+TEST(InpWriter, AxialTensionDeckIsExactOnAPrism) {
+  CTMESH_REQUIRE_PROGRAM("ccx");
+  const auto dir = test::scratch_dir();
+  TriangleMesh c;
+  const int n = 96;
+  for (int k = 0; k < 2; ++k)
+    for (int i = 0; i < n; ++i)
+      c.vertices.push_back({5 * std::cos(2 * M_PI * i / n), 5 * std::sin(2 * M_PI * i / n), k ? 20.0 : -20.0});
+  c.vertices.push_back({0, 0, -20});
+  c.vertices.push_back({0, 0, 20});
+  for (int i = 0; i < n; ++i) {
+    const int j = (i + 1) % n;
+    c.triangles.push_back({i, j, n + j});
+    c.triangles.push_back({i, n + j, n + i});
+    c.triangles.push_back({2 * n, j, i});
+    c.triangles.push_back({2 * n + 1, n + i, n + j});
+  }
+  tetmesh::TetParams p;
+  p.preserve_surface = false;
+  p.max_volume_mm3 = 0.5;
+  const auto r = tetmesh::tetrahedralize(c, p);
+  exporters::write_inp(r.mesh, dir / "prism.inp", {});
+  const std::string text = read_text(dir / "prism.inp");
+  const double polygon_area = 0.5 * n * 25.0 * std::sin(2 * M_PI / n);
+  const double expected = 1000.0 * 40.0 / (17000.0 * polygon_area);
+  const auto roller = solve_axial_tension(text, dir, "roller", 1000.0);
+  const auto clamped = solve_axial_tension(text, dir, "clamped", 1000.0, true);
+  std::printf("prism, %zu C3D4: roller %.6f mm, clamped %.6f mm, F L/(E A) %.6f mm (%+.3f %% / %+.3f %%)\n",
+              r.mesh.tets.size(), roller.mean_uz_top_mm, clamped.mean_uz_top_mm, expected,
+              100 * (roller.mean_uz_top_mm / expected - 1), 100 * (clamped.mean_uz_top_mm / expected - 1));
+  EXPECT_NEAR(roller.compliance_per_mm * polygon_area, 40.0, 1e-6);  // every section is the polygon
+  EXPECT_NEAR(roller.mean_uz_top_mm, expected, 1e-3 * expected);
+  EXPECT_LT(clamped.mean_uz_top_mm, roller.mean_uz_top_mm);
+  EXPECT_GT(clamped.mean_uz_top_mm, 0.97 * expected);
+}
+
 TEST(InpWriter, CalculixStretchesAReconstructedCylinderPhantom) {
   CTMESH_REQUIRE_PROGRAM("ccx");
   const auto dir = test::scratch_dir();

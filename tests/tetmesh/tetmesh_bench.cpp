@@ -8,8 +8,8 @@
 // Without --surface it makes the vertebra phantom at `--scale` (default 2.6) with
 // 0.352 x 0.352 x 0.5 mm voxels and 20 HU noise, reconstructs it with the pipeline and
 // caches the surface (OFF, exact) under the build tree, so that re-runs time only the
-// volume meshing. The volume bound defaults to surface volume / target * 1.6 (TetGen's
-// tets average about 0.6 of the bound with -q1.414, measured). Timed steps, as in
+// volume meshing. The volume bound defaults to surface volume / target * 2.1 (TetGen's
+// tets average about 0.48 of the bound with -q1.414, measured). Timed steps, as in
 // `ctmesh tetra`: fem gate (check_mesh), TetGen (child process + transfer), boundary and
 // cavity handling, tet quality, second order (with --order 2), INP write. Prints the
 // process's CPU time and the peak resident memory of this process and of the TetGen child.
@@ -121,7 +121,7 @@ int main(int argc, char** argv) {
   if (!gate.passed) return 1;
 
   tetmesh::TetParams tp;
-  tp.max_volume_mm3 = max_volume > 0 ? max_volume : checked.volume_mm3 / target_tets * 1.6;
+  tp.max_volume_mm3 = max_volume > 0 ? max_volume : checked.volume_mm3 / target_tets * 2.1;
   const auto r = tetmesh::tetrahedralize(surface, tp);
   const auto& q = r.report.quality;
   std::printf("tetgen %s: %zu nodes, %zu tets, %zu region(s), volume rel. diff %.1e, inverted %zu\n", r.report.switches.c_str(),
