@@ -454,8 +454,8 @@ TEST(InpWriter, AxialTensionDeckIsExactOnAPrism) {
   EXPECT_GT(clamped.mean_uz_top_mm, 0.97 * expected);
 }
 
-TEST(InpWriter, CalculixStretchesAReconstructedCylinderPhantom) {
-  CTMESH_REQUIRE_PROGRAM("ccx");
+// One element order per test (each is its own ctest entry, within the 900 s limit on a loaded machine).
+void stretch_reconstructed_cylinder(int order) {
   const auto dir = test::scratch_dir();
   const std::string exe = test::ctmesh_exe().string();
   // Cylinder r = 5 mm, length 40 mm, axis along z (the slice direction), 0.352 x 0.352 x 0.5 mm
@@ -466,7 +466,7 @@ TEST(InpWriter, CalculixStretchesAReconstructedCylinderPhantom) {
                                     " --noise-hu 20 --rotate-deg 0 --quiet -o " + (dir / "cyl.nrrd").string(), &out), 0) << out;
   ASSERT_EQ(test::run_command(exe + " reconstruct " + (dir / "cyl.nrrd").string() + " --threshold 620 --selection largest"
                                     " --quiet -o " + (dir / "cyl.stl").string(), &out), 0) << out;
-  for (int order : {1, 2}) {
+  {
     const std::string name = order == 1 ? "cyl_c3d4" : "cyl_c3d10";
     const auto inp = dir / (name + ".inp");
     ASSERT_EQ(test::run_command(exe + " tetra " + (dir / "cyl.stl").string() + " --order " + std::to_string(order) +
@@ -492,6 +492,19 @@ TEST(InpWriter, CalculixStretchesAReconstructedCylinderPhantom) {
     EXPECT_NEAR(s.mean_uz_top_mm, expected, 0.05 * expected) << name;
     EXPECT_NEAR(s.mean_uz_top_mm, nominal, 0.05 * nominal) << name;
   }
+}
+
+// Measured (load ~14 on 2 cores): C3D4 -1.18 %, C3D10 -1.25 % against F/E int dz/A(z); the
+// prism test above shows the deck itself is exact, so the ~1 % is the reconstructed shape's
+// (rounded rims that bulge ~1 % about 1 mm from the ends, surface noise), not the elements'.
+TEST(InpWriter, CalculixStretchesAReconstructedCylinderPhantomC3D4) {
+  CTMESH_REQUIRE_PROGRAM("ccx");
+  stretch_reconstructed_cylinder(1);
+}
+
+TEST(InpWriter, CalculixStretchesAReconstructedCylinderPhantomC3D10) {
+  CTMESH_REQUIRE_PROGRAM("ccx");
+  stretch_reconstructed_cylinder(2);
 }
 
 TEST(VtuAndMshWriters, ReadBackByMeshio) {

@@ -2,11 +2,13 @@
 // tetrahedra from a ~200,000-triangle reconstruction in <= 60 s on 2 cores, INP writing
 // included. Not a ctest (too heavy for CI).
 //
-//   ctmesh_tetmesh_bench [--surface FILE] [--scale S] [--target-tets N] [--max-volume-mm3 V]
-//                        [--order 1|2] [--out FILE.inp]
+//   ctmesh_tetmesh_bench [--surface FILE] [--scale S] [--t-err T] [--target-tets N]
+//                        [--max-volume-mm3 V] [--order 1|2] [--out FILE.inp]
 //
 // Without --surface it makes the vertebra phantom at `--scale` (default 2.6) with
-// 0.352 x 0.352 x 0.5 mm voxels and 20 HU noise, reconstructs it with the pipeline and
+// 0.352 x 0.352 x 0.5 mm voxels and 20 HU noise, reconstructs it with the pipeline (cover
+// error T_err default 3e-6 instead of 1e-5: the adaptive cover's triangle count grows with
+// detail, not with size: 109 k triangles at scale 2.6 and 114 k at 3.5 with 1e-5) and
 // caches the surface (OFF, exact) under the build tree, so that re-runs time only the
 // volume meshing. The volume bound defaults to surface volume / target * 2.1 (TetGen's
 // tets average about 0.48 of the bound with -q1.414, measured). Timed steps, as in
@@ -52,7 +54,7 @@ double peak_mib(int who) {
 int main(int argc, char** argv) {
   using namespace ctmesh;
   std::string surface_path, out_path = "/tmp/ctmesh_tetmesh_bench.inp";
-  double scale = 2.6, target_tets = 1e6, max_volume = 0;
+  double scale = 2.6, target_tets = 1e6, max_volume = 0, t_err = 3e-6;
   int order = 1;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -65,6 +67,7 @@ int main(int argc, char** argv) {
     };
     if (a == "--surface") surface_path = next();
     else if (a == "--scale") scale = std::atof(next().c_str());
+    else if (a == "--t-err") t_err = std::atof(next().c_str());
     else if (a == "--target-tets") target_tets = std::atof(next().c_str());
     else if (a == "--max-volume-mm3") max_volume = std::atof(next().c_str());
     else if (a == "--order") order = std::atoi(next().c_str());
@@ -78,7 +81,7 @@ int main(int argc, char** argv) {
   TriangleMesh surface;
   if (surface_path.empty()) {
     char name[128];
-    std::snprintf(name, sizeof name, "tetmesh_bench_vertebra_%.2f.off", scale);
+    std::snprintf(name, sizeof name, "tetmesh_bench_vertebra_%.2f_terr%.3g.off", scale, t_err);
     const auto cache = std::filesystem::path(CTMESH_BENCH_CACHE_DIR) / name;
     if (std::filesystem::exists(cache)) {
       surface = meshio::read_mesh(cache);
@@ -96,10 +99,11 @@ int main(int argc, char** argv) {
       pipeline::ReconstructParams p;
       p.segment.threshold = 620.0;
       p.segment.selection = segment::Selection::largest;
+      p.surface.cover.t_err = t_err;
       const auto rec = pipeline::run_reconstruction(ph.volume, p);
       surface = rec.mesh;
-      std::printf("surface: vertebra phantom scale %.2f, %d x %d x %d voxels (%.1f s), reconstructed in %.1f s\n", scale,
-                  ph.report.dims_vox[0], ph.report.dims_vox[1], ph.report.dims_vox[2], t_phantom, clock.seconds());
+      std::printf("surface: vertebra phantom scale %.2f, %d x %d x %d voxels (%.1f s), reconstructed (T_err %g) in %.1f s\n", scale,
+                  ph.report.dims_vox[0], ph.report.dims_vox[1], ph.report.dims_vox[2], t_phantom, t_err, clock.seconds());
       std::filesystem::create_directories(cache.parent_path());
       exporters::write_mesh(surface, cache, {});
       std::printf("         cached as %s\n", cache.string().c_str());
