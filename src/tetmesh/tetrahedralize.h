@@ -72,7 +72,8 @@ struct TetResult {
 
 /// Tetrahedralises the solid bounded by a closed, consistently outward-oriented,
 /// self-intersection-free triangle mesh (run check::check_mesh with the fem
-/// profile first). Several closed shells give several regions.
+/// profile first). Several closed shells give several regions; a cavity (an inward shell
+/// inside an outer one) stays empty. Boundary faces come from TetGen's neighbour list (-n).
 /// \throws InvalidParameter for bad params, InvalidInput for an empty surface,
 ///         ExternalToolError when TetGen fails (code and TetGen's reason), or when
 ///         it produces no tetrahedra.
