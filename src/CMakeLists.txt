@@ -2,6 +2,7 @@
 add_subdirectory(core)
 add_subdirectory(phantom)
 add_subdirectory(check)
+add_subdirectory(repair)
 add_subdirectory(io)
 add_subdirectory(segment)
 add_subdirectory(meshio)

@@ -40,11 +40,12 @@ void run_check(CheckOptions& o) {
     else if (rule == "oriented") gate.require_oriented = false;
     else if (rule == "self_intersections") gate.require_no_self_intersections = false;
     else if (rule == "near_folds") gate.require_no_near_folds = false;
+    else if (rule == "near_contacts") gate.require_no_near_contacts = false;
     else if (rule == "degenerate") gate.require_no_degenerate = false;
     else if (rule == "tiny_shells") gate.require_no_tiny_shells = false;
     else
       throw InvalidParameter("--ignore: unknown rule '" + rule +
-                             "' (closed, manifold, oriented, self_intersections, near_folds, degenerate, tiny_shells)");
+                             "' (closed, manifold, oriented, self_intersections, near_folds, near_contacts, degenerate, tiny_shells)");
   }
   o.params.self_intersections = !o.no_self_intersections;
   if (o.no_self_intersections) gate.require_no_self_intersections = false;
@@ -78,7 +79,7 @@ void register_check(CLI::App& app) {
   cmd->add_option("--profile", opts->profile,
                   "Gate: print (closed, manifold, oriented outward, no self-intersections, no degenerate faces, no "
                   "tiny shells) or fem (print + radius ratio min >= 0.1 and 5th percentile >= 0.4, min angle >= 5 deg, "
-                  "no near folds); default print")
+                  "no near folds or near contacts); default print")
       ->check(CLI::IsMember({"print", "fem"}));
   cmd->add_option("--min-radius-ratio", opts->min_radius_ratio, "Gate: minimum radius ratio, [0, 1]; 0 disables (fem 0.1)");
   cmd->add_option("--min-radius-ratio-p5", opts->min_radius_ratio_p5,
@@ -86,7 +87,7 @@ void register_check(CLI::App& app) {
   cmd->add_option("--min-angle", opts->min_angle_deg, "Gate: minimum angle in degrees, [0, 60]; 0 disables (fem 5)");
   cmd->add_option("--ignore", opts->ignore,
                   "Gate rules to switch off (repeatable): closed, manifold, oriented, self_intersections, near_folds, "
-                  "degenerate, tiny_shells");
+                  "near_contacts, degenerate, tiny_shells");
   cmd->add_flag("--no-self-intersections", opts->no_self_intersections,
                 "Skip the self-intersection test (faster; the gate then ignores that rule)");
   cmd->add_option("--degenerate-radius-ratio", opts->params.degenerate_radius_ratio,
@@ -100,6 +101,11 @@ void register_check(CLI::App& app) {
   cmd->add_option("--near-fold", opts->params.near_fold_deg,
                   "Edge-adjacent faces folded to less than this angle (deg) are near self-intersections, [0, 90] "
                   "(default 0.1, TetGen's tolerance)");
+  cmd->add_option("--near-contact-mm", opts->params.near_contact_mm,
+                  "Faces sharing no vertex closer than this (mm) are near contacts (default 0; the larger of this and "
+                  "--near-contact-rel wins)");
+  cmd->add_option("--near-contact-rel", opts->params.near_contact_rel,
+                  "... or closer than this fraction of the bounding-box diagonal, [0, 0.01] (default 1e-6)");
   cmd->add_option("--bins", opts->params.radius_ratio_bins, "Radius-ratio histogram bins, 1..1000 (default 10)");
   cmd->add_option("--max-examples", opts->params.max_examples, "Located examples kept per check (default 10)");
   add_common_options(*cmd, opts->common);

@@ -1,7 +1,9 @@
 // `ctmesh tetra SURFACE -o OUT.{inp,vtu,msh} ...`: the fem gate on the surface, then
 // TetGen (tetmesh/tetrahedralize.h), optional second-order elements and HU-based
 // materials, then the FE writers (exporters/export_tets.h). A surface that fails the
-// gate is refused (exit 1) with the gate's findings, and nothing is written.
+// gate is refused (exit 1) with the gate's findings, and nothing is written. With --repair
+// the surface goes through repair/repair.h first (aimed at the same gate) and the report
+// says what it changed.
 
 #include <filesystem>
 #include <iostream>
@@ -16,6 +18,7 @@
 #include "exporters/export_tets.h"
 #include "io/read_volume.h"
 #include "meshio/read_mesh.h"
+#include "repair/repair.h"
 #include "tetmesh/materials.h"
 #include "tetmesh/second_order.h"
 #include "tetmesh/tetrahedralize.h"
@@ -34,6 +37,7 @@ struct TetraOptions {
   int materials = 0;
   double youngs_mpa = 17000.0;
   double poisson = 0.3;
+  bool repair = false;
   CommonOptions common;
 };
 
@@ -58,7 +62,23 @@ void run_tetra(TetraOptions o) {
   nlohmann::json report;
   report["input"] = o.input;
 
-  const TriangleMesh surface = meshio::read_mesh(o.input);
+  TriangleMesh surface = meshio::read_mesh(o.input);
+  std::string repair_line;
+  if (o.repair) {
+    repair::RepairParams rp;
+    rp.profile = o.gate == "none" ? check::Profile::kPrint : check::parse_profile(o.gate);
+    auto repaired = repair::repair_mesh(surface, rp);
+    report["repair"] = repair::to_json(repaired.report);
+    const auto& rr = repaired.report;
+    repair_line = "  repaired before the gate: " +
+                  (rr.changed ? std::to_string(rr.input_faces) + " -> " + std::to_string(rr.output_faces) + " faces, " +
+                                    std::to_string(rr.holes_filled) + " holes filled, " +
+                                    std::to_string(rr.self_intersecting_faces_removed) +
+                                    " self-intersecting faces re-meshed, " + std::to_string(rr.rounds) + " rounds"
+                              : std::string("nothing to change")) +
+                  "\n";
+    surface = std::move(repaired.mesh);
+  }
   if (o.gate != "none") {
     const auto checked = check::check_mesh(surface, {});
     const auto gate = check::apply_gate(checked, check::GateParams::for_profile(check::parse_profile(o.gate)));
@@ -67,7 +87,7 @@ void run_tetra(TetraOptions o) {
       std::ostringstream msg;
       msg << "ctmesh tetra: " << o.input << " fails the " << o.gate << " gate:";
       for (const auto& v : gate.violations) msg << " " << v.rule << " (" << v.message << ");";
-      emit_report(o.common, report, check::format_report(checked, &gate));
+      emit_report(o.common, report, repair_line + check::format_report(checked, &gate));
       std::cerr << msg.str() << " nothing was written (see 'ctmesh check', or --gate none)\n";
       throw CLI::RuntimeError(kCheckFailed);
     }
@@ -104,6 +124,7 @@ void run_tetra(TetraOptions o) {
         << " mm3 (relative difference " << result.report.volume_relative_difference << ")\n"
         << "  non-positive tets " << q.nonpositive_tets << ", TetGen " << result.report.seconds << " s, total "
         << total.seconds() << " s\n";
+  human << repair_line;
   for (const auto& out : o.outputs) human << "  wrote " << out << "\n";
   emit_report(o.common, report, human.str());
 }
@@ -129,6 +150,9 @@ void register_tetra(CLI::App& app) {
   cmd->add_option("--gate", opts->gate, "Gate run on the surface first: fem, print or none")
       ->check(CLI::IsMember({"fem", "print", "none"}))
       ->capture_default_str();
+  cmd->add_flag("--repair", opts->repair,
+                "Repair the surface first (ctmesh repair with its defaults, aimed at the --gate profile); the report "
+                "says what changed");
   cmd->add_option("--volume", opts->volume, "CT volume (in HU) for HU-based materials");
   cmd->add_option("--materials", opts->materials, "Number of HU-based material bins (needs --volume); 0 = one material")
       ->capture_default_str();

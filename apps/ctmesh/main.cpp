@@ -31,6 +31,7 @@ int main(int argc, char** argv) {
            &cli::register_phantom,
            &cli::register_reconstruct,
            &cli::register_tetra,
+           &cli::register_repair,
        })
     reg(app);
 

@@ -27,8 +27,10 @@ struct Box {
 
 class AabbTree {
  public:
-  /// Builds the tree over faces with use_face[f] != 0 (valid indices, finite vertices).
-  AabbTree(const TriangleMesh& mesh, const std::vector<std::uint8_t>& use_face);
+  /// Builds the tree over faces with use_face[f] != 0 (valid indices, finite vertices). Every
+  /// box is grown by `margin_mm` on each side, so that self_pairs() also returns the pairs of
+  /// faces closer than 2 × margin_mm.
+  AabbTree(const TriangleMesh& mesh, const std::vector<std::uint8_t>& use_face, double margin_mm = 0.0);
 
   /// Faces in leaf order (spatially coherent).
   const std::vector<int>& items() const { return items_; }

@@ -25,6 +25,8 @@ void CheckParams::validate() const {
     throw InvalidParameter("CheckParams::" + field + " must be " + range + ", got " + std::to_string(v));
   };
   if (!(near_fold_deg >= 0 && near_fold_deg <= 90)) bad("near_fold_deg", near_fold_deg, "in [0, 90]");
+  if (!(near_contact_mm >= 0 && std::isfinite(near_contact_mm))) bad("near_contact_mm", near_contact_mm, ">= 0");
+  if (!(near_contact_rel >= 0 && near_contact_rel <= 0.01)) bad("near_contact_rel", near_contact_rel, "in [0, 0.01]");
   if (!(degenerate_radius_ratio >= 0 && degenerate_radius_ratio < 1))
     bad("degenerate_radius_ratio", degenerate_radius_ratio, "in [0, 1)");
   if (!(degenerate_area_mm2 >= 0 && std::isfinite(degenerate_area_mm2)))
@@ -274,6 +276,8 @@ CheckReport check_mesh(const TriangleMesh& mesh, const CheckParams& params) {
     });
     SelfIntersectionParams sp;
     sp.near_fold_deg = params.near_fold_deg;
+    sp.near_contact_mm = params.near_contact_mm;
+    sp.near_contact_rel = params.near_contact_rel;
     sp.max_examples = kmax;
     rep.self_intersections = detail::find_self_intersections(mesh, use, canonical, sp);
     rep.self_intersections_checked = true;

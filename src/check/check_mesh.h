@@ -24,6 +24,8 @@ namespace ctmesh::check {
 struct CheckParams {
   bool self_intersections = true;        ///< run the AABB-tree self-intersection test (the slow part)
   double near_fold_deg = 0.1;            ///< near self-intersection: edge-adjacent fold below this angle, [0, 90]; TetGen's tolerance
+  double near_contact_mm = 0.0;          ///< near contact: non-adjacent faces closer than the larger of this, ≥ 0 ...
+  double near_contact_rel = 1e-6;        ///< ... and this × the bounding-box diagonal, [0, 0.01] (SelfIntersectionParams)
   double degenerate_radius_ratio = 1e-3; ///< a face is degenerate when ρ < this, [0, 1)
   double degenerate_area_mm2 = 1e-10;    ///< ... or when its area is below this (ALGORITHMS §10.8), ≥ 0
   /// A component (other than the largest by |volume|) is a tiny shell when its |signed volume| is
@@ -91,7 +93,7 @@ CheckReport check_mesh(const TriangleMesh& mesh, const CheckParams& params = {})
 enum class Profile {
   kPrint,  ///< closed, manifold, consistently and outward oriented, no self-intersections,
            ///< no degenerate faces, no tiny shells, finite, valid indices
-  kFem,    ///< print + radius-ratio minimum and 5th percentile, minimum angle, no near folds (TetGen)
+  kFem,    ///< print + radius-ratio minimum and 5th percentile, minimum angle, no near folds or near contacts (TetGen)
 };
 
 /// Thresholds of apply_gate(). Start from for_profile() and override fields.
@@ -102,12 +104,13 @@ struct GateParams {
   bool require_oriented = true;              ///< consistent and outward
   bool require_no_self_intersections = true;
   bool require_no_near_folds = false;        ///< fem: TetGen rejects folds below 0.1°
+  bool require_no_near_contacts = false;     ///< fem: no near contacts (non-adjacent faces nearly touching, vertex-adjacent folds)
   bool require_no_degenerate = true;
   bool require_no_tiny_shells = true;
   double min_radius_ratio = 0.0;             ///< fail when ρ min is below; 0 disables. fem default 0.1
   double min_radius_ratio_p5 = 0.0;          ///< fail when the 5th percentile of ρ is below; 0 disables. fem default 0.4
   double min_angle_deg = 0.0;                ///< fail when the smallest angle is below; 0 disables. fem default 5°
-  /// Defaults of a profile (print: thresholds disabled; fem: 0.1, 0.4, 5°, near folds on).
+  /// Defaults of a profile (print: thresholds disabled; fem: 0.1, 0.4, 5°, near folds and near contacts on).
   static GateParams for_profile(Profile profile);
   /// \throws InvalidParameter naming the field when out of range.
   void validate() const;

@@ -23,6 +23,7 @@ GateParams GateParams::for_profile(Profile profile) {
     g.min_radius_ratio_p5 = 0.4;
     g.min_angle_deg = 5.0;
     g.require_no_near_folds = true;
+    g.require_no_near_contacts = true;
   }
   return g;
 }
@@ -84,6 +85,9 @@ GateResult apply_gate(const CheckReport& r, const GateParams& g) {
   }
   if (g.require_no_near_folds && r.self_intersections_checked)
     count_rule("near_folds", r.self_intersections.near_folds, "near self-intersections (edge-adjacent folds)");
+  if (g.require_no_near_contacts && r.self_intersections_checked)
+    count_rule("near_contacts", r.self_intersections.near_contacts,
+               "near self-intersections (faces nearly touching, or folded onto each other at a vertex)");
   if (g.require_no_degenerate) count_rule("degenerate", r.degenerate_faces, "degenerate faces");
   if (g.require_no_tiny_shells) count_rule("tiny_shells", r.tiny_shells, "tiny shells");
   const QualityStats& q = r.quality;

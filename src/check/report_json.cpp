@@ -187,6 +187,7 @@ std::string format_report(const CheckReport& r, const GateResult* gate) {
   if (r.self_intersections_checked) {
     finding("self-intersecting pairs", r.self_intersections.intersecting_pairs);
     finding("near folds", r.self_intersections.near_folds);
+    finding("near contacts", r.self_intersections.near_contacts);
   } else {
     row("self-intersecting pairs", "not checked");
   }

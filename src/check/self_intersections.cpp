@@ -17,6 +17,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numeric>
 #include <string>
 
@@ -26,6 +27,11 @@ void SelfIntersectionParams::validate() const {
   if (!(near_fold_deg >= 0.0 && near_fold_deg <= 90.0))
     throw InvalidParameter("SelfIntersectionParams::near_fold_deg must be in [0, 90], got " +
                            std::to_string(near_fold_deg));
+  if (!(near_contact_mm >= 0.0 && std::isfinite(near_contact_mm)))
+    throw InvalidParameter("SelfIntersectionParams::near_contact_mm must be >= 0, got " + std::to_string(near_contact_mm));
+  if (!(near_contact_rel >= 0.0 && near_contact_rel <= 0.01))
+    throw InvalidParameter("SelfIntersectionParams::near_contact_rel must be in [0, 0.01], got " +
+                           std::to_string(near_contact_rel));
 }
 
 namespace detail {
@@ -52,7 +58,7 @@ std::vector<int> canonical_vertices(const TriangleMesh& mesh) {
 
 namespace {
 
-enum class PairResult { kNone, kIntersect, kNearFold };
+enum class PairResult { kNone, kIntersect, kNearFold, kNearContact };
 
 struct Tri {
   Eigen::Vector3d p[3];
@@ -70,7 +76,130 @@ bool folded_below(const Eigen::Vector3d& p, const Eigen::Vector3d& q, const Eige
   return cosine > 0 && u.cross(w).norm() < tan_max * cosine;
 }
 
-PairResult test_pair(const Tri& A, const Tri& B, double tan_fold) {
+// Closest point of triangle (a, b, c) to p (Ericson, Real-Time Collision Detection §5.1.5).
+Eigen::Vector3d closest_on_triangle(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
+                                    const Eigen::Vector3d& c) {
+  const Eigen::Vector3d ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0 && d2 <= 0) return a;
+  const Eigen::Vector3d bp = p - b;
+  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0 && d4 <= d3) return b;
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) return a + ab * (d1 / (d1 - d3));
+  const Eigen::Vector3d cp = p - c;
+  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0 && d5 <= d6) return c;
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) return a + ac * (d2 / (d2 - d6));
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+  const double denom = 1.0 / (va + vb + vc);
+  return a + ab * (vb * denom) + ac * (vc * denom);
+}
+
+// Squared distance between segments p1q1 and p2q2, with the closest points (Ericson §5.1.9).
+double segment_distance2(const Eigen::Vector3d& p1, const Eigen::Vector3d& q1, const Eigen::Vector3d& p2,
+                         const Eigen::Vector3d& q2, Eigen::Vector3d& c1, Eigen::Vector3d& c2) {
+  const Eigen::Vector3d d1 = q1 - p1, d2 = q2 - p2, r = p1 - p2;
+  const double a = d1.squaredNorm(), e = d2.squaredNorm(), f = d2.dot(r);
+  double s = 0, t = 0;
+  if (a <= 0 && e <= 0) {
+  } else if (a <= 0) {
+    t = std::clamp(f / e, 0.0, 1.0);
+  } else {
+    const double c = d1.dot(r);
+    if (e <= 0) {
+      s = std::clamp(-c / a, 0.0, 1.0);
+    } else {
+      const double b = d1.dot(d2), denom = a * e - b * b;
+      s = denom > 0 ? std::clamp((b * f - c * e) / denom, 0.0, 1.0) : 0.0;
+      t = (b * s + f) / e;
+      if (t < 0) {
+        t = 0;
+        s = std::clamp(-c / a, 0.0, 1.0);
+      } else if (t > 1) {
+        t = 1;
+        s = std::clamp((b - c) / a, 0.0, 1.0);
+      }
+    }
+  }
+  c1 = p1 + d1 * s;
+  c2 = p2 + d2 * t;
+  return (c1 - c2).squaredNorm();
+}
+
+// Distance² between two disjoint triangles (the closest pair is a vertex–face or an edge–edge
+// pair), with the midpoint of the closest points.
+double triangle_distance2(const Tri& A, const Tri& B, Eigen::Vector3d& mid) {
+  double best = std::numeric_limits<double>::infinity();
+  for (int pass = 0; pass < 2; ++pass) {
+    const Tri& S = pass == 0 ? A : B;
+    const Tri& T = pass == 0 ? B : A;
+    for (int k = 0; k < 3; ++k) {
+      const Eigen::Vector3d c = closest_on_triangle(S.p[k], T.p[0], T.p[1], T.p[2]);
+      const double d = (c - S.p[k]).squaredNorm();
+      if (d < best) {
+        best = d;
+        mid = 0.5 * (c + S.p[k]);
+      }
+    }
+  }
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) {
+      Eigen::Vector3d c1, c2;
+      const double d = segment_distance2(A.p[i], A.p[(i + 1) % 3], B.p[j], B.p[(j + 1) % 3], c1, c2);
+      if (d < best) {
+        best = d;
+        mid = 0.5 * (c1 + c2);
+      }
+    }
+  return best;
+}
+
+// True when every vertex of T is farther than tol from the plane of S on the same side.
+bool beyond_plane(const Tri& S, const Tri& T, double tol) {
+  Eigen::Vector3d n = (S.p[1] - S.p[0]).cross(S.p[2] - S.p[0]);
+  const double len = n.norm();
+  if (!(len > 0)) return false;
+  n /= len;
+  const double d0 = n.dot(T.p[0] - S.p[0]), d1 = n.dot(T.p[1] - S.p[0]), d2 = n.dot(T.p[2] - S.p[0]);
+  return (d0 > tol && d1 > tol && d2 > tol) || (d0 < -tol && d1 < -tol && d2 < -tol);
+}
+
+// Two triangles sharing vertex A.p[i] == B.p[j]: nearly coplanar (planes within the angle whose
+// tangent is tan_max) and overlapping, i.e. their wedges at the shared vertex intersect once
+// projected on A's plane (each triangle lies in its wedge and contains its tip).
+bool folded_at_vertex(const Tri& A, int i, const Tri& B, int j, double tan_max) {
+  const Eigen::Vector3d na = (A.p[1] - A.p[0]).cross(A.p[2] - A.p[0]), nb = (B.p[1] - B.p[0]).cross(B.p[2] - B.p[0]);
+  const double c = std::fabs(na.dot(nb));
+  if (!(c > 0) || na.cross(nb).norm() >= tan_max * c) return false;
+  Eigen::Vector3d e1 = A.p[(i + 1) % 3] - A.p[i];
+  e1.normalize();
+  const Eigen::Vector3d e2 = na.normalized().cross(e1);
+  auto proj = [&](const Eigen::Vector3d& x) {
+    const Eigen::Vector3d d = x - A.p[i];
+    return Eigen::Vector2d(d.dot(e1), d.dot(e2));
+  };
+  auto cross2 = [](const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return a.x() * b.y() - a.y() * b.x(); };
+  Eigen::Vector2d u1 = proj(A.p[(i + 1) % 3]), u2 = proj(A.p[(i + 2) % 3]);
+  Eigen::Vector2d w1 = proj(B.p[(j + 1) % 3]), w2 = proj(B.p[(j + 2) % 3]);
+  if (cross2(u1, u2) < 0) std::swap(u1, u2);
+  if (cross2(w1, w2) < 0) std::swap(w1, w2);
+  // Strictly inside an open wedge, with a relative angular margin so that wedges that only
+  // share a side (a flat fan) do not count.
+  auto inside = [&](const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& d) {
+    const double eps = 1e-9;
+    return cross2(a, d) > eps * a.norm() * d.norm() && cross2(d, b) > eps * b.norm() * d.norm();
+  };
+  auto same_dir = [&](const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+    return a.dot(b) > 0 && std::fabs(cross2(a, b)) <= 1e-9 * a.norm() * b.norm();
+  };
+  return inside(u1, u2, w1) || inside(u1, u2, w2) || inside(w1, w2, u1) || inside(w1, w2, u2) ||
+         (same_dir(u1, w1) && same_dir(u2, w2));
+}
+
+PairResult test_pair(const Tri& A, const Tri& B, double tan_fold, double contact) {
   int sa[3], sb[3], shared = 0;
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j)
@@ -79,17 +208,23 @@ PairResult test_pair(const Tri& A, const Tri& B, double tan_fold) {
         sb[shared] = j;
         ++shared;
       }
-  if (shared == 0)
-    return triangles_intersect(A.p[0], A.p[1], A.p[2], B.p[0], B.p[1], B.p[2]) ? PairResult::kIntersect
-                                                                               : PairResult::kNone;
+  if (shared == 0) {
+    if (triangles_intersect(A.p[0], A.p[1], A.p[2], B.p[0], B.p[1], B.p[2])) return PairResult::kIntersect;
+    if (contact > 0 && !beyond_plane(A, B, contact) && !beyond_plane(B, A, contact)) {
+      Eigen::Vector3d mid;
+      if (triangle_distance2(A, B, mid) < contact * contact) return PairResult::kNearContact;
+    }
+    return PairResult::kNone;
+  }
   if (shared == 1) {
     const int i = sa[0], j = sb[0];
     const Eigen::Vector3d &a1 = A.p[(i + 1) % 3], &a2 = A.p[(i + 2) % 3];
     const Eigen::Vector3d &b1 = B.p[(j + 1) % 3], &b2 = B.p[(j + 2) % 3];
-    return segment_triangle_intersect(a1, a2, B.p[0], B.p[1], B.p[2]) ||
-                   segment_triangle_intersect(b1, b2, A.p[0], A.p[1], A.p[2])
-               ? PairResult::kIntersect
-               : PairResult::kNone;
+    if (segment_triangle_intersect(a1, a2, B.p[0], B.p[1], B.p[2]) ||
+        segment_triangle_intersect(b1, b2, A.p[0], A.p[1], A.p[2]))
+      return PairResult::kIntersect;
+    if (tan_fold > 0 && folded_at_vertex(A, i, B, j, tan_fold)) return PairResult::kNearContact;
+    return PairResult::kNone;
   }
   if (shared == 2) {
     const Eigen::Vector3d& p = A.p[sa[0]];
@@ -152,7 +287,21 @@ SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const s
   params.validate();
   Stopwatch watch;
   SelfIntersectionReport rep;
-  const AabbTree tree(mesh, use_face);
+  // The near-contact distance, relative to the diagonal of the tested faces' bounding box.
+  double diagonal = 0.0;
+  {
+    Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+    for (std::size_t f = 0; f < use_face.size(); ++f)
+      if (use_face[f])
+        for (int v : mesh.triangles[f]) {
+          lo = lo.cwiseMin(mesh.vertices[v]);
+          hi = hi.cwiseMax(mesh.vertices[v]);
+        }
+    if (lo.x() <= hi.x()) diagonal = (hi - lo).norm();
+  }
+  const double contact = std::max(params.near_contact_mm, params.near_contact_rel * diagonal);
+  rep.near_contact_distance_mm = contact;
+  const AabbTree tree(mesh, use_face, 0.5 * contact);
   rep.faces_tested = tree.items().size();
   auto tri = [&](int f) {
     Tri t;
@@ -173,7 +322,7 @@ SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const s
     Local& local = locals.local();
     ++local.candidates;
     if (f > g) std::swap(f, g);
-    const PairResult res = test_pair(tri(f), tri(g), tan_fold);
+    const PairResult res = test_pair(tri(f), tri(g), tan_fold, contact);
     if (res != PairResult::kNone) local.hits.push_back({f, g, res});
   });
   std::vector<Hit> hits;
@@ -191,6 +340,14 @@ SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const s
                                  params.max_examples);
       involved.push_back(h.f);
       involved.push_back(h.g);
+    } else if (h.kind == PairResult::kNearContact) {
+      int shared = -1;
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j)
+          if (A.id[i] == B.id[j]) shared = mesh.triangles[h.f][i];
+      Eigen::Vector3d where = shared >= 0 ? mesh.vertices[shared] : Eigen::Vector3d::Zero();
+      if (shared < 0) triangle_distance2(A, B, where);
+      rep.near_contacts.add(Location{{h.f, h.g}, {shared, -1}, where}, params.max_examples);
     } else {
       int shared[2] = {-1, -1}, n = 0;
       for (int i = 0; i < 3; ++i)
@@ -236,6 +393,8 @@ SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const S
 nlohmann::json to_json(const SelfIntersectionReport& r) {
   return {{"intersecting_pairs", to_json(r.intersecting_pairs)},
           {"near_folds", to_json(r.near_folds)},
+          {"near_contacts", to_json(r.near_contacts)},
+          {"near_contact_distance_mm", r.near_contact_distance_mm},
           {"faces_involved", r.faces_involved},
           {"candidate_pairs", r.candidate_pairs},
           {"faces_tested", r.faces_tested},

@@ -6,7 +6,8 @@
 /// (coplanar, third vertices on the same side); pairs that share one vertex intersect when an
 /// opposite edge of one meets the other (this covers the coplanar overlap case too); vertices
 /// at identical positions count as shared. Also finds near folds: edge-adjacent pairs whose
-/// dihedral opening angle is below a tolerance (TetGen rejects those at 0.1°).
+/// dihedral opening angle is below a tolerance (TetGen rejects those at 0.1°), and near contacts:
+/// non-adjacent pairs closer than a distance tolerance, or vertex-adjacent pairs folded onto each other.
 
 #include "check/findings.h"
 #include "core/mesh.h"
@@ -25,6 +26,13 @@ struct SelfIntersectionParams {
   /// continuation) is in (0, near_fold_deg) are reported as near self-intersections. TetGen's
   /// tolerance is 0.1°. In [0, 90]; 0 disables the near-fold check.
   double near_fold_deg = 0.1;
+  /// Near contacts: faces that share no vertex and do not intersect but come closer than the
+  /// larger of near_contact_mm and near_contact_rel × the bounding-box diagonal (TetGen's
+  /// coplanarity tolerance is relative, 1e-8 by default; the default here is a wider margin).
+  /// Pairs sharing one vertex are near contacts when their planes are within near_fold_deg and
+  /// they overlap (their wedges at the shared vertex intersect: one folded onto the other).
+  double near_contact_mm = 0.0;   ///< absolute distance, ≥ 0
+  double near_contact_rel = 1e-6; ///< relative to the bounding-box diagonal, [0, 0.01]; both 0 disables
   std::size_t max_examples = 10;  ///< located examples kept per finding
   /// \throws InvalidParameter naming the field when out of range.
   void validate() const;
@@ -35,6 +43,10 @@ struct SelfIntersectionReport {
   Finding intersecting_pairs;  ///< face pairs (faces[0] < faces[1]) with a common point that is
                                ///< not a shared vertex or edge; position = a point of the intersection
   Finding near_folds;          ///< edge-adjacent pairs folded to less than near_fold_deg (not intersecting)
+  Finding near_contacts;       ///< non-intersecting pairs closer than the near-contact distance (no shared
+                               ///< vertex), or sharing one vertex, nearly coplanar and overlapping;
+                               ///< position = the midpoint of the closest points / the shared vertex
+  double near_contact_distance_mm = 0.0;  ///< the distance tolerance that was applied
   std::size_t faces_involved = 0;     ///< distinct faces in intersecting pairs
   std::size_t candidate_pairs = 0;    ///< box-overlapping pairs given to the exact test
   std::size_t faces_tested = 0;       ///< faces in the tree (valid, finite, non-degenerate, not duplicate)

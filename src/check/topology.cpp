@@ -223,6 +223,7 @@ TopologyReport detail::topology(const TriangleMesh& mesh, const TopologyParams& 
       while (h >= 0) {
         used[h] = 1;
         loop.push_back(h);
+        hole.vertices.push_back(rim[h].from);
         ++hole.edges;
         hole.perimeter_mm += (mesh.vertices[rim[h].to] - mesh.vertices[rim[h].from]).norm();
         if (rim[h].to == hole.first_vertex) break;

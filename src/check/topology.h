@@ -24,6 +24,8 @@ struct Hole {
   double perimeter_mm = 0.0;     ///< sum of their lengths
   int first_vertex = -1;         ///< a vertex on the loop
   Eigen::Vector3d position_mm = Eigen::Vector3d::Zero();  ///< that vertex's position
+  std::vector<int> vertices;     ///< the loop's vertices in the direction of their faces' half-edges
+                                 ///< (a filling patch runs the other way); not in to_json()
 };
 
 /// Per connected component (faces connected through shared edges).

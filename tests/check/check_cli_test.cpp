@@ -105,7 +105,7 @@ TEST(CheckCli, AgreesWithAdmesh) {
   const auto dir = test::scratch_dir();
   int compared = 0;
   for (const auto& dc : test::defect_corpus()) {
-    if (dc.name == "nan_vertex") continue;  // not representable for the readers
+    if (test::not_representable_in_stl(dc)) continue;
     const auto file = dir / (dc.name + ".stl");
     test::write_ascii_stl(file.string(), dc.mesh);
     const CliResult r = check_file(file);
@@ -132,7 +132,7 @@ TEST(CheckCli, AgreesWithPrusaSlicer) {
   CTMESH_REQUIRE_PROGRAM("prusa-slicer");
   const auto dir = test::scratch_dir();
   for (const auto& dc : test::defect_corpus()) {
-    if (dc.name == "nan_vertex") continue;
+    if (test::not_representable_in_stl(dc)) continue;
     const auto file = dir / (dc.name + ".stl");
     test::write_ascii_stl(file.string(), dc.mesh);
     const CliResult r = check_file(file);
@@ -164,7 +164,7 @@ TEST(CheckCli, FemGatePassImpliesTetgenAccepts) {
   cases.push_back({"fine_sphere", test::icosphere(10, 8), {}});
   int fem_passes = 0, intersecting = 0;
   for (const auto& dc : cases) {
-    if (dc.name == "nan_vertex") continue;
+    if (test::not_representable_in_stl(dc)) continue;
     const auto file = dir / (dc.name + ".stl");
     test::write_ascii_stl(file.string(), dc.mesh);
     const CliResult r = check_file(file, check::Profile::kFem);

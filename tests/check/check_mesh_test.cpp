@@ -40,6 +40,8 @@ std::set<std::string> checks_fired(const CheckReport& r) {
   add("tiny_shells", r.tiny_shells);
   add("self_intersections", r.self_intersections.intersecting_pairs);
   add("near_folds", r.self_intersections.near_folds);
+  add("near_contacts", r.self_intersections.near_contacts);
+  if (r.empty()) s.insert("empty");
   return s;
 }
 
@@ -56,7 +58,14 @@ TEST(CheckMesh, DefectCorpusEachFoundByExactlyTheRightCheck) {
     const CheckReport r = check_mesh(dc.mesh);
     EXPECT_EQ(join(checks_fired(r)), join(dc.expected)) << dc.name;
     const GateResult g = apply_gate(r, GateParams::for_profile(Profile::kPrint));
-    EXPECT_EQ(g.passed, dc.expected.empty()) << dc.name;
+    EXPECT_EQ(g.passed, !test::fails_print_gate(dc)) << dc.name;
+    // fem adds the near rules: a corpus case fails it iff it has any defect.
+    const GateParams fem_structure = [] {
+      GateParams f = GateParams::for_profile(Profile::kFem);
+      f.min_radius_ratio = f.min_radius_ratio_p5 = f.min_angle_deg = 0;
+      return f;
+    }();
+    EXPECT_EQ(apply_gate(r, fem_structure).passed, dc.expected.empty()) << dc.name;
   }
 }
 
@@ -170,6 +179,43 @@ TEST(CheckMesh, NearFoldAndExactFold) {
   EXPECT_EQ(check_mesh(m).self_intersections.intersecting_pairs.count, 0u);
 }
 
+TEST(CheckMesh, NearContacts) {
+  // Two faces sharing the origin: A in z = 0, B tilted by ≈ 0.006° and inside A's wedge (its
+  // sides at 16.7° and 73.3°, A's at 0° and 90°). They meet only at the origin.
+  TriangleMesh m;
+  m.vertices = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {1, 0.3, 1e-4}, {0.3, 1, 1e-4}};
+  m.triangles = {{0, 1, 2}, {0, 3, 4}};
+  CheckReport r = check_mesh(m);
+  EXPECT_EQ(r.self_intersections.intersecting_pairs.count, 0u);
+  ASSERT_EQ(r.self_intersections.near_contacts.count, 1u);
+  EXPECT_EQ(r.self_intersections.near_contacts.examples[0].vertices[0], 0);
+  EXPECT_FALSE(apply_gate(r, GateParams::for_profile(Profile::kFem)).violations.empty());
+  // Tilted by ≈ 1°: no longer near (tolerance 0.1°).
+  m.vertices[3].z() = m.vertices[4].z() = 0.0227;
+  EXPECT_EQ(check_mesh(m).self_intersections.near_contacts.count, 0u);
+  // A flat fan (coplanar, wedges side by side) is fine.
+  m.vertices[3] = {0, 1, 0};
+  m.vertices[4] = {-1, 0, 0};
+  m.triangles[1] = {0, 2, 4};
+  EXPECT_EQ(check_mesh(m).self_intersections.near_contacts.count, 0u);
+
+  // Disjoint faces: parallel squares' triangles 1 µm apart (diagonal ≈ 1.4 mm, so the default
+  // distance is 1.4e-6 mm) are near; 10 µm apart they are not; the absolute field overrides.
+  TriangleMesh d;
+  d.vertices = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0.2, 0.2, 1e-6}, {0.8, 0.2, 1e-6}, {0.2, 0.8, 1e-6}};
+  d.triangles = {{0, 1, 2}, {3, 4, 5}};
+  r = check_mesh(d);
+  ASSERT_EQ(r.self_intersections.near_contacts.count, 1u);
+  EXPECT_NEAR(r.self_intersections.near_contacts.examples[0].position_mm.z(), 0.5e-6, 1e-9);
+  for (int v = 3; v < 6; ++v) d.vertices[v].z() = 1e-5;
+  EXPECT_EQ(check_mesh(d).self_intersections.near_contacts.count, 0u);
+  CheckParams wide;
+  wide.near_contact_mm = 1e-4;
+  EXPECT_EQ(check_mesh(d, wide).self_intersections.near_contacts.count, 1u);
+  wide.near_contact_rel = 0.5;
+  EXPECT_THROW(check_mesh(d, wide), InvalidParameter);
+}
+
 TEST(CheckMesh, DegenerateFacesAndStatistics) {
   TriangleMesh m;
   m.vertices = {{0, 0, 0}, {1, 0, 0}, {0.5, std::sqrt(3.0) / 2, 0}, {3, 0, 0}, {4, 0, 0}, {5, 1e-5, 0}};
@@ -258,6 +304,8 @@ TEST(Gate, DocumentedDefaults) {
   const CheckParams c;
   EXPECT_TRUE(c.self_intersections);
   EXPECT_EQ(c.near_fold_deg, 0.1);
+  EXPECT_EQ(c.near_contact_mm, 0.0);
+  EXPECT_EQ(c.near_contact_rel, 1e-6);
   EXPECT_EQ(c.degenerate_radius_ratio, 1e-3);
   EXPECT_EQ(c.degenerate_area_mm2, 1e-10);
   EXPECT_EQ(c.tiny_shell_volume_mm3, 1.0);
@@ -268,6 +316,7 @@ TEST(Gate, DocumentedDefaults) {
   EXPECT_EQ(f.min_radius_ratio_p5, 0.4);
   EXPECT_EQ(f.min_angle_deg, 5.0);
   EXPECT_TRUE(f.require_no_near_folds);
+  EXPECT_TRUE(f.require_no_near_contacts);
   const GateParams p = GateParams::for_profile(Profile::kPrint);
   EXPECT_EQ(p.min_radius_ratio, 0.0);
   EXPECT_FALSE(p.require_no_near_folds);

@@ -40,6 +40,14 @@ void write_ascii_stl(const std::string& path, const TriangleMesh& mesh) {
   std::fclose(f);
 }
 
+bool fails_print_gate(const DefectCase& c) {
+  for (const auto& e : c.expected)
+    if (e != "near_contacts" && e != "near_folds") return true;
+  return false;
+}
+
+bool not_representable_in_stl(const DefectCase& c) { return c.name == "nan_vertex" || c.name == "empty"; }
+
 std::vector<DefectCase> defect_corpus() {
   std::vector<DefectCase> c;
   const TriangleMesh sphere = icosphere(10.0, 4);  // 320 faces, 162 vertices, r = 10 mm
@@ -107,6 +115,11 @@ std::vector<DefectCase> defect_corpus() {
     m.vertices[7] = Eigen::Vector3d(std::numeric_limits<double>::quiet_NaN(), 0, 0);
     c.push_back({"nan_vertex", m, {"non_finite_vertices"}});
   }
+  c.push_back({"empty", TriangleMesh{}, {"empty"}});
+  // Two cubes [0,2]³ and [2 + 2e-6, 4]×[0.5,1.5]×[0.5,1.5]: 2 µm apart, below the near-contact
+  // distance 1e-6 × the 4.5 mm diagonal, no shared vertex, no intersection. TetGen's own
+  // tolerance is tighter, so this one is only what the fem gate refuses.
+  c.push_back({"near_contact", concat(cube(2.0), box({2.0 + 2e-6, 0.5, 0.5}, {4, 1.5, 1.5})), {"near_contacts"}});
   return c;
 }
 

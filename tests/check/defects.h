@@ -19,8 +19,15 @@ struct DefectCase {
 };
 
 /// hole, flipped_patch, duplicate_face, bow_tie, fin, overlapping_shells, fold, t_junction,
-/// tiny_shell, inward_shell, nan_vertex; plus clean shapes with an empty expectation.
+/// tiny_shell, inward_shell, nan_vertex, empty, near_contact; plus clean shapes with
+/// an empty expectation.
 std::vector<DefectCase> defect_corpus();
+
+/// True when the case's expected checks fail the print gate (near contacts only fail fem).
+bool fails_print_gate(const DefectCase& c);
+
+/// True for the cases an STL file cannot carry (NaN coordinates, no faces at all).
+bool not_representable_in_stl(const DefectCase& c);
 
 /// Removes vertices no face references (renumbering the faces).
 TriangleMesh compact(const TriangleMesh& mesh);

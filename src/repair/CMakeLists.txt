@@ -1,0 +1,4 @@
+ctmesh_add_library(repair
+  hole_filling.cpp
+  repair.cpp)
+target_link_libraries(ctmesh_repair PUBLIC ctmesh::core ctmesh::check nlohmann_json::nlohmann_json)

@@ -1,0 +1,721 @@
+// repair_mesh(): check, fix the first kind of defect found, check again. One kind per round keeps
+// every fix simple (it reads indices of a fresh report) and makes the order of fixes explicit.
+// Faces keep their order through every fix (removals compact, additions append), and merged or
+// removed vertices are only dropped at the end, so that the result is a function of the input.
+#include "repair/repair.h"
+
+#include "check/edge_table.h"
+#include "check/measures.h"
+#include "core/errors.h"
+#include "core/timer.h"
+#include "repair/hole_filling.h"
+
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+#include <set>
+#include <sstream>
+#include <unordered_map>
+#include <utility>
+
+namespace ctmesh::repair {
+
+void RepairParams::validate() const {
+  auto bad = [](const std::string& field, double v, const std::string& range) {
+    throw InvalidParameter("RepairParams::" + field + " must be " + range + ", got " + std::to_string(v));
+  };
+  if (!(merge_tolerance_mm >= 0 && std::isfinite(merge_tolerance_mm))) bad("merge_tolerance_mm", merge_tolerance_mm, ">= 0");
+  if (!(max_hole_perimeter_mm >= 0 && !std::isnan(max_hole_perimeter_mm)))
+    bad("max_hole_perimeter_mm", max_hole_perimeter_mm, ">= 0");
+  if (!(min_component_volume_mm3 >= 0 && std::isfinite(min_component_volume_mm3)))
+    bad("min_component_volume_mm3", min_component_volume_mm3, ">= 0");
+  if (!(min_component_fraction >= 0 && min_component_fraction < 1))
+    bad("min_component_fraction", min_component_fraction, "in [0, 1)");
+  if (max_self_intersection_rounds < 0 || max_self_intersection_rounds > 20)
+    bad("max_self_intersection_rounds", max_self_intersection_rounds, "in [0, 20]");
+  if (neighbourhood_rings < 0 || neighbourhood_rings > 10) bad("neighbourhood_rings", neighbourhood_rings, "in [0, 10]");
+  if (fairing_iterations < 0 || fairing_iterations > 1000) bad("fairing_iterations", fairing_iterations, "in [0, 1000]");
+  check.validate();
+}
+
+namespace {
+
+using check::CheckReport;
+using check::Finding;
+
+std::pair<int, int> key(int a, int b) { return a < b ? std::make_pair(a, b) : std::make_pair(b, a); }
+
+struct EdgeHash {
+  std::size_t operator()(const std::pair<int, int>& e) const {
+    return std::hash<long long>()((static_cast<long long>(e.first) << 32) ^ static_cast<unsigned>(e.second));
+  }
+};
+
+// Vertex → faces over all faces (every face is valid once the first fixes have run).
+struct VertexFaces {
+  std::vector<int> offset, faces;
+  VertexFaces(const TriangleMesh& m) {
+    std::vector<std::uint8_t> use(m.triangles.size(), 0);
+    for (std::size_t f = 0; f < m.triangles.size(); ++f) use[f] = check::detail::face_is_valid(m.triangles[f], m.vertices.size());
+    check::detail::build_vertex_faces(m, use, offset, faces);
+  }
+  template <class F>
+  void each(int v, F&& f) const {
+    for (int k = offset[v]; k < offset[v + 1]; ++k) f(faces[k]);
+  }
+};
+
+bool has(const std::array<int, 3>& t, int v) { return t[0] == v || t[1] == v || t[2] == v; }
+
+// Removes faces with dead[f] set, keeping the order of the others; returns how many.
+std::size_t remove_faces(TriangleMesh& m, const std::vector<std::uint8_t>& dead) {
+  std::size_t out = 0, removed = 0;
+  for (std::size_t f = 0; f < m.triangles.size(); ++f) {
+    if (dead[f]) {
+      ++removed;
+      continue;
+    }
+    m.triangles[out++] = m.triangles[f];
+  }
+  m.triangles.resize(out);
+  return removed;
+}
+
+std::vector<int> all_faces(const Finding& f, int slot = 0) {
+  std::vector<int> out;
+  for (const auto& l : f.examples)
+    if (l.faces[slot] >= 0) out.push_back(l.faces[slot]);
+  return out;
+}
+
+class Repairer {
+ public:
+  Repairer(const TriangleMesh& input, const RepairParams& p) : m_(input), p_(p) {
+    cp_ = p.check;
+    cp_.tiny_shell_volume_mm3 = p.min_component_volume_mm3;
+    cp_.tiny_shell_fraction = p.min_component_fraction;
+    cp_.max_examples = std::numeric_limits<std::size_t>::max();
+    cp_.self_intersections = true;
+    gate_ = check::GateParams::for_profile(p.profile);
+    gate_.min_radius_ratio = gate_.min_radius_ratio_p5 = gate_.min_angle_deg = 0.0;  // not repaired
+    origin_.resize(m_.vertices.size());
+    std::iota(origin_.begin(), origin_.end(), 0);
+  }
+
+  RepairReport& report() { return r_; }
+  TriangleMesh& mesh() { return m_; }
+
+  void run() {
+    bool merged = false;
+    const std::size_t max_rounds = 200;
+    std::set<std::pair<int, int>> input_rim;
+    bool first = true;
+    TriangleMesh snapshot;
+    std::vector<int> snapshot_origin;
+    bool in_si = false;
+    for (; r_.rounds < max_rounds; ++r_.rounds) {
+      const CheckReport rep = check::check_mesh(m_, cp_);
+      const check::GateResult g = check::apply_gate(rep, gate_);
+      if (first) {
+        for (const auto& l : rep.topology.boundary_edges.examples) input_rim.insert(key(l.vertices[0], l.vertices[1]));
+        first = false;
+      }
+      if (in_si && !has_self_intersections(rep)) in_si = false;
+      if (g.passed) return;
+      if (fix_invalid(rep)) continue;
+      if (!merged) {
+        merged = true;
+        if (merge_vertices()) continue;
+      }
+      if (fix_duplicates(rep)) continue;
+      if (fix_fins(rep)) continue;
+      if (split_vertices(rep)) continue;
+      if (split_t_junctions(rep)) continue;
+      if (fix_degenerate(rep)) continue;
+      if (has_self_intersections(rep) && p_.max_self_intersection_rounds > 0 && !si_given_up_) {
+        if (!in_si && r_.self_intersection_rounds == 0) {
+          snapshot = m_;
+          snapshot_origin = origin_;
+          si_removed_before_ = r_.self_intersecting_faces_removed;
+        }
+        // Holes from the last removal are filled first; a round only starts on a closed surface.
+        if (fill_holes(rep, input_rim)) {
+          in_si = true;
+          continue;
+        }
+        if (static_cast<int>(r_.self_intersection_rounds) < p_.max_self_intersection_rounds) {
+          remove_self_intersections(rep);
+          in_si = true;
+          continue;
+        }
+        // Out of rounds: undo them, and leave the intersections to the report.
+        m_ = snapshot;
+        origin_ = snapshot_origin;
+        r_.self_intersections_unresolved = true;
+        r_.self_intersecting_faces_removed = si_removed_before_;
+        r_.holes_filled = holes_before_si_;
+        r_.hole_faces_added = hole_faces_before_si_;
+        r_.hole_vertices_added = hole_vertices_before_si_;
+        si_given_up_ = true;
+        continue;
+      }
+      if (fill_holes(rep, input_rim)) continue;
+      if (orient(rep)) continue;
+      if (flip_inward(rep)) continue;
+      if (remove_tiny(rep)) continue;
+      local_pairs(rep, &r_.shell_intersections_left);
+      return;  // nothing more can be fixed
+    }
+  }
+
+  void finish() {
+    // Drop unreferenced vertices, keeping the order of the others.
+    std::vector<int> map(m_.vertices.size(), -1);
+    for (const auto& t : m_.triangles)
+      for (int v : t) map[v] = 0;
+    int next = 0;
+    std::vector<Eigen::Vector3d> kept;
+    for (std::size_t v = 0; v < m_.vertices.size(); ++v)
+      if (map[v] == 0) {
+        map[v] = next++;
+        kept.push_back(m_.vertices[v]);
+      }
+    r_.unreferenced_vertices_removed = m_.vertices.size() - kept.size();
+    m_.vertices = std::move(kept);
+    for (auto& t : m_.triangles)
+      for (int& v : t) v = map[v];
+  }
+
+  check::GateParams gate_;
+  check::CheckParams cp_;
+
+ private:
+  // Self-intersecting (and, if asked, nearly intersecting) pairs within one component: folds,
+  // which a local re-meshing resolves. Pairs between two components (overlapping or touching
+  // shells) need a boolean union, which this repair does not do: they are only reported.
+  std::vector<std::array<int, 2>> local_pairs(const CheckReport& rep, std::size_t* between = nullptr) const {
+    std::vector<std::array<int, 2>> out;
+    const auto& comp = rep.topology.components.face_component;
+    std::size_t other = 0;
+    auto take = [&](const Finding& f) {
+      for (const auto& l : f.examples) {
+        if (l.faces[0] < 0 || l.faces[1] < 0) continue;
+        if (comp[l.faces[0]] == comp[l.faces[1]])
+          out.push_back(l.faces);
+        else
+          ++other;
+      }
+    };
+    const auto& s = rep.self_intersections;
+    take(s.intersecting_pairs);
+    if (p_.resolve_near_self_intersections) {
+      if (gate_.require_no_near_folds) take(s.near_folds);
+      if (gate_.require_no_near_contacts) take(s.near_contacts);
+    }
+    if (between) *between = other;
+    return out;
+  }
+  bool has_self_intersections(const CheckReport& rep) const { return !local_pairs(rep).empty(); }
+
+  // Out-of-range or repeated indices, and faces on non-finite vertices.
+  bool fix_invalid(const CheckReport& rep) {
+    const auto& t = rep.topology;
+    if (t.out_of_range_faces.count + t.repeated_index_faces.count + rep.non_finite_vertices.count == 0) return false;
+    std::vector<std::uint8_t> dead(m_.triangles.size(), 0), bad_vertex(m_.vertices.size(), 0);
+    for (int f : all_faces(t.out_of_range_faces)) dead[f] = 1;
+    for (int f : all_faces(t.repeated_index_faces)) dead[f] = 1;
+    for (const auto& l : rep.non_finite_vertices.examples) bad_vertex[l.vertices[0]] = 1;
+    for (std::size_t f = 0; f < m_.triangles.size(); ++f)
+      if (!dead[f])
+        for (int v : m_.triangles[f]) dead[f] = dead[f] || bad_vertex[v];
+    const std::size_t n = remove_faces(m_, dead);
+    r_.invalid_faces_removed += n;
+    return n > 0;  // a non-finite vertex no face uses any more is dropped at the end
+  }
+
+  // Single-linkage clustering of vertices within the tolerance over a hash grid of that cell
+  // size; every cluster maps to its lowest vertex.
+  bool merge_vertices() {
+    const int nv = static_cast<int>(m_.vertices.size());
+    check::detail::UnionFind uf(nv);
+    const double tol = p_.merge_tolerance_mm;
+    if (tol == 0.0) {
+      const auto canon = check::detail::canonical_vertices(m_);
+      for (int v = 0; v < nv; ++v) uf.unite(v, canon[v]);
+    } else {
+      struct CellHash {
+        std::size_t operator()(const std::array<long long, 3>& c) const {
+          return static_cast<std::size_t>(c[0] * 73856093LL ^ c[1] * 19349663LL ^ c[2] * 83492791LL);
+        }
+      };
+      std::unordered_map<std::array<long long, 3>, std::vector<int>, CellHash> grid;
+      auto cell = [tol](const Eigen::Vector3d& p) {
+        return std::array<long long, 3>{static_cast<long long>(std::floor(p.x() / tol)),
+                                        static_cast<long long>(std::floor(p.y() / tol)),
+                                        static_cast<long long>(std::floor(p.z() / tol))};
+      };
+      for (int v = 0; v < nv; ++v)
+        if (m_.vertices[v].allFinite()) grid[cell(m_.vertices[v])].push_back(v);
+      for (int v = 0; v < nv; ++v) {
+        if (!m_.vertices[v].allFinite()) continue;
+        const auto c = cell(m_.vertices[v]);
+        for (long long dx = -1; dx <= 1; ++dx)
+          for (long long dy = -1; dy <= 1; ++dy)
+            for (long long dz = -1; dz <= 1; ++dz) {
+              auto it = grid.find({c[0] + dx, c[1] + dy, c[2] + dz});
+              if (it == grid.end()) continue;
+              for (int w : it->second)
+                if (w > v && (m_.vertices[w] - m_.vertices[v]).norm() <= tol) uf.unite(v, w);
+            }
+      }
+    }
+    // Representative = lowest index of the cluster.
+    std::vector<int> lowest(nv, -1);
+    for (int v = 0; v < nv; ++v) {
+      const int root = uf.find(v);
+      if (lowest[root] < 0) lowest[root] = v;
+    }
+    std::size_t merged = 0;
+    std::vector<std::uint8_t> used(nv, 0);
+    for (const auto& t : m_.triangles)
+      for (int v : t) used[v] = 1;
+    std::vector<int> map(nv);
+    for (int v = 0; v < nv; ++v) {
+      map[v] = lowest[uf.find(v)];
+      if (map[v] != v && used[v]) ++merged;
+    }
+    if (merged == 0) return false;
+    for (auto& t : m_.triangles)
+      for (int& v : t) v = map[v];
+    r_.vertices_merged += merged;
+    return true;
+  }
+
+  bool fix_duplicates(const CheckReport& rep) {
+    if (rep.topology.duplicate_faces.count == 0) return false;
+    std::vector<std::uint8_t> dead(m_.triangles.size(), 0);
+    for (int f : all_faces(rep.topology.duplicate_faces)) dead[f] = 1;
+    r_.duplicate_faces_removed += remove_faces(m_, dead);
+    return true;
+  }
+
+  // Non-manifold edges: remove the faces on the edge that have a boundary edge (dangling fins);
+  // if more than two faces remain, remove all of them (the hole is filled later).
+  bool fix_fins(const CheckReport& rep) {
+    if (rep.topology.non_manifold_edges.count == 0) return false;
+    std::unordered_map<std::pair<int, int>, int, EdgeHash> rim;
+    for (const auto& l : rep.topology.boundary_edges.examples) rim[key(l.vertices[0], l.vertices[1])] = 1;
+    const VertexFaces vf(m_);
+    std::vector<std::uint8_t> dead(m_.triangles.size(), 0);
+    for (const auto& l : rep.topology.non_manifold_edges.examples) {
+      const int a = l.vertices[0], b = l.vertices[1];
+      std::vector<int> on_edge, dangling;
+      vf.each(a, [&](int f) {
+        if (!has(m_.triangles[f], b)) return;
+        on_edge.push_back(f);
+        const auto& t = m_.triangles[f];
+        for (int k = 0; k < 3; ++k)
+          if (rim.count(key(t[k], t[(k + 1) % 3]))) {
+            dangling.push_back(f);
+            break;
+          }
+      });
+      if (on_edge.size() - dangling.size() <= 2) {
+        for (int f : dangling) dead[f] = 1;
+      } else {
+        for (int f : on_edge) dead[f] = 1;
+      }
+    }
+    const std::size_t n = remove_faces(m_, dead);
+    r_.fin_faces_removed += n;
+    return n > 0;
+  }
+
+  // One vertex per fan: the fan with the lowest face keeps the vertex, the others get copies.
+  bool split_vertices(const CheckReport& rep) {
+    if (rep.topology.non_manifold_vertices.count == 0) return false;
+    const VertexFaces vf(m_);
+    std::size_t added = 0;
+    for (const auto& l : rep.topology.non_manifold_vertices.examples) {
+      const int v = l.vertices[0];
+      std::vector<int> fs;
+      vf.each(v, [&](int f) { fs.push_back(f); });
+      std::sort(fs.begin(), fs.end());
+      check::detail::UnionFind uf(static_cast<int>(fs.size()));
+      for (std::size_t i = 0; i < fs.size(); ++i)
+        for (std::size_t j = i + 1; j < fs.size(); ++j) {
+          const auto &s = m_.triangles[fs[i]], &t = m_.triangles[fs[j]];
+          for (int w : s)
+            if (w != v && has(t, w)) uf.unite(static_cast<int>(i), static_cast<int>(j));
+        }
+      std::vector<int> label;
+      const int fans = uf.labels(label);
+      for (int fan = 1; fan < fans; ++fan) {
+        const int copy = static_cast<int>(m_.vertices.size());
+        m_.vertices.push_back(m_.vertices[v]);
+        origin_.push_back(origin_[v]);
+        for (std::size_t i = 0; i < fs.size(); ++i)
+          if (label[i] == fan)
+            for (int& x : m_.triangles[fs[i]])
+              if (x == v) x = copy;
+        ++added;
+      }
+    }
+    r_.vertices_split += added;
+    return added > 0;
+  }
+
+  // A T-junction vertex v inside the edge a → b of face (a, b, c): split into (a, v, c), (v, b, c).
+  bool split_t_junctions(const CheckReport& rep) {
+    if (rep.topology.t_junctions.count == 0) return false;
+    std::vector<std::uint8_t> touched(m_.triangles.size(), 0);
+    std::size_t n = 0;
+    for (const auto& l : rep.topology.t_junctions.examples) {
+      const int f = l.faces[0], v = l.vertices[0], a = l.vertices[1];
+      if (f < 0 || touched[f]) continue;
+      const auto t = m_.triangles[f];
+      const int i = t[0] == a ? 0 : (t[1] == a ? 1 : (t[2] == a ? 2 : -1));
+      if (i < 0) continue;
+      const int b = t[(i + 1) % 3], c = t[(i + 2) % 3];
+      touched[f] = 1;
+      m_.triangles[f] = {a, v, c};
+      m_.triangles.push_back({v, b, c});
+      touched.push_back(1);
+      ++n;
+    }
+    r_.t_junctions_split += n;
+    return n > 0;
+  }
+
+  // Needles (a side below 1/10 of the longest): collapse the shortest side into its lower
+  // vertex. Caps: remove the face with its edge neighbours; the hole is refilled.
+  bool fix_degenerate(const CheckReport& rep) {
+    if (rep.degenerate_faces.count == 0) return false;
+    const VertexFaces vf(m_);
+    std::vector<int> map(m_.vertices.size());
+    std::iota(map.begin(), map.end(), 0);
+    std::vector<std::uint8_t> locked(m_.vertices.size(), 0), dead(m_.triangles.size(), 0);
+    std::size_t collapsed = 0;
+    for (int f : all_faces(rep.degenerate_faces)) {
+      const auto& t = m_.triangles[f];
+      double len[3];
+      for (int k = 0; k < 3; ++k) len[k] = (m_.vertices[t[(k + 1) % 3]] - m_.vertices[t[k]]).norm();
+      const int s = static_cast<int>(std::min_element(len, len + 3) - len);
+      const double longest = *std::max_element(len, len + 3);
+      if (len[s] < 0.1 * longest || longest == 0.0) {
+        const int a = t[s], b = t[(s + 1) % 3];
+        if (locked[a] || locked[b]) continue;
+        locked[a] = locked[b] = 1;
+        map[std::max(a, b)] = std::min(a, b);
+        ++collapsed;
+      } else {
+        dead[f] = 1;
+        for (int k = 0; k < 3; ++k) {
+          const int a = t[k], b = t[(k + 1) % 3];
+          vf.each(a, [&](int g) {
+            if (has(m_.triangles[g], b)) dead[g] = 1;
+          });
+        }
+      }
+    }
+    for (auto& t : m_.triangles)
+      for (int& v : t) v = map[v];
+    r_.degenerate_edges_collapsed += collapsed;
+    const std::size_t removed = remove_faces(m_, dead);
+    r_.degenerate_faces_removed += removed;
+    return collapsed + removed > 0;
+  }
+
+  // Faces of intersecting (and, if asked, nearly intersecting) pairs plus a vertex-ring
+  // neighbourhood that grows with every round.
+  void remove_self_intersections(const CheckReport& rep) {
+    if (r_.self_intersection_rounds == 0) {
+      holes_before_si_ = r_.holes_filled;
+      hole_faces_before_si_ = r_.hole_faces_added;
+      hole_vertices_before_si_ = r_.hole_vertices_added;
+    }
+    std::vector<std::uint8_t> dead(m_.triangles.size(), 0);
+    for (const auto& pair : local_pairs(rep)) dead[pair[0]] = dead[pair[1]] = 1;
+    const int rings = p_.neighbourhood_rings + static_cast<int>(r_.self_intersection_rounds);
+    const VertexFaces vf(m_);
+    for (int ring = 0; ring < rings; ++ring) {
+      std::vector<std::uint8_t> ring_vertex(m_.vertices.size(), 0);
+      for (std::size_t f = 0; f < m_.triangles.size(); ++f)
+        if (dead[f])
+          for (int v : m_.triangles[f]) ring_vertex[v] = 1;
+      for (std::size_t v = 0; v < m_.vertices.size(); ++v)
+        if (ring_vertex[v]) vf.each(static_cast<int>(v), [&](int g) { dead[g] = 1; });
+    }
+    r_.self_intersecting_faces_removed += remove_faces(m_, dead);
+    ++r_.self_intersection_rounds;
+  }
+
+  // Fills the loops the repair opened, and the input's loops up to the perimeter limit.
+  bool fill_holes(const CheckReport& rep, const std::set<std::pair<int, int>>& input_rim) {
+    if (rep.topology.holes.empty()) return false;
+    std::unordered_map<std::pair<int, int>, int, EdgeHash> edges;  // undirected edge → a face
+    for (std::size_t f = 0; f < m_.triangles.size(); ++f) {
+      const auto& t = m_.triangles[f];
+      for (int k = 0; k < 3; ++k) edges[key(t[k], t[(k + 1) % 3])] = static_cast<int>(f);
+    }
+    const VertexFaces vf(m_);
+    auto has_edge = [&edges](int a, int b) { return edges.count(key(a, b)) > 0; };
+    detail::FillParams fp;
+    fp.min_radius_ratio = std::max(cp_.degenerate_radius_ratio, 1e-3);
+    fp.fairing_iterations = p_.fairing_iterations;
+    std::size_t filled = 0, left = 0;
+    double largest_left = 0.0;
+    const std::size_t nv0 = m_.vertices.size();
+    std::vector<Eigen::Vector3d> new_vertices;
+    std::vector<std::array<int, 3>> new_faces;
+    for (const auto& h : rep.topology.holes) {
+      const std::vector<int>& loop = h.vertices;
+      const int n = static_cast<int>(loop.size());
+      bool from_input = true;
+      for (int i = 0; i < n && from_input; ++i)
+        from_input = input_rim.count(key(origin_[loop[i]], origin_[loop[(i + 1) % n]])) > 0;
+      if (from_input && !(h.perimeter_mm <= p_.max_hole_perimeter_mm)) {
+        ++left;
+        largest_left = std::max(largest_left, h.perimeter_mm);
+        continue;
+      }
+      std::vector<int> apex(n, -1);
+      std::vector<double> len(n, 0.0);
+      for (int i = 0; i < n; ++i) {
+        const int a = loop[i], b = loop[(i + 1) % n];
+        auto it = edges.find(key(a, b));
+        if (it != edges.end() && it->second >= 0)
+          for (int v : m_.triangles[it->second])
+            if (v != a && v != b) apex[i] = v;
+        double sum = 0;
+        int cnt = 0;
+        vf.each(a, [&](int f) {
+          const auto& t = m_.triangles[f];
+          for (int k = 0; k < 3; ++k)
+            if (t[k] == a || t[(k + 1) % 3] == a) {
+              sum += (m_.vertices[t[(k + 1) % 3]] - m_.vertices[t[k]]).norm();
+              ++cnt;
+            }
+        });
+        len[i] = cnt > 0 ? sum / cnt : h.perimeter_mm / n;
+      }
+      if (n == 3) {  // a closing triangle must not duplicate an existing face
+        bool dup = false;
+        vf.each(loop[0], [&](int f) { dup = dup || (has(m_.triangles[f], loop[1]) && has(m_.triangles[f], loop[2])); });
+        if (dup) {
+          ++left;
+          continue;
+        }
+      }
+      // The patch's new vertices are numbered after the ones added by earlier patches.
+      detail::HolePatch patch;
+      if (!detail::fill_hole(m_, loop, apex, len, has_edge, fp, patch)) {
+        ++left;
+        continue;
+      }
+      const int base = static_cast<int>(nv0 + new_vertices.size());
+      for (auto t : patch.faces) {
+        for (int& v : t)
+          if (v >= static_cast<int>(nv0)) v = base + (v - static_cast<int>(nv0));
+        new_faces.push_back(t);
+        for (int k = 0; k < 3; ++k) edges[key(t[k], t[(k + 1) % 3])] = -1;
+      }
+      for (const auto& p : patch.new_vertices) new_vertices.push_back(p);
+      r_.hole_faces_added += patch.faces.size();
+      r_.hole_vertices_added += patch.new_vertices.size();
+      ++filled;
+    }
+    for (const auto& p : new_vertices) {
+      m_.vertices.push_back(p);
+      origin_.push_back(static_cast<int>(origin_.size()));
+    }
+    for (const auto& t : new_faces) m_.triangles.push_back(t);
+    r_.holes_filled += filled;
+    r_.holes_left = left;
+    r_.largest_hole_left_mm = largest_left;
+    return filled > 0;
+  }
+
+  // Consistent orientation per component with inconsistent edges: a breadth-first search sets
+  // each face's flip so that neighbours agree, then the smaller of the two classes is flipped.
+  bool orient(const CheckReport& rep) {
+    if (rep.topology.inconsistent_edges.count == 0) return false;
+    const int nf = static_cast<int>(m_.triangles.size());
+    const auto& comp = rep.topology.components.face_component;
+    std::vector<std::uint8_t> use(nf, 1), wanted(rep.topology.components.count, 0);
+    for (std::size_t c = 0; c < rep.topology.component_info.size(); ++c)
+      wanted[c] = rep.topology.component_info[c].inconsistent_edges > 0 && rep.topology.component_info[c].non_manifold_edges == 0;
+    const auto table = check::detail::build_edge_table(m_, use);
+    // Face → its (up to 3) two-face edges.
+    std::vector<std::vector<int>> face_edges(nf);
+    for (std::size_t e = 0; e < table.edges.size(); ++e)
+      if (table.edges[e].count == 2)
+        for (int k = 0; k < 2; ++k) face_edges[table.edge_faces[table.edges[e].begin + k]].push_back(static_cast<int>(e));
+    std::vector<int> flip(nf, -1);
+    std::size_t flipped = 0;
+    for (int seed = 0; seed < nf; ++seed) {
+      if (flip[seed] >= 0 || !wanted[comp[seed]]) continue;
+      std::vector<int> members{seed}, queue{seed};
+      flip[seed] = 0;
+      while (!queue.empty()) {
+        const int f = queue.back();
+        queue.pop_back();
+        for (int e : face_edges[f]) {
+          const auto& E = table.edges[e];
+          const int i = table.edge_faces[E.begin] == f ? 0 : 1;
+          const int g = table.edge_faces[E.begin + 1 - i];
+          const int fwd_f = table.edge_forward[E.begin + i], fwd_g = table.edge_forward[E.begin + 1 - i];
+          const int want = flip[f] ^ fwd_f ^ fwd_g ^ 1;
+          if (flip[g] < 0) {
+            flip[g] = want;
+            members.push_back(g);
+            queue.push_back(g);
+          }
+        }
+      }
+      std::size_t ones = 0;
+      for (int f : members) ones += flip[f];
+      const int flip_value = ones * 2 <= members.size() ? 1 : 0;
+      for (int f : members)
+        if (flip[f] == flip_value) {
+          std::swap(m_.triangles[f][1], m_.triangles[f][2]);
+          ++flipped;
+        }
+    }
+    r_.faces_flipped += flipped;
+    return flipped > 0;
+  }
+
+  bool flip_inward(const CheckReport& rep) {
+    if (rep.inward_shells.count == 0) return false;
+    std::vector<std::uint8_t> flip_comp(rep.topology.components.count, 0);
+    for (int f : all_faces(rep.inward_shells)) flip_comp[rep.topology.components.face_component[f]] = 1;
+    for (std::size_t f = 0; f < m_.triangles.size(); ++f)
+      if (flip_comp[rep.topology.components.face_component[f]]) std::swap(m_.triangles[f][1], m_.triangles[f][2]);
+    r_.shells_flipped += rep.inward_shells.count;
+    return true;
+  }
+
+  bool remove_tiny(const CheckReport& rep) {
+    if (rep.tiny_shells.count == 0) return false;
+    std::vector<std::uint8_t> drop(rep.topology.components.count, 0), dead(m_.triangles.size(), 0);
+    for (int f : all_faces(rep.tiny_shells)) drop[rep.topology.components.face_component[f]] = 1;
+    for (std::size_t f = 0; f < m_.triangles.size(); ++f) dead[f] = drop[rep.topology.components.face_component[f]];
+    r_.component_faces_removed += remove_faces(m_, dead);
+    r_.components_removed += rep.tiny_shells.count;
+    return true;
+  }
+
+  TriangleMesh m_;
+  RepairParams p_;
+  RepairReport r_;
+  std::vector<int> origin_;  // vertex → the input vertex it came from (itself for added ones)
+  bool si_given_up_ = false;
+  std::size_t si_removed_before_ = 0, holes_before_si_ = 0, hole_faces_before_si_ = 0, hole_vertices_before_si_ = 0;
+};
+
+}  // namespace
+
+RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
+  params.validate();
+  Stopwatch watch;
+  Repairer rep(mesh, params);
+  RepairResult out;
+  RepairReport& r = rep.report();
+  r.input_vertices = mesh.vertices.size();
+  r.input_faces = mesh.triangles.size();
+  check::CheckParams cp = rep.cp_;
+  cp.max_examples = params.check.max_examples;
+  const check::GateParams full_gate = check::GateParams::for_profile(params.profile);
+  out.check = check::check_mesh(mesh, cp);
+  r.input_gate = check::apply_gate(out.check, full_gate);
+  const bool structurally_ok = check::apply_gate(out.check, rep.gate_).passed;
+  if (structurally_ok) {
+    r.input_passed_gate = true;
+    out.mesh = mesh;
+  } else {
+    rep.run();
+    rep.finish();
+    out.mesh = rep.mesh();
+    r.changed = out.mesh.vertices != mesh.vertices || out.mesh.triangles != mesh.triangles;
+    if (!r.changed) {
+      out.mesh = mesh;
+    } else {
+      out.check = check::check_mesh(out.mesh, cp);
+    }
+  }
+  r.output_gate = check::apply_gate(out.check, full_gate);
+  r.output_vertices = out.mesh.vertices.size();
+  r.output_faces = out.mesh.triangles.size();
+  r.seconds = watch.seconds();
+  out.report = r;
+  return out;
+}
+
+nlohmann::json to_json(const RepairReport& r) {
+  return {{"input_passed_gate", r.input_passed_gate},
+          {"changed", r.changed},
+          {"rounds", r.rounds},
+          {"invalid_faces_removed", r.invalid_faces_removed},
+          {"vertices_merged", r.vertices_merged},
+          {"duplicate_faces_removed", r.duplicate_faces_removed},
+          {"fin_faces_removed", r.fin_faces_removed},
+          {"vertices_split", r.vertices_split},
+          {"t_junctions_split", r.t_junctions_split},
+          {"degenerate_edges_collapsed", r.degenerate_edges_collapsed},
+          {"degenerate_faces_removed", r.degenerate_faces_removed},
+          {"self_intersection_rounds", r.self_intersection_rounds},
+          {"self_intersecting_faces_removed", r.self_intersecting_faces_removed},
+          {"self_intersections_unresolved", r.self_intersections_unresolved},
+          {"shell_intersections_left", r.shell_intersections_left},
+          {"holes_filled", r.holes_filled},
+          {"hole_faces_added", r.hole_faces_added},
+          {"hole_vertices_added", r.hole_vertices_added},
+          {"holes_left", r.holes_left},
+          {"largest_hole_left_mm", r.largest_hole_left_mm},
+          {"faces_flipped", r.faces_flipped},
+          {"shells_flipped", r.shells_flipped},
+          {"components_removed", r.components_removed},
+          {"component_faces_removed", r.component_faces_removed},
+          {"unreferenced_vertices_removed", r.unreferenced_vertices_removed},
+          {"input", {{"vertices", r.input_vertices}, {"faces", r.input_faces}}},
+          {"output", {{"vertices", r.output_vertices}, {"faces", r.output_faces}}},
+          {"input_gate", check::to_json(r.input_gate)},
+          {"output_gate", check::to_json(r.output_gate)},
+          {"seconds", r.seconds}};
+}
+
+std::string format_report(const RepairReport& r) {
+  std::ostringstream s;
+  if (r.input_passed_gate) {
+    s << "input passes the " << check::to_string(r.input_gate.profile) << " gate's structural rules: unchanged\n";
+  } else if (!r.changed) {
+    s << "no repair applies: unchanged\n";
+  }
+  const nlohmann::json j = to_json(r);
+  const char* counters[] = {"invalid_faces_removed", "vertices_merged", "duplicate_faces_removed", "fin_faces_removed",
+                            "vertices_split", "t_junctions_split", "degenerate_edges_collapsed",
+                            "degenerate_faces_removed", "self_intersection_rounds", "self_intersecting_faces_removed",
+                            "holes_filled", "hole_faces_added", "hole_vertices_added", "holes_left", "faces_flipped",
+                            "shells_flipped", "components_removed", "component_faces_removed",
+                            "unreferenced_vertices_removed"};
+  for (const char* c : counters)
+    if (j[c].get<std::size_t>() > 0) {
+      s << "  " << c;
+      for (std::size_t k = std::string(c).size(); k < 34; ++k) s << ' ';
+      s << j[c].get<std::size_t>() << "\n";
+    }
+  if (r.holes_left > 0) s << "  largest hole left                  " << r.largest_hole_left_mm << " mm\n";
+  if (r.shell_intersections_left > 0)
+    s << "  intersections between shells left  " << r.shell_intersections_left << " (a boolean union is not done)\n";
+  if (r.self_intersections_unresolved)
+    s << "  self-intersections unresolved after " << r.self_intersection_rounds << " rounds (removals undone)\n";
+  s << "  vertices " << r.input_vertices << " -> " << r.output_vertices << ", faces " << r.input_faces << " -> "
+    << r.output_faces << ", " << r.rounds << " rounds, " << r.seconds << " s\n";
+  return s.str();
+}
+
+}  // namespace ctmesh::repair

@@ -1,0 +1,122 @@
+#pragma once
+/// \file repair.h
+/// Mesh repair (`ctmesh repair`, `ctmesh tetra --repair`): turns a defective triangle mesh
+/// into one that passes the structural rules of the quality gate (check/check_mesh.h).
+///
+/// Every decision is taken from a check_mesh() report: each round runs the checks, applies the
+/// first fix whose finding is present (in the order of the fields of RepairReport), and checks
+/// again, until the gate passes or no fix applies. Fixes: drop invalid faces and faces on
+/// non-finite vertices, merge vertices within a tolerance, drop duplicate faces, remove fins
+/// (dangling faces on non-manifold edges; all faces of an edge that stays non-manifold), split
+/// non-manifold vertices into one vertex per fan, split the edge at a T-junction, collapse
+/// needles and remove caps, remove self-intersecting faces (pairs within one component: folds)
+/// with a growing neighbourhood, fill
+/// holes (Liepa 2003: minimum-weight triangulation by dihedral angle then area, centroid
+/// refinement with Delaunay edge flips, membrane fairing of the new vertices), orient components
+/// consistently (fewest flips) and outward, and remove tiny components.
+///
+/// Not done: intersections between two components (overlapping shells need a boolean union)
+/// are reported in shell_intersections_left and left alone.
+///
+/// Guarantees: a mesh that already passes the gate is returned bit-for-bit unchanged; otherwise
+/// unreferenced vertices are dropped as well. Repairing the output again changes nothing.
+
+#include "check/check_mesh.h"
+#include "core/mesh.h"
+
+#include <nlohmann/json_fwd.hpp>
+
+#include <cstddef>
+#include <string>
+#include <vector>
+
+namespace ctmesh::repair {
+
+/// Parameters of repair_mesh(). Units are part of every field's name.
+struct RepairParams {
+  /// Vertices closer than this (mm) are merged into the lowest index, which keeps its position
+  /// (single linkage over a grid); 0 merges exact duplicates only. ≥ 0. Default 1e-4 mm.
+  double merge_tolerance_mm = 1e-4;
+  /// Holes of the input whose perimeter is at most this (mm) are filled; larger ones are left
+  /// and reported. Holes opened by the repair itself are always filled. ≥ 0; 0 fills no input hole.
+  double max_hole_perimeter_mm = 100.0;
+  /// Components other than the largest whose |signed volume| is below this (mm³), or below
+  /// min_component_fraction × the largest, are removed: the check's tiny-shell rule with this
+  /// absolute threshold (it replaces check.tiny_shell_volume_mm3). ≥ 0. Default 1 mm³.
+  double min_component_volume_mm3 = 1.0;
+  /// Relative threshold of the rule above, [0, 1). Default 1e-3 (the check's default).
+  double min_component_fraction = 1e-3;
+  /// Remove-and-refill rounds for self-intersections, each removing a neighbourhood one vertex
+  /// ring larger than the last; when they run out with intersections left, the mesh is restored
+  /// to its state before the first round (see RepairReport::self_intersections_unresolved).
+  /// [0, 20]; 0 leaves self-intersections alone. Default 6.
+  int max_self_intersection_rounds = 6;
+  /// Vertex rings of faces removed around the intersecting faces in the first round, [0, 10]. Default 1.
+  int neighbourhood_rings = 1;
+  /// Also treat near self-intersections (near folds, near contacts; what TetGen rejects) like
+  /// intersections. Default true.
+  bool resolve_near_self_intersections = true;
+  /// Gauss–Seidel sweeps of the umbrella (membrane) fairing of the vertices added in a hole, [0, 1000]. Default 100.
+  int fairing_iterations = 100;
+  /// The profile whose structural rules the repair aims at (its shape thresholds — radius
+  /// ratio, minimum angle — are reported but not repaired). Default print.
+  check::Profile profile = check::Profile::kPrint;
+  /// Thresholds of the checks that decide (degenerate faces, near folds, ...). Its
+  /// tiny_shell_volume_mm3, tiny_shell_fraction and max_examples are replaced by the fields above.
+  check::CheckParams check;
+  /// \throws InvalidParameter naming the field when out of range.
+  void validate() const;
+};
+
+/// What repair_mesh() changed, one counter per operation.
+struct RepairReport {
+  bool input_passed_gate = false;          ///< the input already passed: returned unchanged
+  bool changed = false;                    ///< the output differs from the input
+  std::size_t rounds = 0;                  ///< check-and-fix rounds run
+  std::size_t invalid_faces_removed = 0;   ///< out-of-range or repeated indices, or a non-finite vertex
+  std::size_t vertices_merged = 0;         ///< vertices merged into another within merge_tolerance_mm
+  std::size_t duplicate_faces_removed = 0; ///< faces with the vertex set of an earlier face
+  std::size_t fin_faces_removed = 0;       ///< faces removed on non-manifold edges
+  std::size_t vertices_split = 0;          ///< vertices added by splitting non-manifold vertices (one per extra fan)
+  std::size_t t_junctions_split = 0;       ///< edges split at a T-junction vertex
+  std::size_t degenerate_edges_collapsed = 0;  ///< short edges of needles collapsed
+  std::size_t degenerate_faces_removed = 0;    ///< caps removed with their edge neighbours (hole refilled)
+  std::size_t self_intersection_rounds = 0;    ///< remove-and-refill rounds run
+  std::size_t self_intersecting_faces_removed = 0;  ///< faces removed by those rounds (with the neighbourhood)
+  bool self_intersections_unresolved = false;  ///< rounds ran out; those removals were undone
+  /// (Near) intersecting pairs between two components, left as they are: overlapping or touching
+  /// shells need a boolean union, which this repair does not do.
+  std::size_t shell_intersections_left = 0;
+  std::size_t holes_filled = 0;            ///< boundary loops closed
+  std::size_t hole_faces_added = 0;        ///< triangles added in them
+  std::size_t hole_vertices_added = 0;     ///< vertices added in them by refinement
+  std::size_t holes_left = 0;              ///< input holes above max_hole_perimeter_mm (or not fillable)
+  double largest_hole_left_mm = 0.0;       ///< perimeter of the largest of those
+  std::size_t faces_flipped = 0;           ///< faces reversed to make components consistent
+  std::size_t shells_flipped = 0;          ///< components reversed to point outward
+  std::size_t components_removed = 0;      ///< tiny components removed
+  std::size_t component_faces_removed = 0; ///< their faces
+  std::size_t unreferenced_vertices_removed = 0;  ///< vertices no face uses, dropped at the end
+  std::size_t input_vertices = 0, input_faces = 0, output_vertices = 0, output_faces = 0;
+  check::GateResult input_gate;            ///< the gate (RepairParams::profile) on the input
+  check::GateResult output_gate;           ///< ... and on the output
+  double seconds = 0.0;                    ///< wall time
+};
+
+/// Output of repair_mesh().
+struct RepairResult {
+  TriangleMesh mesh;          ///< the repaired mesh (the input itself when nothing was changed)
+  RepairReport report;        ///< what changed
+  check::CheckReport check;   ///< check_mesh() of the output
+};
+
+/// Repairs `mesh` (see the file comment). Never throws on a defective mesh.
+/// \throws InvalidParameter if a field of `params` is out of range.
+RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params = {});
+
+nlohmann::json to_json(const RepairReport& report);
+
+/// Human-readable table of the non-zero counters, for the CLI.
+std::string format_report(const RepairReport& report);
+
+}  // namespace ctmesh::repair

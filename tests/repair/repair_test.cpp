@@ -1,0 +1,450 @@
+// repair_mesh() on the defect corpus of tests/check (every fixable case passes the gate
+// afterwards, with the right counter), idempotence, bit-for-bit pass-through of clean meshes,
+// hole filling quality on a sphere, limits, parameters; and `ctmesh repair` end to end with
+// admesh / tetgen agreement on the repaired files.
+#include "check/check_mesh.h"
+#include "check/measures.h"
+#include "core/errors.h"
+#include "defects.h"
+#include "meshio/read_mesh.h"
+#include "repair/repair.h"
+#include "support/shapes.h"
+#include "support/test_paths.h"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <regex>
+
+using namespace ctmesh;
+using namespace ctmesh::repair;
+using Eigen::Vector3d;
+
+namespace {
+
+bool passes_print(const TriangleMesh& m) {
+  return check::apply_gate(check::check_mesh(m), check::GateParams::for_profile(check::Profile::kPrint)).passed;
+}
+
+std::string q(const std::filesystem::path& p) { return "'" + p.string() + "'"; }
+
+// The repair table and the output gate's failed rules, for failure messages.
+std::string describe(const RepairReport& r) {
+  std::string s = format_report(r);
+  for (const auto& v : r.output_gate.violations) s += "  FAIL " + v.rule + ": " + v.message + "\n";
+  return s;
+}
+
+// The counter that must move for each corpus case (empty: the cases the repair cannot fix).
+const std::map<std::string, std::string>& expected_counter() {
+  static const std::map<std::string, std::string> m = {
+      {"hole", "holes_filled"},
+      {"flipped_patch", "faces_flipped"},
+      {"duplicate_face", "duplicate_faces_removed"},
+      {"bow_tie", "vertices_split"},
+      {"fin", "fin_faces_removed"},
+      {"fold", "self_intersecting_faces_removed"},
+      {"t_junction", "t_junctions_split"},
+      {"tiny_shell", "components_removed"},
+      {"inward_shell", "shells_flipped"},
+      {"cavity_wrong_way", "shells_flipped"},
+      {"nan_vertex", "invalid_faces_removed"},
+      {"overlapping_shells", ""},  // needs a boolean union: left alone and reported
+      {"empty", ""},
+      {"near_contact", ""},        // passes the print gate: unchanged
+  };
+  return m;
+}
+
+}  // namespace
+
+TEST(Repair, ParamsDefaultsAndValidation) {
+  const RepairParams p;
+  EXPECT_EQ(p.merge_tolerance_mm, 1e-4);
+  EXPECT_EQ(p.max_hole_perimeter_mm, 100.0);
+  EXPECT_EQ(p.min_component_volume_mm3, 1.0);
+  EXPECT_EQ(p.min_component_fraction, 1e-3);
+  EXPECT_EQ(p.max_self_intersection_rounds, 6);
+  EXPECT_EQ(p.neighbourhood_rings, 1);
+  EXPECT_TRUE(p.resolve_near_self_intersections);
+  EXPECT_EQ(p.fairing_iterations, 100);
+  EXPECT_EQ(p.profile, check::Profile::kPrint);
+  EXPECT_NO_THROW(p.validate());
+  auto bad = [](auto mutate) {
+    RepairParams r;
+    mutate(r);
+    return r;
+  };
+  EXPECT_THROW(bad([](RepairParams& r) { r.merge_tolerance_mm = -1; }).validate(), InvalidParameter);
+  EXPECT_THROW(bad([](RepairParams& r) { r.max_hole_perimeter_mm = std::nan(""); }).validate(), InvalidParameter);
+  EXPECT_THROW(bad([](RepairParams& r) { r.min_component_volume_mm3 = -0.5; }).validate(), InvalidParameter);
+  EXPECT_THROW(bad([](RepairParams& r) { r.min_component_fraction = 1.0; }).validate(), InvalidParameter);
+  EXPECT_THROW(bad([](RepairParams& r) { r.max_self_intersection_rounds = 21; }).validate(), InvalidParameter);
+  EXPECT_THROW(bad([](RepairParams& r) { r.neighbourhood_rings = -1; }).validate(), InvalidParameter);
+  EXPECT_THROW(bad([](RepairParams& r) { r.check.degenerate_radius_ratio = 2; }).validate(), InvalidParameter);
+  try {
+    bad([](RepairParams& r) { r.merge_tolerance_mm = -1; }).validate();
+  } catch (const InvalidParameter& e) {
+    EXPECT_NE(std::string(e.what()).find("merge_tolerance_mm"), std::string::npos);
+  }
+}
+
+TEST(Repair, CorpusFixedAndIdempotent) {
+  for (const auto& dc : test::defect_corpus()) {
+    SCOPED_TRACE(dc.name);
+    const RepairResult r = repair_mesh(dc.mesh);
+    const nlohmann::json j = to_json(r.report);
+    const bool clean = !test::fails_print_gate(dc);
+    if (clean) {
+      EXPECT_TRUE(r.report.input_passed_gate);
+      EXPECT_FALSE(r.report.changed);
+      EXPECT_EQ(r.mesh.vertices, dc.mesh.vertices);
+      EXPECT_EQ(r.mesh.triangles, dc.mesh.triangles);
+    } else {
+      ASSERT_TRUE(expected_counter().count(dc.name)) << "no expectation for " << dc.name;
+      const std::string counter = expected_counter().at(dc.name);
+      if (!counter.empty()) {
+        EXPECT_TRUE(r.report.output_gate.passed) << describe(r.report);
+        EXPECT_TRUE(passes_print(r.mesh));
+        EXPECT_GT(j[counter].get<std::size_t>(), 0u) << counter << "\n" << describe(r.report);
+        EXPECT_TRUE(r.report.changed);
+      } else {
+        EXPECT_FALSE(r.report.output_gate.passed);
+      }
+    }
+    // Idempotent: repairing the output changes nothing.
+    const RepairResult again = repair_mesh(r.mesh);
+    EXPECT_FALSE(again.report.changed) << describe(again.report);
+    EXPECT_EQ(again.mesh.vertices, r.mesh.vertices);
+    EXPECT_EQ(again.mesh.triangles, r.mesh.triangles);
+  }
+}
+
+TEST(Repair, SpecificOutcomes) {
+  const auto corpus = test::defect_corpus();
+  auto find = [&](const std::string& name) {
+    for (const auto& c : corpus)
+      if (c.name == name) return c.mesh;
+    ADD_FAILURE() << name;
+    return TriangleMesh{};
+  };
+  const TriangleMesh sphere = test::icosphere(10.0, 4);
+  {  // One face missing: the hole is closed by exactly that triangle again.
+    const RepairResult r = repair_mesh(find("hole"));
+    EXPECT_EQ(r.report.holes_filled, 1u);
+    EXPECT_EQ(r.report.hole_faces_added, 1u);
+    EXPECT_EQ(r.report.hole_vertices_added, 0u);
+    EXPECT_NEAR(check::signed_volume_mm3(r.mesh), check::signed_volume_mm3(sphere), 1e-9);
+  }
+  {  // The fin face goes, its apex vertex with it; the cube is back.
+    const RepairResult r = repair_mesh(find("fin"));
+    EXPECT_EQ(r.report.fin_faces_removed, 1u);
+    EXPECT_EQ(r.mesh.triangles.size(), 12u);
+    EXPECT_EQ(r.mesh.vertices.size(), 8u);
+  }
+  {  // Five flipped faces are flipped back (not the other 315).
+    const RepairResult r = repair_mesh(find("flipped_patch"));
+    EXPECT_EQ(r.report.faces_flipped, 5u);
+    EXPECT_EQ(r.mesh.triangles, sphere.triangles);
+  }
+  {  // The bow-tie vertex becomes two coincident vertices, one per cube.
+    const RepairResult r = repair_mesh(find("bow_tie"));
+    EXPECT_EQ(r.report.vertices_split, 1u);
+    EXPECT_EQ(r.mesh.vertices.size(), 16u);
+    EXPECT_EQ(r.check.topology.components.count, 2);
+  }
+  {  // The T-junction's neighbour edge is split: 12 + 1 + 1 faces, closed.
+    const RepairResult r = repair_mesh(find("t_junction"));
+    EXPECT_EQ(r.report.t_junctions_split, 1u);
+    EXPECT_EQ(r.mesh.triangles.size(), 14u);
+    EXPECT_NEAR(check::signed_volume_mm3(r.mesh), 8.0, 1e-12);
+  }
+  {  // The tiny shell is removed, the sphere is untouched.
+    const RepairResult r = repair_mesh(find("tiny_shell"));
+    EXPECT_EQ(r.report.components_removed, 1u);
+    EXPECT_EQ(r.mesh.triangles, sphere.triangles);
+    EXPECT_EQ(r.mesh.vertices, sphere.vertices);
+  }
+  {  // NaN vertex: its fan is removed and the hole refilled; the volume stays close.
+    const RepairResult r = repair_mesh(find("nan_vertex"));
+    EXPECT_GE(r.report.invalid_faces_removed, 5u);
+    EXPECT_EQ(r.report.holes_filled, 1u);
+    EXPECT_NEAR(check::signed_volume_mm3(r.mesh) / check::signed_volume_mm3(sphere), 1.0, 0.01);
+  }
+  {  // The fold: the pushed-through vertex is gone, the surface closed and free of intersections.
+    const RepairResult r = repair_mesh(find("fold"));
+    EXPECT_GE(r.report.self_intersection_rounds, 1u);
+    EXPECT_NEAR(check::signed_volume_mm3(r.mesh) / check::signed_volume_mm3(sphere), 1.0, 0.02);
+    EXPECT_EQ(r.check.self_intersections.intersecting_pairs.count, 0u);
+  }
+  {  // Overlapping shells need a boolean union: left alone and reported.
+    const RepairResult r = repair_mesh(find("overlapping_shells"));
+    EXPECT_GT(r.report.shell_intersections_left, 10u);
+    EXPECT_EQ(r.mesh.triangles, find("overlapping_shells").triangles);
+    EXPECT_FALSE(r.report.changed);
+  }
+  {  // Empty: nothing to do, the gate says "empty".
+    const RepairResult r = repair_mesh(TriangleMesh{});
+    EXPECT_FALSE(r.report.output_gate.passed);
+    EXPECT_EQ(r.report.output_gate.violations.at(0).rule, "empty");
+  }
+  {  // fem profile: the near contact between two shells is reported, not "fixed" by deleting one.
+    RepairParams p;
+    p.profile = check::Profile::kFem;
+    const RepairResult r = repair_mesh(find("near_contact"), p);
+    EXPECT_FALSE(r.report.changed) << describe(r.report);
+    EXPECT_GT(r.report.shell_intersections_left, 0u);
+    EXPECT_FALSE(r.report.output_gate.passed);
+  }
+  {  // fem profile: a near fold inside one shell (a vertex of the sphere pushed in until its fan
+     // lies within 0.05° of flat against a neighbour) is re-meshed.
+    TriangleMesh m = sphere;
+    // Faces 0 and 1 share an edge; move the far vertex of face 1 onto face 0's plane, reflected
+    // across the edge and lifted by 0.05°: a near fold.
+    const auto t0 = m.triangles[0];
+    int shared_a = -1, shared_b = -1, far = -1;
+    for (std::size_t g = 1; g < m.triangles.size() && far < 0; ++g) {
+      int n = 0;
+      for (int v : m.triangles[g]) n += (v == t0[0] || v == t0[1] || v == t0[2]);
+      if (n != 2) continue;
+      for (int v : m.triangles[g])
+        if (v != t0[0] && v != t0[1] && v != t0[2]) far = v;
+        else if (shared_a < 0) shared_a = v;
+        else shared_b = v;
+    }
+    ASSERT_GE(far, 0);
+    const int apex0 = t0[0] != shared_a && t0[0] != shared_b ? t0[0] : (t0[1] != shared_a && t0[1] != shared_b ? t0[1] : t0[2]);
+    const Vector3d a = m.vertices[shared_a], b = m.vertices[shared_b], c = m.vertices[apex0];
+    const Vector3d e = (b - a).normalized();
+    const Vector3d u = (c - a) - e * e.dot(c - a);  // from the edge towards face 0's apex
+    const Vector3d n = e.cross(u).normalized();
+    const double ang = 0.05 * M_PI / 180;
+    m.vertices[far] = a + e * e.dot(c - a) * 0.8 + 0.8 * (std::cos(ang) * u + std::sin(ang) * u.norm() * n);
+    const check::CheckReport before = check::check_mesh(m);
+    const std::size_t flagged = before.self_intersections.near_folds.count + before.self_intersections.intersecting_pairs.count +
+                                before.self_intersections.near_contacts.count;
+    ASSERT_GT(flagged, 0u);
+    RepairParams p;
+    p.profile = check::Profile::kFem;
+    const RepairResult r = repair_mesh(m, p);
+    EXPECT_TRUE(r.report.changed);
+    const auto& s = r.check.self_intersections;
+    EXPECT_EQ(s.intersecting_pairs.count + s.near_folds.count + s.near_contacts.count, 0u) << describe(r.report);
+    EXPECT_TRUE(passes_print(r.mesh));
+  }
+}
+
+TEST(Repair, PassingMeshesComeBackBitForBit) {
+  // Clean shapes, including one with an unreferenced vertex and one that fails only the fem
+  // shape thresholds (the coarse torus): not a single bit changes.
+  std::vector<TriangleMesh> meshes = {test::icosphere(10, 6), test::torus(10, 3, 48, 4),
+                                      test::concat(test::icosphere(10, 4), test::flipped(test::icosphere(5, 4)))};
+  TriangleMesh extra = test::icosphere(7, 3);
+  extra.vertices.emplace_back(100, 100, 100);
+  meshes.push_back(extra);
+  for (const auto& m : meshes) {
+    RepairParams fem;
+    fem.profile = check::Profile::kFem;
+    for (const RepairParams& p : {RepairParams{}, fem}) {
+      const RepairResult r = repair_mesh(m, p);
+      EXPECT_FALSE(r.report.changed);
+      EXPECT_EQ(r.mesh.vertices, m.vertices);
+      EXPECT_EQ(r.mesh.triangles, m.triangles);
+    }
+  }
+}
+
+TEST(Repair, FillsALargeHoleFairly) {
+  // A cap of the r = 10 mm sphere (all faces with a centroid above z = 8) is removed: a hole of
+  // perimeter ≈ 2π·6 = 37.7 mm. The patch closes it with triangles of the surrounding size and
+  // good shape; the volume comes back to within the cap's volume (the membrane patch is flat).
+  TriangleMesh m = test::icosphere(10.0, 12);
+  const double full = check::signed_volume_mm3(m);
+  std::vector<std::array<int, 3>> kept;
+  for (const auto& t : m.triangles)
+    if ((m.vertices[t[0]] + m.vertices[t[1]] + m.vertices[t[2]]).z() / 3 < 8.0) kept.push_back(t);
+  const std::size_t removed = m.triangles.size() - kept.size();
+  m.triangles = kept;
+  const RepairResult r = repair_mesh(m);
+  EXPECT_TRUE(r.report.output_gate.passed) << describe(r.report);
+  EXPECT_EQ(r.report.holes_filled, 1u);
+  EXPECT_GT(r.report.hole_vertices_added, 10u);  // refined, not one big fan of slivers
+  EXPECT_GT(r.report.hole_faces_added, removed / 3);
+  EXPECT_LT(r.report.hole_faces_added, removed * 3);
+  // Shape of the new faces: the worst radius ratio stays reasonable.
+  double worst = 1.0;
+  for (std::size_t f = kept.size(); f < r.mesh.triangles.size(); ++f) {
+    const auto& t = r.mesh.triangles[f];
+    worst = std::min(worst, check::radius_ratio(r.mesh.vertices[t[0]], r.mesh.vertices[t[1]], r.mesh.vertices[t[2]]));
+  }
+  EXPECT_GT(worst, 0.3);
+  const double cap = M_PI * 2 * 2 * (3 * 10 - 2) / 3;  // spherical cap of height 2 mm
+  EXPECT_NEAR(check::signed_volume_mm3(r.mesh), full - cap, 0.5 * cap);
+  EXPECT_GT(check::signed_volume_mm3(r.mesh), full - 1.5 * cap);
+
+  // Above the perimeter limit the hole is left and reported; the result is still idempotent.
+  RepairParams small;
+  small.max_hole_perimeter_mm = 20.0;
+  const RepairResult left = repair_mesh(m, small);
+  EXPECT_EQ(left.report.holes_left, 1u);
+  EXPECT_GT(left.report.largest_hole_left_mm, 2 * M_PI * 6);  // a zig-zag rim is longer than the circle
+  EXPECT_LT(left.report.largest_hole_left_mm, 2 * 2 * M_PI * 6);
+  EXPECT_FALSE(left.report.output_gate.passed);
+  EXPECT_EQ(left.report.output_gate.violations.at(0).rule, "closed");
+  EXPECT_EQ(left.mesh.triangles.size(), m.triangles.size());  // only the cap's unused vertices went
+  EXPECT_GT(left.report.unreferenced_vertices_removed, 0u);
+  EXPECT_FALSE(repair_mesh(left.mesh, small).report.changed);
+}
+
+TEST(Repair, MergesWithinToleranceAndRemovesSmallComponents) {
+  // A polygon soup: every face has its own three vertices, jittered by up to 2e-5 mm.
+  const TriangleMesh s = test::icosphere(10.0, 4);
+  TriangleMesh soup;
+  int k = 0;
+  for (const auto& t : s.triangles) {
+    std::array<int, 3> f{};
+    for (int i = 0; i < 3; ++i) {
+      f[i] = static_cast<int>(soup.vertices.size());
+      soup.vertices.push_back(s.vertices[t[i]] + Vector3d(1e-5 * ((k * 7) % 5 - 2) / 2, 0, 0));
+      ++k;
+    }
+    soup.triangles.push_back(f);
+  }
+  const RepairResult r = repair_mesh(soup);
+  EXPECT_EQ(r.report.vertices_merged, soup.vertices.size() - s.vertices.size());
+  EXPECT_EQ(r.mesh.vertices.size(), s.vertices.size());
+  EXPECT_TRUE(r.report.output_gate.passed);
+  RepairParams exact;
+  exact.merge_tolerance_mm = 0;
+  EXPECT_FALSE(repair_mesh(soup, exact).report.output_gate.passed);
+
+  // A shell of r = 1.2 mm (≈ 7 mm³, above 1 mm³ and above 1e-3 × the 4.1 cm³ sphere) is kept by
+  // default and removed at 10 mm³.
+  const TriangleMesh two = test::concat(s, test::icosphere(1.2, 3, {30, 0, 0}));
+  EXPECT_FALSE(repair_mesh(two).report.changed);
+  RepairParams big;
+  big.min_component_volume_mm3 = 10.0;
+  const RepairResult rr = repair_mesh(two, big);
+  EXPECT_EQ(rr.report.components_removed, 1u);
+  EXPECT_EQ(rr.mesh.triangles, s.triangles);
+}
+
+TEST(Repair, DegenerateNeedles) {
+  TriangleMesh m = test::cube(2.0);
+  const check::CheckReport before = check::check_mesh(m);
+  ASSERT_TRUE(check::apply_gate(before, check::GateParams::for_profile(check::Profile::kPrint)).passed);
+  // Split every face at its centroid, then move one centroid to 2e-4 of the way from a corner
+  // to the opposite side (≈ 2e-4 mm, beyond the merge tolerance): two faces at that centroid
+  // become needles with ρ ≈ 1e-4.
+  TriangleMesh s;
+  s.vertices = m.vertices;
+  for (const auto& t : m.triangles) {
+    const int c = static_cast<int>(s.vertices.size());
+    s.vertices.push_back((m.vertices[t[0]] + m.vertices[t[1]] + m.vertices[t[2]]) / 3.0);
+    s.triangles.push_back({t[0], t[1], c});
+    s.triangles.push_back({t[1], t[2], c});
+    s.triangles.push_back({t[2], t[0], c});
+  }
+  const auto& t0 = m.triangles[0];
+  s.vertices[8] = m.vertices[t0[0]] + 2e-4 * ((m.vertices[t0[1]] + m.vertices[t0[2]]) / 2 - m.vertices[t0[0]]);
+  const check::CheckReport r0 = check::check_mesh(s);
+  ASSERT_GT(r0.degenerate_faces.count, 0u);
+  const RepairResult r = repair_mesh(s);
+  EXPECT_TRUE(r.report.output_gate.passed) << describe(r.report);
+  EXPECT_GT(r.report.degenerate_edges_collapsed, 0u);
+  EXPECT_EQ(r.report.vertices_merged, 0u);
+  EXPECT_NEAR(check::signed_volume_mm3(r.mesh), 8.0, 1e-9);
+  EXPECT_FALSE(repair_mesh(r.mesh).report.changed);
+}
+
+TEST(RepairCli, RepairsWritesAndGates) {
+  if (!std::filesystem::exists(test::ctmesh_exe()))
+    GTEST_SKIP() << "the ctmesh executable is not built: " << test::ctmesh_exe().string();
+  const auto dir = test::scratch_dir();
+  TriangleMesh holed = test::icosphere(10, 6);
+  holed.triangles.erase(holed.triangles.begin() + 100);
+  test::write_ascii_stl((dir / "hole.stl").string(), holed);
+  std::string out;
+  const std::string exe = q(test::ctmesh_exe());
+  EXPECT_EQ(test::run_command(exe + " repair " + q(dir / "hole.stl") + " -o " + q(dir / "fixed.stl") + " --report " +
+                                  q(dir / "r.json"),
+                              &out),
+            0)
+      << out;
+  EXPECT_NE(out.find("holes_filled"), std::string::npos) << out;
+  EXPECT_NE(out.find("PASSED"), std::string::npos) << out;
+  std::ifstream in(dir / "r.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  EXPECT_EQ(j["repair"]["holes_filled"], 1);
+  EXPECT_TRUE(j["gate"]["passed"].get<bool>());
+  EXPECT_EQ(test::run_command(exe + " check --quiet " + q(dir / "fixed.stl")), 0);
+  // --json on stdout.
+  std::string js;
+  EXPECT_EQ(test::run_command(exe + " repair --json " + q(dir / "hole.stl") + " -o " + q(dir / "fixed.ply"), &js), 0);
+  EXPECT_NE(js.find("\"holes_filled\": 1"), std::string::npos) << js;
+  // A hole above --max-hole-mm stays: written, exit 1.
+  EXPECT_EQ(test::run_command(exe + " repair --quiet " + q(dir / "hole.stl") + " -o " + q(dir / "left.stl") +
+                              " --max-hole-mm 0.1", &out),
+            1)
+      << out;
+  EXPECT_TRUE(std::filesystem::exists(dir / "left.stl"));
+  // Bad input 2, bad output folder 3, bad option 2.
+  { std::ofstream(dir / "empty.stl"); }
+  EXPECT_EQ(test::run_command(exe + " repair " + q(dir / "empty.stl") + " -o " + q(dir / "x.stl"), &out), 2);
+  EXPECT_NE(out.find("empty.stl"), std::string::npos) << out;
+  EXPECT_EQ(test::run_command(exe + " repair " + q(dir / "hole.stl") + " -o " + q(dir / "no/such/x.stl")), 3);
+  EXPECT_EQ(test::run_command(exe + " repair " + q(dir / "hole.stl") + " -o " + q(dir / "x.stl") +
+                              " --merge-tolerance-mm -1"),
+            2);
+  EXPECT_EQ(test::run_command(exe + " repair " + q(dir / "hole.stl") + " -o " + q(dir / "x.xyz")), 2);
+}
+
+TEST(RepairCli, RepairedCorpusAgreesWithAdmeshAndTetgen) {
+  if (!std::filesystem::exists(test::ctmesh_exe()))
+    GTEST_SKIP() << "the ctmesh executable is not built: " << test::ctmesh_exe().string();
+  const bool admesh = test::have_program("admesh"), tetgen = test::have_program("tetgen");
+  if (!admesh && !tetgen) GTEST_SKIP() << "neither 'admesh' nor 'tetgen' is installed";
+  const auto dir = test::scratch_dir();
+  int tetgen_checked = 0;
+  for (const auto& dc : test::defect_corpus()) {
+    if (test::not_representable_in_stl(dc)) continue;
+    SCOPED_TRACE(dc.name);
+    const auto in = dir / (dc.name + ".stl"), out = dir / (dc.name + ".fixed.stl");
+    test::write_ascii_stl(in.string(), dc.mesh);
+    std::string log;
+    const int code = test::run_command(q(test::ctmesh_exe()) + " repair --quiet --ascii --profile fem " + q(in) +
+                                           " -o " + q(out) + " --report " + q(dir / (dc.name + ".json")),
+                                       &log);
+    ASSERT_TRUE(code == 0 || code == 1) << code << " " << log;
+    std::ifstream rj(dir / (dc.name + ".json"));
+    const nlohmann::json j = nlohmann::json::parse(rj);
+    // admesh matches edges only: compare with "no boundary edge, no edge with 3+ faces".
+    const bool closed = j["output_check"]["boundary_edges"]["count"] == 0 &&
+                        j["output_check"]["non_manifold_edges"]["count"] == 0;
+    if (admesh) {
+      std::string a;
+      test::run_command("admesh -e " + q(out), &a);
+      auto count = [&a](const std::string& label) {
+        std::smatch mm;
+        return std::regex_search(a, mm, std::regex(label + "\\s*[:=]\\s*(-?[0-9]+)")) ? std::stol(mm[1]) : -1L;
+      };
+      const long open = count("Facets with 1 disconnected edge") + count("Facets with 2 disconnected edges") +
+                        count("Facets with 3 disconnected edges");
+      EXPECT_EQ(open == 0, closed) << a;
+      EXPECT_EQ(count("Backwards edges") == 0, j["output_check"]["oriented"].get<bool>()) << a;
+    }
+    if (tetgen && code == 0) {
+      std::string t;
+      test::run_command("cd " + q(dir) + " && tetgen -d " + q(out), &t);
+      EXPECT_NE(t.find("No faces are intersecting"), std::string::npos) << t;
+      ++tetgen_checked;
+    }
+  }
+  if (tetgen) {
+    EXPECT_GE(tetgen_checked, 10);
+  }
+}
+
