@@ -220,8 +220,12 @@ PairResult test_pair(const Tri& A, const Tri& B, double tan_fold, double contact
     const int i = sa[0], j = sb[0];
     const Eigen::Vector3d &a1 = A.p[(i + 1) % 3], &a2 = A.p[(i + 2) % 3];
     const Eigen::Vector3d &b1 = B.p[(j + 1) % 3], &b2 = B.p[(j + 2) % 3];
-    if (segment_triangle_intersect(a1, a2, B.p[0], B.p[1], B.p[2]) ||
-        segment_triangle_intersect(b1, b2, A.p[0], A.p[1], A.p[2]))
+    // Quick exact reject (most candidates are neighbours in a fan): when b1 and b2 lie strictly
+    // on one side of A's plane, B meets that plane only in the shared vertex.
+    const int o1 = orient3d(A.p[0], A.p[1], A.p[2], b1);
+    const bool separated = o1 != 0 && o1 == orient3d(A.p[0], A.p[1], A.p[2], b2);
+    if (!separated && (segment_triangle_intersect(a1, a2, B.p[0], B.p[1], B.p[2]) ||
+                       segment_triangle_intersect(b1, b2, A.p[0], A.p[1], A.p[2])))
       return PairResult::kIntersect;
     if (tan_fold > 0 && folded_at_vertex(A, i, B, j, tan_fold)) return PairResult::kNearContact;
     return PairResult::kNone;

@@ -647,6 +647,10 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
       out.check = check::check_mesh(out.mesh, cp);
     }
   }
+  // Holes left: those of the output (a loop the last fill skipped may have gone since).
+  r.holes_left = out.check.topology.holes.size();
+  r.largest_hole_left_mm = 0.0;
+  for (const auto& h : out.check.topology.holes) r.largest_hole_left_mm = std::max(r.largest_hole_left_mm, h.perimeter_mm);
   r.output_gate = check::apply_gate(out.check, full_gate);
   r.output_vertices = out.mesh.vertices.size();
   r.output_faces = out.mesh.triangles.size();

@@ -448,3 +448,29 @@ TEST(RepairCli, RepairedCorpusAgreesWithAdmeshAndTetgen) {
   }
 }
 
+
+TEST(RepairCli, TetraRepairOption) {
+  if (!std::filesystem::exists(test::ctmesh_exe()))
+    GTEST_SKIP() << "the ctmesh executable is not built: " << test::ctmesh_exe().string();
+  const auto dir = test::scratch_dir();
+  TriangleMesh holed = test::icosphere(10, 6);
+  holed.triangles.erase(holed.triangles.begin() + 7);
+  test::write_ascii_stl((dir / "hole.stl").string(), holed);
+  const std::string exe = q(test::ctmesh_exe());
+  std::string out;
+  // Refused by the fem gate without --repair (nothing written) ...
+  EXPECT_EQ(test::run_command(exe + " tetra --quiet " + q(dir / "hole.stl") + " -o " + q(dir / "a.inp"), &out), 1) << out;
+  EXPECT_FALSE(std::filesystem::exists(dir / "a.inp"));
+  // ... meshed with it, and the report says what the repair changed.
+  EXPECT_EQ(test::run_command(exe + " tetra " + q(dir / "hole.stl") + " -o " + q(dir / "b.inp") + " --repair --report " +
+                                  q(dir / "t.json"),
+                              &out),
+            0)
+      << out;
+  EXPECT_NE(out.find("repaired before the gate"), std::string::npos) << out;
+  std::ifstream in(dir / "t.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  EXPECT_EQ(j["repair"]["holes_filled"], 1);
+  EXPECT_TRUE(j["gate"]["passed"].get<bool>());
+  EXPECT_TRUE(std::filesystem::exists(dir / "b.inp"));
+}
