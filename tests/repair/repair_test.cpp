@@ -155,6 +155,9 @@ TEST(Repair, SpecificOutcomes) {
     EXPECT_EQ(r.report.vertices_split, 1u);
     EXPECT_EQ(r.mesh.vertices.size(), 16u);
     EXPECT_EQ(r.check.topology.components.count, 2);
+    // The check reports the two coincident vertices as a duplicate pair, at (2, 2, 2).
+    ASSERT_EQ(r.check.duplicate_vertices.count, 1u);
+    EXPECT_EQ((r.check.duplicate_vertices.examples[0].position_mm - Vector3d(2, 2, 2)).norm(), 0.0);
   }
   {  // The T-junction's neighbour edge is split: 12 + 1 + 1 faces, closed.
     const RepairResult r = repair_mesh(find("t_junction"));
