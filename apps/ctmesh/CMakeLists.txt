@@ -12,6 +12,7 @@ add_executable(ctmesh
   cmd_report.cpp
   cmd_smooth.cpp
   cmd_compare.cpp
+  cmd_repair.cpp
 )
 target_compile_features(ctmesh PRIVATE cxx_std_17)
 target_compile_definitions(ctmesh PRIVATE CTMESH_VERSION="${PROJECT_VERSION}")
@@ -23,5 +24,6 @@ target_link_libraries(ctmesh PRIVATE ctmesh::pipeline ctmesh::exporters)
 target_link_libraries(ctmesh PRIVATE ctmesh::tetmesh ctmesh::check ctmesh::meshio)
 target_link_libraries(ctmesh PRIVATE ctmesh::mc)
 target_link_libraries(ctmesh PRIVATE ctmesh::smooth ctmesh::compare)
+target_link_libraries(ctmesh PRIVATE ctmesh::repair)
 ctmesh_set_warnings(ctmesh)
 target_link_libraries(ctmesh PRIVATE ctmesh::report)

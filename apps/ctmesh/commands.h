@@ -17,5 +17,6 @@ void register_run(CLI::App& app);
 void register_report(CLI::App& app);
 void register_smooth(CLI::App& app);
 void register_compare(CLI::App& app);
+void register_repair(CLI::App& app);
 
 }  // namespace ctmesh::cli

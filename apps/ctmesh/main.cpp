@@ -35,6 +35,7 @@ int main(int argc, char** argv) {
            &cli::register_report,
            &cli::register_smooth,
            &cli::register_compare,
+           &cli::register_repair,
        })
     reg(app);
 
