@@ -13,6 +13,7 @@ ctmesh_add_library(exporters
   export_tets.cpp
   threemf.cpp
   gltf.cpp)
-target_link_libraries(ctmesh_exporters PUBLIC ctmesh::core)
+# export_mesh() gates with check/ (ExportReport carries the GateResult).
+target_link_libraries(ctmesh_exporters PUBLIC ctmesh::core ctmesh::check)
 # 3MF (threemf.cpp) and glTF (gltf.cpp): libzip and tinygltf stay private; the report headers need json_fwd.
 target_link_libraries(ctmesh_exporters PUBLIC nlohmann_json::nlohmann_json PRIVATE LibZip::LibZip TinyGLTF::TinyGLTF)

@@ -1,5 +1,6 @@
 #include "exporters/detail_write.h"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 
@@ -33,6 +34,19 @@ void write_bytes_atomically(const std::filesystem::path& path, const std::string
   });
 }
 
+double linear_to_srgb(double l) {
+  l = std::min(1.0, std::max(0.0, l));
+  return l <= 0.0031308 ? 12.92 * l : 1.055 * std::pow(l, 1.0 / 2.4) - 0.055;
+}
+
+std::vector<std::array<std::uint8_t, 3>> srgb8_colors(const std::vector<std::array<float, 3>>& linear) {
+  std::vector<std::array<std::uint8_t, 3>> out(linear.size());
+  for (std::size_t i = 0; i < linear.size(); ++i)
+    for (int c = 0; c < 3; ++c)
+      out[i][c] = static_cast<std::uint8_t>(std::lround(255.0 * linear_to_srgb(linear[i][c])));
+  return out;
+}
+
 std::string one_line(const std::string& text) {
   std::string s = text;
   for (char& c : s)
@@ -40,12 +54,19 @@ std::string one_line(const std::string& text) {
   return s;
 }
 
-void append_ascii_vertices_and_faces(std::string& out, const TriangleMesh& mesh) {
-  for (const auto& p : mesh.vertices) {
+void append_ascii_vertices_and_faces(std::string& out, const TriangleMesh& mesh,
+                                     const std::vector<std::array<std::uint8_t, 3>>& rgb) {
+  for (std::size_t v = 0; v < mesh.vertices.size(); ++v) {
+    const auto& p = mesh.vertices[v];
     for (int d = 0; d < 3; ++d) {
       if (d) out += ' ';
       append_number(out, p[d]);
     }
+    if (!rgb.empty())
+      for (int c = 0; c < 3; ++c) {
+        out += ' ';
+        append_number(out, static_cast<long long>(rgb[v][c]));
+      }
     out += '\n';
   }
   for (const auto& t : mesh.triangles) {

@@ -7,6 +7,8 @@
 #include <filesystem>
 #include <string>
 #include <system_error>
+#include <array>
+#include <vector>
 
 #include "core/mesh.h"
 
@@ -39,9 +41,17 @@ inline void append_number(std::string& out, long long value) {
   out.append(buf, res.ptr);
 }
 
-/// Appends one "x y z" line per vertex, then one "3 a b c" line per triangle (0-based):
-/// the shared body of ASCII PLY and OFF.
-void append_ascii_vertices_and_faces(std::string& out, const TriangleMesh& mesh);
+/// Appends one "x y z" line per vertex (followed by " r g b" when `rgb` is not empty), then one
+/// "3 a b c" line per triangle (0-based): the shared body of ASCII PLY and OFF.
+void append_ascii_vertices_and_faces(std::string& out, const TriangleMesh& mesh,
+                                     const std::vector<std::array<std::uint8_t, 3>>& rgb = {});
+
+/// Linear-light colour component in [0, 1] to its sRGB encoding in [0, 1] (IEC 61966-2-1): PLY
+/// and OBJ vertex colours are displayed as stored, i.e. as sRGB, while ExportParams holds linear RGB.
+double linear_to_srgb(double linear);
+
+/// ExportParams::vertex_colors as 8-bit sRGB (PLY red/green/blue).
+std::vector<std::array<std::uint8_t, 3>> srgb8_colors(const std::vector<std::array<float, 3>>& linear);
 
 /// Appends the little-endian bytes of a trivially copyable value (the build hosts are little endian;
 /// export.cpp static_asserts it).

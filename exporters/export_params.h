@@ -2,12 +2,32 @@
 /// \file export_params.h
 /// Options shared by every mesh writer of exporters/.
 
+#include <array>
 #include <string>
+#include <vector>
 
 namespace ctmesh::exporters {
 
-/// Options of write_mesh() and of the per-format writers.
+/// Quality gate that export_mesh() applies before writing (check/check_mesh.h profiles).
+enum class GateProfile {
+  print,  ///< default: closed, manifold, outward oriented, no self-intersections, no degenerate faces or tiny shells
+  fem,    ///< print + the radius-ratio / angle / near-fold thresholds of the fem profile
+  none,   ///< no gate: the mesh is written as it is (the float32 check is still reported)
+};
+
+/// Options of export_mesh(), write_mesh() and the per-format writers.
 struct ExportParams {
+  /// export_mesh() only: gate the mesh must pass before anything is written. Default print.
+  GateProfile gate = GateProfile::print;
+  /// export_mesh() only: translate the mesh so that its bounding-box centre is at the origin
+  /// (the offset is reported and appended to source_description). Default false: coordinates
+  /// stay in the scanner (LPS) frame in mm.
+  bool recenter = false;
+  /// Optional colour per vertex, linear RGB with components in [0, 1] (curvature/curvature.h
+  /// colour_map()); size 0 (default: no colours) or the mesh's vertex count. Written as glTF
+  /// COLOR_0 (linear float), PLY `red green blue` (uchar, sRGB-encoded) and OBJ `v x y z r g b`
+  /// (sRGB in [0, 1]); STL, OFF and 3MF ignore it.
+  std::vector<std::array<float, 3>> vertex_colors;
   /// Write the text variant where the format has one (STL, PLY); default false:
   /// binary STL and binary little-endian PLY. OBJ and OFF are always text.
   bool ascii = false;

@@ -82,16 +82,6 @@ int add_vec3_accessor(tinygltf::Model& model, int view, std::size_t count, const
   return static_cast<int>(model.accessors.size()) - 1;
 }
 
-std::array<float, 3> srgb_to_linear(const std::array<double, 3>& srgb) {
-  std::array<float, 3> out{};
-  for (int c = 0; c < 3; ++c) {
-    const double s = srgb[c];
-    // IEC 61966-2-1 sRGB transfer function, inverted.
-    out[c] = static_cast<float>(s <= 0.04045 ? s / 12.92 : std::pow((s + 0.055) / 1.055, 2.4));
-  }
-  return out;
-}
-
 }  // namespace
 
 Eigen::Matrix3d lps_to_gltf_rotation() {
@@ -291,38 +281,8 @@ void write_gltf(const TriangleMesh& mesh, const std::filesystem::path& path, con
   GltfParams p;
   p.source = params.source_description;
   p.name = params.title;
+  p.vertex_colors = params.vertex_colors;
   write_gltf(mesh, path, p);
-}
-
-std::vector<std::array<float, 3>> map_to_colors(const std::vector<double>& values, double lo_value, double hi_value,
-                                                Colormap map) {
-  if (!std::isfinite(lo_value) || !std::isfinite(hi_value) || !(lo_value < hi_value))
-    throw InvalidParameter("map_to_colors: lo_value = " + std::to_string(lo_value) +
-                           " must be finite and below hi_value = " + std::to_string(hi_value));
-  // Control points in sRGB, evenly spaced over [0, 1].
-  static const std::vector<std::array<double, 3>> kViridis = {
-      {0.267, 0.005, 0.329}, {0.229, 0.322, 0.546}, {0.128, 0.567, 0.551}, {0.369, 0.789, 0.383}, {0.993, 0.906, 0.144}};
-  // Moreland's cool-warm diverging map: blue, light grey, red.
-  static const std::vector<std::array<double, 3>> kCoolWarm = {
-      {0.230, 0.299, 0.754}, {0.865, 0.865, 0.865}, {0.706, 0.016, 0.150}};
-  const auto& stops = map == Colormap::kViridis ? kViridis : kCoolWarm;
-  const auto grey = srgb_to_linear({0.5, 0.5, 0.5});
-  std::vector<std::array<float, 3>> out(values.size());
-  for (std::size_t i = 0; i < values.size(); ++i) {
-    if (std::isnan(values[i])) {
-      out[i] = grey;
-      continue;
-    }
-    const double t = std::clamp((values[i] - lo_value) / (hi_value - lo_value), 0.0, 1.0);
-    const double x = t * static_cast<double>(stops.size() - 1);
-    const std::size_t k = std::min(static_cast<std::size_t>(x), stops.size() - 2);
-    const double w = x - static_cast<double>(k);
-    std::array<double, 3> s{};
-    for (int c = 0; c < 3; ++c) s[c] = (1.0 - w) * stops[k][c] + w * stops[k + 1][c];
-    out[i] = srgb_to_linear(s);
-    for (auto& c : out[i]) c = std::clamp(c, 0.0f, 1.0f);
-  }
-  return out;
 }
 
 nlohmann::json to_json(const GltfReport& r) {

@@ -47,7 +47,8 @@ Eigen::Matrix3d lps_to_gltf_rotation();
 struct GltfParams {
   /// Optional linear RGB colour per vertex, components in [0, 1]; written as COLOR_0 and
   /// the material's base colour becomes white so the colours show unmodified. Size 0 (default,
-  /// no COLOR_0) or the mesh's vertex count. See map_to_colors() for scalar fields.
+  /// no COLOR_0) or the mesh's vertex count. curvature::colour_map() (curvature/curvature.h)
+  /// turns mean curvature or radius-ratio quality into such colours.
   std::vector<std::array<float, 3>> vertex_colors;
   /// Name of the mesh and node; default empty = the file stem of the output path.
   std::string name;
@@ -84,23 +85,10 @@ struct GltfReport {
 GltfReport write_gltf(const TriangleMesh& mesh, const std::filesystem::path& path, const GltfParams& params = {});
 
 /// The write_mesh() table entry (exporters/export.h): write_gltf() with default GltfParams
-/// except source = ExportParams::source_description and name = ExportParams::title.
+/// except source = ExportParams::source_description, name = ExportParams::title and
+/// vertex_colors = ExportParams::vertex_colors.
 /// ExportParams::ascii does not apply (the extension chooses .glb or .gltf).
 void write_gltf(const TriangleMesh& mesh, const std::filesystem::path& path, const ExportParams& params);
-
-/// Colour maps of map_to_colors().
-enum class Colormap {
-  kViridis,   ///< sequential (dark blue -> green -> yellow), e.g. radius-ratio quality in [0, 1]
-  kCoolWarm,  ///< diverging (blue -> light grey -> red), e.g. mean curvature in [-k, k] 1/mm
-};
-
-/// Maps a scalar per vertex to linear RGB colours for GltfParams::vertex_colors: `lo_value`
-/// and below -> the first colour of the map, `hi_value` and above -> the last, linear in
-/// between; NaN -> mid grey. The maps are defined in sRGB (as they are usually shown) and
-/// converted to linear RGB, because glTF vertex colours are linear.
-/// \throws InvalidParameter if lo_value >= hi_value or either is not finite.
-std::vector<std::array<float, 3>> map_to_colors(const std::vector<double>& values, double lo_value, double hi_value,
-                                                Colormap map);
 
 /// The report as JSON (for --report and --json).
 nlohmann::json to_json(const GltfReport& report);

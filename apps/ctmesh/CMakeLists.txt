@@ -7,7 +7,8 @@ add_executable(ctmesh
   cmd_info.cpp
   cmd_phantom.cpp
   cmd_reconstruct.cpp
-  cmd_tetra.cpp)
+  cmd_tetra.cpp
+  cmd_export.cpp)
 target_compile_features(ctmesh PRIVATE cxx_std_17)
 target_compile_definitions(ctmesh PRIVATE CTMESH_VERSION="${PROJECT_VERSION}")
 target_include_directories(ctmesh PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
@@ -17,4 +18,5 @@ target_link_libraries(ctmesh PRIVATE ctmesh::phantom)
 target_link_libraries(ctmesh PRIVATE ctmesh::pipeline ctmesh::exporters)
 target_link_libraries(ctmesh PRIVATE ctmesh::tetmesh ctmesh::check ctmesh::meshio)
 target_link_libraries(ctmesh PRIVATE ctmesh::mc)
+target_link_libraries(ctmesh PRIVATE ctmesh::curvature)
 ctmesh_set_warnings(ctmesh)

@@ -1,9 +1,10 @@
 // `ctmesh reconstruct INPUT -o OUT.{stl,ply,obj,off,...}`: the seed paper's pipeline
 // (pipeline/reconstruct.h): segmentation, sub-pixel contours with gap / cap samples,
 // normals, bilateral filter, spherical cover + connectivity on the marching-cubes carrier,
-// then the validity check of the final mesh. Exit 1 when the mesh fails the print gate
-// (closed, manifold, outward oriented, no self-intersections); the mesh is written anyway
-// so that it can be inspected, and the report names the failed rules.
+// then the validity check of the final mesh. The mesh is written through exporters::export_mesh()
+// (the dispatcher of `ctmesh export`), which applies the --gate (default print: closed, manifold,
+// outward oriented, no self-intersections, ...) and the float32 check first: a failing mesh is
+// not written (exit 1, the report names the failed rules) unless --gate none.
 
 #include <cstdio>
 #include <filesystem>
@@ -36,6 +37,7 @@ struct ReconstructOptions {
   bool no_gap_samples = false;
   bool no_optimize = false;
   bool ascii = false;
+  std::string gate = "print";
   std::string spacing;
   double max_memory_mib = 0;
   CommonOptions common;
@@ -93,15 +95,21 @@ void run_reconstruct(const ReconstructOptions& o) {
   std::ostringstream sp;
   sp << g.spacing_x_mm << " x " << g.spacing_y_mm << " x " << g.mean_slice_step_mm() << " mm";
   ep.voxel_spacing = sp.str();
-  exporters::write_mesh(r.mesh, out, ep);
-
-  const check::GateResult gate = check::apply_gate(r.report.check, check::GateParams::for_profile(check::Profile::kPrint));
+  ep.gate = exporters::parse_gate_profile(o.gate);
+  exporters::ExportReport written;
+  bool refused = false;
+  try {
+    exporters::export_mesh(r.mesh, out, ep, &written);
+  } catch (const GateFailed&) {
+    refused = true;  // reported below, exit 1
+  }
   nlohmann::json j;
   j["input"] = o.input;
   j["output"] = o.output;
   j["read"] = io::to_json(in.report);
   j["reconstruct"] = pipeline::to_json(r.report);
-  j["gate"] = check::to_json(gate);
+  j["export"] = exporters::to_json(written);
+  if (written.gate_run) j["gate"] = check::to_json(written.gate);
 
   const auto& rep = r.report;
   const auto& c = rep.check;
@@ -137,11 +145,10 @@ void run_reconstruct(const ReconstructOptions& o) {
   }
   std::snprintf(line, sizeof line, "  total       %.2f s\n", rep.seconds_total);
   h << line;
-  for (const auto& v : gate.violations) h << "  FAILED " << v.rule << ": " << v.message << "\n";
+  h << "  export      (gated, exporters::export_mesh) " << exporters::format_report(written);
   emit_report(o.common, j, h.str());
-  if (!gate.passed) {
-    std::fprintf(stderr, "ctmesh reconstruct: %s: the mesh fails the print gate (%s)\n", o.output.c_str(),
-                 gate.violations.empty() ? "?" : gate.violations.front().rule.c_str());
+  if (refused) {
+    std::fprintf(stderr, "ctmesh reconstruct: %s: not written: %s\n", o.output.c_str(), written.refusal.c_str());
     throw CLI::RuntimeError(kCheckFailed);
   }
 }
@@ -172,6 +179,8 @@ void register_reconstruct(CLI::App& app) {
   cmd->add_flag("--no-gap-samples", opts->no_gap_samples, "Contours only (the paper literally; 19 deg normal error measured)");
   cmd->add_flag("--no-optimize", opts->no_optimize, "Skip the mesh optimisation of ALGORITHMS.md 9.5");
   cmd->add_flag("--ascii", opts->ascii, "Text STL / PLY instead of binary");
+  cmd->add_option("--gate", opts->gate, "Gate before writing -o: print (default), fem or none (write whatever comes out)")
+      ->check(CLI::IsMember({"print", "fem", "none"}));
   cmd->add_option("--spacing", opts->spacing, "Image stacks only: voxel size X,Y,Z in mm");
   cmd->add_option("--max-memory", opts->max_memory_mib, "Memory budget in MiB (default 75 % of physical memory)");
   add_common_options(*cmd, opts->common);

@@ -13,5 +13,6 @@ void register_info(CLI::App& app);
 void register_phantom(CLI::App& app);
 void register_reconstruct(CLI::App& app);
 void register_tetra(CLI::App& app);
+void register_export(CLI::App& app);
 
 }  // namespace ctmesh::cli

@@ -31,6 +31,7 @@ int main(int argc, char** argv) {
            &cli::register_phantom,
            &cli::register_reconstruct,
            &cli::register_tetra,
+           &cli::register_export,
        })
     reg(app);
 
@@ -53,6 +54,9 @@ int main(int argc, char** argv) {
   } catch (const ctmesh::InvalidInput& e) {
     std::cerr << "ctmesh: " << e.what() << "\n";
     return cli::kBadInput;
+  } catch (const ctmesh::GateFailed& e) {
+    std::cerr << "ctmesh: " << e.what() << "\n";
+    return cli::kCheckFailed;
   } catch (const ctmesh::IoError& e) {
     std::cerr << "ctmesh: " << e.what() << "\n";
     return cli::kOutputFailed;

@@ -31,6 +31,14 @@ class IoError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+/// A mesh failed a quality gate where passing it is required (for example exporters::export_mesh()
+/// refusing to write a mesh that fails the print gate, or breaks under float32 rounding).
+/// The message names the file and the first failed rule (CLI exit code 1).
+class GateFailed : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
 /// An external library or tool (TetGen, GDCM, libzip, ...) failed.
 class ExternalToolError : public std::runtime_error {
  public:
