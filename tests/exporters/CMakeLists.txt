@@ -9,5 +9,8 @@ if(CTMESH_LIB3MF_INCLUDE_DIR AND CTMESH_LIB3MF_LIBRARY)
   target_link_libraries(ctmesh_threemf_tests PRIVATE ${CTMESH_LIB3MF_LIBRARY})
   target_compile_definitions(ctmesh_threemf_tests PRIVATE CTMESH_HAVE_LIB3MF)
 endif()
-ctmesh_add_test(gltf SOURCES gltf_test.cpp LIBS ctmesh::exporters ctmesh::io ctmesh::mc TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json)
+ctmesh_add_test(gltf SOURCES gltf_test.cpp LIBS ctmesh::exporters ctmesh::curvature ctmesh::io ctmesh::mc TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json)
 ctmesh_add_test(fe_exporters SOURCES fe_test.cpp LIBS ctmesh::exporters ctmesh::tetmesh)
+# export_mesh(): gate, float32 check, colours, `ctmesh export`, admesh / prusa-slicer on phantoms and real volumes.
+ctmesh_add_test(export SOURCES export_mesh_test.cpp
+  LIBS ctmesh::exporters ctmesh::curvature ctmesh::meshio ctmesh::io ctmesh::mc ctmesh::phantom TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json)

@@ -18,6 +18,7 @@
 #include <sstream>
 
 #include "core/errors.h"
+#include "curvature/curvature.h"
 #include "exporters/export.h"
 #include "io/read_volume.h"
 #include "mc/marching_cubes.h"
@@ -245,7 +246,7 @@ TEST(Gltf, VertexColoursAreWrittenAsColor0) {
   std::vector<double> height;
   for (const auto& v : mesh.vertices) height.push_back(v.z());
   GltfParams params;
-  params.vertex_colors = map_to_colors(height, -5.0, 5.0, Colormap::kCoolWarm);
+  params.vertex_colors = curvature::colour_map(height, -5.0, 5.0, curvature::ColourMap::diverging);
   const GltfReport report = write_gltf(mesh, file, params);
   EXPECT_TRUE(report.has_colors);
   const tinygltf::Model m = load(file);
@@ -257,32 +258,6 @@ TEST(Gltf, VertexColoursAreWrittenAsColor0) {
     for (int c = 0; c < 3; ++c) ASSERT_EQ(col[3 * v + c], params.vertex_colors[v][c]);
   ASSERT_EQ(m.materials.size(), 1u);
   EXPECT_EQ(m.materials[0].pbrMetallicRoughness.baseColorFactor, (std::vector<double>{1, 1, 1, 1}));
-}
-
-TEST(GltfColormap, EndpointsClampingAndNan) {
-  // sRGB 0.5 is linear ((0.5 + 0.055) / 1.055)^2.4 = 0.21404.
-  const auto c = map_to_colors({std::nan(""), -10.0, 0.0, 0.5, 1.0, 10.0}, 0.0, 1.0, Colormap::kViridis);
-  ASSERT_EQ(c.size(), 6u);
-  for (int k = 0; k < 3; ++k) EXPECT_NEAR(c[0][k], 0.21404, 1e-4);
-  EXPECT_EQ(c[1], c[2]);  // below lo clamps to the first colour
-  EXPECT_EQ(c[4], c[5]);  // above hi clamps to the last
-  // Viridis: the low end is dark purple-blue, the high end bright yellow.
-  EXPECT_GT(c[2][2], c[2][1]);
-  EXPECT_GT(c[4][0], 0.9f);
-  EXPECT_GT(c[4][1], 0.75f);
-  EXPECT_LT(c[4][2], 0.05f);
-  // The middle of viridis (sRGB 0.128, 0.567, 0.551) in linear RGB.
-  EXPECT_NEAR(c[3][0], 0.01493, 2e-4);
-  EXPECT_NEAR(c[3][1], 0.28138, 2e-4);
-  EXPECT_NEAR(c[3][2], 0.26432, 2e-4);
-  // Cool-warm: blue at lo, red at hi, grey in the middle.
-  const auto w = map_to_colors({-1.0, 0.0, 1.0}, -1.0, 1.0, Colormap::kCoolWarm);
-  EXPECT_GT(w[0][2], w[0][0]);
-  EXPECT_GT(w[2][0], w[2][2]);
-  EXPECT_NEAR(w[1][0], w[1][1], 1e-6);
-  EXPECT_NEAR(w[1][1], w[1][2], 1e-6);
-  EXPECT_THROW(map_to_colors({0.0}, 1.0, 1.0, Colormap::kViridis), InvalidParameter);
-  EXPECT_THROW(map_to_colors({0.0}, 0.0, std::numeric_limits<double>::infinity(), Colormap::kViridis), InvalidParameter);
 }
 
 TEST(GltfParams, DefaultsAndValidate) {
@@ -419,7 +394,7 @@ TEST(GltfValidator, GlbAndGltfHaveNoErrorsAndNoWarnings) {
   std::vector<double> x;
   for (const auto& v : mesh.vertices) x.push_back(v.x());
   GltfParams coloured;
-  coloured.vertex_colors = map_to_colors(x, -100.0, -60.0, Colormap::kViridis);
+  coloured.vertex_colors = curvature::colour_map(x, -100.0, -60.0, curvature::ColourMap::sequential);
   write_gltf(mesh, dir / "plain.glb");
   write_gltf(mesh, dir / "plain.gltf");
   write_gltf(mesh, dir / "coloured.glb", coloured);
@@ -452,6 +427,51 @@ TEST(GltfValidator, RealHeadCtSkullIsValid) {
   const auto& prim = m.meshes[0].primitives[0];
   EXPECT_EQ(m.accessors[prim.attributes.at("POSITION")].count, mesh.vertices.size());
   EXPECT_EQ(m.accessors[prim.indices].count, 3 * mesh.triangles.size());
+}
+
+// What `ctmesh export --color curvature|quality` writes: export_mesh() (gated) with COLOR_0, on an
+// icosphere and, when the data is there, on the largest bone of the head CT.
+TEST(GltfValidator, GatedExportWithCurvatureAndQualityColoursHasNoErrorsAndNoWarnings) {
+  fs::path module_dir;
+  const std::string why = ensure_validator(&module_dir);
+  if (!why.empty()) GTEST_SKIP() << why;
+  const auto dir = test::scratch_dir();
+  std::vector<std::pair<std::string, TriangleMesh>> meshes = {
+      {"ball", icosphere(20.0, 3, Eigen::Vector3d(-80.5, 120.25, -300.0))}};
+  if (test::has_shared_data("vtk_headsq/headsq.nrrd")) {
+    const Volume vol = io::read_volume(test::shared_data_dir() / "vtk_headsq" / "headsq.nrrd").volume;
+    mc::McParams mp;
+    mp.threshold = 1150.0;  // bone (SOURCES.md)
+    mp.keep_largest_component = true;
+    meshes.emplace_back("skull", to_patient_frame(mc::marching_cubes(vol, mp).mesh, vol.grid));
+  }
+  for (const auto& [name, mesh] : meshes) {
+    const curvature::CurvatureResult c = curvature::mean_curvature(mesh);
+    ExportParams curv;
+    // Marching cubes leaves slivers the print gate calls degenerate: the skull goes ungated.
+    curv.gate = name == "skull" ? GateProfile::none : GateProfile::print;
+    curv.vertex_colors = curvature::colour_map(c.mean_curvature_per_mm, c.report.lo_per_mm, c.report.hi_per_mm,
+                                               curvature::ColourMap::diverging);
+    ExportParams qual;
+    qual.gate = curv.gate;
+    qual.vertex_colors =
+        curvature::colour_map(curvature::vertex_radius_ratio(mesh), 0.0, 1.0, curvature::ColourMap::sequential);
+    for (const auto& [tag, params] : {std::make_pair("curv", curv), std::make_pair("qual", qual)})
+      for (const char* ext : {".glb", ".gltf"}) {
+        const fs::path file = dir / (name + "_" + tag + ext);
+        const ExportReport r = export_mesh(mesh, file, params);
+        ASSERT_TRUE(r.written && r.has_colors) << file;
+        const Validation v = validate_file(module_dir, file);
+        EXPECT_EQ(v.exit_code, 0) << file << "\n" << v.output;
+        EXPECT_EQ(v.errors, 0) << file << "\n" << v.output;
+        EXPECT_EQ(v.warnings, 0) << file << "\n" << v.output;
+        const tinygltf::Model m = load(file);
+        const auto& prim = m.meshes[0].primitives[0];
+        EXPECT_EQ(m.accessors[prim.attributes.at("POSITION")].count, mesh.vertices.size());
+        EXPECT_EQ(m.accessors[prim.attributes.at("COLOR_0")].count, mesh.vertices.size());
+        EXPECT_EQ(m.accessors[prim.indices].count, 3 * mesh.triangles.size());
+      }
+  }
 }
 
 TEST(GltfValidator, NegativeControlWrongMaxIsAnError) {
