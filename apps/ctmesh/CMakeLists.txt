@@ -13,6 +13,7 @@ add_executable(ctmesh
   cmd_smooth.cpp
   cmd_compare.cpp
   cmd_repair.cpp
+  cmd_export.cpp
 )
 target_compile_features(ctmesh PRIVATE cxx_std_17)
 target_compile_definitions(ctmesh PRIVATE CTMESH_VERSION="${PROJECT_VERSION}")
@@ -25,5 +26,6 @@ target_link_libraries(ctmesh PRIVATE ctmesh::tetmesh ctmesh::check ctmesh::meshi
 target_link_libraries(ctmesh PRIVATE ctmesh::mc)
 target_link_libraries(ctmesh PRIVATE ctmesh::smooth ctmesh::compare)
 target_link_libraries(ctmesh PRIVATE ctmesh::repair)
+target_link_libraries(ctmesh PRIVATE ctmesh::curvature)
 ctmesh_set_warnings(ctmesh)
 target_link_libraries(ctmesh PRIVATE ctmesh::report)

@@ -18,5 +18,6 @@ void register_report(CLI::App& app);
 void register_smooth(CLI::App& app);
 void register_compare(CLI::App& app);
 void register_repair(CLI::App& app);
+void register_export(CLI::App& app);
 
 }  // namespace ctmesh::cli

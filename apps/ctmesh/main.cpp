@@ -36,6 +36,7 @@ int main(int argc, char** argv) {
            &cli::register_smooth,
            &cli::register_compare,
            &cli::register_repair,
+           &cli::register_export,
        })
     reg(app);
 
@@ -57,6 +58,27 @@ int main(int argc, char** argv) {
     const int code = cli::exit_code_of_current_exception(message);
     std::cerr << "ctmesh: " << message << "\n";
     return code;
+  } catch (const ctmesh::InvalidParameter& e) {
+    std::cerr << "ctmesh: invalid option: " << e.what() << "\n";
+    return cli::kBadInput;
+  } catch (const ctmesh::InvalidInput& e) {
+    std::cerr << "ctmesh: " << e.what() << "\n";
+    return cli::kBadInput;
+  } catch (const ctmesh::GateFailed& e) {
+    std::cerr << "ctmesh: " << e.what() << "\n";
+    return cli::kCheckFailed;
+  } catch (const ctmesh::IoError& e) {
+    std::cerr << "ctmesh: " << e.what() << "\n";
+    return cli::kOutputFailed;
+  } catch (const ctmesh::ExternalToolError& e) {
+    std::cerr << "ctmesh: " << e.what() << "\n";
+    return cli::kInternal;
+  } catch (const std::bad_alloc&) {
+    std::cerr << "ctmesh: out of memory (see --max-memory)\n";
+    return cli::kInternal;
+  } catch (const std::exception& e) {
+    std::cerr << "ctmesh: internal error: " << e.what() << "\n";
+    return cli::kInternal;
   }
   return cli::kOk;
 }
