@@ -88,9 +88,9 @@ Float32Check float32_check(const TriangleMesh& mesh, const std::string& format);
 /// writes with write_mesh() only when the gate passed and the float32 check passed (with
 /// GateProfile::none both are only reported). A refused mesh leaves no file: an existing file at
 /// `path` is left untouched. `report`, when given, is filled also when the mesh is refused.
-/// 	hrows GateFailed naming the file and the first failed rule (or the float32 damage).
-/// 	hrows InvalidParameter for an unsupported extension or vertex_colors of the wrong size / range.
-/// 	hrows InvalidInput, IoError as write_mesh().
+/// \throws GateFailed naming the file and the first failed rule (or the float32 damage).
+/// \throws InvalidParameter for an unsupported extension or vertex_colors of the wrong size / range.
+/// \throws InvalidInput, IoError as write_mesh().
 ExportReport export_mesh(const TriangleMesh& mesh, const std::filesystem::path& path, const ExportParams& params = {},
                          ExportReport* report = nullptr);
 

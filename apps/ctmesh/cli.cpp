@@ -50,6 +50,9 @@ int exit_code_of_current_exception(std::string& message) {
   } catch (const InvalidInput& e) {
     message = e.what();
     return kBadInput;
+  } catch (const GateFailed& e) {
+    message = e.what();
+    return kCheckFailed;
   } catch (const IoError& e) {
     message = e.what();
     return kOutputFailed;

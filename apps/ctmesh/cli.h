@@ -49,7 +49,7 @@ std::string lower_extension(const std::filesystem::path& path);
 
 /// Maps the exception being handled (call inside a catch block) to the documented exit
 /// code and sets `message` to the one-line error text (without the "ctmesh: " prefix):
-/// InvalidParameter and InvalidInput -> kBadInput, IoError -> kOutputFailed,
+/// InvalidParameter and InvalidInput -> kBadInput, GateFailed -> kCheckFailed, IoError -> kOutputFailed,
 /// ExternalToolError, bad_alloc and anything else -> kInternal. Used by main() and by
 /// `ctmesh run --batch`, so a case in a batch fails with the same code as on its own.
 int exit_code_of_current_exception(std::string& message);

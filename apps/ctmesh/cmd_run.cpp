@@ -180,9 +180,19 @@ CaseResult run_case(const RunOptions& o, const std::string& input, const fs::pat
       sp << g.spacing_x_mm << " x " << g.spacing_y_mm << " x " << g.mean_slice_step_mm() << " mm";
       ep.voxel_spacing = sp.str();
     }
+    // The gated writer of `ctmesh export`: print gate again on what is written, and the float32
+    // re-check of STL, 3MF and glTF (rounding must not break the mesh).
+    j["exports"] = nlohmann::json::array();
     for (const char* ext : {".stl", ".3mf", ".glb"}) {
       const fs::path out = dir / (c.name + ext);
-      exporters::write_mesh(r.mesh, out, ep);
+      exporters::ExportReport er;
+      try {
+        exporters::export_mesh(r.mesh, out, ep, &er);
+      } catch (...) {
+        j["exports"].push_back(exporters::to_json(er));
+        throw;
+      }
+      j["exports"].push_back(exporters::to_json(er));
       c.outputs.push_back(out.string());
     }
 

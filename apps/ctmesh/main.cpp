@@ -58,27 +58,6 @@ int main(int argc, char** argv) {
     const int code = cli::exit_code_of_current_exception(message);
     std::cerr << "ctmesh: " << message << "\n";
     return code;
-  } catch (const ctmesh::InvalidParameter& e) {
-    std::cerr << "ctmesh: invalid option: " << e.what() << "\n";
-    return cli::kBadInput;
-  } catch (const ctmesh::InvalidInput& e) {
-    std::cerr << "ctmesh: " << e.what() << "\n";
-    return cli::kBadInput;
-  } catch (const ctmesh::GateFailed& e) {
-    std::cerr << "ctmesh: " << e.what() << "\n";
-    return cli::kCheckFailed;
-  } catch (const ctmesh::IoError& e) {
-    std::cerr << "ctmesh: " << e.what() << "\n";
-    return cli::kOutputFailed;
-  } catch (const ctmesh::ExternalToolError& e) {
-    std::cerr << "ctmesh: " << e.what() << "\n";
-    return cli::kInternal;
-  } catch (const std::bad_alloc&) {
-    std::cerr << "ctmesh: out of memory (see --max-memory)\n";
-    return cli::kInternal;
-  } catch (const std::exception& e) {
-    std::cerr << "ctmesh: internal error: " << e.what() << "\n";
-    return cli::kInternal;
   }
   return cli::kOk;
 }

@@ -136,7 +136,7 @@ struct MeshReportParams {
   /// curvature); empty (default) = a temporary file, removed after embedding.
   std::filesystem::path glb_path;
   ReportParams page;  ///< layout of the page
-  /// 	hrows InvalidParameter naming the field when out of range.
+  /// \throws InvalidParameter naming the field when out of range.
   void validate() const;
 };
 
@@ -160,7 +160,7 @@ struct MeshReportResult {
 /// table of both, the 3D viewer of `mesh` (GLB with curvature colours; layers: mean curvature,
 /// radius ratio) and one generic table per entry of `tables` (e.g. `ctmesh compare --json`,
 /// `ctmesh check --json` outputs). `reference.mesh` may be null (no reference).
-/// 	hrows InvalidParameter if `params` is invalid; InvalidInput if a mesh has no triangle or a
+/// \throws InvalidParameter if `params` is invalid; InvalidInput if a mesh has no triangle or a
 ///         bad index; IoError if the GLB cannot be written.
 MeshReportResult mesh_report(const NamedMesh& mesh, const NamedMesh& reference, const std::vector<Table>& tables,
                              const MeshReportParams& params = {});
