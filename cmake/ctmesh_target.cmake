@@ -17,7 +17,17 @@ function(ctmesh_set_warnings target)
   endif()
 endfunction()
 
-if(CTMESH_SANITIZE)
+# Sanitizers (CTMESH_SANITIZE) and libFuzzer instrumentation (CTMESH_FUZZ, clang only; it
+# implies the sanitizers, since a fuzzer without them misses most memory errors). Every
+# report aborts (-fno-sanitize-recover=all), so ctest and libFuzzer see it as a failure.
+# tests/sanitizer.supp lists the known reports of uninstrumented Debian libraries.
+if(CTMESH_FUZZ AND NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  message(FATAL_ERROR "CTMESH_FUZZ needs clang (libFuzzer): -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_C_COMPILER=clang")
+endif()
+if(CTMESH_SANITIZE OR CTMESH_FUZZ)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
   add_link_options(-fsanitize=address,undefined)
+endif()
+if(CTMESH_FUZZ)
+  add_compile_options(-fsanitize=fuzzer-no-link)
 endif()

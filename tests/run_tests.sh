@@ -1,10 +1,33 @@
 #!/usr/bin/env bash
 # The README's test command: installs what is missing (Debian packages, the clients the
-# tests drive), builds everything and runs every test with ctest.
+# tests drive), builds everything and runs every test with ctest; then builds the tests and
+# the fuzz targets a second time with clang, AddressSanitizer and UndefinedBehaviorSanitizer
+# (every report is fatal), runs the whole suite again under them and gives every fuzz target
+# a short run from its seeds and the checked-in regression inputs.
+# Environment: CTMESH_BUILD_DIR (default build/), CTMESH_SAN_BUILD_DIR (default build-san/),
+# CTMESH_SANITIZE_TESTS=0 skips the second half, CTMESH_FUZZ_SECONDS (per target, default 15).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 bash "$root/samples/scripts/install_deps.sh" test
 bash "$root/samples/scripts/build.sh"
 build=${CTMESH_BUILD_DIR:-$root/build}
-cd "$build"
-ctest --output-on-failure -j"$(nproc)" --timeout 1200
+(cd "$build" && ctest --output-on-failure -j"$(nproc)" --timeout 1200)
+
+[[ "${CTMESH_SANITIZE_TESTS:-1}" == 0 ]] && exit 0
+san=${CTMESH_SAN_BUILD_DIR:-$root/build-san}
+launcher=()
+if command -v ccache >/dev/null 2>&1; then
+  launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache -DCMAKE_C_COMPILER_LAUNCHER=ccache)
+fi
+# -O1 without -g: fast enough under the sanitizers, still exact reports (function names).
+cmake -S "$root" -B "$san" -G Ninja -DCMAKE_BUILD_TYPE=Release \
+  -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ \
+  -DCMAKE_CXX_FLAGS_RELEASE="-O1 -DNDEBUG" -DCMAKE_C_FLAGS_RELEASE="-O1 -DNDEBUG" \
+  -DCTMESH_SANITIZE=ON -DCTMESH_FUZZ=ON "${launcher[@]}" >/dev/null
+ninja -C "$san" -j"$(nproc)"
+supp=$root/tests/sanitizer.supp
+export ASAN_OPTIONS="detect_leaks=1:abort_on_error=0:detect_stack_use_after_return=0:suppressions=$supp"
+export LSAN_OPTIONS="suppressions=$root/tests/lsan.supp:print_suppressions=0"
+export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:suppressions=$root/tests/ubsan.supp"
+(cd "$san" && ctest --output-on-failure -j"$(nproc)" --timeout 1200)
+bash "$root/fuzz/run_fuzz.sh" "$san" "${CTMESH_FUZZ_SECONDS:-15}"

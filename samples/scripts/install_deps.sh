@@ -12,6 +12,8 @@ build_packages=(
 )
 # Real consumers of our outputs, used by the tests (../shared/data/CLIENTS.md).
 client_packages=(admesh tetgen calculix-ccx prusa-slicer gmsh python3-meshio lib3mf-dev)
+# The sanitizer build and the fuzz targets of the test command (tests/run_tests.sh).
+client_packages+=(clang libclang-rt-14-dev llvm)
 
 want=("${build_packages[@]}")
 if [[ "${1:-build}" == "test" ]]; then
