@@ -11,6 +11,7 @@
 
 #include "core/atomic_file.h"
 #include "core/errors.h"
+#include "core/memory.h"
 #include "core/progress.h"
 
 namespace ctmesh::cli {
@@ -19,6 +20,15 @@ void add_common_options(CLI::App& cmd, CommonOptions& options) {
   cmd.add_flag("-q,--quiet", options.quiet, "No progress display and no human-readable report");
   cmd.add_flag("--json", options.json, "Print the report as JSON on stdout");
   cmd.add_option("--report", options.report_path, "Also write the JSON report to this file");
+}
+
+void add_global_options(CLI::App& app) {
+  const std::string help = "Memory budget in MiB for data sized by the input (default 0 = 75 % of physical memory, " +
+                           std::to_string(memory_budget_bytes() >> 20) + " MiB here)";
+  auto set_budget = [](double mib) { set_memory_budget_bytes(static_cast<std::size_t>(mib * 1048576.0)); };
+  app.add_option_function<double>("--max-memory", set_budget, help)->check(CLI::NonNegativeNumber);
+  for (CLI::App* sub : app.get_subcommands({}))
+    sub->add_option_function<double>("--max-memory", set_budget, help)->check(CLI::NonNegativeNumber);
 }
 
 void apply_common_options(const CommonOptions& options) {

@@ -34,6 +34,14 @@ struct CommonOptions {
 /// Adds --quiet, --json and --report to a subcommand.
 void add_common_options(CLI::App& cmd, CommonOptions& options);
 
+/// Adds the options every command shares that act on the whole process, to `app` and to
+/// each of its (already registered) subcommands, so both `ctmesh --max-memory 512 mc ...`
+/// and `ctmesh mc ... --max-memory 512` work:
+/// * --max-memory MIB: memory budget (core/memory.h) for everything sized by an input;
+///   0 = the default, 75 % of physical memory. Inputs that would need more are refused
+///   with a message saying how much they need (exit 2).
+void add_global_options(CLI::App& app);
+
 /// Enables progress output when stderr is a terminal and not quiet.
 void apply_common_options(const CommonOptions& options);
 

@@ -8,7 +8,6 @@
 
 #include "commands.h"
 #include "core/errors.h"
-#include "core/memory.h"
 #include "io/read_volume.h"
 #include "io/volume_summary.h"
 
@@ -22,7 +21,6 @@ struct InfoOptions {
   std::string rescale;
   std::string unit = "auto";
   int bins = 12;
-  double max_memory_mib = 0;
   CommonOptions common;
 };
 
@@ -38,8 +36,6 @@ std::string vec3(const Eigen::Vector3d& v, int prec = 6) {
 
 void run_info(const InfoOptions& o) {
   apply_common_options(o.common);
-  if (o.max_memory_mib < 0) throw InvalidParameter("--max-memory must be >= 0");
-  if (o.max_memory_mib > 0) set_memory_budget_bytes(static_cast<std::size_t>(o.max_memory_mib * 1048576.0));
   io::ReadVolumeParams p;
   if (!o.spacing.empty()) {
     p.stack_spacing_mm = parse_triple(o.spacing, "--spacing");
@@ -134,8 +130,6 @@ void register_info(CLI::App& app) {
   cmd->add_option("--unit", opts->unit, "Value unit: auto (from file / value range), hu or raw (default auto)")
       ->check(CLI::IsMember({"auto", "hu", "raw"}));
   cmd->add_option("--bins", opts->bins, "Histogram bins, 1..1000 (default 12)");
-  cmd->add_option("--max-memory", opts->max_memory_mib,
-                  "Memory budget in MiB for the volume (default 75 % of physical memory)");
   add_common_options(*cmd, opts->common);
   cmd->callback([opts]() { run_info(*opts); });
 }

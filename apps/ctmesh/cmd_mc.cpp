@@ -9,7 +9,6 @@
 #include "check/topology.h"
 #include "commands.h"
 #include "core/errors.h"
-#include "core/memory.h"
 #include "core/timer.h"
 #include "exporters/export.h"
 #include "io/read_volume.h"
@@ -27,7 +26,6 @@ struct McOptions {
   double min_component_mm3 = 0.0;
   bool ascii = false;
   std::string spacing;
-  double max_memory_mib = 0;
   CommonOptions common;
 };
 
@@ -40,8 +38,6 @@ std::string fmt(double v, int prec = 6) {
 void run_mc(const McOptions& o) {
   apply_common_options(o.common);
   const Stopwatch total;
-  if (o.max_memory_mib < 0) throw InvalidParameter("--max-memory must be >= 0");
-  if (o.max_memory_mib > 0) set_memory_budget_bytes(static_cast<std::size_t>(o.max_memory_mib * 1048576.0));
   // Refuse a bad output name before the (possibly long) read.
   if (!exporters::is_supported_mesh_path(o.output)) {
     std::string list;
@@ -150,7 +146,6 @@ void register_mc(CLI::App& app) {
                   "Drop components whose |volume| is below this (mm3, >= 0; default 0 = keep all)");
   cmd->add_flag("--ascii", opts->ascii, "ASCII STL / PLY instead of binary");
   cmd->add_option("--spacing", opts->spacing, "Image stacks only: voxel size X,Y,Z in mm (default 1,1,1)");
-  cmd->add_option("--max-memory", opts->max_memory_mib, "Memory budget in MiB (default 75 % of RAM)");
   add_common_options(*cmd, opts->common);
   cmd->callback([opts]() { run_mc(*opts); });
 }

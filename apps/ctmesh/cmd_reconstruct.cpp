@@ -11,7 +11,6 @@
 
 #include "commands.h"
 #include "core/errors.h"
-#include "core/memory.h"
 #include "exporters/export.h"
 #include "io/read_volume.h"
 #include "pipeline/reconstruct.h"
@@ -37,14 +36,11 @@ struct ReconstructOptions {
   bool no_optimize = false;
   bool ascii = false;
   std::string spacing;
-  double max_memory_mib = 0;
   CommonOptions common;
 };
 
 void run_reconstruct(const ReconstructOptions& o) {
   apply_common_options(o.common);
-  if (o.max_memory_mib < 0) throw InvalidParameter("--max-memory must be >= 0");
-  if (o.max_memory_mib > 0) set_memory_budget_bytes(static_cast<std::size_t>(o.max_memory_mib * 1048576.0));
   const std::filesystem::path out(o.output);
   if (!exporters::is_supported_mesh_path(out)) {
     std::string list;
@@ -173,7 +169,6 @@ void register_reconstruct(CLI::App& app) {
   cmd->add_flag("--no-optimize", opts->no_optimize, "Skip the mesh optimisation of ALGORITHMS.md 9.5");
   cmd->add_flag("--ascii", opts->ascii, "Text STL / PLY instead of binary");
   cmd->add_option("--spacing", opts->spacing, "Image stacks only: voxel size X,Y,Z in mm");
-  cmd->add_option("--max-memory", opts->max_memory_mib, "Memory budget in MiB (default 75 % of physical memory)");
   add_common_options(*cmd, opts->common);
   cmd->callback([opts]() { run_reconstruct(*opts); });
 }

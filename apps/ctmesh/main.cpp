@@ -33,6 +33,7 @@ int main(int argc, char** argv) {
            &cli::register_tetra,
        })
     reg(app);
+  cli::add_global_options(app);  // after the commands: adds --max-memory to each of them
 
   try {
     app.parse(argc, argv);
