@@ -86,6 +86,10 @@ struct Inflater {
 
 std::vector<std::uint8_t> inflate_exact(const std::uint8_t* data, std::size_t size, std::size_t expected,
                                         const fs::path& file) {
+  if (expected / kMaxDeflateRatio > size + kDeflateSlack)
+    fail(file, std::to_string(size) + " compressed bytes cannot hold the " + std::to_string(expected) +
+                   " bytes the header announces (deflate expands at most " + std::to_string(kMaxDeflateRatio) +
+                   ":1; truncated)");
   std::vector<std::uint8_t> out(expected);
   Inflater inf(file);
   z_stream& zs = inf.zs;
@@ -216,9 +220,9 @@ void decode_samples(const std::uint8_t* data, std::size_t count, Scalar t, bool 
         if (swap) std::reverse(b, b + 8);
         double v;
         std::memcpy(&v, b, 8);
-        out[n] = static_cast<float>(v);
-        if (std::isfinite(v) && !std::isfinite(out[n]))
+        if (std::isfinite(v) && !fits_float(v))
           fail(file, "sample " + std::to_string(n) + " (" + std::to_string(v) + ") is outside the float range");
+        out[n] = static_cast<float>(v);
       }
       break;
     }

@@ -4,9 +4,11 @@
 #include <Eigen/Dense>
 
 #include <cstddef>
+#include <cmath>
 #include <cstdint>
 #include <filesystem>
 #include <istream>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -48,6 +50,16 @@ std::vector<std::uint8_t> inflate_all(const std::uint8_t* data, std::size_t size
 /// Rejects NaN / infinity of float inputs naming the file and the sample.
 void decode_samples(const std::uint8_t* data, std::size_t count, Scalar t, bool big_endian, float* out,
                     const std::filesystem::path& file);
+
+/// True when `v` is finite and within the float range: only then is static_cast<float>(v)
+/// defined (a finite double beyond FLT_MAX is undefined behaviour; NaN and inf are refused too).
+inline bool fits_float(double v) { return std::abs(v) <= static_cast<double>(std::numeric_limits<float>::max()); }
+
+/// Largest expansion of a deflate stream (zlib's own bound is 1032:1): a header announcing
+/// more decompressed bytes than compressed_bytes * kMaxDeflateRatio + kDeflateSlack is
+/// refused as truncated before the output is allocated.
+inline constexpr std::size_t kMaxDeflateRatio = 1032;
+inline constexpr std::size_t kDeflateSlack = 1024;
 
 /// Throws InvalidInput unless nx*ny*nz (and the extra per-sample bytes) fit the memory budget.
 std::size_t checked_voxel_count(const std::array<long long, 3>& dims, std::size_t extra_bytes_per_sample,

@@ -112,6 +112,9 @@ bool read_header(const fs::path& file, SliceHeader& h, std::string* why) {
   h.samples = tag_us(ds, 0x0028, 0x0002, 1);
   h.bits_allocated = tag_us(ds, 0x0028, 0x0100, 16);
   h.bits_stored = tag_us(ds, 0x0028, 0x0101, h.bits_allocated);
+  if (h.bits_allocated < 1 || h.bits_allocated > 64 || h.bits_stored < 1 || h.bits_stored > h.bits_allocated)
+    fail(file, "invalid BitsAllocated " + std::to_string(h.bits_allocated) + " / BitsStored " +
+                   std::to_string(h.bits_stored) + " (need 1 <= BitsStored <= BitsAllocated <= 64)");
   h.pixel_representation = tag_us(ds, 0x0028, 0x0103, 0);
   const std::string frames = tag_string(ds, 0x0028, 0x0008);
   h.frames = frames.empty() ? 1 : static_cast<int>(parse_int(frames, file, "NumberOfFrames"));
@@ -122,7 +125,14 @@ bool read_header(const fs::path& file, SliceHeader& h, std::string* why) {
   const auto ps = tag_numbers(ds, 0x0028, 0x0030, file, "PixelSpacing");
   if (ipp.size() != 3) fail(file, "DICOM slice has no valid ImagePositionPatient (needed to place slices)");
   if (iop.size() != 6) fail(file, "DICOM slice has no valid ImageOrientationPatient");
-  if (ps.size() != 2 || !(ps[0] > 0) || !(ps[1] > 0)) fail(file, "DICOM slice has no valid PixelSpacing");
+  if (ps.size() != 2 || !(ps[0] > 0) || !(ps[1] > 0) || !std::isfinite(ps[0]) || !std::isfinite(ps[1]))
+    fail(file, "DICOM slice has no valid PixelSpacing");
+  // 1e6 mm (a kilometre) is far outside any scanner; the bound keeps differences of
+  // positions finite (slice sorting, tilt shifts).
+  for (double x : ipp)
+    if (!(std::abs(x) <= 1e6)) fail(file, "ImagePositionPatient is not finite or beyond 1e6 mm");
+  for (double x : iop)
+    if (!std::isfinite(x)) fail(file, "ImageOrientationPatient is not finite");
   h.ipp = Eigen::Vector3d(ipp[0], ipp[1], ipp[2]);
   h.row_dir = Eigen::Vector3d(iop[0], iop[1], iop[2]);
   h.col_dir = Eigen::Vector3d(iop[3], iop[4], iop[5]);
@@ -145,6 +155,16 @@ bool read_header(const fs::path& file, SliceHeader& h, std::string* why) {
   return true;
 }
 
+/// value * slope + intercept as a float; refuses results outside the float range (a huge
+/// RescaleSlope), whose conversion would be undefined behaviour.
+float rescaled(double value, const SliceHeader& h) {
+  const double v = value * h.slope + h.intercept;
+  if (!fits_float(v))
+    fail(h.file, "RescaleSlope " + std::to_string(h.slope) + " / RescaleIntercept " + std::to_string(h.intercept) +
+                     " take a pixel outside the float range");
+  return static_cast<float>(v);
+}
+
 template <typename T>
 void convert_slice(const char* buf, std::size_t n, const SliceHeader& h, float* out) {
   const int bits = static_cast<int>(sizeof(T) * 8);
@@ -164,7 +184,7 @@ void convert_slice(const char* buf, std::size_t n, const SliceHeader& h, float* 
         x &= static_cast<long long>((1ULL << h.bits_stored) - 1);
       }
     }
-    out[p] = static_cast<float>(static_cast<double>(x) * h.slope + h.intercept);
+    out[p] = rescaled(static_cast<double>(x), h);
   }
 }
 
@@ -211,7 +231,7 @@ void decode_slice(const SliceHeader& h, float* out) {
       for (std::size_t p = 0; p < n; ++p) {
         float v;
         std::memcpy(&v, buf.data() + p * 4, 4);
-        out[p] = static_cast<float>(v * h.slope + h.intercept);
+        out[p] = rescaled(static_cast<double>(v), h);
       }
       break;
     }
@@ -350,7 +370,9 @@ Partial read_dicom_folder(const fs::path& folder, const std::vector<fs::path>& f
       const double si = shift_i[static_cast<std::size_t>(k)], sj = shift_j[static_cast<std::size_t>(k)];
       for (int j = 0; j < ny; ++j)
         for (int i = 0; i < nx; ++i) {
-          const double u = i - si, v = j - sj;
+          // Clamped a little beyond the image (all outside samples are `lo`), so the int
+          // conversions below stay defined for any shift the positions give.
+          const double u = std::clamp(i - si, -2.0, nx + 1.0), v = std::clamp(j - sj, -2.0, ny + 1.0);
           const int u0 = static_cast<int>(std::floor(u)), v0 = static_cast<int>(std::floor(v));
           const double fu = u - u0, fv = v - v0;
           double acc = 0.0;

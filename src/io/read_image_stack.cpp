@@ -7,8 +7,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <fstream>
+#include <string>
 
 #include "core/errors.h"
+#include "core/memory.h"
 #include "io/io_detail.h"
 
 namespace ctmesh::io::detail {
@@ -17,7 +21,74 @@ namespace fs = std::filesystem;
 
 namespace {
 
+std::uint32_t get_u32(const std::string& b, std::size_t o, bool big) {
+  std::uint32_t v = 0;
+  for (int k = 0; k < 4; ++k) {
+    const auto byte = static_cast<std::uint32_t>(static_cast<unsigned char>(b[o + static_cast<std::size_t>(big ? k : 3 - k)]));
+    v = (v << 8) | byte;
+  }
+  return v;
+}
+
+std::uint32_t get_u16(const std::string& b, std::size_t o, bool big) {
+  const auto b0 = static_cast<unsigned char>(b[o]), b1 = static_cast<unsigned char>(b[o + 1]);
+  return big ? (b0 << 8u) | b1 : (b1 << 8u) | b0;
+}
+
+/// Reads the image size from the PNG IHDR or the first TIFF IFD and refuses, before OpenCV
+/// decodes anything, an image whose decoded pixels exceed the memory budget or (PNG) could
+/// not come from a deflate stream of this file's size. Unknown layouts are left to OpenCV.
+void check_image_header(const fs::path& f) {
+  const std::uintmax_t file_size = file_size_checked(f);
+  std::ifstream in(f, std::ios::binary);
+  std::string b(std::size_t{1} << 16, '\0');
+  in.read(&b[0], static_cast<std::streamsize>(b.size()));
+  b.resize(static_cast<std::size_t>(std::max<std::streamsize>(0, in.gcount())));
+  std::uint64_t w = 0, h = 0, channels = 1, bytes_per_sample = 1;
+  bool png = false;
+  if (b.size() >= 26 && b.compare(0, 8, "\x89PNG\r\n\x1a\n") == 0 && b.compare(12, 4, "IHDR") == 0) {
+    png = true;
+    w = get_u32(b, 16, true);
+    h = get_u32(b, 20, true);
+    bytes_per_sample = static_cast<unsigned char>(b[24]) == 16 ? 2 : 1;
+    switch (static_cast<unsigned char>(b[25])) {
+      case 2: case 3: channels = 3; break;  // RGB; palette (expanded to BGR by OpenCV)
+      case 4: channels = 2; break;
+      case 6: channels = 4; break;
+      default: channels = 1; break;
+    }
+  } else if (b.size() >= 8 && (b.compare(0, 4, "II*\0", 4) == 0 || b.compare(0, 4, std::string("MM\0*", 4)) == 0)) {
+    const bool big = b[0] == 'M';
+    const std::uint32_t ifd = get_u32(b, 4, big);
+    if (ifd > b.size() - 2) return;  // IFD beyond the first 64 KiB: OpenCV checks it
+    const std::uint32_t entries = get_u16(b, ifd, big);
+    for (std::uint32_t e = 0; e < entries; ++e) {
+      const std::size_t o = ifd + 2 + 12 * static_cast<std::size_t>(e);
+      if (o + 12 > b.size()) break;
+      const std::uint32_t tag = get_u16(b, o, big), type = get_u16(b, o + 2, big);
+      const std::uint32_t value = type == 3 ? get_u16(b, o + 8, big) : get_u32(b, o + 8, big);  // SHORT or LONG
+      if (tag == 256) w = value;
+      else if (tag == 257) h = value;
+      else if (tag == 277) channels = std::max<std::uint64_t>(1, value);
+      else if (tag == 258 && type == 3 && get_u32(b, o + 4, big) == 1) bytes_per_sample = std::max<std::uint64_t>(1, value / 8);
+    }
+    // OpenCV may decode to 4 channels and 16-bit samples whatever the file stores.
+    channels = std::max<std::uint64_t>(channels, 4);
+    bytes_per_sample = std::max<std::uint64_t>(bytes_per_sample, 2);
+  } else {
+    return;
+  }
+  if (w == 0 || h == 0) return;  // OpenCV refuses these
+  const std::size_t pixels = saturating_mul(static_cast<std::size_t>(w), static_cast<std::size_t>(h));
+  const std::size_t decoded = saturating_mul(pixels, static_cast<std::size_t>(channels * bytes_per_sample));
+  check_allocation(decoded, where(f) + std::to_string(w) + "x" + std::to_string(h) + " image");
+  if (png && decoded / kMaxDeflateRatio > file_size + kDeflateSlack)
+    fail(f, "PNG of " + std::to_string(w) + "x" + std::to_string(h) + " pixels cannot fit in " +
+                std::to_string(file_size) + " bytes (truncated or corrupt header)");
+}
+
 cv::Mat load(const fs::path& f) {
+  check_image_header(f);
   cv::Mat m;
   try {
     m = cv::imread(f.string(), cv::IMREAD_UNCHANGED | cv::IMREAD_ANYDEPTH);

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <limits>
 
 #include "core/errors.h"
 #include "core/memory.h"
@@ -146,6 +147,9 @@ Partial read_nifti(const fs::path& file) {
   std::size_t avail = 0;
   fs::path data_path = file;
   if (!std::isfinite(vox_offset) || vox_offset < 0) fail(file, "invalid vox_offset");
+  // Beyond any file this reader holds in memory (and a float above 2^64 does not convert).
+  if (vox_offset > static_cast<float>(std::numeric_limits<std::uint32_t>::max()))
+    fail(file, "vox_offset " + std::to_string(vox_offset) + " is beyond the end of the file (truncated)");
   const auto off = static_cast<std::size_t>(vox_offset);
   if (single) {
     if (off < 348) fail(file, "vox_offset " + std::to_string(off) + " points into the header");
@@ -182,7 +186,13 @@ Partial read_nifti(const fs::path& file) {
   // decode_samples takes the file's byte order; on this little-endian host swap == big endian.
   if (std::isfinite(scl_slope) && scl_slope != 0.0f && std::isfinite(scl_inter) &&
       !(scl_slope == 1.0f && scl_inter == 0.0f)) {
-    for (auto& v : r.volume.values) v = static_cast<float>(static_cast<double>(v) * scl_slope + scl_inter);
+    for (std::size_t n = 0; n < r.volume.values.size(); ++n) {
+      const double v = static_cast<double>(r.volume.values[n]) * scl_slope + scl_inter;
+      if (!fits_float(v))
+        fail(file, "sample " + std::to_string(n) + " times scl_slope " + std::to_string(scl_slope) + " plus scl_inter " +
+                       std::to_string(scl_inter) + " is outside the float range");
+      r.volume.values[n] = static_cast<float>(v);
+    }
     r.report.rescale_slope = scl_slope;
     r.report.rescale_intercept = scl_inter;
   }

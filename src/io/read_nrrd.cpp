@@ -267,6 +267,7 @@ Partial read_nrrd(const fs::path& file) {
   std::uintmax_t data_size = file_size;
   std::size_t offset = data_start;
   if (!attached) {
+    if (split_ws(fields["data file"]).empty()) fail(file, "'data file' names no file");
     if (!list_files.empty() || lower(split_ws(fields["data file"])[0]) == "list")
       fail(file, "multi-file NRRD data (data file: LIST) is not supported");
     if (split_ws(fields["data file"]).size() > 1)
@@ -309,15 +310,25 @@ Partial read_nrrd(const fs::path& file) {
   const std::size_t avail = static_cast<std::size_t>(data_size - offset);
   din.seekg(static_cast<std::streamoff>(offset));
 
+  // Sizes announced by the header against the bytes present, before anything is allocated:
+  // raw data is exact; deflate expands at most kMaxDeflateRatio:1; an ascii sample takes at
+  // least one character plus a separator, a hex byte two digits.
+  if (encoding == "gzip" && raw_bytes / kMaxDeflateRatio > avail + kDeflateSlack)
+    fail(data_path, "holds " + std::to_string(avail) + " compressed bytes, too few for the " + std::to_string(raw_bytes) +
+                        " bytes the header announces (truncated)");
+  if (encoding == "ascii" && count > avail / 2 + 1)
+    fail(data_path, "holds " + std::to_string(avail) + " bytes of ascii data, too few for the " + std::to_string(count) +
+                        " samples the header announces (truncated)");
+  if (encoding == "hex" && raw_bytes > avail / 2)
+    fail(data_path, "holds " + std::to_string(avail) + " bytes of hex data, too few for the " + std::to_string(raw_bytes) +
+                        " bytes the header announces (truncated)");
+  if (encoding == "raw" && avail != raw_bytes)
+    fail(data_path, "holds " + std::to_string(avail) + " data bytes, " + (avail < raw_bytes ? "fewer" : "more") +
+                        " than the " + std::to_string(raw_bytes) + " the header announces (" + std::to_string(dims[0]) +
+                        "x" + std::to_string(dims[1]) + "x" + std::to_string(dims[2]) + " " + scalar_name(type) +
+                        (avail < raw_bytes ? "; truncated)" : "; over-long data)"));
   r.volume.values.resize(count);
   if (encoding == "raw") {
-    if (avail < raw_bytes)
-      fail(data_path, "holds " + std::to_string(avail) + " data bytes, fewer than the " + std::to_string(raw_bytes) +
-                          " the header announces (" + std::to_string(dims[0]) + "x" + std::to_string(dims[1]) + "x" +
-                          std::to_string(dims[2]) + " " + scalar_name(type) + "; truncated)");
-    if (avail > raw_bytes)
-      fail(data_path, "holds " + std::to_string(avail) + " data bytes, more than the " + std::to_string(raw_bytes) +
-                          " the header announces (over-long data)");
     // Decode in slabs to keep the extra buffer small.
     constexpr std::size_t kSlab = std::size_t{1} << 24;
     std::vector<std::uint8_t> buf;
