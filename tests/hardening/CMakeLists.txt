@@ -1,5 +1,5 @@
 # Hardening: fuzz regression inputs, resource limits, interruption (issue #8).
-ctmesh_add_test(hardening SOURCES fuzz_regressions_test.cpp
+ctmesh_add_test(hardening SOURCES fuzz_regressions_test.cpp resource_limits_test.cpp
   LIBS ctmesh::io ctmesh::meshio)
 target_compile_definitions(ctmesh_hardening_tests PRIVATE
   CTMESH_FUZZ_REGRESSIONS_DIR="${PROJECT_SOURCE_DIR}/tests/fuzz_regressions")

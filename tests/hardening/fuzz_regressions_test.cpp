@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <iterator>
 #include <string>
 #include <vector>
@@ -49,7 +50,10 @@ TEST_P(FuzzRegressions, EveryKeptInputEndsInSuccessOrInvalidInput) {
     const fs::path dir = test::scratch_dir() / input.filename();
     fs::create_directories(dir);
     const fs::path path = fuzz::lay_out(target, slurp(input), dir);
-    EXPECT_NO_THROW((void)fuzz::read_with(target, path));
+    std::string why;
+    EXPECT_NO_THROW(why = fuzz::read_with(target, path));
+    std::cout << "  " << target << "/" << input.filename().string() << ": "
+              << (why.empty() ? std::string("read") : "InvalidInput: " + why) << "\n";
     fs::remove_all(dir);
   }
 }

@@ -5,6 +5,7 @@
 // the write itself (phantom, while the temporary output file is being filled).
 
 #include <gtest/gtest.h>
+#include <fcntl.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
