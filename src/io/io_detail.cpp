@@ -221,7 +221,7 @@ void decode_samples(const std::uint8_t* data, std::size_t count, Scalar t, bool 
         double v;
         std::memcpy(&v, b, 8);
         if (std::isfinite(v) && !fits_float(v))
-          fail(file, "sample " + std::to_string(n) + " (" + std::to_string(v) + ") is outside the float range");
+          fail(file, "sample " + std::to_string(n) + " (" + num(v) + ") is outside the float range");
         out[n] = static_cast<float>(v);
       }
       break;
@@ -323,6 +323,12 @@ bool read_line(std::istream& in, std::string& line, std::size_t max_len, const f
     line.push_back(static_cast<char>(c));
     if (line.size() > max_len) fail(file, "header line longer than " + std::to_string(max_len) + " bytes (not a text header)");
   }
+}
+
+std::string num(double v) {
+  std::ostringstream s;
+  s << v;
+  return s.str();
 }
 
 std::string lower(std::string s) {

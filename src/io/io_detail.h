@@ -79,6 +79,9 @@ void decide_unit(Volume& volume, UnitHint hint, const std::string& hint_reason, 
 /// newlines must not be read whole as one header line). Throws InvalidInput.
 bool read_line(std::istream& in, std::string& line, std::size_t max_len, const std::filesystem::path& file);
 
+/// A number for messages: 6 significant digits ("1e+300", not 300 digits of std::to_string).
+std::string num(double v);
+
 /// Lower-case copy; trimmed copy.
 std::string lower(std::string s);
 std::string trim(const std::string& s);

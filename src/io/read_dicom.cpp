@@ -160,7 +160,7 @@ bool read_header(const fs::path& file, SliceHeader& h, std::string* why) {
 float rescaled(double value, const SliceHeader& h) {
   const double v = value * h.slope + h.intercept;
   if (!fits_float(v))
-    fail(h.file, "RescaleSlope " + std::to_string(h.slope) + " / RescaleIntercept " + std::to_string(h.intercept) +
+    fail(h.file, "RescaleSlope " + num(h.slope) + " / RescaleIntercept " + num(h.intercept) +
                      " take a pixel outside the float range");
   return static_cast<float>(v);
 }

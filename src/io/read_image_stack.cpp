@@ -127,7 +127,9 @@ Partial read_image_stack(const fs::path& input, const std::vector<fs::path>& fil
   Partial r;
   r.report.format = "image-stack";
   r.report.declared_space = "none (image stack)";
-  r.report.encoding = lower(files.front().extension().string()).substr(1);
+  // A single image is recognised by its magic bytes, so it may have no extension.
+  const std::string ext = lower(files.front().extension().string());
+  r.report.encoding = ext.size() > 1 ? ext.substr(1) : "png/tiff";
   const cv::Mat first = load(files.front());
   const int nx = first.cols, ny = first.rows, nz = static_cast<int>(files.size());
   const std::size_t count = checked_voxel_count({nx, ny, nz}, 0, input);

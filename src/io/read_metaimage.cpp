@@ -83,7 +83,7 @@ Partial read_metaimage(const fs::path& file) {
   for (std::size_t a = 0; a < n; ++a) {
     if (dsz[a] != std::floor(dsz[a])) fail(file, "DimSize must be integers");
     if (!(std::abs(dsz[a]) <= static_cast<double>(std::numeric_limits<int>::max())))
-      fail(file, "DimSize " + std::to_string(dsz[a]) + " is out of range");
+      fail(file, "DimSize " + num(dsz[a]) + " is out of range");
     dims[a] = static_cast<long long>(dsz[a]);
   }
   if (f.count("ElementNumberOfChannels") && parse_int(f["ElementNumberOfChannels"], file, "ElementNumberOfChannels") != 1)

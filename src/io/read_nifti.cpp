@@ -149,7 +149,7 @@ Partial read_nifti(const fs::path& file) {
   if (!std::isfinite(vox_offset) || vox_offset < 0) fail(file, "invalid vox_offset");
   // Beyond any file this reader holds in memory (and a float above 2^64 does not convert).
   if (vox_offset > static_cast<float>(std::numeric_limits<std::uint32_t>::max()))
-    fail(file, "vox_offset " + std::to_string(vox_offset) + " is beyond the end of the file (truncated)");
+    fail(file, "vox_offset " + num(vox_offset) + " is beyond the end of the file (truncated)");
   const auto off = static_cast<std::size_t>(vox_offset);
   if (single) {
     if (off < 348) fail(file, "vox_offset " + std::to_string(off) + " points into the header");
@@ -189,8 +189,8 @@ Partial read_nifti(const fs::path& file) {
     for (std::size_t n = 0; n < r.volume.values.size(); ++n) {
       const double v = static_cast<double>(r.volume.values[n]) * scl_slope + scl_inter;
       if (!fits_float(v))
-        fail(file, "sample " + std::to_string(n) + " times scl_slope " + std::to_string(scl_slope) + " plus scl_inter " +
-                       std::to_string(scl_inter) + " is outside the float range");
+        fail(file, "sample " + std::to_string(n) + " times scl_slope " + num(scl_slope) + " plus scl_inter " +
+                       num(scl_inter) + " is outside the float range");
       r.volume.values[n] = static_cast<float>(v);
     }
     r.report.rescale_slope = scl_slope;

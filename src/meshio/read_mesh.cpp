@@ -9,6 +9,7 @@
 #include <cstring>
 #include <fstream>
 #include <limits>
+#include <sstream>
 #include <string_view>
 #include <unordered_map>
 
@@ -481,7 +482,7 @@ TriangleMesh read_ply(const std::string& data, const fs::path& path) {
             continue;
           }
           const double n = values.read(p.count_type, "a face list count");
-          if (n < 0 || n > 1e6) fail(path, "face " + std::to_string(f) + " has an invalid list count");
+          if (!(n >= 0 && n <= 1e6)) fail(path, "face " + std::to_string(f) + " has an invalid list count");
           if (static_cast<int>(k) != il) {
             for (double m = 0; m < n; ++m) values.read(p.type, "a face list value");
             continue;
@@ -490,9 +491,13 @@ TriangleMesh read_ply(const std::string& data, const fs::path& path) {
           poly.clear();
           for (double m = 0; m < n; ++m) {
             const double idx = values.read(p.type, "a vertex index");
-            if (!have_vertices || idx < 0 || idx >= static_cast<double>(mesh.vertices.size()))
-              fail(path, "face " + std::to_string(f) + " has vertex index " + std::to_string(static_cast<long long>(idx)) +
-                             " out of range [0, " + std::to_string(mesh.vertices.size()) + ")");
+            // Written as a double: an ASCII index such as "inf" or "1e300" must not reach an
+            // integer conversion (undefined behaviour).
+            if (!have_vertices || !(idx >= 0 && idx < static_cast<double>(mesh.vertices.size()))) {
+              std::ostringstream s;
+              s << "face " << f << " has vertex index " << idx << " out of range [0, " << mesh.vertices.size() << ")";
+              fail(path, s.str());
+            }
             poly.push_back(static_cast<int>(idx));
           }
           for (std::size_t m = 1; m + 1 < poly.size(); ++m) mesh.triangles.push_back({poly[0], poly[m], poly[m + 1]});
