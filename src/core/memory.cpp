@@ -30,11 +30,14 @@ void set_memory_budget_bytes(std::size_t bytes) { g_budget.store(bytes); }
 void check_allocation(std::size_t bytes, const std::string& what) {
   const std::size_t budget = memory_budget_bytes();
   if (bytes > budget) {
-    const auto mib = [](std::size_t b) { return std::to_string(b >> 20); };
+    // MiB, or KiB below 1 MiB (a small --max-memory must not read "needs 0 MiB").
+    const auto mib = [](std::size_t b) {
+      return b < (std::size_t{1} << 20) ? std::to_string((b + 1023) >> 10) + " KiB" : std::to_string(b >> 20) + " MiB";
+    };
     throw InvalidInput(what + ": needs " +
                        (bytes == std::numeric_limits<std::size_t>::max() ? std::string("more than 2^64 bytes")
-                                                                         : mib(bytes) + " MiB") +
-                       ", more than the memory budget of " + mib(budget) + " MiB (see --max-memory)");
+                                                                         : mib(bytes)) +
+                       ", more than the memory budget of " + mib(budget) + " (see --max-memory)");
   }
 }
 

@@ -137,7 +137,7 @@ TEST_F(Budget, MeshCountsAreCheckedAgainstTheFileAndTheBudget) {
   stl += le32(20000) + std::string(50 * 20000, '\0');
   write(dir / "a.stl", stl);
   set_memory_budget_bytes(std::size_t{256} << 10);
-  expect_refused([&] { meshio::read_mesh(dir / "a.stl"); }, {"a.stl", "needs", "memory budget of 0 MiB"});
+  expect_refused([&] { meshio::read_mesh(dir / "a.stl"); }, {"a.stl", "needs 977 KiB", "memory budget of 256 KiB"});
 }
 
 TEST_F(Budget, MaxMemoryIsAGlobalOptionOfEveryCommand) {
