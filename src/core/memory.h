@@ -18,7 +18,7 @@ std::size_t memory_budget_bytes();
 /// Sets the budget (the CLI's --max-memory); 0 restores the default.
 void set_memory_budget_bytes(std::size_t bytes);
 
-/// Throws InvalidInput "<what>: needs N MiB, more than the memory budget of M MiB" (KiB below 1 MiB)
+/// Throws InvalidInput "<what>: needs N MiB, more than the memory budget of M MiB"
 /// when `bytes` exceeds the budget (overflowed products should be passed as SIZE_MAX).
 void check_allocation(std::size_t bytes, const std::string& what);
 
