@@ -66,6 +66,16 @@ bool still_running(const Child& c) {
   return ::waitpid(c.pid, &status, WNOHANG) == 0;
 }
 
+/// True once the process catches `sig` (bit sig-1 of SigCgt in /proc/<pid>/status), i.e.
+/// main() has installed ctmesh's handlers: a signal sent earlier would kill it by default.
+bool catches(const Child& c, int sig) {
+  std::ifstream in("/proc/" + std::to_string(c.pid) + "/status");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("SigCgt:", 0) == 0) return (std::stoull(line.substr(7), nullptr, 16) >> (sig - 1)) & 1u;
+  return false;
+}
+
 std::string slurp(const fs::path& p) {
   std::ifstream in(p);
   return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
@@ -118,8 +128,13 @@ TEST_P(Interrupt, DuringReconstructionLeavesNoOutput) {
                                 "--report", (dir / "out.json").string()},
                                dir / "stderr.txt");
   ASSERT_GT(c.pid, 0) << "cannot start " << test::ctmesh_exe();
-  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
-  ASSERT_TRUE(still_running(c)) << "reconstruct finished within 1.5 s: the test volume is too small to interrupt";
+  // Under load, loading the shared libraries alone can take seconds: wait for the handlers.
+  const auto deadline = Clock::now() + std::chrono::minutes(2);
+  while (!catches(c, sig) && Clock::now() < deadline && still_running(c))
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+  ASSERT_TRUE(still_running(c)) << "reconstruct finished within 1 s: the test volume is too small to interrupt";
+  ASSERT_TRUE(catches(c, sig)) << "ctmesh never installed its signal handlers";
   ::kill(c.pid, sig);
   expect_interrupted(c, sig, dir, {out, dir / "out.json"});
 }
