@@ -4,9 +4,11 @@
 #include <Eigen/Dense>
 
 #include <cstddef>
+#include <cmath>
 #include <cstdint>
 #include <filesystem>
 #include <istream>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -49,6 +51,16 @@ std::vector<std::uint8_t> inflate_all(const std::uint8_t* data, std::size_t size
 void decode_samples(const std::uint8_t* data, std::size_t count, Scalar t, bool big_endian, float* out,
                     const std::filesystem::path& file);
 
+/// True when `v` is finite and within the float range: only then is static_cast<float>(v)
+/// defined (a finite double beyond FLT_MAX is undefined behaviour; NaN and inf are refused too).
+inline bool fits_float(double v) { return std::abs(v) <= static_cast<double>(std::numeric_limits<float>::max()); }
+
+/// Largest expansion of a deflate stream (zlib's own bound is 1032:1): a header announcing
+/// more decompressed bytes than compressed_bytes * kMaxDeflateRatio + kDeflateSlack is
+/// refused as truncated before the output is allocated.
+inline constexpr std::size_t kMaxDeflateRatio = 1032;
+inline constexpr std::size_t kDeflateSlack = 1024;
+
 /// Throws InvalidInput unless nx*ny*nz (and the extra per-sample bytes) fit the memory budget.
 std::size_t checked_voxel_count(const std::array<long long, 3>& dims, std::size_t extra_bytes_per_sample,
                                 const std::filesystem::path& file);
@@ -66,6 +78,9 @@ void decide_unit(Volume& volume, UnitHint hint, const std::string& hint_reason, 
 /// std::getline that refuses lines longer than `max_len` bytes (a binary file without
 /// newlines must not be read whole as one header line). Throws InvalidInput.
 bool read_line(std::istream& in, std::string& line, std::size_t max_len, const std::filesystem::path& file);
+
+/// A number for messages: 6 significant digits ("1e+300", not 300 digits of std::to_string).
+std::string num(double v);
 
 /// Lower-case copy; trimmed copy.
 std::string lower(std::string s);
