@@ -22,6 +22,7 @@
 #include <string>
 #include <vector>
 
+#include "curvature/curvature.h"
 #include "check/check_mesh.h"
 #include "core/errors.h"
 #include "exporters/export.h"
@@ -134,7 +135,7 @@ report::ReportContent sample_content(const std::filesystem::path& dir, std::size
     rho.push_back(std::hypot(v.x(), v.z()));
   }
   exporters::GltfParams gp;
-  gp.vertex_colors = exporters::map_to_colors(z, -27.0, 27.0, exporters::Colormap::kCoolWarm);
+  gp.vertex_colors = curvature::colour_map(z, -27.0, 27.0, curvature::ColourMap::diverging);
   exporters::write_gltf(torus, dir / "torus.glb", gp);
 
   report::ReportContent c;
@@ -143,7 +144,7 @@ report::ReportContent sample_content(const std::filesystem::path& dir, std::size
   c.glb = read_bytes(dir / "torus.glb");
   c.glb_caption = "Torus coloured by height.";
   c.colour_layers.push_back({"distance from axis", "viridis 13 ... 27 mm",
-                             exporters::map_to_colors(rho, 13.0, 27.0, exporters::Colormap::kViridis)});
+                             curvature::colour_map(rho, 13.0, 27.0, curvature::ColourMap::sequential)});
   render::RenderParams rp;
   rp.width_px = 320;
   rp.height_px = 240;
