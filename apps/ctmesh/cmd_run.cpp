@@ -51,7 +51,6 @@ struct RunOptions {
   int order = 2;
   bool no_tetra = false;
   double max_volume_mm3 = 0.0;
-  double max_memory_mib = 0;
   CommonOptions common;
 };
 
@@ -395,8 +394,6 @@ void run_batch(const RunOptions& o) {
 
 void run_run(const RunOptions& o) {
   apply_common_options(o.common);
-  if (o.max_memory_mib < 0) throw InvalidParameter("--max-memory must be >= 0");
-  if (o.max_memory_mib > 0) set_memory_budget_bytes(static_cast<std::size_t>(o.max_memory_mib * 1048576.0));
   if (o.order != 1 && o.order != 2) throw InvalidParameter("--order must be 1 or 2");
   if (o.input.empty() == o.batch.empty()) throw InvalidParameter("give either INPUT or --batch LIST, not both");
   if (!o.batch.empty()) return run_batch(o);
@@ -429,7 +426,6 @@ void register_run(CLI::App& app) {
   cmd->add_option("--order", opts->order, "Tetrahedra: 1 = C3D4, 2 = C3D10 (default 2)");
   cmd->add_option("--max-volume-mm3", opts->max_volume_mm3, "Maximum tetrahedron volume in mm^3; 0 = unbounded");
   cmd->add_flag("--no-tetra", opts->no_tetra, "Stop after the surface exports");
-  cmd->add_option("--max-memory", opts->max_memory_mib, "Memory budget in MiB (default 75 % of physical memory)");
   add_common_options(*cmd, opts->common);
   cmd->callback([opts]() { run_run(*opts); });
 }
