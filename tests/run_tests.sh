@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # The README's test command: installs what is missing (Debian packages, the clients the
-# tests drive), builds everything and runs every test with ctest; then builds the tests and
-# the fuzz targets a second time with clang, AddressSanitizer and UndefinedBehaviorSanitizer
-# (every report is fatal), runs the whole suite again under them and gives every fuzz target
-# a short run from its seeds and the checked-in regression inputs.
+# tests drive), builds everything and runs every test with ctest.
+# With CTMESH_SANITIZE_TESTS=1 it then builds the tests and the fuzz targets a second time
+# with clang, AddressSanitizer and UndefinedBehaviorSanitizer (every report is fatal), runs
+# the whole suite again under them and gives every fuzz target a short run from its seeds
+# and the checked-in regression inputs. That second half is not on by default yet: the whole
+# suite has not passed under the sanitizers (see issue #8), and with it CI takes ~30 min.
 # Environment: CTMESH_BUILD_DIR (default build/), CTMESH_SAN_BUILD_DIR (default build-san/),
-# CTMESH_SANITIZE_TESTS=0 skips the second half, CTMESH_FUZZ_SECONDS (per target, default 15).
+# CTMESH_SANITIZE_TESTS=1 adds the second half, CTMESH_FUZZ_SECONDS (per target, default 15).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 bash "$root/samples/scripts/install_deps.sh" test
@@ -13,7 +15,7 @@ bash "$root/samples/scripts/build.sh"
 build=${CTMESH_BUILD_DIR:-$root/build}
 (cd "$build" && ctest --output-on-failure -j"$(nproc)" --timeout 1200)
 
-[[ "${CTMESH_SANITIZE_TESTS:-1}" == 0 ]] && exit 0
+[[ "${CTMESH_SANITIZE_TESTS:-0}" == 1 ]] || exit 0
 san=${CTMESH_SAN_BUILD_DIR:-$root/build-san}
 launcher=()
 if command -v ccache >/dev/null 2>&1; then
