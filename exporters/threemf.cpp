@@ -1,5 +1,7 @@
 #include "exporters/threemf.h"
 
+#include "core/xml.h"
+
 #include <zip.h>
 
 #include <Eigen/Geometry>
@@ -76,21 +78,6 @@ std::string now_utc() {
   char buf[32];
   std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &t);
   return buf;
-}
-
-void append_escaped(std::string& out, const std::string& text) {
-  for (char c : text) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      case '\'': out += "&apos;"; break;
-      default:
-        // Control characters are not allowed in XML 1.0 (except tab/LF/CR); names are one line.
-        out += (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) ? ' ' : c;
-    }
-  }
 }
 
 /// Shortest decimal text that reads back to exactly the float32 value (std::to_chars is
@@ -384,7 +371,7 @@ ThreeMfReport write_3mf(const TriangleMesh& mesh, const std::filesystem::path& p
     xml += " <metadata name=\"";
     xml += name;
     xml += "\">";
-    append_escaped(xml, value);
+    xml += xml_escape(value);
     xml += "</metadata>\n";
   };
   metadata("Title", title);
@@ -409,7 +396,7 @@ ThreeMfReport write_3mf(const TriangleMesh& mesh, const std::filesystem::path& p
     xml += "  <object id=\"";
     append_int(xml, static_cast<long long>(o + 1));
     xml += "\" type=\"model\" name=\"";
-    append_escaped(xml, names[o]);
+    xml += xml_escape(names[o]);
     xml += "\">\n   <mesh>\n    <vertices>\n";
     for (int v : used) {
       xml += "     <vertex x=\"";
@@ -446,7 +433,7 @@ ThreeMfReport write_3mf(const TriangleMesh& mesh, const std::filesystem::path& p
     xml += "  <object id=\"";
     append_int(xml, static_cast<long long>(build_id));
     xml += "\" type=\"model\" name=\"";
-    append_escaped(xml, title);
+    xml += xml_escape(title);
     xml += "\">\n   <components>\n";
     for (std::size_t o = 0; o < objects.size(); ++o) {
       xml += "    <component objectid=\"";

@@ -14,6 +14,7 @@
 #include "core/errors.h"
 #include "core/memory.h"
 #include "core/progress.h"
+#include "exporters/export.h"
 
 namespace ctmesh::cli {
 
@@ -79,6 +80,17 @@ int exit_code_of_current_exception(std::string& message) {
     message = "internal error: unknown exception";
     return kInternal;
   }
+}
+
+void require_mesh_output(const std::string& output) {
+  const std::filesystem::path out(output);
+  if (!exporters::is_supported_mesh_path(out)) {
+    std::string list;
+    for (const auto& e : exporters::supported_mesh_extensions()) list += (list.empty() ? "" : ", ") + e;
+    throw InvalidParameter("-o " + output + ": unsupported mesh format (use one of " + list + ")");
+  }
+  const std::filesystem::path dir = out.has_parent_path() ? out.parent_path() : std::filesystem::path(".");
+  if (!std::filesystem::is_directory(dir)) throw IoError(output + ": output folder " + dir.string() + " does not exist");
 }
 
 std::array<double, 3> parse_triple(const std::string& text, const std::string& option) {

@@ -49,6 +49,10 @@ void apply_common_options(const CommonOptions& options);
 /// `human` is printed on stdout otherwise unless --quiet.
 void emit_report(const CommonOptions& options, const nlohmann::json& report, const std::string& human);
 
+/// Refuses a mesh output before any work: an extension exporters::write_mesh() has no writer
+/// for (InvalidParameter listing the supported ones) or a folder that does not exist (IoError).
+void require_mesh_output(const std::string& output);
+
 /// Parses "X,Y,Z" (three finite numbers). Throws InvalidParameter naming `option`.
 std::array<double, 3> parse_triple(const std::string& text, const std::string& option);
 

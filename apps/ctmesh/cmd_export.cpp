@@ -35,11 +35,7 @@ struct ExportOptions {
 void run_export(const ExportOptions& o) {
   apply_common_options(o.common);
   const std::filesystem::path out(o.output);
-  if (!exporters::is_supported_mesh_path(out)) {
-    std::string list;
-    for (const auto& e : exporters::supported_mesh_extensions()) list += (list.empty() ? "" : ", ") + e;
-    throw InvalidParameter("-o " + o.output + ": unsupported mesh extension (use one of " + list + ")");
-  }
+  require_mesh_output(o.output);
   const std::string ext = lower_extension(out);
   if (!o.color.empty() && ext != ".glb" && ext != ".gltf" && ext != ".ply" && ext != ".obj")
     throw InvalidParameter("--color " + o.color + ": " + ext + " has no vertex colours (use .glb, .gltf, .ply or .obj)");

@@ -39,11 +39,7 @@ void run_mc(const McOptions& o) {
   apply_common_options(o.common);
   const Stopwatch total;
   // Refuse a bad output name before the (possibly long) read.
-  if (!exporters::is_supported_mesh_path(o.output)) {
-    std::string list;
-    for (const auto& e : exporters::supported_mesh_extensions()) list += (list.empty() ? "" : ", ") + e;
-    throw InvalidParameter("-o " + o.output + ": unsupported mesh format (supported: " + list + ")");
-  }
+  require_mesh_output(o.output);
   mc::McParams params;
   params.threshold = o.threshold;
   params.mode = o.binary ? mc::McParams::Mode::binary : mc::McParams::Mode::grey;

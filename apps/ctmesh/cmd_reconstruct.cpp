@@ -42,14 +42,7 @@ struct ReconstructOptions {
 void run_reconstruct(const ReconstructOptions& o) {
   apply_common_options(o.common);
   const std::filesystem::path out(o.output);
-  if (!exporters::is_supported_mesh_path(out)) {
-    std::string list;
-    for (const auto& e : exporters::supported_mesh_extensions()) list += (list.empty() ? "" : ", ") + e;
-    throw InvalidParameter("-o " + o.output + ": unsupported mesh extension (use one of " + list + ")");
-  }
-  // Fail before a long run when the output folder does not exist.
-  const std::filesystem::path dir = out.has_parent_path() ? out.parent_path() : std::filesystem::path(".");
-  if (!std::filesystem::is_directory(dir)) throw IoError(o.output + ": output folder " + dir.string() + " does not exist");
+  require_mesh_output(o.output);  // before a long run
 
   pipeline::ReconstructParams p;
   p.segment.threshold = o.threshold_hu;

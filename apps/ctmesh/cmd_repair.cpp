@@ -34,11 +34,8 @@ void run_repair(RepairOptions& o) {
   apply_common_options(o.common);
   o.params.profile = check::parse_profile(o.profile);
   o.params.validate();
-  if (!exporters::is_supported_mesh_path(o.output))
-    throw InvalidParameter("-o " + o.output + ": unsupported mesh format");
+  require_mesh_output(o.output);
   const std::filesystem::path out(o.output);
-  const auto dir = out.has_parent_path() ? out.parent_path() : std::filesystem::path(".");
-  if (!std::filesystem::is_directory(dir)) throw IoError(o.output + ": output folder " + dir.string() + " does not exist");
 
   const TriangleMesh mesh = meshio::read_mesh(o.input);
   const repair::RepairResult result = repair::repair_mesh(mesh, o.params);

@@ -32,11 +32,7 @@ std::string fmt(double v, int prec = 6) {
 
 void run_smooth(SmoothOptions o) {
   apply_common_options(o.common);
-  if (!exporters::is_supported_mesh_path(o.output)) {
-    std::string list;
-    for (const auto& e : exporters::supported_mesh_extensions()) list += (list.empty() ? "" : ", ") + e;
-    throw InvalidParameter("-o " + o.output + ": unsupported mesh format (supported: " + list + ")");
-  }
+  require_mesh_output(o.output);
   o.params.method = smooth::parse_method(o.method);
   o.params.weights = smooth::parse_weights(o.weights);
   o.params.validate();

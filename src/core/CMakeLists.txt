@@ -6,5 +6,6 @@ ctmesh_add_library(core
   progress.cpp
   signals.cpp
   tet_mesh.cpp
-  volume.cpp)
+  volume.cpp
+  xml.cpp)
 target_link_libraries(ctmesh_core PUBLIC Eigen3::Eigen OpenMeshCore)

@@ -19,6 +19,7 @@
 /// up × e. The camera centres on the middle of the mesh's projected extent (RenderReport::centre_mm).
 
 #include "core/mesh.h"
+#include "core/xml.h"
 
 #include <nlohmann/json_fwd.hpp>
 
@@ -150,8 +151,6 @@ struct HistogramParams {
 /// \throws InvalidParameter if `params` is invalid or `counts` is empty.
 std::string histogram_svg(const std::vector<std::size_t>& counts, const HistogramParams& params = {});
 
-/// Escapes &, <, >, " and ' for XML/HTML text and attribute values.
-std::string xml_escape(const std::string& text);
 
 nlohmann::json to_json(const RenderReport& report);
 

@@ -1,5 +1,5 @@
 // The HTML report page (report.h). Plain string building: the page is small and its structure
-// fixed; every piece of text that comes from outside is escaped with render::xml_escape(), and
+// fixed; every piece of text that comes from outside is escaped with xml_escape() of core/xml.h, and
 // the embedded JSON is made safe for a <script> element by escaping '<' (so "</script>" cannot
 // appear inside it).
 
@@ -22,7 +22,7 @@ namespace ctmesh::report {
 
 namespace {
 
-using render::xml_escape;
+using ctmesh::xml_escape;
 
 std::string num(double v) {
   if (!std::isfinite(v)) return std::isnan(v) ? "NaN" : (v > 0 ? "inf" : "-inf");

@@ -19,7 +19,7 @@
 /// alphabetical, except that name/label/method/mesh/input/file come first), like the paper's
 /// Tables 1–2; an array of
 /// scalars is written inline (truncated after ReportParams::max_inline_items); numbers with 6
-/// significant digits; every string HTML-escaped (render::xml_escape()).
+/// significant digits; every string HTML-escaped (xml_escape() of core/xml.h).
 ///
 /// Viewer self-check (used by the headless-browser test): after the first frame the page reads the
 /// canvas back and writes `ok mode=M triangles=T vertices=V nonblank=N pixels=P mean_red=R` into the
