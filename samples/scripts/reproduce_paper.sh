@@ -17,8 +17,10 @@
 # Usage: reproduce_paper.sh [OUTPUT_DIR]   (default out/paper at the repository root)
 # Environment: CTMESH (the executable; default build/apps/ctmesh/ctmesh, built if missing),
 #   LAPLACIAN_SWEEP (default "1 2 3 4 5 6 8 11 14 17 20"), SAMPLES_PER_MM2 (default 20),
-#   SKIP_REAL=1 to skip the real volumes.
+#   SKIP_REAL=1 / SKIP_PHANTOMS=1 to skip the real volumes / the phantoms, LAPLACIAN_REAL=N to
+#   set the Laplacian count of the real volumes (default: the phantom's best, else 17).
 # Output: OUTPUT_DIR/<case>/table.md per case and OUTPUT_DIR/tables.md with all of them.
+# A re-run reuses the intermediate files already in OUTPUT_DIR (delete it to start afresh).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
 out=${1:-$root/out/paper}
@@ -31,6 +33,12 @@ mkdir -p "$out"
 all="$out/tables.md"
 : > "$all"
 
+# The system Python when there is one (a pyenv shim costs seconds per call on a loaded machine).
+py=$(command -v /usr/bin/python3 || command -v python3)
+python3() { "$py" "$@"; }
+
+have() { [[ -s $1 ]]; }  # reuse an output of an earlier run
+
 json_get() {  # json_get FILE PYTHON_EXPRESSION_ON_j
   python3 -c "import json,sys; j=json.load(open(sys.argv[1])); print($2)" "$1"
 }
@@ -39,7 +47,8 @@ json_get() {  # json_get FILE PYTHON_EXPRESSION_ON_j
 # and the best count on stdout.
 best_laplacian() {
   local dir=$1 mc=$2 truth=$3 best="" best_rms="" mc_volume
-  "$ctmesh" compare "$mc" --truth "$truth" --samples-per-mm2 "$density" --quiet --report "$dir/mc_truth.json"
+  have "$dir/mc_truth.json" ||
+    "$ctmesh" compare "$mc" --truth "$truth" --samples-per-mm2 "$density" --quiet --report "$dir/mc_truth.json"
   mc_volume=$(json_get "$dir/mc_truth.json" "j['meshes'][0]['summary']['volume_mm3']")
   {
     echo "Laplacian (λ = 1, uniform) iteration sweep: distance to the true surface, $density samples/mm²."
@@ -48,12 +57,11 @@ best_laplacian() {
     echo "|---:|---:|---:|---:|"
   } > "$dir/sweep.md"
   for n in $sweep; do
-    "$ctmesh" smooth "$mc" --method laplacian --iterations "$n" -o "$dir/lap_$n.stl" --quiet
-    "$ctmesh" compare "$dir/lap_$n.stl" --truth "$truth" --samples-per-mm2 "$density" --quiet --report "$dir/lap_$n.json"
+    have "$dir/lap_$n.stl" || "$ctmesh" smooth "$mc" --method laplacian --iterations "$n" -o "$dir/lap_$n.stl" --quiet
+    have "$dir/lap_$n.json" || "$ctmesh" compare "$dir/lap_$n.stl" --truth "$truth" --samples-per-mm2 "$density" --quiet --report "$dir/lap_$n.json"
     local rms mean dv
-    rms=$(json_get "$dir/lap_$n.json" "j['meshes'][0]['to_truth']['rms_mm']")
-    mean=$(json_get "$dir/lap_$n.json" "j['meshes'][0]['to_truth']['mean_mm']")
-    dv=$(json_get "$dir/lap_$n.json" "'%+.2f %%' % (100*(j['meshes'][0]['summary']['volume_mm3']/$mc_volume-1))")
+    read -r rms mean dv < <(json_get "$dir/lap_$n.json" \
+      "j['meshes'][0]['to_truth']['rms_mm'], j['meshes'][0]['to_truth']['mean_mm'], '%+.2f%%' % (100*(j['meshes'][0]['summary']['volume_mm3']/$mc_volume-1))")
     printf '| %s | %.4f | %.4f | %s |\n' "$n" "$mean" "$rms" "$dv" >> "$dir/sweep.md"
     if [[ -z $best ]] || python3 -c "import sys; sys.exit(0 if float(sys.argv[1]) < float(sys.argv[2]) else 1)" "$rms" "$best_rms"; then
       best=$n
@@ -69,14 +77,14 @@ phantom_case() {  # phantom_case NAME DZ PAPER_LAPLACIAN_ITERATIONS
   local name=$1 dz=$2 paper_n=$3 dir="$out/$1"
   mkdir -p "$dir"
   echo "== $name: vertebra phantom 0.352 x 0.352 x $dz mm" >&2
-  "$ctmesh" phantom --shape vertebra --spacing "0.352,0.352,$dz" --noise-hu 20 --rotate-deg 10 --seed 1 \
+  have "$dir/vertebra.nrrd" || "$ctmesh" phantom --shape vertebra --spacing "0.352,0.352,$dz" --noise-hu 20 --rotate-deg 10 --seed 1 \
     -o "$dir/vertebra.nrrd" --quiet
   local truth="$dir/vertebra.json" thr=620  # midway between tissue 40 HU and bone 1200 HU
-  "$ctmesh" mc "$dir/vertebra.nrrd" --threshold $thr --binary -o "$dir/mc.stl" --quiet
-  "$ctmesh" mc "$dir/vertebra.nrrd" --threshold $thr -o "$dir/mc_grey.stl" --quiet
+  have "$dir/mc.stl" || "$ctmesh" mc "$dir/vertebra.nrrd" --threshold $thr --binary -o "$dir/mc.stl" --quiet
+  have "$dir/mc_grey.stl" || "$ctmesh" mc "$dir/vertebra.nrrd" --threshold $thr -o "$dir/mc_grey.stl" --quiet
   echo "   bilateral" >&2
-  "$ctmesh" smooth "$dir/mc.stl" --method bilateral --iterations 2 --sigma-c-mm "$dz" -o "$dir/fleishman.stl" \
-    --report "$dir/fleishman_smooth.json" --quiet
+  have "$dir/fleishman.stl" ||
+    "$ctmesh" smooth "$dir/mc.stl" --method bilateral --iterations 2 --sigma-c-mm "$dz" -o "$dir/fleishman.stl" --report "$dir/fleishman_smooth.json" --quiet
   echo "   Laplacian sweep" >&2
   local best
   best=$(best_laplacian "$dir" "$dir/mc.stl" "$truth")
@@ -86,10 +94,11 @@ phantom_case() {  # phantom_case NAME DZ PAPER_LAPLACIAN_ITERATIONS
     "$ctmesh" smooth "$dir/mc.stl" --method laplacian --iterations "$paper_n" -o "$dir/lap_$paper_n.stl" --quiet
   cp "$dir/lap_$paper_n.stl" "$dir/laplacian_paper.stl"
   echo "   ours (reconstruct)" >&2
-  "$ctmesh" reconstruct "$dir/vertebra.nrrd" --threshold $thr -o "$dir/ours.stl" --report "$dir/ours_reconstruct.json" \
+  have "$dir/ours.stl" ||
+    "$ctmesh" reconstruct "$dir/vertebra.nrrd" --threshold $thr -o "$dir/ours.stl" --report "$dir/ours_reconstruct.json" \
     --quiet || echo "   (reconstruct exited $?: see $dir/ours_reconstruct.json)" >&2
   echo "   compare" >&2
-  "$ctmesh" compare "$dir/fleishman.stl" "$dir/laplacian_best.stl" "$dir/laplacian_paper.stl" "$dir/ours.stl" \
+  have "$dir/compare.json" || "$ctmesh" compare "$dir/fleishman.stl" "$dir/laplacian_best.stl" "$dir/laplacian_paper.stl" "$dir/ours.stl" \
     "$dir/mc_grey.stl" \
     --names "Fleishman (2 it.),Laplacian (best: $best it.),Laplacian (paper: $paper_n it.),ours,MC grey values" \
     --reference "$dir/mc.stl" --truth "$truth" --samples-per-mm2 "$density" --markdown -o "$dir/table.md" \
@@ -127,8 +136,8 @@ checks = [
    "%.4f / %.4f vs %.4f / %.4f mm" % (t(ours,'mean_mm'), t(ours,'rms_mm'), t(lap_paper,'mean_mm'), t(lap_paper,'rms_mm'))),
   ("ours volume within 0.3 % of MC", abs(ours['volume_change_vs_reference']) <= 0.003,
    "%+.2f %%" % (100*ours['volume_change_vs_reference'])),
-  ("ours highest mean radius ratio", all(ours['summary']['quality']['radius_ratio_mean'] >= m['summary']['quality']['radius_ratio_mean'] for m in j['meshes']),
-   ", ".join("%s %.3f" % (m['name'], m['summary']['quality']['radius_ratio_mean']) for m in j['meshes'])),
+  ("ours highest mean radius ratio", all(ours['summary']['quality']['radius_ratio']['mean'] >= m['summary']['quality']['radius_ratio']['mean'] for m in j['meshes']),
+   ", ".join("%s %.3f" % (m['name'], m['summary']['quality']['radius_ratio']['mean']) for m in j['meshes'])),
 ]
 with open(sys.argv[1].replace('compare.json', 'targets.md'), 'w') as f:
   f.write("Targets (%s):\n\n" % name)
@@ -150,6 +159,7 @@ real_case() {
   # The Laplacian count chosen on the phantom with the nearest slice step (0.5 or 1.0 mm).
   local n=${best_for_dz[1.0]:-17}
   if python3 -c "import sys; sys.exit(0 if float(sys.argv[1]) < 0.75 else 1)" "$dz"; then n=${best_for_dz[0.5]:-11}; fi
+  n=${LAPLACIAN_REAL:-$n}
   "$ctmesh" smooth "$dir/mc.stl" --method laplacian --iterations "$n" -o "$dir/laplacian.stl" --quiet
   local meshes=("$dir/fleishman.stl" "$dir/laplacian.stl") names="Fleishman (2 it.),Laplacian ($n it.)"
   if "$ctmesh" reconstruct "$input" --threshold "$thr" -o "$dir/ours.stl" --report "$dir/ours_reconstruct.json" --quiet; then
@@ -171,8 +181,10 @@ real_case() {
   } >> "$all"
 }
 
-phantom_case c1_spacing 0.5 11
-phantom_case scapula_spacing 1.0 17
+if [[ ${SKIP_PHANTOMS:-0} != 1 ]]; then
+  phantom_case c1_spacing 0.5 11
+  phantom_case scapula_spacing 1.0 17
+fi
 
 if [[ ${SKIP_REAL:-0} != 1 ]]; then
   [[ -f $data/vtk_headsq/headsq.nrrd ]] && real_case vtk_headsq "$data/vtk_headsq/headsq.nrrd" 1150 1.5
