@@ -64,6 +64,14 @@ Vec closest_on_segment(const Vec& p, const Vec& a, const Vec& b) {
 // Detection, 2005, §5.1.5). Degenerate (collinear) triangles fall back to the three sides.
 Vec closest_on_triangle(const Vec& p, const Vec& a, const Vec& b, const Vec& c) {
   const Vec ab = b - a, ac = c - a, ap = p - a;
+  // The region tests divide by |ab|², |ac|² and |bc|² (d1 − d3 = ab·ab, ...) and by the area:
+  // a triangle with a zero-length side or zero area is handled as its three sides.
+  if (!(ab.cross(ac).squaredNorm() > 0.0)) {
+    Vec best = closest_on_segment(p, a, b);
+    for (const Vec& q : {closest_on_segment(p, b, c), closest_on_segment(p, c, a)})
+      if ((q - p).squaredNorm() < (best - p).squaredNorm()) best = q;
+    return best;
+  }
   const double d1 = ab.dot(ap), d2 = ac.dot(ap);
   if (d1 <= 0.0 && d2 <= 0.0) return a;
   const Vec bp = p - b;

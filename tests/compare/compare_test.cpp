@@ -6,6 +6,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <random>
@@ -66,6 +67,17 @@ TEST(SurfaceDistance, ExactInEveryVoronoiRegion) {
   line.vertices = {Vec(0, 0, 0), Vec(1, 0, 0), Vec(2, 0, 0)};
   line.triangles = {{0, 1, 2}};
   EXPECT_NEAR(compare::SurfaceDistance(line).distance_mm(Vec(1.5, 1, 0)), 1.0, 1e-15);
+  // Two vertices at the same position (a collapsed side, as STL welding leaves after smoothing
+  // shrank a tiny shell): finite, exact distances in every region.
+  TriangleMesh collapsed;
+  collapsed.vertices = {Vec(0, 0, 0), Vec(0, 0, 0), Vec(0, 2, 0)};
+  collapsed.triangles = {{0, 1, 2}};
+  const compare::SurfaceDistance cd(collapsed);
+  for (const Vec& p : {Vec(-1, -1, 0), Vec(1, 1, 0), Vec(0, 3, 0), Vec(0.5, -0.5, 2)}) {
+    const double d = cd.distance_mm(p);
+    ASSERT_TRUE(std::isfinite(d)) << p.transpose();
+    EXPECT_NEAR(d, (p - Vec(0, std::clamp(p.y(), 0.0, 2.0), 0)).norm(), 1e-15) << p.transpose();
+  }
 }
 
 TEST(SurfaceDistance, TreeEqualsBruteForce) {
