@@ -70,13 +70,7 @@ TEST(CheckMesh, DefectCorpusEachFoundByExactlyTheRightCheck) {
 }
 
 TEST(CheckMesh, LocatesTheDefects) {
-  const auto corpus = test::defect_corpus();
-  auto find = [&](const std::string& name) {
-    for (const auto& c : corpus)
-      if (c.name == name) return c.mesh;
-    ADD_FAILURE() << name;
-    return TriangleMesh{};
-  };
+  const auto find = [](const std::string& name) { return test::defect_mesh(name); };
   {
     const CheckReport r = check_mesh(find("t_junction"));
     ASSERT_EQ(r.topology.t_junctions.count, 1u);

@@ -1,5 +1,7 @@
 #include "defects.h"
 
+#include <gtest/gtest.h>
+
 #include "support/shapes.h"
 
 #include <Eigen/Geometry>
@@ -47,6 +49,13 @@ bool fails_print_gate(const DefectCase& c) {
 }
 
 bool not_representable_in_stl(const DefectCase& c) { return c.name == "nan_vertex" || c.name == "empty"; }
+
+TriangleMesh defect_mesh(const std::string& name) {
+  for (auto& c : defect_corpus())
+    if (c.name == name) return std::move(c.mesh);
+  ADD_FAILURE() << "no defect case named " << name;
+  return {};
+}
 
 std::vector<DefectCase> defect_corpus() {
   std::vector<DefectCase> c;

@@ -23,6 +23,9 @@ struct DefectCase {
 /// an empty expectation.
 std::vector<DefectCase> defect_corpus();
 
+/// The mesh of the corpus case `name` (a test failure and an empty mesh if there is none).
+TriangleMesh defect_mesh(const std::string& name);
+
 /// True when the case's expected checks fail the print gate (near contacts only fail fem).
 bool fails_print_gate(const DefectCase& c);
 

@@ -39,12 +39,21 @@ std::string slurp(const fs::path& p) {
   return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
 }
 
+// The targets that have kept inputs (a reader without findings has no folder; instantiating
+// it would only produce a skip that can never fail).
+std::vector<std::string> targets_with_inputs() {
+  std::vector<std::string> out;
+  for (const auto& t : fuzz::targets())
+    if (!inputs_of(t).empty()) out.push_back(t);
+  return out;
+}
+
 class FuzzRegressions : public ::testing::TestWithParam<std::string> {};
 
 TEST_P(FuzzRegressions, EveryKeptInputEndsInSuccessOrInvalidInput) {
   const std::string target = GetParam();
   const auto inputs = inputs_of(target);
-  if (inputs.empty()) GTEST_SKIP() << "no regression inputs for " << target << " (the fuzzer found nothing)";
+  ASSERT_FALSE(inputs.empty()) << "no regression inputs for " << target;
   for (const auto& input : inputs) {
     SCOPED_TRACE(input.filename().string());
     const fs::path dir = test::scratch_dir() / input.filename();
@@ -58,7 +67,7 @@ TEST_P(FuzzRegressions, EveryKeptInputEndsInSuccessOrInvalidInput) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Readers, FuzzRegressions, ::testing::ValuesIn(fuzz::targets()),
+INSTANTIATE_TEST_SUITE_P(Readers, FuzzRegressions, ::testing::ValuesIn(targets_with_inputs()),
                          [](const auto& info) { return info.param; });
 
 TEST(FuzzRegressions, EveryFolderNamesAFuzzTarget) {

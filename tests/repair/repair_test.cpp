@@ -124,13 +124,7 @@ TEST(Repair, CorpusFixedAndIdempotent) {
 }
 
 TEST(Repair, SpecificOutcomes) {
-  const auto corpus = test::defect_corpus();
-  auto find = [&](const std::string& name) {
-    for (const auto& c : corpus)
-      if (c.name == name) return c.mesh;
-    ADD_FAILURE() << name;
-    return TriangleMesh{};
-  };
+  const auto find = [](const std::string& name) { return test::defect_mesh(name); };
   const TriangleMesh sphere = test::icosphere(10.0, 4);
   {  // One face missing: the hole is closed by exactly that triangle again.
     const RepairResult r = repair_mesh(find("hole"));
