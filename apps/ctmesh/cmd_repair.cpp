@@ -91,6 +91,13 @@ void register_repair(CLI::App& app) {
   cmd->add_option("--max-si-rounds", opts->params.max_self_intersection_rounds,
                   "Remove-and-refill rounds for self-intersections, [0, 20]; 0 leaves them")
       ->capture_default_str();
+  cmd->add_option("--min-radius-ratio", opts->params.min_radius_ratio,
+                  "Also fix faces whose radius ratio is below this (cap flips, edge collapses), [0, 0.5]; 0 fixes "
+                  "degenerate faces only")
+      ->capture_default_str();
+  cmd->add_option("--min-angle-deg", opts->params.min_angle_deg,
+                  "Also fix faces whose smallest angle is below this (degrees), [0, 30]; 0: off")
+      ->capture_default_str();
   cmd->add_option("--profile", opts->profile,
                   "Gate the repair aims at and applies to the output: print or fem (fem also removes near "
                   "self-intersections; its shape thresholds are checked, not repaired)")

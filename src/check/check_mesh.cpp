@@ -31,6 +31,8 @@ void CheckParams::validate() const {
     bad("degenerate_radius_ratio", degenerate_radius_ratio, "in [0, 1)");
   if (!(degenerate_area_mm2 >= 0 && std::isfinite(degenerate_area_mm2)))
     bad("degenerate_area_mm2", degenerate_area_mm2, ">= 0");
+  if (!(degenerate_min_angle_deg >= 0 && degenerate_min_angle_deg <= 30))
+    bad("degenerate_min_angle_deg", degenerate_min_angle_deg, "in [0, 30]");
   if (!(tiny_shell_volume_mm3 >= 0 && std::isfinite(tiny_shell_volume_mm3)))
     bad("tiny_shell_volume_mm3", tiny_shell_volume_mm3, ">= 0");
   if (!(tiny_shell_fraction >= 0 && tiny_shell_fraction < 1)) bad("tiny_shell_fraction", tiny_shell_fraction, "in [0, 1)");
@@ -140,7 +142,8 @@ CheckReport check_mesh(const TriangleMesh& mesh, const CheckParams& params) {
     ++q.radius_ratio_histogram[bin];
     rep.area_mm2 += x.area;
     rep.volume_mm3 += volume_term[f];
-    if (x.rho < params.degenerate_radius_ratio || x.area < params.degenerate_area_mm2) {
+    if (x.rho < params.degenerate_radius_ratio || x.area < params.degenerate_area_mm2 ||
+        x.min_angle < params.degenerate_min_angle_deg) {
       const auto& t = mesh.triangles[f];
       rep.degenerate_faces.add(
           Location{{f, -1}, {-1, -1}, (mesh.vertices[t[0]] + mesh.vertices[t[1]] + mesh.vertices[t[2]]) / 3.0}, kmax);

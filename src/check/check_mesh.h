@@ -28,6 +28,7 @@ struct CheckParams {
   double near_contact_rel = 1e-6;        ///< ... and this × the bounding-box diagonal, [0, 0.01] (SelfIntersectionParams)
   double degenerate_radius_ratio = 1e-3; ///< a face is degenerate when ρ < this, [0, 1)
   double degenerate_area_mm2 = 1e-10;    ///< ... or when its area is below this (ALGORITHMS §10.8), ≥ 0
+  double degenerate_min_angle_deg = 0.0; ///< ... or when its smallest angle is below this, [0, 30]; 0 (default): off
   /// A component (other than the largest by |volume|) is a tiny shell when its |signed volume| is
   /// below the larger of tiny_shell_volume_mm3 and tiny_shell_fraction × the largest |volume|.
   double tiny_shell_volume_mm3 = 1.0;    ///< absolute threshold, ≥ 0

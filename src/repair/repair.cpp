@@ -37,6 +37,8 @@ void RepairParams::validate() const {
   if (max_self_intersection_rounds < 0 || max_self_intersection_rounds > 20)
     bad("max_self_intersection_rounds", max_self_intersection_rounds, "in [0, 20]");
   if (neighbourhood_rings < 0 || neighbourhood_rings > 10) bad("neighbourhood_rings", neighbourhood_rings, "in [0, 10]");
+  if (!(min_radius_ratio >= 0 && min_radius_ratio <= 0.5)) bad("min_radius_ratio", min_radius_ratio, "in [0, 0.5]");
+  if (!(min_angle_deg >= 0 && min_angle_deg <= 30)) bad("min_angle_deg", min_angle_deg, "in [0, 30]");
   if (fairing_iterations < 0 || fairing_iterations > 1000) bad("fairing_iterations", fairing_iterations, "in [0, 1000]");
   check.validate();
 }
@@ -99,6 +101,8 @@ class Repairer {
     cp_.tiny_shell_fraction = p.min_component_fraction;
     cp_.max_examples = std::numeric_limits<std::size_t>::max();
     cp_.self_intersections = true;
+    cp_.degenerate_radius_ratio = std::max(cp_.degenerate_radius_ratio, p.min_radius_ratio);
+    cp_.degenerate_min_angle_deg = std::max(cp_.degenerate_min_angle_deg, p.min_angle_deg);
     gate_ = check::GateParams::for_profile(p.profile);
     gate_.min_radius_ratio = gate_.min_radius_ratio_p5 = gate_.min_angle_deg = 0.0;  // not repaired
     origin_.resize(m_.vertices.size());
@@ -391,42 +395,113 @@ class Repairer {
   }
 
   // Needles (a side below 1/10 of the longest): collapse the shortest side into its lower
-  // vertex. Caps: remove the face with its edge neighbours; the hole is refilled.
+  // vertex. Caps (an angle near 180°): flip the longest side when the face across it makes two
+  // better triangles that turn the same way (the new edge must not exist yet); otherwise collapse
+  // the cap's shortest side when it is short against the mesh (below the median edge length),
+  // and only as the last resort remove the cap with its edge neighbours (the hole is refilled).
+  // A removal of a cap whose rim is nearly straight is refilled by another cap, so removal
+  // alone loops on the caps that reconstructions leave (*measured* on LIDC2: 200 rounds,
+  // 1,744 faces removed and refilled, 104 caps still there).
+  // Every vertex a fix touches is locked for the rest of the round.
   bool fix_degenerate(const CheckReport& rep) {
     if (rep.degenerate_faces.count == 0) return false;
     const VertexFaces vf(m_);
     std::vector<int> map(m_.vertices.size());
     std::iota(map.begin(), map.end(), 0);
     std::vector<std::uint8_t> locked(m_.vertices.size(), 0), dead(m_.triangles.size(), 0);
-    std::size_t collapsed = 0;
+    const double median_edge = median_edge_length();
+    std::size_t collapsed = 0, flipped = 0;
+    auto lock_face = [&](int f) {
+      for (int v : m_.triangles[f]) locked[v] = 1;
+    };
     for (int f : all_faces(rep.degenerate_faces)) {
-      const auto& t = m_.triangles[f];
+      const auto t = m_.triangles[f];
+      if (locked[t[0]] || locked[t[1]] || locked[t[2]] || dead[f]) continue;
       double len[3];
       for (int k = 0; k < 3; ++k) len[k] = (m_.vertices[t[(k + 1) % 3]] - m_.vertices[t[k]]).norm();
       const int s = static_cast<int>(std::min_element(len, len + 3) - len);
-      const double longest = *std::max_element(len, len + 3);
+      const int l = static_cast<int>(std::max_element(len, len + 3) - len);
+      const double longest = len[l];
       if (len[s] < 0.1 * longest || longest == 0.0) {
         const int a = t[s], b = t[(s + 1) % 3];
-        if (locked[a] || locked[b]) continue;
-        locked[a] = locked[b] = 1;
+        lock_face(f);
         map[std::max(a, b)] = std::min(a, b);
         ++collapsed;
-      } else {
-        dead[f] = 1;
-        for (int k = 0; k < 3; ++k) {
-          const int a = t[k], b = t[(k + 1) % 3];
-          vf.each(a, [&](int g) {
-            if (has(m_.triangles[g], b)) dead[g] = 1;
-          });
-        }
+        continue;
       }
+      if (flip_cap(f, l, vf, locked)) {
+        ++flipped;
+        continue;
+      }
+      if (len[s] < median_edge) {
+        const int a = t[s], b = t[(s + 1) % 3];
+        lock_face(f);
+        map[std::max(a, b)] = std::min(a, b);
+        ++collapsed;
+        continue;
+      }
+      dead[f] = 1;
+      for (int k = 0; k < 3; ++k) {
+        const int a = t[k], b = t[(k + 1) % 3];
+        vf.each(a, [&](int g) {
+          if (has(m_.triangles[g], b)) dead[g] = 1;
+        });
+      }
+      lock_face(f);
     }
     for (auto& t : m_.triangles)
       for (int& v : t) v = map[v];
     r_.degenerate_edges_collapsed += collapsed;
+    r_.degenerate_edges_flipped += flipped;
     const std::size_t removed = remove_faces(m_, dead);
     r_.degenerate_faces_removed += removed;
-    return collapsed + removed > 0;
+    return collapsed + flipped + removed > 0;
+  }
+
+  double median_edge_length() const {
+    std::vector<double> e;
+    e.reserve(m_.triangles.size());
+    for (const auto& t : m_.triangles) e.push_back((m_.vertices[t[1]] - m_.vertices[t[0]]).norm());
+    if (e.empty()) return 0.0;
+    std::nth_element(e.begin(), e.begin() + static_cast<std::ptrdiff_t>(e.size() / 2), e.end());
+    return e[e.size() / 2];
+  }
+
+  // Flips side l (t[l] → t[l+1]) of face f with the one face across it: f = (a, b, c) and
+  // g = (b, a, d) become (a, d, c) and (d, b, c). Done only when the edge is manifold, c ≠ d,
+  // the edge c–d does not exist, neither new face turns against the old pair's normal, the
+  // worse new face is better than the worse old one, and no vertex is locked.
+  bool flip_cap(int f, int l, const VertexFaces& vf, std::vector<std::uint8_t>& locked) {
+    const auto t = m_.triangles[f];
+    const int a = t[l], b = t[(l + 1) % 3], c = t[(l + 2) % 3];
+    int g = -1, count = 0;
+    vf.each(a, [&](int h) {
+      if (h != f && has(m_.triangles[h], b)) {
+        g = h;
+        ++count;
+      }
+    });
+    if (count != 1) return false;
+    const auto& u = m_.triangles[g];
+    int d = -1;
+    for (int k = 0; k < 3; ++k)
+      if (u[k] == b && u[(k + 1) % 3] == a) d = u[(k + 2) % 3];
+    if (d < 0 || d == c || locked[d]) return false;
+    bool exists = false;
+    vf.each(c, [&](int h) { exists = exists || has(m_.triangles[h], d); });
+    if (exists) return false;
+    const auto& P = m_.vertices;
+    auto normal = [&](int x, int y, int z) { return (P[y] - P[x]).cross(P[z] - P[x]); };
+    auto rho = [&](int x, int y, int z) { return check::radius_ratio(P[x], P[y], P[z]); };
+    const Eigen::Vector3d n_old = normal(a, b, c) + normal(b, a, d);
+    if (!(normal(a, d, c).dot(n_old) > 0 && normal(d, b, c).dot(n_old) > 0)) return false;
+    const double before = std::min(rho(a, b, c), rho(b, a, d));
+    const double after = std::min(rho(a, d, c), rho(d, b, c));
+    if (!(after > before) || after < 1e-3) return false;
+    m_.triangles[f] = {a, d, c};
+    m_.triangles[g] = {d, b, c};
+    locked[a] = locked[b] = locked[c] = locked[d] = 1;
+    return true;
   }
 
   // Faces of intersecting (and, if asked, nearly intersecting) pairs plus a vertex-ring
@@ -647,6 +722,16 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
       out.check = check::check_mesh(out.mesh, cp);
     }
   }
+  // The check that is reported uses the caller's degenerate thresholds (min_radius_ratio and min_angle_deg only
+  // widens what the repair fixes); the gates are those of that check.
+  if (cp.degenerate_radius_ratio != params.check.degenerate_radius_ratio ||
+      cp.degenerate_min_angle_deg != params.check.degenerate_min_angle_deg) {
+    cp.degenerate_radius_ratio = params.check.degenerate_radius_ratio;
+    cp.degenerate_min_angle_deg = params.check.degenerate_min_angle_deg;
+    out.check = check::check_mesh(out.mesh, cp);
+    r.input_gate = r.changed ? check::apply_gate(check::check_mesh(mesh, cp), full_gate)
+                             : check::apply_gate(out.check, full_gate);
+  }
   // Holes left: those of the output (a loop the last fill skipped may have gone since).
   r.holes_left = out.check.topology.holes.size();
   r.largest_hole_left_mm = 0.0;
@@ -670,6 +755,7 @@ nlohmann::json to_json(const RepairReport& r) {
           {"vertices_split", r.vertices_split},
           {"t_junctions_split", r.t_junctions_split},
           {"degenerate_edges_collapsed", r.degenerate_edges_collapsed},
+          {"degenerate_edges_flipped", r.degenerate_edges_flipped},
           {"degenerate_faces_removed", r.degenerate_faces_removed},
           {"self_intersection_rounds", r.self_intersection_rounds},
           {"self_intersecting_faces_removed", r.self_intersecting_faces_removed},
@@ -702,7 +788,7 @@ std::string format_report(const RepairReport& r) {
   const nlohmann::json j = to_json(r);
   const char* counters[] = {"invalid_faces_removed", "vertices_merged", "duplicate_faces_removed", "fin_faces_removed",
                             "vertices_split", "t_junctions_split", "degenerate_edges_collapsed",
-                            "degenerate_faces_removed", "self_intersection_rounds", "self_intersecting_faces_removed",
+                            "degenerate_edges_flipped", "degenerate_faces_removed", "self_intersection_rounds", "self_intersecting_faces_removed",
                             "holes_filled", "hole_faces_added", "hole_vertices_added", "holes_left", "faces_flipped",
                             "shells_flipped", "components_removed", "component_faces_removed",
                             "unreferenced_vertices_removed"};

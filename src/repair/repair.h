@@ -9,7 +9,8 @@
 /// non-finite vertices, merge vertices within a tolerance, drop duplicate faces, remove fins
 /// (dangling faces on non-manifold edges; all faces of an edge that stays non-manifold), split
 /// non-manifold vertices into one vertex per fan, split the edge at a T-junction, collapse
-/// needles and remove caps, remove self-intersecting faces (pairs within one component: folds)
+/// needles, flip or collapse caps (removing them only as the last resort), remove
+/// self-intersecting faces (pairs within one component: folds)
 /// with a growing neighbourhood, fill
 /// holes (Liepa 2003: minimum-weight triangulation by dihedral angle then area, centroid
 /// refinement with Delaunay edge flips, membrane fairing of the new vertices), orient components
@@ -58,6 +59,12 @@ struct RepairParams {
   bool resolve_near_self_intersections = true;
   /// Gauss–Seidel sweeps of the umbrella (membrane) fairing of the vertices added in a hole, [0, 1000]. Default 100.
   int fairing_iterations = 100;
+  /// Faces whose radius ratio 2·r_in/r_circ is below this are fixed like degenerate faces (needle
+  /// collapse, cap flip or collapse): a shape clean-up for the fem gate's radius-ratio rule.
+  /// [0, 0.5]; 0 (default) fixes only the check's degenerate faces (check.degenerate_radius_ratio).
+  double min_radius_ratio = 0.0;
+  /// Likewise for faces whose smallest angle is below this (degrees), [0, 30]; 0 (default): off.
+  double min_angle_deg = 0.0;
   /// The profile whose structural rules the repair aims at (its shape thresholds — radius
   /// ratio, minimum angle — are reported but not repaired). Default print.
   check::Profile profile = check::Profile::kPrint;
@@ -79,7 +86,8 @@ struct RepairReport {
   std::size_t fin_faces_removed = 0;       ///< faces removed on non-manifold edges
   std::size_t vertices_split = 0;          ///< vertices added by splitting non-manifold vertices (one per extra fan)
   std::size_t t_junctions_split = 0;       ///< edges split at a T-junction vertex
-  std::size_t degenerate_edges_collapsed = 0;  ///< short edges of needles collapsed
+  std::size_t degenerate_edges_collapsed = 0;  ///< short edges of needles (and of small caps) collapsed
+  std::size_t degenerate_edges_flipped = 0;    ///< longest edges of caps flipped
   std::size_t degenerate_faces_removed = 0;    ///< caps removed with their edge neighbours (hole refilled)
   std::size_t self_intersection_rounds = 0;    ///< remove-and-refill rounds run
   std::size_t self_intersecting_faces_removed = 0;  ///< faces removed by those rounds (with the neighbourhood)

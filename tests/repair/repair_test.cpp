@@ -357,6 +357,39 @@ TEST(Repair, DegenerateNeedles) {
   EXPECT_FALSE(repair_mesh(r.mesh).report.changed);
 }
 
+TEST(Repair, DegenerateCapsAreFlipped) {
+  // Split every face of a cube at its centroid, then move one centroid to 1e-4 mm from the middle
+  // of a cube edge: the face on that edge becomes a cap (ρ ≈ 1e-4, an angle near 180°) whose
+  // longest side is the cube edge. Flipping that edge with the face across it (on the next side
+  // of the cube) gives two fair triangles; the cap is not removed and refilled.
+  TriangleMesh m = test::cube(2.0);
+  TriangleMesh s;
+  s.vertices = m.vertices;
+  for (const auto& t : m.triangles) {
+    const int c = static_cast<int>(s.vertices.size());
+    s.vertices.push_back((m.vertices[t[0]] + m.vertices[t[1]] + m.vertices[t[2]]) / 3.0);
+    s.triangles.push_back({t[0], t[1], c});
+    s.triangles.push_back({t[1], t[2], c});
+    s.triangles.push_back({t[2], t[0], c});
+  }
+  const auto& t0 = m.triangles[0];
+  const Eigen::Vector3d mid = (m.vertices[t0[0]] + m.vertices[t0[1]]) / 2;
+  const Eigen::Vector3d centroid = s.vertices[8];
+  s.vertices[8] = mid + 1e-4 * (centroid - mid).normalized();
+  const double volume_before = check::signed_volume_mm3(s);
+  const check::CheckReport r0 = check::check_mesh(s);
+  ASSERT_GT(r0.degenerate_faces.count, 0u);
+  const RepairResult r = repair_mesh(s);
+  EXPECT_TRUE(r.report.output_gate.passed) << describe(r.report);
+  EXPECT_GT(r.report.degenerate_edges_flipped, 0u) << describe(r.report);
+  EXPECT_EQ(r.report.degenerate_faces_removed, 0u);
+  EXPECT_EQ(r.report.holes_filled, 0u);
+  EXPECT_EQ(r.mesh.triangles.size(), s.triangles.size());  // flips keep the face count
+  // A flip moves no vertex: the volume changes only by the thin wedge between the two planes.
+  EXPECT_NEAR(check::signed_volume_mm3(r.mesh), volume_before, 1e-3);
+  EXPECT_FALSE(repair_mesh(r.mesh).report.changed);
+}
+
 TEST(RepairCli, RepairsWritesAndGates) {
   if (!std::filesystem::exists(test::ctmesh_exe()))
     GTEST_SKIP() << "the ctmesh executable is not built: " << test::ctmesh_exe().string();
