@@ -7,6 +7,7 @@ add_executable(ctmesh
   cmd_info.cpp
   cmd_phantom.cpp
   cmd_reconstruct.cpp
+  reconstruct_options.cpp
   cmd_tetra.cpp
   cmd_run.cpp
   cmd_report.cpp

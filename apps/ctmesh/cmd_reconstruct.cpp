@@ -15,6 +15,7 @@
 #include "exporters/export.h"
 #include "io/read_volume.h"
 #include "pipeline/reconstruct.h"
+#include "reconstruct_options.h"
 
 namespace ctmesh::cli {
 
@@ -23,19 +24,9 @@ namespace {
 struct ReconstructOptions {
   std::string input;
   std::string output;
-  double threshold_hu = 200.0;
-  std::string segment = "threshold";
-  std::string selection = "body";
-  double t_err = 1e-5;
-  double t_a = 0.0;  // 0: from the slice step
-  int k = 10;
-  std::string bilateral = "compensated";
-  int passes = pointcloud::BilateralParams{}.passes;  // the library default (1; see bilateral.h)
-  bool no_gap_samples = false;
-  bool no_optimize = false;
+  ReconstructCliOptions recon;
   bool ascii = false;
   std::string gate = "print";
-  std::string spacing;
   CommonOptions common;
 };
 
@@ -44,34 +35,8 @@ void run_reconstruct(const ReconstructOptions& o) {
   const std::filesystem::path out(o.output);
   require_mesh_output(o.output);  // before a long run
 
-  pipeline::ReconstructParams p;
-  p.segment.threshold = o.threshold_hu;
-  if (o.segment == "threshold") p.segment.method = segment::Method::threshold;
-  else p.segment.method = segment::Method::chan_vese;
-  if (o.selection == "body") p.segment.selection = segment::Selection::body;
-  else if (o.selection == "largest") p.segment.selection = segment::Selection::largest;
-  else p.segment.selection = segment::Selection::min_volume;
-  p.contours.gap_samples = !o.no_gap_samples;
-  p.normals.neighbourhood.k = o.k;
-  p.normals.neighbourhood.own_slice = std::min(4, o.k);
-  p.bilateral.neighbourhood = p.normals.neighbourhood;
-  p.use_bilateral = o.bilateral != "off";
-  p.bilateral.mode = o.bilateral == "literal" ? pointcloud::BilateralParams::Mode::literal
-                                              : pointcloud::BilateralParams::Mode::compensated;
-  p.bilateral.passes = o.passes;
-  p.surface.cover.t_err = o.t_err;
-  if (o.t_a > 0) {
-    p.t_a_from_slice_step = false;
-    p.surface.cover.t_a = o.t_a;
-  }
-  p.surface.use_optimize = !o.no_optimize;
-  p.validate();
-
-  io::ReadVolumeParams rp;
-  if (!o.spacing.empty()) {
-    rp.stack_spacing_mm = parse_triple(o.spacing, "--spacing");
-    rp.stack_spacing_given = true;
-  }
+  const pipeline::ReconstructParams p = to_params(o.recon);
+  const io::ReadVolumeParams rp = to_read_params(o.recon);
   const io::ReadVolumeResult in = io::read_volume(o.input, rp);
   const pipeline::ReconstructResult r = pipeline::run_reconstruction(in.volume, p);
 
@@ -104,7 +69,7 @@ void run_reconstruct(const ReconstructOptions& o) {
   char line[256];
   h << o.input << " -> " << o.output << "\n";
   std::snprintf(line, sizeof line, "  segment     %s, threshold %g: %zu voxels, %.1f mm3 (%.2f s)\n",
-                segment::to_string(p.segment.method), o.threshold_hu, rep.segment.voxels, rep.segment.volume_mm3,
+                segment::to_string(p.segment.method), o.recon.threshold_hu, rep.segment.voxels, rep.segment.volume_mm3,
                 rep.seconds_segment);
   h << line;
   std::snprintf(line, sizeof line, "  points      %zu contour + %zu gap + %zu cap on %zu contours (%.2f s)\n",
@@ -116,7 +81,7 @@ void run_reconstruct(const ReconstructOptions& o) {
   h << line;
   if (rep.bilateral_run) {
     std::snprintf(line, sizeof line, "  bilateral   %s, %d passes, sigma_c %.3f / sigma_s %.3f mm: mean move %.4f, max %.4f mm (%.2f s)\n",
-                  o.bilateral.c_str(), rep.bilateral.passes, rep.sigma_c_mm, rep.sigma_s_mm,
+                  o.recon.bilateral.c_str(), rep.bilateral.passes, rep.sigma_c_mm, rep.sigma_s_mm,
                   rep.bilateral.mean_displacement_mm, rep.bilateral.max_displacement_mm, rep.seconds_bilateral);
     h << line;
   }
@@ -124,6 +89,16 @@ void run_reconstruct(const ReconstructOptions& o) {
                 rep.surface.cover.spheres, p.surface.cover.t_err, rep.t_a, rep.vertices, rep.triangles,
                 rep.seconds_carrier, rep.seconds_surface);
   h << line;
+  if (rep.repair_run) {
+    const auto& rr = rep.repair;
+    std::snprintf(line, sizeof line,
+                  "  repair      %zu caps flipped, %zu edges collapsed, %zu faces removed and %zu holes re-filled, %zu "
+                  "shells removed: %zu -> %zu faces (%.2f s)\n",
+                  rr.degenerate_edges_flipped, rr.degenerate_edges_collapsed,
+                  rr.degenerate_faces_removed + rr.self_intersecting_faces_removed, rr.holes_filled,
+                  rr.components_removed, rr.input_faces, rr.output_faces, rep.seconds_repair);
+    h << line;
+  }
   if (rep.check_run) {
     std::snprintf(line, sizeof line, "  check       closed %s, manifold %s, oriented %s, self-intersections %zu, area %.1f mm2, volume %.1f mm3\n",
                   c.closed() ? "yes" : "no", c.manifold() ? "yes" : "no", c.oriented() && c.outward() ? "yes" : "no",
@@ -150,25 +125,10 @@ void register_reconstruct(CLI::App& app) {
                   "Volume: .nrrd/.nhdr, .mha/.mhd, .nii/.nii.gz, a DICOM folder, or a folder/glob of PNG/TIFF slices")
       ->required();
   cmd->add_option("-o,--output", opts->output, "Output mesh (.stl, .ply, .obj, .off, .3mf, .glb, .gltf)")->required();
-  cmd->add_option("--threshold", opts->threshold_hu, "Bone threshold in the volume's units, HU for CT (default 200)");
-  cmd->add_option("--segment", opts->segment, "Segmentation: threshold or chan-vese (default threshold)")
-      ->check(CLI::IsMember({"threshold", "chan-vese"}));
-  cmd->add_option("--selection", opts->selection,
-                  "Components kept: body (inside the body outline, default), largest, or all (every one >= 100 mm3)")
-      ->check(CLI::IsMember({"body", "largest", "all"}));
-  cmd->add_option("--terr", opts->t_err, "Cover error threshold T_err, > 0 (default 1e-5)");
-  cmd->add_option("--ta", opts->t_a, "Cover support factor T_a, > 0 (default: 3 if the slice step <= 0.6 mm, else 2)");
-  cmd->add_option("--k", opts->k, "Neighbours for normals and the bilateral filter, >= 3 (default 10, 4 on the own slice)");
-  cmd->add_option("--bilateral", opts->bilateral,
-                  "Point filter: compensated (default, volume-preserving), literal (the paper's, shrinks ~3 %) or off")
-      ->check(CLI::IsMember({"compensated", "literal", "off"}));
-  cmd->add_option("--passes", opts->passes, "Bilateral passes, >= 0 (default 1; the paper uses 3, which moves the volume ~0.3 %)");
-  cmd->add_flag("--no-gap-samples", opts->no_gap_samples, "Contours only (the paper literally; 19 deg normal error measured)");
-  cmd->add_flag("--no-optimize", opts->no_optimize, "Skip the mesh optimisation of ALGORITHMS.md 9.5");
+  add_reconstruct_options(*cmd, opts->recon);
   cmd->add_flag("--ascii", opts->ascii, "Text STL / PLY instead of binary");
   cmd->add_option("--gate", opts->gate, "Gate before writing -o: print (default), fem or none (write whatever comes out)")
       ->check(CLI::IsMember({"print", "fem", "none"}));
-  cmd->add_option("--spacing", opts->spacing, "Image stacks only: voxel size X,Y,Z in mm");
   add_common_options(*cmd, opts->common);
   cmd->callback([opts]() { run_reconstruct(*opts); });
 }

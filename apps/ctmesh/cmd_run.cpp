@@ -31,6 +31,7 @@
 #include "io/read_volume.h"
 #include "mc/marching_cubes.h"
 #include "pipeline/reconstruct.h"
+#include "reconstruct_options.h"
 #include "report/report.h"
 #include "tetmesh/second_order.h"
 #include "tetmesh/tetrahedralize.h"
@@ -44,10 +45,7 @@ struct RunOptions {
   std::string input;
   std::string out_dir;
   std::string batch;
-  double threshold_hu = 200.0;
-  std::string segment = "threshold";
-  std::string selection = "body";
-  std::string spacing;
+  ReconstructCliOptions recon;
   int order = 2;
   bool no_tetra = false;
   double max_volume_mm3 = 0.0;
@@ -134,22 +132,12 @@ CaseResult run_case(const RunOptions& o, const std::string& input, const fs::pat
     if (!fs::is_directory(dir)) throw IoError(dir.string() + ": cannot create the output folder");
 
     begin_step("read");
-    io::ReadVolumeParams rp;
-    if (!o.spacing.empty()) {
-      rp.stack_spacing_mm = parse_triple(o.spacing, "--spacing");
-      rp.stack_spacing_given = true;
-    }
+    const io::ReadVolumeParams rp = to_read_params(o.recon);
     const io::ReadVolumeResult in = io::read_volume(input, rp);
     j["read"] = io::to_json(in.report);
 
     begin_step("reconstruct");
-    pipeline::ReconstructParams p;
-    p.segment.threshold = o.threshold_hu;
-    p.segment.method = o.segment == "chan-vese" ? segment::Method::chan_vese : segment::Method::threshold;
-    p.segment.selection = o.selection == "largest" ? segment::Selection::largest
-                          : o.selection == "all"   ? segment::Selection::min_volume
-                                                   : segment::Selection::body;
-    p.validate();
+    const pipeline::ReconstructParams p = to_params(o.recon);
     const pipeline::ReconstructResult r = pipeline::run_reconstruction(in.volume, p);
     j["reconstruct"] = pipeline::to_json(r.report);
     c.triangles = r.mesh.triangles.size();
@@ -226,7 +214,7 @@ CaseResult run_case(const RunOptions& o, const std::string& input, const fs::pat
     // The marching-cubes reference of the same selected bone, on the grey values (ALGORITHMS
     // §11.1): what the reconstruction is measured against, as in the paper's Table 2.
     mc::McParams mp;
-    mp.threshold = o.threshold_hu;
+    mp.threshold = o.recon.threshold_hu;
     const mc::McResult mc_grid = mc::marching_cubes_within(in.volume, r.mask, 2, mp);
     const TriangleMesh mc_mesh = to_patient_frame(mc_grid.mesh, in.volume.grid);
     j["mc_reference"] = mc::to_json(mc_grid.report);
@@ -417,12 +405,7 @@ void register_run(CLI::App& app) {
   cmd->add_option("--out", opts->out_dir, "Output folder (created if missing)")->required();
   cmd->add_option("--batch", opts->batch,
                   "Run every series of LIST (a text file, one input per line, or a folder) into OUT/<case>/");
-  cmd->add_option("--threshold", opts->threshold_hu, "Bone threshold in the volume's units, HU for CT (default 200)");
-  cmd->add_option("--segment", opts->segment, "Segmentation: threshold or chan-vese (default threshold)")
-      ->check(CLI::IsMember({"threshold", "chan-vese"}));
-  cmd->add_option("--selection", opts->selection, "Components kept: body (default), largest, or all")
-      ->check(CLI::IsMember({"body", "largest", "all"}));
-  cmd->add_option("--spacing", opts->spacing, "Image stacks only: voxel size X,Y,Z in mm");
+  add_reconstruct_options(*cmd, opts->recon);
   cmd->add_option("--order", opts->order, "Tetrahedra: 1 = C3D4, 2 = C3D10 (default 2)");
   cmd->add_option("--max-volume-mm3", opts->max_volume_mm3, "Maximum tetrahedron volume in mm^3; 0 = unbounded");
   cmd->add_flag("--no-tetra", opts->no_tetra, "Stop after the surface exports");

@@ -20,11 +20,20 @@ void ReconstructParams::validate() const {
   bilateral.validate();
   carrier.validate();
   surface.validate();
+  repair.validate();
   check.validate();
   if (!(sigma_c_px > 0) || !std::isfinite(sigma_c_px))
     throw InvalidParameter("ReconstructParams.sigma_c_px must be > 0, got " + std::to_string(sigma_c_px));
   if (!(sigma_s_px > 0) || !std::isfinite(sigma_s_px))
     throw InvalidParameter("ReconstructParams.sigma_s_px must be > 0, got " + std::to_string(sigma_s_px));
+}
+
+repair::RepairParams ReconstructParams::default_repair_params() {
+  repair::RepairParams p;
+  p.profile = check::Profile::kFem;
+  p.min_radius_ratio = 0.1;
+  p.min_angle_deg = 5.0;
+  return p;
 }
 
 nlohmann::json to_json(const ReconstructReport& r) {
@@ -45,8 +54,9 @@ nlohmann::json to_json(const ReconstructReport& r) {
   j["triangles"] = r.triangles;
   j["mirrored_grid"] = r.mirrored_grid;
   j["tiny_shells_dropped"] = r.tiny_shells_dropped;
+  j["repair"] = r.repair_run ? repair::to_json(r.repair) : nlohmann::json(nullptr);
   j["seconds"] = {{"segment", r.seconds_segment}, {"points", r.seconds_points}, {"normals", r.seconds_normals},
-                  {"bilateral", r.seconds_bilateral}, {"carrier", r.seconds_carrier}, {"surface", r.seconds_surface},
+                  {"bilateral", r.seconds_bilateral}, {"carrier", r.seconds_carrier}, {"surface", r.seconds_surface}, {"repair", r.seconds_repair},
                   {"check", r.seconds_check}, {"total", r.seconds_total}};
   return j;
 }
@@ -184,6 +194,18 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   // To the patient frame (winding flipped for mirrored grids), then I: validity.
   rep.mirrored_grid = g.mirrored();
   result.mesh = to_patient_frame(std::move(surf.mesh), g);
+  // H2: local repair of what the optimisation left. repair_mesh() checks first and returns a
+  // mesh that passes unchanged.
+  if (params.repair_defects) {
+    clock.restart();
+    repair::RepairParams rp = params.repair;
+    rp.check = params.check;
+    repair::RepairResult fixed = repair::repair_mesh(result.mesh, rp);
+    rep.repair_run = !fixed.report.input_passed_gate || fixed.report.changed;
+    rep.repair = fixed.report;
+    result.mesh = std::move(fixed.mesh);
+    rep.seconds_repair = clock.seconds();
+  }
   rep.vertices = result.mesh.vertices.size();
   rep.triangles = result.mesh.triangles.size();
   if (params.run_check) {

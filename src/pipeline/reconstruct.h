@@ -2,7 +2,8 @@
 /// \file reconstruct.h
 /// The reconstruction pipeline of the seed paper, stages B–I of ALGORITHMS.md §1:
 /// segmentation → sub-pixel contours + gap / cap samples → normals → bilateral filter →
-/// marching-cubes carrier → spherical cover + connectivity (+ optimisation) → validity check.
+/// marching-cubes carrier → spherical cover + connectivity (+ optimisation) → local repair of
+/// what the optimisation left (only when the mesh fails the gate) → validity check.
 /// One call chains the stages and gathers their reports; the mesh comes back in the LPS
 /// patient frame.
 
@@ -14,6 +15,7 @@
 #include "pointcloud/bilateral.h"
 #include "pointcloud/contours.h"
 #include "pointcloud/normals.h"
+#include "repair/repair.h"
 #include "segment/segment.h"
 #include "surface/reconstruct_surface.h"
 
@@ -43,11 +45,22 @@ struct ReconstructParams {
   surface::SurfaceParams surface;  ///< stages G + H
   /// true (default): T_a = 3 when the mean slice step <= 0.6 mm, else 2 (§14 [P]); false: as given.
   bool t_a_from_slice_step = true;
+  /// Stage H2: when the mesh fails the fem gate's structural rules (or has faces below
+  /// repair.min_radius_ratio or repair.min_angle_deg), repair::repair_mesh() fixes them locally — cap flips and edge
+  /// collapses, removal and re-filling of folds. On the phantoms nothing is left to fix and the
+  /// mesh is unchanged; on real CT (thin ribs at 1.4–2.5 mm voxels) the optimisation leaves a few
+  /// hundred faces of a 200 k mesh to it (*measured* on LIDC2, see issue #3). Default true.
+  bool repair_defects = true;
+  /// Parameters of stage H2. Defaults of the pipeline: the fem profile (near self-intersections
+  /// too, so that the mesh can go to TetGen), min_radius_ratio = 0.1 and min_angle_deg = 5, the
+  /// fem gate's shape bounds.
+  repair::RepairParams repair = default_repair_params();
   bool run_check = true;          ///< stage I: check::check_mesh() on the final mesh (default true)
   check::CheckParams check;       ///< stage I parameters
 
   /// \throws InvalidParameter naming the first bad field (of this struct or a stage's struct).
   void validate() const;
+  static repair::RepairParams default_repair_params();
 };
 
 /// Per-stage reports, counts and times.
@@ -67,9 +80,11 @@ struct ReconstructReport {
   std::size_t points_filtered = 0;        ///< after stages E + F (input of the cover)
   std::size_t vertices = 0, triangles = 0;
   std::size_t tiny_shells_dropped = 0;    ///< output shells below the gate's tiny-shell volume, removed
+  bool repair_run = false;                ///< stage H2 ran (the mesh failed the gate before it)
+  repair::RepairReport repair;            ///< what stage H2 changed
   bool mirrored_grid = false;             ///< winding flipped when mapping to the patient frame
   double seconds_segment = 0, seconds_points = 0, seconds_normals = 0, seconds_bilateral = 0,
-         seconds_carrier = 0, seconds_surface = 0, seconds_check = 0, seconds_total = 0;
+         seconds_carrier = 0, seconds_surface = 0, seconds_repair = 0, seconds_check = 0, seconds_total = 0;
 };
 nlohmann::json to_json(const ReconstructReport& report);
 

@@ -92,6 +92,32 @@ TEST(ReconstructCli, ExitCodes) {
 // bone fragments): the mesh must pass the print gate by itself (no repair step). Before the
 // intersection guard, the 6-connected cavity fill and the tiny-shell drop it ended with 60-85
 // intersecting pairs, inward tiny shells and degenerate faces.
+// The TotalSegmentator slab (thin ribs at 0.98 x 0.98 x 2.0 mm, bones cut by the first and last
+// slice, the couch above the bone threshold): the optimisation leaves caps and folds there, and
+// the repair stage (H2) must fix them locally so that the surface passes the fem gate — shape
+// bounds included — and can go to TetGen. *Measured*: 58 caps flipped, ~45 edges collapsed,
+// ~310 faces removed and re-filled of 98.7 k.
+TEST(Reconstruct, TotalsegPassesTheFemGateAfterTheRepairStage) {
+  CTMESH_REQUIRE_SHARED_DATA("totalseg_abdomen_dicom/dicom_uncompressed");
+  const Volume vol = io::read_volume(test::shared_data_dir() / "totalseg_abdomen_dicom" / "dicom_uncompressed").volume;
+  ReconstructParams p;
+  p.segment.threshold = 200;
+  const ReconstructResult r = run_reconstruction(vol, p);
+  ASSERT_TRUE(r.report.check_run);
+  ASSERT_TRUE(r.report.repair_run);  // this volume does need it
+  const auto& rr = r.report.repair;
+  EXPECT_FALSE(rr.self_intersections_unresolved);
+  EXPECT_GT(rr.degenerate_edges_flipped + rr.degenerate_edges_collapsed, 0u);
+  // Local: at most 2 % of the faces touched, and the volume barely moves.
+  EXPECT_LT(rr.degenerate_faces_removed + rr.self_intersecting_faces_removed, rr.input_faces / 50);
+  EXPECT_NEAR(r.report.check.volume_mm3 / r.report.carrier.volume_mm3, 1.0, 0.05);  // -1.8 % measured
+  const check::GateResult gate = check::apply_gate(r.report.check, check::GateParams::for_profile(check::Profile::kFem));
+  for (const auto& v : gate.violations) ADD_FAILURE() << v.rule << ": " << v.message;
+  EXPECT_TRUE(gate.passed);
+  // The couch is not part of the bone (it lies below the body outline; SOURCES.md trap 2).
+  EXPECT_GT(r.report.check.topology.components.count, 1);
+}
+
 TEST(Reconstruct, HeadsqPassesThePrintGate) {
   CTMESH_REQUIRE_SHARED_DATA("vtk_headsq/headsq.nrrd");
   const Volume vol = io::read_volume(test::shared_data_dir() / "vtk_headsq" / "headsq.nrrd").volume;

@@ -1,0 +1,63 @@
+#include "reconstruct_options.h"
+
+#include "cli.h"
+
+namespace ctmesh::cli {
+
+void add_reconstruct_options(CLI::App& cmd, ReconstructCliOptions& o) {
+  cmd.add_option("--threshold", o.threshold_hu, "Bone threshold in the volume's units, HU for CT (default 200)");
+  cmd.add_option("--segment", o.segment, "Segmentation: threshold or chan-vese (default threshold)")
+      ->check(CLI::IsMember({"threshold", "chan-vese"}));
+  cmd.add_option("--selection", o.selection,
+                 "Components kept: body (inside the body outline, default), largest, or all (every one >= 100 mm3)")
+      ->check(CLI::IsMember({"body", "largest", "all"}));
+  cmd.add_option("--terr", o.t_err, "Cover error threshold T_err, > 0 (default 1e-5)");
+  cmd.add_option("--ta", o.t_a, "Cover support factor T_a, > 0 (default: 3 if the slice step <= 0.6 mm, else 2)");
+  cmd.add_option("--k", o.k, "Neighbours for normals and the bilateral filter, >= 3 (default 10, 4 on the own slice)");
+  cmd.add_option("--bilateral", o.bilateral,
+                 "Point filter: compensated (default, volume-preserving), literal (the paper's, shrinks ~3 %) or off")
+      ->check(CLI::IsMember({"compensated", "literal", "off"}));
+  cmd.add_option("--passes", o.passes, "Bilateral passes, >= 0 (default 1; the paper uses 3, which moves the volume ~0.3 %)");
+  cmd.add_flag("--no-gap-samples", o.no_gap_samples, "Contours only (the paper literally; 19 deg normal error measured)");
+  cmd.add_flag("--no-optimize", o.no_optimize, "Skip the mesh optimisation of ALGORITHMS.md 9.5");
+  cmd.add_flag("--no-repair", o.no_repair,
+               "Skip the local repair of what the optimisation leaves (cap flips, edge collapses, folds re-filled)");
+  cmd.add_option("--spacing", o.spacing, "Image stacks only: voxel size X,Y,Z in mm");
+}
+
+pipeline::ReconstructParams to_params(const ReconstructCliOptions& o) {
+  pipeline::ReconstructParams p;
+  p.segment.threshold = o.threshold_hu;
+  p.segment.method = o.segment == "chan-vese" ? segment::Method::chan_vese : segment::Method::threshold;
+  p.segment.selection = o.selection == "largest" ? segment::Selection::largest
+                        : o.selection == "all"   ? segment::Selection::min_volume
+                                                 : segment::Selection::body;
+  p.contours.gap_samples = !o.no_gap_samples;
+  p.normals.neighbourhood.k = o.k;
+  p.normals.neighbourhood.own_slice = std::min(4, o.k);
+  p.bilateral.neighbourhood = p.normals.neighbourhood;
+  p.use_bilateral = o.bilateral != "off";
+  p.bilateral.mode = o.bilateral == "literal" ? pointcloud::BilateralParams::Mode::literal
+                                              : pointcloud::BilateralParams::Mode::compensated;
+  p.bilateral.passes = o.passes;
+  p.surface.cover.t_err = o.t_err;
+  if (o.t_a > 0) {
+    p.t_a_from_slice_step = false;
+    p.surface.cover.t_a = o.t_a;
+  }
+  p.surface.use_optimize = !o.no_optimize;
+  p.repair_defects = !o.no_repair;
+  p.validate();
+  return p;
+}
+
+io::ReadVolumeParams to_read_params(const ReconstructCliOptions& o) {
+  io::ReadVolumeParams rp;
+  if (!o.spacing.empty()) {
+    rp.stack_spacing_mm = parse_triple(o.spacing, "--spacing");
+    rp.stack_spacing_given = true;
+  }
+  return rp;
+}
+
+}  // namespace ctmesh::cli

@@ -1,0 +1,39 @@
+#pragma once
+// The reconstruction options shared by `ctmesh reconstruct` and `ctmesh run`: one set of
+// flags, one mapping onto pipeline::ReconstructParams.
+
+#include <CLI/CLI.hpp>
+
+#include <string>
+
+#include "io/read_volume.h"
+#include "pipeline/reconstruct.h"
+
+namespace ctmesh::cli {
+
+struct ReconstructCliOptions {
+  double threshold_hu = 200.0;
+  std::string segment = "threshold";
+  std::string selection = "body";
+  double t_err = 1e-5;
+  double t_a = 0.0;  // 0: from the slice step
+  int k = 10;
+  std::string bilateral = "compensated";
+  int passes = pointcloud::BilateralParams{}.passes;  // the library default (1; see bilateral.h)
+  bool no_gap_samples = false;
+  bool no_optimize = false;
+  bool no_repair = false;
+  std::string spacing;
+};
+
+/// Adds --threshold, --segment, --selection, --terr, --ta, --k, --bilateral, --passes,
+/// --no-gap-samples, --no-optimize, --no-repair and --spacing to `cmd`.
+void add_reconstruct_options(CLI::App& cmd, ReconstructCliOptions& o);
+
+/// The pipeline parameters of these options (validated).
+pipeline::ReconstructParams to_params(const ReconstructCliOptions& o);
+
+/// The reader parameters of these options (--spacing for image stacks).
+io::ReadVolumeParams to_read_params(const ReconstructCliOptions& o);
+
+}  // namespace ctmesh::cli
