@@ -10,7 +10,7 @@
 # stay in BUILD_DIR/fuzz_work/ (CTMESH_FUZZ_WORK). Exit status 1 when any target left an artifact.
 # Environment: CTMESH_FUZZ_JOBS (parallel targets, default 2), CTMESH_FUZZ_RSS_MB (2048),
 # CTMESH_FUZZ_TIMEOUT_S (per input, 10), CTMESH_FUZZ_WORK (work folder), CTMESH_FUZZ_BIN_DIR
-# (where the fuzz_* executables are, default BUILD_DIR/fuzz), CTMESH_FUZZ_FORK=1 (keep going after a finding:
+# (where the fuzz_* executables are, default BUILD_DIR/fuzz), CTMESH_FUZZ_NICE (niceness, default 19), CTMESH_FUZZ_FORK=1 (keep going after a finding:
 # libFuzzer's -fork=1 -ignore_crashes=1, so a long run collects every distinct finding).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -43,8 +43,8 @@ run_one() {
   [[ "${CTMESH_FUZZ_FORK:-0}" == 1 ]] && fork=(-fork=1 -ignore_crashes=1 -ignore_timeouts=1 -ignore_ooms=1)
   local start=$SECONDS
   # Exit status of a finding is non-zero; the summary below counts the artifacts instead.
-  UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 ASAN_OPTIONS=detect_leaks=1:abort_on_error=0 \
-    nice -n 19 "$exe" -max_total_time="$seconds" -rss_limit_mb="${CTMESH_FUZZ_RSS_MB:-2048}" \
+  UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 ASAN_OPTIONS=detect_leaks=1:abort_on_error=0:allocator_may_return_null=1:max_allocation_size_mb=1024 \
+    nice -n "${CTMESH_FUZZ_NICE:-19}" "$exe" -max_total_time="$seconds" -rss_limit_mb="${CTMESH_FUZZ_RSS_MB:-2048}" \
       -timeout="${CTMESH_FUZZ_TIMEOUT_S:-10}" -print_final_stats=1 -max_len=65536 \
       -artifact_prefix="$work/artifacts/$t/" "${fork[@]}" "${dirs[@]}" >"$work/$t.log" 2>&1 || true
   local took=$((SECONDS - start))
@@ -58,7 +58,7 @@ run_one() {
 }
 export -f run_one
 export build work seconds root
-export CTMESH_FUZZ_FORK CTMESH_FUZZ_RSS_MB CTMESH_FUZZ_TIMEOUT_S CTMESH_FUZZ_BIN_DIR
+export CTMESH_FUZZ_NICE CTMESH_FUZZ_FORK CTMESH_FUZZ_RSS_MB CTMESH_FUZZ_TIMEOUT_S CTMESH_FUZZ_BIN_DIR
 
 printf '%s\n' "${targets[@]}" | xargs -P "$jobs" -I{} bash -c 'run_one {}' | tee "$work/summary.txt"
 if grep -qv ' 0 findings$' "$work/summary.txt"; then

@@ -28,7 +28,9 @@ cmake -S "$root" -B "$san" -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DCTMESH_SANITIZE=ON -DCTMESH_FUZZ=ON "${launcher[@]}" >/dev/null
 ninja -C "$san" -j"$(nproc)"
 supp=$root/tests/sanitizer.supp
-export ASAN_OPTIONS="detect_leaks=1:abort_on_error=0:detect_stack_use_after_return=0:suppressions=$supp"
+# Single allocations above 2 GiB fail (bad_alloc) instead of being made: what a lying file header asks of
+# GDCM inside the DICOM reader's isolated child (the release build bounds that child with RLIMIT_AS).
+export ASAN_OPTIONS="detect_leaks=1:abort_on_error=0:detect_stack_use_after_return=0:allocator_may_return_null=1:max_allocation_size_mb=2048:suppressions=$supp"
 export LSAN_OPTIONS="suppressions=$root/tests/lsan.supp:print_suppressions=0"
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:suppressions=$root/tests/ubsan.supp"
 (cd "$san" && ctest --output-on-failure -j"$(nproc)" --timeout 1200)

@@ -3,6 +3,14 @@
 // normal (UIDs are never used: de-identified series have them empty), checked for
 // consistency and against the memory budget; pass 2 decodes the pixels (GDCM's
 // codecs: uncompressed, JPEG, JPEG-LS, JPEG 2000 via OpenJPEG, RLE).
+//
+// GDCM as Debian ships it keeps its assert()s, and a malformed file can trip one and abort the
+// whole process (found by fuzz_dicom: gdcmFileMetaInformation.cxx:436 "Should not happen" and
+// :591 `is.good()` on cut or garbled File Meta headers). Every GDCM parse therefore runs first in
+// a forked child (run_isolated below): when the child dies, the parent reports the file it was
+// reading as malformed DICOM and exits normally; when the child succeeds, the parent does the
+// same work itself. The price is reading the series twice (about 0.1 s per 100 slices of
+// 512x512 uncompressed here).
 
 #include <gdcmImage.h>
 #include <gdcmImageReader.h>
@@ -10,10 +18,19 @@
 #include <gdcmTrace.h>
 #include <gdcmTransferSyntax.h>
 
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
+#include <csignal>
 #include <cmath>
 #include <cstring>
+#include <cctype>
 #include <fstream>
+#include <functional>
+#include <iomanip>
 #include <limits>
 #include <sstream>
 
@@ -40,6 +57,144 @@ struct SliceHeader {
   std::string modality, photometric, transfer_syntax;
   double normal_pos = 0.0;
 };
+
+// In an isolated child: the pipe on which it names each file before GDCM opens it (-1 otherwise).
+int g_child_fd = -1;
+
+void note_file(const fs::path& file) {
+  if (g_child_fd < 0) return;
+  const std::string line = "F" + file.string() + "\n";
+  const char* p = line.data();
+  std::size_t left = line.size();
+  while (left > 0) {
+    const ssize_t n = ::write(g_child_fd, p, left);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) return;
+    p += n;
+    left -= static_cast<std::size_t>(n);
+  }
+}
+
+constexpr int kChildResult0 = 10, kChildResult1 = 11, kChildError = 12;  // exit statuses of the child
+
+// Runs `work` (which returns 0 or 1) in a forked child and returns its result. An exception in the child is
+// passed back and rethrown here (as IoError or InvalidInput, with its message). A child that dies
+// by a signal (GDCM's assert → abort) or exits otherwise is reported as malformed DICOM, naming the
+// last file it opened. In sanitizer builds a child killed by a sanitizer report (exit status 1)
+// aborts the parent too, so that fuzzing sees it.
+#if !defined(CTMESH_SANITIZED)
+void limit_address_space(std::uint64_t input_bytes) {
+  std::ifstream statm("/proc/self/statm");
+  unsigned long long pages = 0;
+  if (!(statm >> pages)) return;
+  const unsigned long long page = static_cast<unsigned long long>(::sysconf(_SC_PAGESIZE));
+  const unsigned long long now = pages * page;
+  // What parsing and decoding these files can need: the decoded volume is at most a few times the
+  // stored bytes (4-byte floats of 2-byte pixels; lossless JPEG 2000 about 2:1), never the budget.
+  const unsigned long long need = (512ull << 20) + 8ull * input_bytes;
+  const unsigned long long limit = now + std::min<unsigned long long>(need, memory_budget_bytes());
+  struct rlimit rl;
+  if (::getrlimit(RLIMIT_AS, &rl) != 0) return;
+  if (rl.rlim_max != RLIM_INFINITY && rl.rlim_max < limit) return;
+  rl.rlim_cur = limit;
+  ::setrlimit(RLIMIT_AS, &rl);
+}
+#endif
+
+int run_isolated(const fs::path& subject, std::uint64_t input_bytes, const std::function<int()>& work) {
+  int fds[2];
+  if (::pipe(fds) != 0) return work();  // no pipe: run in-process (no isolation)
+  std::fflush(nullptr);
+  const pid_t pid = ::fork();
+  if (pid < 0) {
+    ::close(fds[0]);
+    ::close(fds[1]);
+    return work();
+  }
+  if (pid == 0) {
+    ::close(fds[0]);
+    std::signal(SIGINT, SIG_DFL);
+    std::signal(SIGTERM, SIG_DFL);
+    g_child_fd = fds[1];
+#if !defined(CTMESH_SANITIZED)
+    // GDCM allocates what an element's length announces before it reads it: bound the child's
+    // address space by what it has now plus what these files can need (at most the memory
+    // budget), so that a lying header ends in bad_alloc (reported above) instead of gigabytes of
+    // zeroed pages. (Not under ASan, whose shadow memory needs the whole address space; the fuzz
+    // runs cap single allocations with ASan's max_allocation_size_mb instead.)
+    limit_address_space(input_bytes);
+#else
+    (void)input_bytes;
+#endif
+    int code = kChildResult0;
+    std::string kind, message;
+    try {
+      code = work() == 1 ? kChildResult1 : kChildResult0;
+    } catch (const std::bad_alloc&) {
+      kind = "E";
+      message = subject.string() + ": malformed DICOM: it announces more data than the memory budget allows";
+    } catch (const IoError& e) {
+      kind = "I";
+      message = e.what();
+    } catch (const std::exception& e) {
+      kind = "E";
+      message = e.what();
+    }
+    if (!kind.empty()) {
+      std::replace(message.begin(), message.end(), '\n', ' ');
+      const std::string line = kind + message + "\n";
+      if (::write(fds[1], line.data(), line.size()) < 0) {
+      }
+      code = kChildError;
+    }
+    ::_exit(code);
+  }
+  ::close(fds[1]);
+  std::string text;
+  char buf[4096];
+  for (;;) {
+    const ssize_t n = ::read(fds[0], buf, sizeof buf);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) break;
+    text.append(buf, static_cast<std::size_t>(n));
+  }
+  ::close(fds[0]);
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  std::string last_file, error_kind, error_message;
+  std::istringstream lines(text);
+  for (std::string l; std::getline(lines, l);) {
+    if (l.empty()) continue;
+    if (l[0] == 'F') last_file = l.substr(1);
+    else {
+      error_kind = l.substr(0, 1);
+      error_message = l.substr(1);
+    }
+  }
+  const fs::path where = last_file.empty() ? subject : fs::path(last_file);
+  if (WIFEXITED(status)) {
+    const int code = WEXITSTATUS(status);
+    if (code == kChildError && !error_kind.empty()) {
+      if (error_kind == "I") throw IoError(error_message);
+      throw InvalidInput(error_message);
+    }
+    if (code == kChildResult0) return 0;
+    if (code == kChildResult1) return 1;
+#if defined(CTMESH_SANITIZED)
+    // A sanitizer report (or libFuzzer's memory limit) in the child: a finding, not bad input.
+    std::abort();
+#endif
+    fail(where, "malformed DICOM: the reader stopped with status " + std::to_string(code));
+  }
+  if (WIFSIGNALED(status)) {
+    const int sig = WTERMSIG(status);
+    if (sig == SIGINT || sig == SIGTERM) throw Interrupted("interrupted while reading " + where.string());
+    fail(where, std::string("malformed DICOM: GDCM aborted while parsing it (") + (strsignal(sig) ? strsignal(sig) : "signal") +
+                    ")");
+  }
+  fail(where, "malformed DICOM: the reader stopped abnormally");
+}
 
 std::string tag_string(const gdcm::DataSet& ds, std::uint16_t group, std::uint16_t element) {
   const gdcm::Tag t(group, element);
@@ -85,9 +240,95 @@ std::string ts_name(const std::string& uid) {
   return uid;
 }
 
+// Walks the data elements of a file with a DICOM preamble, the way they are laid out on disk
+// (File Meta group in explicit VR little endian, then the data set in explicit or implicit VR
+// little endian; sequences and items of undefined length are entered, their delimiters read as
+// 8-byte headers), and checks that no defined length runs past the end of the file. GDCM
+// allocates an element's announced length before it reads it (a 852-byte fuzz input announced
+// 3.9 GB). Other transfer syntaxes (big endian, deflated) and unknown VRs end the walk without a
+// verdict. Returns false with the reason when a length does not fit.
+bool element_lengths_fit(const fs::path& file, std::string* why) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in) return true;  // GDCM reports it
+  in.seekg(0, std::ios::end);
+  const std::uint64_t size = static_cast<std::uint64_t>(in.tellg());
+  char pre[132];
+  in.seekg(0);
+  if (size < 132 || !in.read(pre, 132) || std::memcmp(pre + 128, "DICM", 4) != 0) return true;
+  auto u16 = [](const unsigned char* b) { return static_cast<unsigned>(b[0] | (b[1] << 8)); };
+  auto u32 = [](const unsigned char* b) {
+    return static_cast<std::uint64_t>(b[0]) | (static_cast<std::uint64_t>(b[1]) << 8) |
+           (static_cast<std::uint64_t>(b[2]) << 16) | (static_cast<std::uint64_t>(b[3]) << 24);
+  };
+  auto long_vr = [](const char* vr) {
+    static const char* const kLong[] = {"OB", "OD", "OF", "OL", "OV", "OW", "SQ", "SV", "UC", "UN", "UR", "UT", "UV"};
+    for (const char* l : kLong)
+      if (vr[0] == l[0] && vr[1] == l[1]) return true;
+    return false;
+  };
+  std::uint64_t pos = 132;
+  bool explicit_vr = true, in_meta = true, dataset_explicit = true;
+  std::string transfer_syntax;
+  while (pos + 8 <= size) {
+    unsigned char b[12];
+    in.seekg(static_cast<std::streamoff>(pos));
+    if (!in.read(reinterpret_cast<char*>(b), 8)) return true;
+    const unsigned group = u16(b), element = u16(b + 2);
+    if (in_meta && group != 0x0002) {
+      in_meta = false;
+      // The data set's encoding from (0002,0010); anything but the little-endian ones ends the walk.
+      while (!transfer_syntax.empty() && (transfer_syntax.back() == '\0' || transfer_syntax.back() == ' '))
+        transfer_syntax.pop_back();
+      if (transfer_syntax == "1.2.840.10008.1.2") dataset_explicit = false;
+      else if (transfer_syntax == "1.2.840.10008.1.2.2" || transfer_syntax == "1.2.840.10008.1.2.1.99") return true;
+      explicit_vr = dataset_explicit;
+    }
+    std::uint64_t length = 0, header = 8;
+    if (group == 0xFFFE) {
+      length = u32(b + 4);  // item or delimiter: tag + 4-byte length, never a VR
+    } else if (explicit_vr) {
+      const char vr[2] = {static_cast<char>(b[4]), static_cast<char>(b[5])};
+      if (!std::isupper(static_cast<unsigned char>(vr[0])) || !std::isupper(static_cast<unsigned char>(vr[1])))
+        return true;  // not what this walk understands; GDCM decides (in a child)
+      if (long_vr(vr)) {
+        if (pos + 12 > size || !in.read(reinterpret_cast<char*>(b + 8), 4)) return true;
+        length = u32(b + 8);
+        header = 12;
+      } else {
+        length = u16(b + 6);
+      }
+    } else {
+      length = u32(b + 4);
+    }
+    pos += header;
+    if (length == 0xFFFFFFFFull) continue;  // undefined length: walk into it
+    if (length > size - pos) {
+      if (why) {
+        std::ostringstream m;
+        m << "malformed DICOM: element (" << std::hex << std::setfill('0') << std::setw(4) << group << ","
+          << std::setw(4) << element << std::dec << ") announces " << length << " bytes at offset " << pos << ", only "
+          << size - pos << " are left in the file";
+        *why = m.str();
+      }
+      return false;
+    }
+    if (in_meta && group == 0x0002 && element == 0x0010 && length <= 64) {
+      transfer_syntax.resize(static_cast<std::size_t>(length));
+      if (!in.read(&transfer_syntax[0], static_cast<std::streamsize>(length))) return true;
+    }
+    pos += length;
+  }
+  return true;
+}
+
 /// Reads the header of one file; false when it is not a DICOM image.
 bool read_header(const fs::path& file, SliceHeader& h, std::string* why) {
+  // A DICOM file whose lengths run past its end is broken, not "some other file": refuse the series
+  // (skipping it would leave a gap in the volume).
+  std::string broken;
+  if (!element_lengths_fit(file, &broken)) fail(file, broken);
   gdcm::Reader reader;
+  note_file(file);
   reader.SetFileName(file.c_str());
   if (!reader.ReadUpToTag(gdcm::Tag(0x7fe0, 0x0010))) {
     *why = "not a DICOM file";
@@ -190,6 +431,7 @@ void convert_slice(const char* buf, std::size_t n, const SliceHeader& h, float* 
 
 void decode_slice(const SliceHeader& h, float* out) {
   gdcm::ImageReader reader;
+  note_file(h.file);
   reader.SetFileName(h.file.c_str());
   if (!reader.Read()) fail(h.file, "GDCM cannot read the image");
   const gdcm::Image& img = reader.GetImage();
@@ -249,15 +491,46 @@ bool looks_like_dicom(const fs::path& file) {
   std::ifstream in(file, std::ios::binary);
   char buf[132];
   if (in.read(buf, 132) && std::memcmp(buf + 128, "DICM", 4) == 0) return true;
-  gdcm::Trace::WarningOff();
-  gdcm::Trace::ErrorOff();
-  gdcm::Reader reader;
-  reader.SetFileName(file.c_str());
-  return reader.ReadUpToTag(gdcm::Tag(0x0008, 0x0060)) &&
-         reader.GetFile().GetDataSet().FindDataElement(gdcm::Tag(0x0008, 0x0016));
+  // No preamble: ask GDCM (in a child, see run_isolated); a file that makes it abort is no DICOM.
+  try {
+    std::error_code ec;
+    const std::uint64_t bytes = fs::file_size(file, ec);
+    return run_isolated(file, ec ? 0 : bytes, [&file]() {
+             gdcm::Trace::WarningOff();
+             gdcm::Trace::ErrorOff();
+             note_file(file);
+             gdcm::Reader reader;
+             reader.SetFileName(file.c_str());
+             return reader.ReadUpToTag(gdcm::Tag(0x0008, 0x0060)) &&
+                            reader.GetFile().GetDataSet().FindDataElement(gdcm::Tag(0x0008, 0x0016))
+                        ? 1
+                        : 0;
+           }) == 1;
+  } catch (const InvalidInput&) {
+    return false;
+  }
 }
 
+namespace {
+Partial read_dicom_folder_here(const fs::path& folder, const std::vector<fs::path>& files);
+}  // namespace
+
 Partial read_dicom_folder(const fs::path& folder, const std::vector<fs::path>& files) {
+  std::uint64_t bytes = 0;
+  for (const auto& f : files) {
+    std::error_code ec;
+    const std::uint64_t b = fs::file_size(f, ec);
+    if (!ec) bytes += b;
+  }
+  run_isolated(folder, bytes, [&]() {
+    read_dicom_folder_here(folder, files);
+    return 0;
+  });
+  return read_dicom_folder_here(folder, files);
+}
+
+namespace {
+Partial read_dicom_folder_here(const fs::path& folder, const std::vector<fs::path>& files) {
   gdcm::Trace::WarningOff();
   gdcm::Trace::ErrorOff();
   gdcm::Trace::DebugOff();
@@ -412,5 +685,6 @@ Partial read_dicom_folder(const fs::path& folder, const std::vector<fs::path>& f
   }
   return r;
 }
+}  // namespace
 
 }  // namespace ctmesh::io::detail
