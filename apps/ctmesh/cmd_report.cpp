@@ -29,6 +29,7 @@ struct ReportOptions {
   std::string title;
   std::string output;
   std::string glb;
+  std::string images;
   std::vector<std::string> views = {"anterior", "left", "superior"};
   int size_px = 480;
   report::MeshReportParams params;
@@ -72,6 +73,11 @@ void run_report(ReportOptions& o) {
   if (!o.reference.empty()) j["reference"] = o.reference;
   j["output"] = o.output;
   if (!o.glb.empty()) j["glb_output"] = o.glb;
+  if (!o.images.empty()) {
+    nlohmann::json files = nlohmann::json::array();
+    for (const auto& f : report::write_images(r, o.images)) files.push_back(f.string());
+    j["images"] = files;
+  }
   std::ostringstream human;
   human << o.output << ": " << r.html.size() / 1024 << " KiB, " << j["page"]["pictures"].get<std::size_t>()
         << " renders, " << j["page"]["figures"].get<std::size_t>() << " histograms, "
@@ -93,6 +99,7 @@ void register_report(CLI::App& app) {
   cmd->add_option("--title", opts->title, "Page title (default 'ctmesh report: MESH')");
   cmd->add_option("-o,--output", opts->output, "The HTML file to write")->required();
   cmd->add_option("--glb", opts->glb, "Also keep the viewer's GLB (curvature colours as COLOR_0) at this path");
+  cmd->add_option("--images", opts->images, "Also write every render as PNG and every histogram as SVG into this folder");
   cmd->add_option("--views", opts->views,
                   "Render views, comma separated: anterior, posterior, left (lateral), right, superior, inferior "
                   "(default anterior,left,superior)")

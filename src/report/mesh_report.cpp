@@ -6,6 +6,8 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cctype>
+#include <set>
 #include <cmath>
 #include <fstream>
 #include <iomanip>
@@ -15,6 +17,7 @@
 
 #include "check/check_mesh.h"
 #include "check/measures.h"
+#include "core/atomic_file.h"
 #include "core/errors.h"
 #include "curvature/curvature.h"
 #include "exporters/gltf.h"
@@ -177,11 +180,60 @@ MeshReportResult mesh_report(const NamedMesh& mesh, const NamedMesh& reference, 
   content.colour_layers.push_back({"mean curvature", range, curv_colours[0]});
   content.colour_layers.push_back({"radius ratio", "radius ratio: viridis, dark purple 0 ... yellow 1", quality_colours});
 
+  result.pictures = content.pictures;
+  result.figures = content.figures;
   ReportResult page = build_report(content, params.page);
   log["curvature_scale_per_mm"] = scale;
   log["page"] = to_json(page.report);
   result.html = std::move(page.html);
   return result;
+}
+
+namespace {
+std::string stem_of(const std::string& caption) {
+  std::string out;
+  for (char c : caption) {
+    const unsigned char u = static_cast<unsigned char>(c);
+    if (std::isalnum(u)) out += static_cast<char>(std::tolower(u));
+    else if (!out.empty() && out.back() != '_') out += '_';
+    if (out.size() >= 80) break;
+  }
+  while (!out.empty() && out.back() == '_') out.pop_back();
+  return out.empty() ? "image" : out;
+}
+
+void write_bytes(const std::filesystem::path& path, const char* data, std::size_t size) {
+  write_file_atomically(path, [&](const std::filesystem::path& tmp) {
+    std::ofstream f(tmp, std::ios::binary);
+    f.write(data, static_cast<std::streamsize>(size));
+    f.close();
+    if (!f) throw IoError(path.string() + ": cannot write the image");
+  });
+}
+}  // namespace
+
+std::vector<std::filesystem::path> write_images(const MeshReportResult& result, const std::filesystem::path& dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (!std::filesystem::is_directory(dir)) throw IoError(dir.string() + ": cannot create the image folder");
+  std::vector<std::filesystem::path> written;
+  std::set<std::string> used;
+  auto unique = [&used](std::string stem) {
+    std::string s = stem;
+    for (int n = 2; !used.insert(s).second; ++n) s = stem + "_" + std::to_string(n);
+    return s;
+  };
+  for (const auto& p : result.pictures) {
+    const auto path = dir / (unique(stem_of(p.caption)) + ".png");
+    write_bytes(path, reinterpret_cast<const char*>(p.png.data()), p.png.size());
+    written.push_back(path);
+  }
+  for (const auto& f : result.figures) {
+    const auto path = dir / (unique(stem_of(f.caption)) + ".svg");
+    write_bytes(path, f.svg.data(), f.svg.size());
+    written.push_back(path);
+  }
+  return written;
 }
 
 }  // namespace ctmesh::report

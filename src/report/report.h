@@ -149,7 +149,15 @@ struct NamedMesh {
 struct MeshReportResult {
   std::string html;    ///< the page
   nlohmann::json log;  ///< what was computed: curvature ranges, render and page reports
+  std::vector<Picture> pictures;  ///< the page's renders, in page order (for write_images())
+  std::vector<Figure> figures;    ///< the page's SVG figures, in page order
 };
+
+/// Writes every picture as `<dir>/<stem>.png` and every figure as `<dir>/<stem>.svg`, the stem
+/// made from its caption (lower case, runs of other characters as '_'), each file written
+/// atomically; creates `dir`. Returns the paths written.
+/// \throws IoError when the folder or a file cannot be written.
+std::vector<std::filesystem::path> write_images(const MeshReportResult& result, const std::filesystem::path& dir);
 
 /// Builds the evaluation page of `mesh` (ALGORITHMS §12.3–12.5): mean curvature
 /// (curvature::mean_curvature(), cotangent formula) colour-mapped on renders in every view of
