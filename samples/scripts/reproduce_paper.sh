@@ -6,7 +6,8 @@
 #   on phantoms, with the analytic true surface.
 # Cases: a vertebra phantom at the C1 spacing (0.352 x 0.352 x 0.5 mm) and at the scapula
 # spacing (0.352 x 0.352 x 1.0 mm); then the real volumes of ../shared/data when present
-# (thresholds from its SOURCES.md; compared with MC only, there is no truth).
+# (thresholds from its SOURCES.md; compared with MC only, there is no truth: there the MC
+# reference is grey-value MC of the same selection as ours, written by `ctmesh run`).
 # "Best" Laplacian iteration count: the paper chose it visually (11 for C1, 17 for the
 # scapula); here it is the count in LAPLACIAN_SWEEP with the lowest RMS distance to the true
 # surface (phantoms), measured with the same sampling as the tables. Real volumes use the count
@@ -150,31 +151,44 @@ EOF
 }
 
 # real_case NAME INPUT THRESHOLD DZ
+# Like for like: `ctmesh run --no-tetra` gives ours and its MC reference, marching cubes of the grey
+# values restricted to the same selection (the bone inside the body, without the couch and the
+# fragments the selection drops); the baselines smooth that MC mesh.
 real_case() {
   local name=$1 input=$2 thr=$3 dz=$4 dir="$out/$1"
   mkdir -p "$dir"
   echo "== $name: $input at $thr" >&2
-  "$ctmesh" mc "$input" --threshold "$thr" --binary -o "$dir/mc.stl" --quiet
-  "$ctmesh" smooth "$dir/mc.stl" --method bilateral --iterations 2 --sigma-c-mm "$dz" -o "$dir/fleishman.stl" --quiet
+  local stem
+  stem=$(basename "$input")
+  stem=${stem%.gz}
+  stem=${stem%.*}
+  local status=0
+  have "$dir/run/$stem.stl" || "$ctmesh" run "$input" --threshold "$thr" --out "$dir/run" --no-tetra --quiet \
+    --report "$dir/run.json" || status=$?
+  local mc="$dir/run/${stem}_mc.stl"
+  if [[ ! -s $mc ]]; then
+    echo "   ctmesh run failed on $name (exit $status); no table" >&2
+    return 0
+  fi
+  have "$dir/fleishman.stl" ||
+    "$ctmesh" smooth "$mc" --method bilateral --iterations 2 --sigma-c-mm "$dz" -o "$dir/fleishman.stl" --quiet
   # The Laplacian count chosen on the phantom with the nearest slice step (0.5 or 1.0 mm).
   local n=${best_for_dz[1.0]:-17}
   if python3 -c "import sys; sys.exit(0 if float(sys.argv[1]) < 0.75 else 1)" "$dz"; then n=${best_for_dz[0.5]:-11}; fi
   n=${LAPLACIAN_REAL:-$n}
-  "$ctmesh" smooth "$dir/mc.stl" --method laplacian --iterations "$n" -o "$dir/laplacian.stl" --quiet
+  have "$dir/laplacian.stl" ||
+    "$ctmesh" smooth "$mc" --method laplacian --iterations "$n" -o "$dir/laplacian.stl" --quiet
   local meshes=("$dir/fleishman.stl" "$dir/laplacian.stl") names="Fleishman (2 it.),Laplacian ($n it.)"
-  if "$ctmesh" reconstruct "$input" --threshold "$thr" -o "$dir/ours.stl" --report "$dir/ours_reconstruct.json" --quiet; then
-    meshes+=("$dir/ours.stl")
+  if [[ -s $dir/run/$stem.stl ]]; then
+    meshes+=("$dir/run/$stem.stl")
     names+=",ours"
-  elif [[ -s $dir/ours.stl ]]; then
-    meshes+=("$dir/ours.stl")
-    names+=",ours (failed the print gate)"
   else
-    echo "   reconstruct failed on $name; ours is left out of its table" >&2
+    echo "   ours failed the print gate on $name (exit $status); left out of its table" >&2
   fi
-  "$ctmesh" compare "${meshes[@]}" --names "$names" --reference "$dir/mc.stl" --samples-per-mm2 "$density" \
+  "$ctmesh" compare "${meshes[@]}" --names "$names" --reference "$mc" --samples-per-mm2 "$density" \
     --markdown -o "$dir/table.md" --report "$dir/compare.json" --quiet
   {
-    echo "### $name (real CT, threshold $thr, slice step $dz mm; compared with MC only)"
+    echo "### $name (real CT, threshold $thr, slice step $dz mm; reference: grey-value MC of the same selection)"
     echo
     cat "$dir/table.md"
     echo
