@@ -240,58 +240,87 @@ std::string ts_name(const std::string& uid) {
   return uid;
 }
 
-// Walks the data elements of a file with a DICOM preamble, the way they are laid out on disk
-// (File Meta group in explicit VR little endian, then the data set in explicit or implicit VR
-// little endian; sequences and items of undefined length are entered, their delimiters read as
-// 8-byte headers), and checks that no defined length runs past the end of the file. GDCM
-// allocates an element's announced length before it reads it (a 852-byte fuzz input announced
-// 3.9 GB). Other transfer syntaxes (big endian, deflated) and unknown VRs end the walk without a
-// verdict. Returns false with the reason when a length does not fit.
-bool element_lengths_fit(const fs::path& file, std::string* why) {
+// Walks the data elements of a file the way they are laid out on disk and checks that no
+// defined length runs past the end of the file: GDCM allocates an element's announced length
+// before it reads it (an 852-byte fuzz input announced 3.9 GB), and its asserts abort on some
+// structures it cannot parse. With a preamble the File Meta group is explicit VR little endian
+// and (0002,0010) names the data set's encoding; without one (ACR-NEMA style) the encoding is
+// guessed from the first element, as GDCM does. Sequences and items of undefined length are
+// entered, their delimiters read as 8-byte headers. Big-endian and deflated data sets end the walk
+// without a verdict (GDCM parses them, in a child). A VR that is not two capital letters where one
+// is expected is a broken file.
+enum class Walk { fits, broken, not_walked };
+
+bool has_preamble(const fs::path& file) {
   std::ifstream in(file, std::ios::binary);
-  if (!in) return true;  // GDCM reports it
+  char buf[132];
+  return in.read(buf, 132) && std::memcmp(buf + 128, "DICM", 4) == 0;
+}
+
+Walk walk_elements(const fs::path& file, std::string* why) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in) return Walk::not_walked;  // GDCM reports it
   in.seekg(0, std::ios::end);
   const std::uint64_t size = static_cast<std::uint64_t>(in.tellg());
-  char pre[132];
-  in.seekg(0);
-  if (size < 132 || !in.read(pre, 132) || std::memcmp(pre + 128, "DICM", 4) != 0) return true;
   auto u16 = [](const unsigned char* b) { return static_cast<unsigned>(b[0] | (b[1] << 8)); };
   auto u32 = [](const unsigned char* b) {
     return static_cast<std::uint64_t>(b[0]) | (static_cast<std::uint64_t>(b[1]) << 8) |
            (static_cast<std::uint64_t>(b[2]) << 16) | (static_cast<std::uint64_t>(b[3]) << 24);
   };
-  auto long_vr = [](const char* vr) {
+  auto is_vr = [](const unsigned char* v) { return std::isupper(v[0]) && std::isupper(v[1]); };
+  auto long_vr = [](const unsigned char* vr) {
     static const char* const kLong[] = {"OB", "OD", "OF", "OL", "OV", "OW", "SQ", "SV", "UC", "UN", "UR", "UT", "UV"};
     for (const char* l : kLong)
-      if (vr[0] == l[0] && vr[1] == l[1]) return true;
+      if (vr[0] == static_cast<unsigned char>(l[0]) && vr[1] == static_cast<unsigned char>(l[1])) return true;
     return false;
   };
-  std::uint64_t pos = 132;
-  bool explicit_vr = true, in_meta = true, dataset_explicit = true;
+  auto broken = [&](const std::string& m) {
+    if (why) *why = "malformed DICOM: " + m;
+    return Walk::broken;
+  };
+  std::uint64_t pos = 0;
+  bool in_meta = false, explicit_vr = true;
+  unsigned char b[12];
+  if (size >= 132) {
+    char pre[132];
+    in.seekg(0);
+    if (in.read(pre, 132) && std::memcmp(pre + 128, "DICM", 4) == 0) {
+      pos = 132;
+      in_meta = true;
+    }
+  }
+  if (!in_meta) {  // no preamble: explicit if the first element carries a VR
+    in.clear();
+    in.seekg(0);
+    if (size < 8 || !in.read(reinterpret_cast<char*>(b), 8)) return Walk::not_walked;
+    explicit_vr = is_vr(b + 4);
+  }
   std::string transfer_syntax;
   while (pos + 8 <= size) {
-    unsigned char b[12];
+    in.clear();
     in.seekg(static_cast<std::streamoff>(pos));
-    if (!in.read(reinterpret_cast<char*>(b), 8)) return true;
+    if (!in.read(reinterpret_cast<char*>(b), 8)) return Walk::not_walked;
     const unsigned group = u16(b), element = u16(b + 2);
     if (in_meta && group != 0x0002) {
       in_meta = false;
-      // The data set's encoding from (0002,0010); anything but the little-endian ones ends the walk.
       while (!transfer_syntax.empty() && (transfer_syntax.back() == '\0' || transfer_syntax.back() == ' '))
         transfer_syntax.pop_back();
-      if (transfer_syntax == "1.2.840.10008.1.2") dataset_explicit = false;
-      else if (transfer_syntax == "1.2.840.10008.1.2.2" || transfer_syntax == "1.2.840.10008.1.2.1.99") return true;
-      explicit_vr = dataset_explicit;
+      if (transfer_syntax == "1.2.840.10008.1.2") explicit_vr = false;
+      else if (transfer_syntax == "1.2.840.10008.1.2.2" || transfer_syntax == "1.2.840.10008.1.2.1.99")
+        return Walk::not_walked;
     }
     std::uint64_t length = 0, header = 8;
     if (group == 0xFFFE) {
       length = u32(b + 4);  // item or delimiter: tag + 4-byte length, never a VR
-    } else if (explicit_vr) {
-      const char vr[2] = {static_cast<char>(b[4]), static_cast<char>(b[5])};
-      if (!std::isupper(static_cast<unsigned char>(vr[0])) || !std::isupper(static_cast<unsigned char>(vr[1])))
-        return true;  // not what this walk understands; GDCM decides (in a child)
-      if (long_vr(vr)) {
-        if (pos + 12 > size || !in.read(reinterpret_cast<char*>(b + 8), 4)) return true;
+    } else if (explicit_vr || in_meta) {
+      if (!is_vr(b + 4)) {
+        std::ostringstream m;
+        m << "no value representation at offset " << pos << " (element " << std::hex << std::setfill('0')
+          << std::setw(4) << group << "," << std::setw(4) << element << ")";
+        return broken(m.str());
+      }
+      if (long_vr(b + 4)) {
+        if (pos + 12 > size || !in.read(reinterpret_cast<char*>(b + 8), 4)) return broken("element header cut by the end of the file");
         length = u32(b + 8);
         header = 12;
       } else {
@@ -303,30 +332,32 @@ bool element_lengths_fit(const fs::path& file, std::string* why) {
     pos += header;
     if (length == 0xFFFFFFFFull) continue;  // undefined length: walk into it
     if (length > size - pos) {
-      if (why) {
-        std::ostringstream m;
-        m << "malformed DICOM: element (" << std::hex << std::setfill('0') << std::setw(4) << group << ","
-          << std::setw(4) << element << std::dec << ") announces " << length << " bytes at offset " << pos << ", only "
-          << size - pos << " are left in the file";
-        *why = m.str();
-      }
-      return false;
+      std::ostringstream m;
+      m << "element (" << std::hex << std::setfill('0') << std::setw(4) << group << "," << std::setw(4) << element
+        << std::dec << ") announces " << length << " bytes at offset " << pos << ", only " << size - pos
+        << " are left in the file";
+      return broken(m.str());
     }
     if (in_meta && group == 0x0002 && element == 0x0010 && length <= 64) {
       transfer_syntax.resize(static_cast<std::size_t>(length));
-      if (!in.read(&transfer_syntax[0], static_cast<std::streamsize>(length))) return true;
+      if (length > 0 && !in.read(&transfer_syntax[0], static_cast<std::streamsize>(length))) return Walk::not_walked;
     }
     pos += length;
   }
-  return true;
+  return Walk::fits;
 }
 
 /// Reads the header of one file; false when it is not a DICOM image.
 bool read_header(const fs::path& file, SliceHeader& h, std::string* why) {
   // A DICOM file whose lengths run past its end is broken, not "some other file": refuse the series
   // (skipping it would leave a gap in the volume).
+  // (A file without the preamble that does not walk is some other file: skipped, as GDCM would.)
   std::string broken;
-  if (!element_lengths_fit(file, &broken)) fail(file, broken);
+  if (walk_elements(file, &broken) == Walk::broken) {
+    if (has_preamble(file)) fail(file, broken);
+    if (why) *why = broken;
+    return false;
+  }
   gdcm::Reader reader;
   note_file(file);
   reader.SetFileName(file.c_str());
@@ -488,10 +519,10 @@ void decode_slice(const SliceHeader& h, float* out) {
 }  // namespace
 
 bool looks_like_dicom(const fs::path& file) {
-  std::ifstream in(file, std::ios::binary);
-  char buf[132];
-  if (in.read(buf, 132) && std::memcmp(buf + 128, "DICM", 4) == 0) return true;
-  // No preamble: ask GDCM (in a child, see run_isolated); a file that makes it abort is no DICOM.
+  if (has_preamble(file)) return true;
+  // No preamble: a file whose elements do not walk is no DICOM; otherwise ask GDCM (in a child,
+  // see run_isolated); a file that makes it abort is no DICOM either.
+  if (walk_elements(file, nullptr) == Walk::broken) return false;
   try {
     std::error_code ec;
     const std::uint64_t bytes = fs::file_size(file, ec);
