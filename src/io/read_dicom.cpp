@@ -115,6 +115,9 @@ int run_isolated(const fs::path& subject, std::uint64_t input_bytes, const std::
     ::close(fds[0]);
     std::signal(SIGINT, SIG_DFL);
     std::signal(SIGTERM, SIG_DFL);
+    // GDCM's assert() must end the child by SIGABRT, not in a handler installed by the parent
+    // (libFuzzer's turns it into an exit status, which would read as a sanitizer report).
+    std::signal(SIGABRT, SIG_DFL);
     g_child_fd = fds[1];
 #if !defined(CTMESH_SANITIZED)
     // GDCM allocates what an element's length announces before it reads it: bound the child's
@@ -245,9 +248,11 @@ std::string ts_name(const std::string& uid) {
 // before it reads it (an 852-byte fuzz input announced 3.9 GB), and its asserts abort on some
 // structures it cannot parse. With a preamble the File Meta group is explicit VR little endian
 // and (0002,0010) names the data set's encoding; without one (ACR-NEMA style) the encoding is
-// guessed from the first element, as GDCM does. Sequences and items of undefined length are
-// entered, their delimiters read as 8-byte headers. Big-endian and deflated data sets end the walk
-// without a verdict (GDCM parses them, in a child). A VR that is not two capital letters where one
+// guessed from the first element, as GDCM does (big endian included). Sequences and items of
+// undefined length are entered, and so are sequences and items of defined length (their elements are checked too);
+// the fragments of encapsulated pixel data are skipped by their lengths; delimiters are 8-byte
+// headers. Deflated data sets end the walk without a verdict
+// (GDCM parses them, in a child). A VR that is not two capital letters where one
 // is expected is a broken file.
 enum class Walk { fits, broken, not_walked };
 
@@ -262,8 +267,14 @@ Walk walk_elements(const fs::path& file, std::string* why) {
   if (!in) return Walk::not_walked;  // GDCM reports it
   in.seekg(0, std::ios::end);
   const std::uint64_t size = static_cast<std::uint64_t>(in.tellg());
-  auto u16 = [](const unsigned char* b) { return static_cast<unsigned>(b[0] | (b[1] << 8)); };
-  auto u32 = [](const unsigned char* b) {
+  bool big = false;  // big-endian data set (retired syntax, or GDCM's guess for a file without preamble)
+  auto u16 = [&big](const unsigned char* b) {
+    return big ? static_cast<unsigned>((b[0] << 8) | b[1]) : static_cast<unsigned>(b[0] | (b[1] << 8));
+  };
+  auto u32 = [&big](const unsigned char* b) {
+    if (big)
+      return (static_cast<std::uint64_t>(b[0]) << 24) | (static_cast<std::uint64_t>(b[1]) << 16) |
+             (static_cast<std::uint64_t>(b[2]) << 8) | static_cast<std::uint64_t>(b[3]);
     return static_cast<std::uint64_t>(b[0]) | (static_cast<std::uint64_t>(b[1]) << 8) |
            (static_cast<std::uint64_t>(b[2]) << 16) | (static_cast<std::uint64_t>(b[3]) << 24);
   };
@@ -289,13 +300,20 @@ Walk walk_elements(const fs::path& file, std::string* why) {
       in_meta = true;
     }
   }
-  if (!in_meta) {  // no preamble: explicit if the first element carries a VR
+  if (!in_meta) {
+    // No preamble: GDCM's guess (FileMetaInformation::ReadCompat) from the first tag read as
+    // little endian: group 0x0800 is big endian (ACR-NEMA); a VR with a group or element above
+    // 0xff, outside groups 2 and 8 and private creators, is explicit big endian; explicit if the
+    // first element carries a VR, implicit otherwise.
     in.clear();
     in.seekg(0);
     if (size < 8 || !in.read(reinterpret_cast<char*>(b), 8)) return Walk::not_walked;
     explicit_vr = is_vr(b + 4);
+    const unsigned g = static_cast<unsigned>(b[0] | (b[1] << 8)), e = static_cast<unsigned>(b[2] | (b[3] << 8));
+    big = g == 0x0800 || (explicit_vr && g != 0x0002 && g != 0x0008 && e != 0x0010 && (g > 0xff || e > 0xff));
   }
   std::string transfer_syntax;
+  bool fragments = false;  // inside encapsulated pixel data (items are raw bytes, skipped whole)
   while (pos + 8 <= size) {
     in.clear();
     in.seekg(static_cast<std::streamoff>(pos));
@@ -306,12 +324,16 @@ Walk walk_elements(const fs::path& file, std::string* why) {
       while (!transfer_syntax.empty() && (transfer_syntax.back() == '\0' || transfer_syntax.back() == ' '))
         transfer_syntax.pop_back();
       if (transfer_syntax == "1.2.840.10008.1.2") explicit_vr = false;
-      else if (transfer_syntax == "1.2.840.10008.1.2.2" || transfer_syntax == "1.2.840.10008.1.2.1.99")
-        return Walk::not_walked;
+      else if (transfer_syntax == "1.2.840.10008.1.2.2") big = true;
+      else if (transfer_syntax == "1.2.840.10008.1.2.1.99") return Walk::not_walked;  // deflated
     }
     std::uint64_t length = 0, header = 8;
+    bool container = false;  // its value is more elements (a sequence, or an item of one): walk into it
+    bool undefined_fragments = false;
     if (group == 0xFFFE) {
       length = u32(b + 4);  // item or delimiter: tag + 4-byte length, never a VR
+      if (element == 0xE0DD) fragments = false;
+      container = element == 0xE000 && !fragments;
     } else if (explicit_vr || in_meta) {
       if (!is_vr(b + 4)) {
         std::ostringstream m;
@@ -323,13 +345,25 @@ Walk walk_elements(const fs::path& file, std::string* why) {
         if (pos + 12 > size || !in.read(reinterpret_cast<char*>(b + 8), 4)) return broken("element header cut by the end of the file");
         length = u32(b + 8);
         header = 12;
+        container = b[4] == 'S' && b[5] == 'Q';
+        if (length == 0xFFFFFFFFull && !container) {
+          if (b[4] == 'U' && b[5] == 'N') return Walk::not_walked;  // implicit-encoded content: GDCM decides
+          undefined_fragments = true;  // encapsulated pixel data: items of raw fragments
+        }
       } else {
         length = u16(b + 6);
       }
     } else {
       length = u32(b + 4);
+      // Implicit VR: a value that starts with an item tag is a sequence.
+      if (length != 0xFFFFFFFFull && length >= 8 && pos + 12 <= size) {
+        unsigned char item[4];
+        if (in.read(reinterpret_cast<char*>(item), 4) && u16(item) == 0xFFFE && u16(item + 2) == 0xE000) container = true;
+      }
+      if (length == 0xFFFFFFFFull && group == 0x7FE0) undefined_fragments = true;
     }
     pos += header;
+    if (undefined_fragments) fragments = true;
     if (length == 0xFFFFFFFFull) continue;  // undefined length: walk into it
     if (length > size - pos) {
       std::ostringstream m;
@@ -339,10 +373,12 @@ Walk walk_elements(const fs::path& file, std::string* why) {
       return broken(m.str());
     }
     if (in_meta && group == 0x0002 && element == 0x0010 && length <= 64) {
+      in.clear();
+      in.seekg(static_cast<std::streamoff>(pos));
       transfer_syntax.resize(static_cast<std::size_t>(length));
       if (length > 0 && !in.read(&transfer_syntax[0], static_cast<std::streamsize>(length))) return Walk::not_walked;
     }
-    pos += length;
+    if (!container) pos += length;  // a sequence or item of defined length is walked into as well
   }
   return Walk::fits;
 }
