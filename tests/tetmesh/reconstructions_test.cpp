@@ -35,25 +35,14 @@ std::string histogram_text(const std::vector<std::size_t>& h) {
 }
 
 // Gate, then TetGen with the defaults of `ctmesh tetra`; prints the quality figures.
+// Every reconstruction here has to pass the fem gate (the real volumes do since the pipeline's
+// repair stage); the refusal path of `ctmesh tetra` is tested in tetra_cli_test.cpp.
 void tetrahedralize_reconstruction(const std::string& label, const TriangleMesh& surface, double seconds_reconstruct) {
   ASSERT_FALSE(surface.triangles.empty()) << label;
   const auto checked = check::check_mesh(surface, {});
   const auto gate = check::apply_gate(checked, check::GateParams::for_profile(check::Profile::kFem));
-  if (!gate.passed) {
-    std::string why;
-    for (const auto& v : gate.violations) why += " " + v.rule + " (" + v.message + ");";
-    std::printf("%s: %zu triangles, REFUSED by the fem gate:%s\n", label.c_str(), surface.triangles.size(), why.c_str());
-    // `ctmesh tetra` must refuse it too: exit 1, the findings on stderr, nothing written.
-    const auto dir = test::scratch_dir();
-    exporters::write_mesh(surface, dir / "s.off", {});
-    std::string out;
-    const int rc = test::run_command(test::ctmesh_exe().string() + " tetra " + (dir / "s.off").string() + " -o " +
-                                         (dir / "t.inp").string(), &out);
-    EXPECT_EQ(rc, 1) << out;
-    EXPECT_NE(out.find(gate.violations.front().rule), std::string::npos) << out;
-    EXPECT_FALSE(std::filesystem::exists(dir / "t.inp"));
-    return;
-  }
+  for (const auto& v : gate.violations) ADD_FAILURE() << label << ": fem gate: " << v.rule << " (" << v.message << ")";
+  ASSERT_TRUE(gate.passed) << label;
   tetmesh::TetResult r;
   ASSERT_NO_THROW(r = tetmesh::tetrahedralize(surface, {})) << label;
   const auto& q = r.report.quality;
