@@ -496,7 +496,25 @@ void convert_slice(const char* buf, std::size_t n, const SliceHeader& h, float* 
   }
 }
 
+// GDCM's ImageReader allocates Rows x Columns x BitsAllocated (x frames x samples) before it
+// decodes: check that against the file first. Native pixel data must be in the file; compressed
+// data may decode to more, but not to more than 100 times its size (lossless CT: 2-3x).
+void check_pixel_bytes(const SliceHeader& h) {
+  const bool encapsulated =
+      gdcm::TransferSyntax(gdcm::TransferSyntax::GetTSType(h.transfer_syntax.c_str())).IsEncapsulated();
+  const double need = static_cast<double>(h.rows) * h.cols * std::max(1, h.bits_allocated / 8) * std::max(1, h.samples) *
+                      std::max(1, h.frames);
+  std::error_code ec;
+  const double size = static_cast<double>(fs::file_size(h.file, ec));
+  if (ec || need <= (encapsulated ? 100.0 : 1.0) * size) return;
+  std::ostringstream m;
+  m << std::setprecision(15) << "pixel data is truncated (needs " << need << " bytes for " << h.cols << "x" << h.rows
+    << " pixels of " << h.bits_allocated << " bits, the file has " << size << (encapsulated ? ", compressed" : "") << ")";
+  fail(h.file, m.str());
+}
+
 void decode_slice(const SliceHeader& h, float* out) {
+  check_pixel_bytes(h);
   gdcm::ImageReader reader;
   note_file(h.file);
   reader.SetFileName(h.file.c_str());
