@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstring>
 #include <ctime>
+#include <fstream>
 #include <numeric>
 #include <utility>
 
@@ -224,24 +225,31 @@ std::vector<std::vector<int>> attach_cavities(const TriangleMesh& mesh, const st
   return objects;
 }
 
-/// RAII owner of a zip archive being written; discards it unless closed.
+/// RAII owner of a zip archive built in memory (a libzip buffer source), so that libzip never
+/// writes a file of its own: zip_close() on a path would write `<path>.XXXXXX` next to it,
+/// which an interrupted run would leave behind (the signal handler only knows our temporary
+/// file). bytes() returns the finished archive; the caller writes it atomically.
 class ZipWriter {
  public:
-  ZipWriter(const std::filesystem::path& temp, const std::filesystem::path& target) : target_(target) {
-    int err = 0;
-    zip_ = zip_open(temp.c_str(), ZIP_CREATE | ZIP_TRUNCATE, &err);
+  explicit ZipWriter(const std::filesystem::path& target) : target_(target) {
+    zip_error_t ze;
+    zip_error_init(&ze);
+    source_ = zip_source_buffer_create(nullptr, 0, 0, &ze);
+    if (source_) zip_ = zip_open_from_source(source_, ZIP_TRUNCATE, &ze);
     if (!zip_) {
-      zip_error_t ze;
-      zip_error_init_with_code(&ze, err);
       const std::string msg = zip_error_strerror(&ze);
       zip_error_fini(&ze);
+      if (source_) zip_source_free(source_);
       throw IoError(target_.string() + ": cannot create the 3MF package (" + msg + ")");
     }
+    zip_error_fini(&ze);
+    zip_source_keep(source_);  // the archive's bytes outlive zip_close()
   }
   ZipWriter(const ZipWriter&) = delete;
   ZipWriter& operator=(const ZipWriter&) = delete;
   ~ZipWriter() {
     if (zip_) zip_discard(zip_);
+    if (source_) zip_source_free(source_);
   }
 
   /// Adds an entry; `data` must stay alive until close().
@@ -259,12 +267,23 @@ class ZipWriter {
     if (zip_file_set_mtime(zip_, idx, mtime, 0) < 0) fail("zip_file_set_mtime");
   }
 
-  void close() {
+  /// Finishes the archive and returns its bytes.
+  std::string close() {
     if (zip_close(zip_) < 0) {
       const std::string msg = zip_strerror(zip_);
       throw IoError(target_.string() + ": cannot write the 3MF package (" + msg + ")");
     }
     zip_ = nullptr;
+    zip_stat_t st;
+    zip_stat_init(&st);
+    if (zip_source_stat(source_, &st) < 0 || !(st.valid & ZIP_STAT_SIZE) || zip_source_open(source_) < 0)
+      throw IoError(target_.string() + ": cannot read back the 3MF package from memory");
+    std::string bytes(static_cast<std::size_t>(st.size), '\0');
+    const zip_int64_t got = bytes.empty() ? 0 : zip_source_read(source_, &bytes[0], st.size);
+    zip_source_close(source_);
+    if (got < 0 || static_cast<zip_uint64_t>(got) != st.size)
+      throw IoError(target_.string() + ": cannot read back the 3MF package from memory");
+    return bytes;
   }
 
  private:
@@ -272,6 +291,7 @@ class ZipWriter {
     throw ExternalToolError(target_.string() + ": libzip " + what + " failed (" + zip_strerror(zip_) + ")");
   }
   std::filesystem::path target_;
+  zip_source_t* source_ = nullptr;
   zip_t* zip_ = nullptr;
 };
 
@@ -449,12 +469,19 @@ ThreeMfReport write_3mf(const TriangleMesh& mesh, const std::filesystem::path& p
 
   const std::string content_types = kContentTypes;
   const std::string rels = kRels;
-  write_file_atomically(path, [&](const std::filesystem::path& temp) {
-    ZipWriter zip(temp, path);
+  std::string package;
+  {
+    ZipWriter zip(path);
     zip.add("[Content_Types].xml", content_types, params.deflate_level, mtime);
     zip.add("_rels/.rels", rels, params.deflate_level, mtime);
     zip.add("3D/3dmodel.model", xml, params.deflate_level, mtime);
-    zip.close();
+    package = zip.close();
+  }
+  write_file_atomically(path, [&](const std::filesystem::path& temp) {
+    std::ofstream out(temp, std::ios::binary);
+    out.write(package.data(), static_cast<std::streamsize>(package.size()));
+    out.close();
+    if (!out) throw IoError(path.string() + ": cannot write the 3MF package");
   });
   std::error_code ec;
   const auto size = std::filesystem::file_size(path, ec);
