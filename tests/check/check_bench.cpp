@@ -10,8 +10,9 @@
 #include <cstdio>
 #include <cstdlib>
 #include <ctime>
+#include "support/bench_main.h"
 
-int main(int argc, char** argv) {
+static int run_bench(int argc, char** argv) {
   const int freq = argc > 1 ? std::atoi(argv[1]) : 317;
   const int repeats = argc > 2 ? std::atoi(argv[2]) : 3;
   ctmesh::Stopwatch build;
@@ -61,4 +62,8 @@ int main(int argc, char** argv) {
   std::printf("fem gate: %s, intersecting pairs %zu\n", g.passed ? "passed" : "FAILED",
               r.self_intersections.intersecting_pairs.count);
   return g.passed ? 0 : 1;
+}
+
+int main(int argc, char** argv) {
+  return ctmesh::test::bench_main(argc, argv, "Usage: ctmesh_check_bench [FREQUENCY=317] [REPEATS=3]\n  full check of a 20*FREQUENCY^2-triangle geodesic sphere, self-intersections included", [&] { return run_bench(argc, argv); });
 }

@@ -15,8 +15,9 @@
 
 #include "compare/compare.h"
 #include "support/shapes.h"
+#include "support/bench_main.h"
 
-int main(int argc, char** argv) {
+static int run_bench(int argc, char** argv) {
   using namespace ctmesh;
   const int freq = argc > 1 ? std::atoi(argv[1]) : 224;
   const auto t0 = std::chrono::steady_clock::now();
@@ -45,4 +46,8 @@ int main(int argc, char** argv) {
   std::printf("reference row (measures) %.2f s, mesh row %.2f s\n", rep.rows[0].seconds, row.seconds);
   std::printf("compare_meshes total: %.2f s (target <= 10 s on 2 cores): %s\n", secs, secs <= 10.0 ? "OK" : "SLOW");
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return ctmesh::test::bench_main(argc, argv, "Usage: ctmesh_compare_bench [FREQUENCY=224]\n  compare_meshes() on two 20*FREQUENCY^2-triangle spheres (target <= 10 s on 2 cores)", [&] { return run_bench(argc, argv); });
 }

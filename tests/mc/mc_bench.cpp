@@ -18,8 +18,9 @@
 
 #include "core/volume.h"
 #include "mc/marching_cubes.h"
+#include "support/bench_main.h"
 
-int main(int argc, char** argv) {
+static int run_bench(int argc, char** argv) {
   int n[3] = {512, 512, 300};
   int repeat = 3, a = 0;
   for (int i = 1; i < argc; ++i) {
@@ -75,4 +76,8 @@ int main(int argc, char** argv) {
     if (mode == mc::McParams::Mode::grey && best < 50.0) status = 1;
   }
   return status;
+}
+
+int main(int argc, char** argv) {
+  return ctmesh::test::bench_main(argc, argv, "Usage: ctmesh_mc_bench [NX NY NZ] [--repeat N]\n  marching-cubes throughput on a synthetic CT-like volume (default 512 x 512 x 300)", [&] { return run_bench(argc, argv); });
 }

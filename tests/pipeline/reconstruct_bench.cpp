@@ -23,6 +23,7 @@
 #include <filesystem>
 #include <string>
 #include <vector>
+#include "support/bench_main.h"
 
 using namespace ctmesh;
 
@@ -82,7 +83,7 @@ void run_case(const std::string& name, const std::filesystem::path& input, doubl
 
 }  // namespace
 
-int main(int argc, char** argv) {
+static int run_bench(int argc, char** argv) {
   std::vector<std::string> cases;
   int n[3] = {512, 512, 300};
   std::string shape = "vertebra";
@@ -127,4 +128,8 @@ int main(int argc, char** argv) {
     }
   }
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return ctmesh::test::bench_main(argc, argv, "Usage: ctmesh_reconstruct_bench [phantom] [headsq] [totalseg] [lidc2] [--size NX NY NZ] [--shape NAME] [--chan-vese]\n  end-to-end reconstruction timing per stage, peak RSS (default: phantom totalseg)", [&] { return run_bench(argc, argv); });
 }

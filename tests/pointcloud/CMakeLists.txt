@@ -3,6 +3,6 @@ ctmesh_add_test(pointcloud SOURCES pointcloud_test.cpp LIBS ctmesh::pointcloud T
 # Accuracy benchmark on the analytic phantoms (run by hand; not part of ctest).
 if(TARGET ctmesh_phantom AND TARGET ctmesh_segment)
   add_executable(ctmesh_pointcloud_bench pointcloud_bench.cpp)
-  target_link_libraries(ctmesh_pointcloud_bench PRIVATE ctmesh::pointcloud ctmesh::phantom ctmesh::segment)
+  target_link_libraries(ctmesh_pointcloud_bench PRIVATE ctmesh::pointcloud ctmesh::phantom ctmesh::segment ctmesh::test_support)
   ctmesh_set_warnings(ctmesh_pointcloud_bench)
 endif()

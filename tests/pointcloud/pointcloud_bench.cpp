@@ -25,6 +25,7 @@
 #include <cstring>
 #include <string>
 #include <vector>
+#include "support/bench_main.h"
 
 using namespace ctmesh;
 
@@ -94,7 +95,7 @@ struct Case {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+static int run_bench(int argc, char** argv) {
   const bool quick = argc > 1 && std::strcmp(argv[1], "--quick") == 0;
   std::vector<Case> cases = {
       {"sphere R10, 1.0 mm, 20 HU", phantom::ShapeKind::sphere, 1.0, 20.0, 0.0},
@@ -177,4 +178,8 @@ int main(int argc, char** argv) {
     std::printf("  total %.1f s\n\n", clock.seconds());
   }
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return ctmesh::test::bench_main(argc, argv, "Usage: ctmesh_pointcloud_bench [--quick] [--case N]\n  accuracy of contours, normals and the bilateral filter on the analytic phantoms", [&] { return run_bench(argc, argv); });
 }

@@ -14,12 +14,13 @@
 #include <iostream>
 #include <string>
 #include <vector>
+#include "support/bench_main.h"
 
 using namespace ctmesh;
 using namespace ctmesh::surface;
 using namespace ctmesh::surface::test;
 
-int main(int argc, char** argv) {
+static int run_bench(int argc, char** argv) {
   std::vector<std::string> shapes;
   SurfaceParams sp;
   std::vector<double> dzs = {1.0, 0.5};
@@ -111,4 +112,8 @@ int main(int argc, char** argv) {
     }
   }
   return 0;
+}
+
+int main(int argc, char** argv) {
+  return ctmesh::test::bench_main(argc, argv, "Usage: ctmesh_surface_bench [--k N] [--dz MM] [--no-sag] [--t-err X] [shape ...]\n  reconstruct_surface() against the analytic truth (default: sphere torus vertebra at dz 1.0 and 0.5)", [&] { return run_bench(argc, argv); });
 }

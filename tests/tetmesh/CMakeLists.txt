@@ -6,7 +6,7 @@ if(TARGET ctmesh)
 endif()
 # Speed benchmark (not a ctest): ctmesh_tetmesh_bench [--surface FILE] [--scale S] [--order 2] ...
 add_executable(ctmesh_tetmesh_bench tetmesh_bench.cpp)
-target_link_libraries(ctmesh_tetmesh_bench PRIVATE ctmesh::tetmesh ctmesh::check ctmesh::pipeline ctmesh::phantom
+target_link_libraries(ctmesh_tetmesh_bench PRIVATE ctmesh::tetmesh ctmesh::check ctmesh::pipeline ctmesh::phantom ctmesh::test_support
                       ctmesh::meshio ctmesh::exporters)
 target_compile_definitions(ctmesh_tetmesh_bench PRIVATE CTMESH_BENCH_CACHE_DIR="${PROJECT_BINARY_DIR}/bench_cache")
 ctmesh_set_warnings(ctmesh_tetmesh_bench)

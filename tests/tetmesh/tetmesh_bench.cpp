@@ -34,6 +34,7 @@
 #include "pipeline/reconstruct.h"
 #include "tetmesh/second_order.h"
 #include "tetmesh/tetrahedralize.h"
+#include "support/bench_main.h"
 
 namespace {
 
@@ -51,7 +52,7 @@ double peak_mib(int who) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+static int run_bench(int argc, char** argv) {
   using namespace ctmesh;
   std::string surface_path, out_path = "/tmp/ctmesh_tetmesh_bench.inp";
   double scale = 2.6, target_tets = 1e6, max_volume = 0, t_err = 3e-6;
@@ -163,4 +164,8 @@ int main(int argc, char** argv) {
   std::printf("peak memory: %.0f MiB this process, %.0f MiB TetGen child\n", peak_mib(RUSAGE_SELF), peak_mib(RUSAGE_CHILDREN));
   std::printf("%s: %zu tets in %.1f s\n", wall <= 60.0 ? "MET" : "OVER", q.tets, wall);
   return wall <= 60.0 ? 0 : 1;
+}
+
+int main(int argc, char** argv) {
+  return ctmesh::test::bench_main(argc, argv, "Usage: ctmesh_tetmesh_bench [--surface FILE] [--scale S] [--t-err T] [--target-tets N] [--max-volume-mm3 V] [--order 1|2] [--out FILE.inp]\n  ~1 M tetrahedra from a ~200 k-triangle reconstruction, INP included (target <= 60 s)", [&] { return run_bench(argc, argv); });
 }
