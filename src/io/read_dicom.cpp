@@ -252,8 +252,8 @@ std::string ts_name(const std::string& uid) {
 // undefined length are entered, and so are sequences and items of defined length (their elements are checked too);
 // the fragments of encapsulated pixel data are skipped by their lengths; delimiters are 8-byte
 // headers. Deflated data sets end the walk without a verdict
-// (GDCM parses them, in a child). A VR that is not two capital letters where one
-// is expected is a broken file.
+// (GDCM parses them, in a child). A missing or unknown VR where one is expected is a broken
+// file.
 enum class Walk { fits, broken, not_walked };
 
 bool has_preamble(const fs::path& file) {
@@ -278,7 +278,16 @@ Walk walk_elements(const fs::path& file, std::string* why) {
     return static_cast<std::uint64_t>(b[0]) | (static_cast<std::uint64_t>(b[1]) << 8) |
            (static_cast<std::uint64_t>(b[2]) << 16) | (static_cast<std::uint64_t>(b[3]) << 24);
   };
-  auto is_vr = [](const unsigned char* v) { return std::isupper(v[0]) && std::isupper(v[1]); };
+  // The value representations of PS3.5 (GDCM reads an unknown one as an implicit element, with a
+  // 4-byte length taken from the following bytes).
+  auto is_vr = [](const unsigned char* v) {
+    static const char* const kVr[] = {"AE", "AS", "AT", "CS", "DA", "DS", "DT", "FD", "FL", "IS", "LO", "LT",
+                                      "OB", "OD", "OF", "OL", "OV", "OW", "PN", "SH", "SL", "SQ", "SS", "ST",
+                                      "SV", "TM", "UC", "UI", "UL", "UN", "UR", "US", "UT", "UV"};
+    for (const char* r : kVr)
+      if (v[0] == static_cast<unsigned char>(r[0]) && v[1] == static_cast<unsigned char>(r[1])) return true;
+    return false;
+  };
   auto long_vr = [](const unsigned char* vr) {
     static const char* const kLong[] = {"OB", "OD", "OF", "OL", "OV", "OW", "SQ", "SV", "UC", "UN", "UR", "UT", "UV"};
     for (const char* l : kLong)
