@@ -1,5 +1,6 @@
 ctmesh_add_library(core
   atomic_file.cpp
+  child_process.cpp
   errors.cpp
   memory.cpp
   mesh.cpp

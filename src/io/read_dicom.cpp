@@ -19,7 +19,6 @@
 #include <gdcmTransferSyntax.h>
 
 #include <sys/resource.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -30,10 +29,12 @@
 #include <cctype>
 #include <fstream>
 #include <functional>
+#include <optional>
 #include <iomanip>
 #include <limits>
 #include <sstream>
 
+#include "core/child_process.h"
 #include "core/errors.h"
 #include "core/memory.h"
 #include "io/io_detail.h"
@@ -64,15 +65,7 @@ int g_child_fd = -1;
 void note_file(const fs::path& file) {
   if (g_child_fd < 0) return;
   const std::string line = "F" + file.string() + "\n";
-  const char* p = line.data();
-  std::size_t left = line.size();
-  while (left > 0) {
-    const ssize_t n = ::write(g_child_fd, p, left);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) return;
-    p += n;
-    left -= static_cast<std::size_t>(n);
-  }
+  write_all(g_child_fd, line.data(), line.size());
 }
 
 constexpr int kChildResult0 = 10, kChildResult1 = 11, kChildError = 12;  // exit statuses of the child
@@ -102,23 +95,8 @@ void limit_address_space(std::uint64_t input_bytes) {
 #endif
 
 int run_isolated(const fs::path& subject, std::uint64_t input_bytes, const std::function<int()>& work) {
-  int fds[2];
-  if (::pipe(fds) != 0) return work();  // no pipe: run in-process (no isolation)
-  std::fflush(nullptr);
-  const pid_t pid = ::fork();
-  if (pid < 0) {
-    ::close(fds[0]);
-    ::close(fds[1]);
-    return work();
-  }
-  if (pid == 0) {
-    ::close(fds[0]);
-    std::signal(SIGINT, SIG_DFL);
-    std::signal(SIGTERM, SIG_DFL);
-    // GDCM's assert() must end the child by SIGABRT, not in a handler installed by the parent
-    // (libFuzzer's turns it into an exit status, which would read as a sanitizer report).
-    std::signal(SIGABRT, SIG_DFL);
-    g_child_fd = fds[1];
+  const std::optional<ChildResult> child = run_in_child([&](int fd) {
+    g_child_fd = fd;
 #if !defined(CTMESH_SANITIZED)
     // GDCM allocates what an element's length announces before it reads it: bound the child's
     // address space by what it has now plus what these files can need (at most the memory
@@ -129,10 +107,9 @@ int run_isolated(const fs::path& subject, std::uint64_t input_bytes, const std::
 #else
     (void)input_bytes;
 #endif
-    int code = kChildResult0;
     std::string kind, message;
     try {
-      code = work() == 1 ? kChildResult1 : kChildResult0;
+      return work() == 1 ? kChildResult1 : kChildResult0;
     } catch (const std::bad_alloc&) {
       kind = "E";
       message = subject.string() + ": malformed DICOM: it announces more data than the memory budget allows";
@@ -143,30 +120,14 @@ int run_isolated(const fs::path& subject, std::uint64_t input_bytes, const std::
       kind = "E";
       message = e.what();
     }
-    if (!kind.empty()) {
-      std::replace(message.begin(), message.end(), '\n', ' ');
-      const std::string line = kind + message + "\n";
-      if (::write(fds[1], line.data(), line.size()) < 0) {
-      }
-      code = kChildError;
-    }
-    ::_exit(code);
-  }
-  ::close(fds[1]);
-  std::string text;
-  char buf[4096];
-  for (;;) {
-    const ssize_t n = ::read(fds[0], buf, sizeof buf);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) break;
-    text.append(buf, static_cast<std::size_t>(n));
-  }
-  ::close(fds[0]);
-  int status = 0;
-  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-  }
+    std::replace(message.begin(), message.end(), '\n', ' ');
+    const std::string line = kind + message + "\n";
+    write_all(fd, line.data(), line.size());
+    return kChildError;
+  });
+  if (!child) return work();  // no pipe or process: run in-process (no isolation)
   std::string last_file, error_kind, error_message;
-  std::istringstream lines(text);
+  std::istringstream lines(child->output);
   for (std::string l; std::getline(lines, l);) {
     if (l.empty()) continue;
     if (l[0] == 'F') last_file = l.substr(1);
@@ -176,8 +137,8 @@ int run_isolated(const fs::path& subject, std::uint64_t input_bytes, const std::
     }
   }
   const fs::path where = last_file.empty() ? subject : fs::path(last_file);
-  if (WIFEXITED(status)) {
-    const int code = WEXITSTATUS(status);
+  if (child->exited) {
+    const int code = child->exit_code;
     if (code == kChildError && !error_kind.empty()) {
       if (error_kind == "I") throw IoError(error_message);
       throw InvalidInput(error_message);
@@ -190,13 +151,10 @@ int run_isolated(const fs::path& subject, std::uint64_t input_bytes, const std::
 #endif
     fail(where, "malformed DICOM: the reader stopped with status " + std::to_string(code));
   }
-  if (WIFSIGNALED(status)) {
-    const int sig = WTERMSIG(status);
-    if (sig == SIGINT || sig == SIGTERM) throw Interrupted("interrupted while reading " + where.string());
-    fail(where, std::string("malformed DICOM: GDCM aborted while parsing it (") + (strsignal(sig) ? strsignal(sig) : "signal") +
-                    ")");
-  }
-  fail(where, "malformed DICOM: the reader stopped abnormally");
+  const int sig = child->signal;
+  if (sig == SIGINT || sig == SIGTERM) throw Interrupted("interrupted while reading " + where.string());
+  fail(where, std::string("malformed DICOM: GDCM aborted while parsing it (") + (strsignal(sig) ? strsignal(sig) : "signal") +
+                  ")");
 }
 
 std::string tag_string(const gdcm::DataSet& ds, std::uint16_t group, std::uint16_t element) {

@@ -35,18 +35,69 @@ std::uint32_t get_u16(const std::string& b, std::size_t o, bool big) {
   return big ? (b0 << 8u) | b1 : (b1 << 8u) | b0;
 }
 
+std::uint64_t get_u64(const std::string& b, std::size_t o, bool big) {
+  const std::uint64_t hi = get_u32(b, o + (big ? 0 : 4), big), lo = get_u32(b, o + (big ? 4 : 0), big);
+  return (hi << 32) | lo;
+}
+
+/// `bytes` bytes of `f` from `offset` (fewer at the end of the file).
+std::string read_at(const fs::path& f, std::uint64_t offset, std::size_t bytes) {
+  std::ifstream in(f, std::ios::binary);
+  in.seekg(static_cast<std::streamoff>(offset));
+  std::string b(bytes, '\0');
+  if (!in) return {};
+  in.read(&b[0], static_cast<std::streamsize>(bytes));
+  b.resize(static_cast<std::size_t>(std::max<std::streamsize>(0, in.gcount())));
+  return b;
+}
+
+/// Sizes a TIFF's first IFD announces (classic TIFF and BigTIFF).
+struct TiffSizes {
+  std::uint64_t width = 0, height = 0, tile_width = 0, tile_height = 0, channels = 1, bytes_per_sample = 1;
+};
+
+TiffSizes tiff_sizes(const fs::path& f, const std::string& head, std::uintmax_t file_size) {
+  const bool big = head[0] == 'M';
+  const bool bigtiff = get_u16(head, 2, big) == 43;
+  if (bigtiff && head.size() < 16) fail(f, "truncated BigTIFF header");
+  const std::uint64_t ifd = bigtiff ? get_u64(head, 8, big) : get_u32(head, 4, big);
+  const std::size_t count_bytes = bigtiff ? 8 : 2, entry_bytes = bigtiff ? 20 : 12;
+  if (ifd < 8 || ifd + count_bytes > file_size) fail(f, "TIFF directory offset " + std::to_string(ifd) + " lies outside the file");
+  const std::string n = read_at(f, ifd, count_bytes);
+  if (n.size() != count_bytes) fail(f, "truncated TIFF directory");
+  const std::uint64_t entries = bigtiff ? get_u64(n, 0, big) : get_u16(n, 0, big);
+  if (entries == 0 || entries > 4096 || ifd + count_bytes + entries * entry_bytes > file_size)
+    fail(f, "TIFF directory of " + std::to_string(entries) + " entries does not fit in the file");
+  const std::string d = read_at(f, ifd + count_bytes, static_cast<std::size_t>(entries * entry_bytes));
+  TiffSizes t;
+  for (std::size_t o = 0; o + entry_bytes <= d.size(); o += entry_bytes) {
+    const std::uint32_t tag = get_u16(d, o, big), type = get_u16(d, o + 2, big);
+    const std::size_t at = o + (bigtiff ? 12 : 8);
+    // SHORT, LONG or (BigTIFF) LONG8, stored in the entry itself when single-valued
+    const std::uint64_t value = type == 3 ? get_u16(d, at, big) : type == 16 && bigtiff ? get_u64(d, at, big) : get_u32(d, at, big);
+    if (tag == 256) t.width = value;
+    else if (tag == 257) t.height = value;
+    else if (tag == 322) t.tile_width = value;
+    else if (tag == 323) t.tile_height = value;
+    else if (tag == 277) t.channels = std::max<std::uint64_t>(1, value);
+    else if (tag == 258 && type == 3) t.bytes_per_sample = std::max<std::uint64_t>(1, (value + 7) / 8);
+  }
+  if (t.width == 0 || t.height == 0) fail(f, "TIFF without an image width and height");
+  return t;
+}
+
 /// Reads the image size from the PNG IHDR or the first TIFF IFD and refuses, before OpenCV
-/// decodes anything, an image whose decoded pixels exceed the memory budget or (PNG) could
-/// not come from a deflate stream of this file's size. Unknown layouts are left to OpenCV.
+/// decodes anything, an image whose decoded pixels (or TIFF tile buffer) exceed the memory budget
+/// or (PNG) could not come from a deflate stream of this file's size. Anything that is neither
+/// PNG nor TIFF is refused too: OpenCV would also decode PGM, BMP, JPEG, HDR, ... headers, which
+/// can announce gigabytes (found by fuzz_image_stack: a 3.7 GB allocation).
 void check_image_header(const fs::path& f) {
   const std::uintmax_t file_size = file_size_checked(f);
-  std::ifstream in(f, std::ios::binary);
-  std::string b(std::size_t{1} << 16, '\0');
-  in.read(&b[0], static_cast<std::streamsize>(b.size()));
-  b.resize(static_cast<std::size_t>(std::max<std::streamsize>(0, in.gcount())));
-  std::uint64_t w = 0, h = 0, channels = 1, bytes_per_sample = 1;
+  const std::string b = read_at(f, 0, 64);
+  std::uint64_t w = 0, h = 0, buffer_pixels = 0, channels = 1, bytes_per_sample = 1;
   bool png = false;
-  if (b.size() >= 26 && b.compare(0, 8, "\x89PNG\r\n\x1a\n") == 0 && b.compare(12, 4, "IHDR") == 0) {
+  if (b.size() >= 8 && b.compare(0, 8, "\x89PNG\r\n\x1a\n") == 0) {
+    if (b.size() < 26 || b.compare(12, 4, "IHDR") != 0) fail(f, "PNG without an IHDR chunk first (truncated or corrupt)");
     png = true;
     w = get_u32(b, 16, true);
     h = get_u32(b, 20, true);
@@ -57,29 +108,21 @@ void check_image_header(const fs::path& f) {
       case 6: channels = 4; break;
       default: channels = 1; break;
     }
-  } else if (b.size() >= 8 && (b.compare(0, 4, "II*\0", 4) == 0 || b.compare(0, 4, std::string("MM\0*", 4)) == 0)) {
-    const bool big = b[0] == 'M';
-    const std::uint32_t ifd = get_u32(b, 4, big);
-    if (ifd > b.size() - 2) return;  // IFD beyond the first 64 KiB: OpenCV checks it
-    const std::uint32_t entries = get_u16(b, ifd, big);
-    for (std::uint32_t e = 0; e < entries; ++e) {
-      const std::size_t o = ifd + 2 + 12 * static_cast<std::size_t>(e);
-      if (o + 12 > b.size()) break;
-      const std::uint32_t tag = get_u16(b, o, big), type = get_u16(b, o + 2, big);
-      const std::uint32_t value = type == 3 ? get_u16(b, o + 8, big) : get_u32(b, o + 8, big);  // SHORT or LONG
-      if (tag == 256) w = value;
-      else if (tag == 257) h = value;
-      else if (tag == 277) channels = std::max<std::uint64_t>(1, value);
-      else if (tag == 258 && type == 3 && get_u32(b, o + 4, big) == 1) bytes_per_sample = std::max<std::uint64_t>(1, value / 8);
-    }
+    if (w == 0 || h == 0) fail(f, "PNG of " + std::to_string(w) + "x" + std::to_string(h) + " pixels");
+  } else if (b.size() >= 8 && (b.compare(0, 2, "II") == 0 || b.compare(0, 2, "MM") == 0) &&
+             (get_u16(b, 2, b[0] == 'M') == 42 || get_u16(b, 2, b[0] == 'M') == 43)) {
+    const TiffSizes t = tiff_sizes(f, b, file_size);
+    w = t.width;
+    h = t.height;
+    buffer_pixels = saturating_mul(static_cast<std::size_t>(t.tile_width), static_cast<std::size_t>(t.tile_height));
     // OpenCV may decode to 4 channels and 16-bit samples whatever the file stores.
-    channels = std::max<std::uint64_t>(channels, 4);
-    bytes_per_sample = std::max<std::uint64_t>(bytes_per_sample, 2);
+    channels = std::max<std::uint64_t>(t.channels, 4);
+    bytes_per_sample = std::max<std::uint64_t>(t.bytes_per_sample, 2);
   } else {
-    return;
+    fail(f, "not a PNG or TIFF image");
   }
-  if (w == 0 || h == 0) return;  // OpenCV refuses these
-  const std::size_t pixels = saturating_mul(static_cast<std::size_t>(w), static_cast<std::size_t>(h));
+  const std::size_t pixels =
+      std::max<std::size_t>(saturating_mul(static_cast<std::size_t>(w), static_cast<std::size_t>(h)), buffer_pixels);
   const std::size_t decoded = saturating_mul(pixels, static_cast<std::size_t>(channels * bytes_per_sample));
   check_allocation(decoded, where(f) + std::to_string(w) + "x" + std::to_string(h) + " image");
   if (png && decoded / kMaxDeflateRatio > file_size + kDeflateSlack)

@@ -15,11 +15,11 @@
 #include <cerrno>
 #include <cstdint>
 #include <cstring>
-#include <fcntl.h>
-#include <sys/wait.h>
-#include <unistd.h>
+#include <csignal>
+#include <optional>
 
 #include "check/measures.h"
+#include "core/child_process.h"
 #include "core/errors.h"
 #include "core/timer.h"
 
@@ -92,20 +92,8 @@ struct RawTetResult {
   std::vector<double> attributes;  // 1 per tet, or empty
 };
 
-bool write_all(int fd, const void* data, std::size_t bytes) {
-  const char* p = static_cast<const char*>(data);
-  while (bytes > 0) {
-    const ssize_t n = ::write(fd, p, bytes);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) return false;
-    p += n;
-    bytes -= static_cast<std::size_t>(n);
-  }
-  return true;
-}
-
 // Child side: run TetGen, then send [status][npoints][ntets][nattr] and the arrays.
-[[noreturn]] void tetgen_child(int fd, tetgenio& in, const std::string& switches) {
+int tetgen_child(int fd, tetgenio& in, const std::string& switches) {
   std::vector<char> sw(switches.begin(), switches.end());  // TetGen takes a mutable char*
   sw.push_back('\0');
   tetgenio out;
@@ -115,11 +103,11 @@ bool write_all(int fd, const void* data, std::size_t bytes) {
   } catch (int code) {
     header[0] = code == 0 ? -1 : code;
     write_all(fd, header, sizeof header);
-    ::_exit(0);
+    return 0;
   } catch (...) {
     header[0] = 2;
     write_all(fd, header, sizeof header);
-    ::_exit(0);
+    return 0;
   }
   header[1] = out.numberofpoints;
   header[2] = out.numberoftetrahedra;
@@ -134,42 +122,21 @@ bool write_all(int fd, const void* data, std::size_t bytes) {
   for (int t = 0; ok && header[3] && t < out.numberoftetrahedra; ++t)
     ok = write_all(fd, out.tetrahedronattributelist + static_cast<std::size_t>(t) * static_cast<std::size_t>(out.numberoftetrahedronattributes),
                    sizeof(double));
-  ::_exit(ok ? 0 : 1);
+  return ok ? 0 : 1;
 }
 
 RawTetResult run_tetgen_isolated(tetgenio& in, const std::string& switches) {
-  int fds[2];
-  if (::pipe(fds) != 0) throw ExternalToolError(std::string("cannot create a pipe for TetGen: ") + std::strerror(errno));
-  std::fflush(nullptr);
-  const pid_t pid = ::fork();
-  if (pid < 0) {
-    ::close(fds[0]);
-    ::close(fds[1]);
-    throw ExternalToolError(std::string("cannot start TetGen: ") + std::strerror(errno));
-  }
-  if (pid == 0) {
-    ::close(fds[0]);
-    // TetGen's own console output (even with Q it prints warnings) must not mix with ours.
-    const int devnull = ::open("/dev/null", O_WRONLY);
-    if (devnull >= 0) ::dup2(devnull, 1);
-    tetgen_child(fds[1], in, switches);
-  }
-  ::close(fds[1]);
-  std::string bytes;
-  char buffer[1 << 16];
-  for (;;) {
-    const ssize_t n = ::read(fds[0], buffer, sizeof buffer);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) break;
-    bytes.append(buffer, static_cast<std::size_t>(n));
-  }
-  ::close(fds[0]);
-  int status = 0;
-  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-  }
-  if (WIFSIGNALED(status))
-    throw ExternalToolError("TetGen crashed (signal " + std::to_string(WTERMSIG(status)) +
+  // TetGen's own console output (even with Q it prints warnings) must not mix with ours.
+  ChildOptions options;
+  options.silence_stdout = true;
+  const std::optional<ChildResult> child = run_in_child([&](int fd) { return tetgen_child(fd, in, switches); }, options);
+  if (!child) throw ExternalToolError(std::string("cannot start TetGen: ") + std::strerror(errno));
+  if (!child->exited) {
+    if (child->signal == SIGINT || child->signal == SIGTERM) throw Interrupted("interrupted while TetGen was running");
+    throw ExternalToolError("TetGen crashed (signal " + std::to_string(child->signal) +
                             "); the surface is probably self-intersecting or degenerate: run 'ctmesh check --profile fem'");
+  }
+  const std::string& bytes = child->output;
   std::int64_t header[4];
   if (bytes.size() < sizeof header) throw ExternalToolError("TetGen ended without a result");
   std::memcpy(header, bytes.data(), sizeof header);
@@ -180,7 +147,7 @@ RawTetResult run_tetgen_isolated(tetgenio& in, const std::string& switches) {
   const std::size_t expected =
       sizeof header + np * 3 * sizeof(double) + 2 * nt * 4 * sizeof(int) + (header[3] ? nt * sizeof(double) : 0);
   if (header[1] < 0 || header[2] < 0 || bytes.size() != expected)
-    throw ExternalToolError("TetGen's result was truncated (exit status " + std::to_string(WEXITSTATUS(status)) + ")");
+    throw ExternalToolError("TetGen's result was truncated (exit status " + std::to_string(child->exit_code) + ")");
   if (nt == 0 || np == 0) throw ExternalToolError("TetGen produced no tetrahedra (is the surface closed and outward oriented?)");
   RawTetResult raw;
   const char* p = bytes.data() + sizeof header;

@@ -15,6 +15,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -159,6 +160,68 @@ TEST_P(Interrupt, WhileWritingTheOutputRemovesTheTemporaryFile) {
   ASSERT_TRUE(seen) << "no temporary output file appeared while ctmesh phantom ran";
   ::kill(c.pid, sig);
   expect_interrupted(c, sig, dir, {out, dir / "big.json"});
+}
+
+/// Child processes of `parent` (scanning /proc/<pid>/stat for the parent pid).
+std::vector<pid_t> children_of(pid_t parent) {
+  std::vector<pid_t> out;
+  for (const auto& e : fs::directory_iterator("/proc")) {
+    const std::string name = e.path().filename().string();
+    if (name.empty() || name.find_first_not_of("0123456789") != std::string::npos) continue;
+    std::ifstream in(e.path() / "stat");
+    std::string stat;
+    std::getline(in, stat);
+    const auto close = stat.rfind(')');  // the command name may hold spaces and parentheses
+    if (close == std::string::npos) continue;
+    std::istringstream rest(stat.substr(close + 1));
+    char state = 0;
+    long ppid = 0;
+    if (rest >> state >> ppid && ppid == parent) out.push_back(static_cast<pid_t>(std::stol(name)));
+  }
+  return out;
+}
+
+/// True while `pid` exists and is not a zombie (an orphan that nobody reaped has ended too).
+bool alive(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
+  std::string stat;
+  if (!std::getline(in, stat)) return false;
+  const auto close = stat.rfind(')');
+  return close != std::string::npos && close + 2 < stat.size() && stat[close + 2] != 'Z' && stat[close + 2] != 'X';
+}
+
+TEST_P(Interrupt, DuringTetgenEndsTheTetgenChildToo) {
+  const int sig = GetParam();
+  const fs::path dir = test::scratch_dir();
+  make_phantom(dir / "s.nrrd", "--shape sphere --radius-mm 6 --noise-hu 20");
+  std::string log;
+  ASSERT_EQ(test::run_command(test::ctmesh_exe().string() + " reconstruct --quiet " + (dir / "s.nrrd").string() + " -o " +
+                                  (dir / "s.ply").string(),
+                              &log),
+            0)
+      << log;
+  // Tiny tetrahedra: TetGen (in its own child process, tetmesh/tetrahedralize.cpp) runs for seconds.
+  const fs::path out = dir / "s.inp";
+  const Child c = spawn_ctmesh({"tetra", (dir / "s.ply").string(), "-o", out.string(), "--quiet", "--max-volume-mm3",
+                                "0.0005"},
+                               dir / "stderr.txt");
+  ASSERT_GT(c.pid, 0) << "cannot start " << test::ctmesh_exe();
+  const auto deadline = Clock::now() + std::chrono::minutes(3);
+  std::vector<pid_t> kids;
+  while (kids.empty() && Clock::now() < deadline && still_running(c)) {
+    kids = children_of(c.pid);
+    if (kids.empty()) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  ASSERT_EQ(kids.size(), 1u) << "ctmesh tetra never started its TetGen child";
+  ASSERT_TRUE(catches(c, sig)) << "ctmesh never installed its signal handlers";
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  ASSERT_TRUE(alive(kids[0])) << "TetGen finished too soon for the test to interrupt it";
+  ::kill(c.pid, sig);  // the parent only, as a batch scheduler or `kill` does
+  expect_interrupted(c, sig, dir, {out});
+  // SIGKILL from the kernel is immediate; TetGen alone would run for about 10 s more.
+  const auto gone_by = Clock::now() + std::chrono::seconds(3);
+  while (alive(kids[0]) && Clock::now() < gone_by) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_FALSE(alive(kids[0])) << "the TetGen child " << kids[0] << " outlived the interrupted ctmesh";
 }
 
 INSTANTIATE_TEST_SUITE_P(Signals, Interrupt, ::testing::Values(SIGTERM, SIGINT),

@@ -573,7 +573,7 @@ TEST(ReadImageStack, BadFolders) {
   expect_invalid(dir / "mixed", "mixed sizes");
   fs::create_directories(dir / "fake");
   write_text_and_bytes(dir / "fake" / "a.png", "not really a png");
-  expect_invalid(dir / "fake", "not a readable PNG/TIFF image");
+  expect_invalid(dir / "fake", "not a PNG or TIFF image");
   expect_invalid(dir / "nomatch_*.png", "no files match");
 }
 
