@@ -336,15 +336,7 @@ TEST(Repair, DegenerateNeedles) {
   // Split every face at its centroid, then move one centroid to 2e-4 of the way from a corner
   // to the opposite side (≈ 2e-4 mm, beyond the merge tolerance): two faces at that centroid
   // become needles with ρ ≈ 1e-4.
-  TriangleMesh s;
-  s.vertices = m.vertices;
-  for (const auto& t : m.triangles) {
-    const int c = static_cast<int>(s.vertices.size());
-    s.vertices.push_back((m.vertices[t[0]] + m.vertices[t[1]] + m.vertices[t[2]]) / 3.0);
-    s.triangles.push_back({t[0], t[1], c});
-    s.triangles.push_back({t[1], t[2], c});
-    s.triangles.push_back({t[2], t[0], c});
-  }
+  TriangleMesh s = test::split_at_centroids(m);
   const auto& t0 = m.triangles[0];
   s.vertices[8] = m.vertices[t0[0]] + 2e-4 * ((m.vertices[t0[1]] + m.vertices[t0[2]]) / 2 - m.vertices[t0[0]]);
   const check::CheckReport r0 = check::check_mesh(s);
@@ -363,15 +355,7 @@ TEST(Repair, DegenerateCapsAreFlipped) {
   // longest side is the cube edge. Flipping that edge with the face across it (on the next side
   // of the cube) gives two fair triangles; the cap is not removed and refilled.
   TriangleMesh m = test::cube(2.0);
-  TriangleMesh s;
-  s.vertices = m.vertices;
-  for (const auto& t : m.triangles) {
-    const int c = static_cast<int>(s.vertices.size());
-    s.vertices.push_back((m.vertices[t[0]] + m.vertices[t[1]] + m.vertices[t[2]]) / 3.0);
-    s.triangles.push_back({t[0], t[1], c});
-    s.triangles.push_back({t[1], t[2], c});
-    s.triangles.push_back({t[2], t[0], c});
-  }
+  TriangleMesh s = test::split_at_centroids(m);
   const auto& t0 = m.triangles[0];
   const Eigen::Vector3d mid = (m.vertices[t0[0]] + m.vertices[t0[1]]) / 2;
   const Eigen::Vector3d centroid = s.vertices[8];

@@ -83,6 +83,19 @@ TriangleMesh torus(double R, double r, int nu, int nv) {
   return m;
 }
 
+TriangleMesh split_at_centroids(const TriangleMesh& m) {
+  TriangleMesh s;
+  s.vertices = m.vertices;
+  for (const auto& t : m.triangles) {
+    const int c = static_cast<int>(s.vertices.size());
+    s.vertices.push_back((m.vertices[t[0]] + m.vertices[t[1]] + m.vertices[t[2]]) / 3.0);
+    s.triangles.push_back({t[0], t[1], c});
+    s.triangles.push_back({t[1], t[2], c});
+    s.triangles.push_back({t[2], t[0], c});
+  }
+  return s;
+}
+
 TriangleMesh concat(const TriangleMesh& a, const TriangleMesh& b) {
   TriangleMesh m = a;
   const int off = static_cast<int>(a.vertices.size());

@@ -23,6 +23,10 @@ TriangleMesh box(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi);
 TriangleMesh torus(double major_mm, double minor_mm, int nu, int nv);
 
 /// Concatenates b after a (indices of b shifted).
+/// Every face split into three at its centroid: vertex V + f is the centroid of face f, and
+/// face f becomes faces 3f, 3f+1, 3f+2 (sides 01, 12, 20 with the centroid).
+TriangleMesh split_at_centroids(const TriangleMesh& m);
+
 TriangleMesh concat(const TriangleMesh& a, const TriangleMesh& b);
 
 /// Reverses the winding of every face.
