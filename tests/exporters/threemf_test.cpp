@@ -18,6 +18,12 @@
 #ifdef CTMESH_HAVE_LIB3MF
 #include <Model/COM/NMR_DLLInterfaces.h>
 #endif
+#if defined(CTMESH_SANITIZED) && __has_include(<sanitizer/lsan_interface.h>)
+#include <sanitizer/lsan_interface.h>
+#define CTMESH_LSAN_SCOPED_DISABLER __lsan::ScopedDisabler lsan_off
+#else
+#define CTMESH_LSAN_SCOPED_DISABLER
+#endif
 
 #include "core/errors.h"
 #include "exporters/export.h"
@@ -536,6 +542,10 @@ TEST(ThreeMfLib3mf, ReferenceReaderAcceptsThePackageWithoutWarnings) {
   ThreeMfParams p = fixed_params();
   p.title = "two bones";
   ASSERT_EQ(write_3mf(mesh, file, p).objects, 2u);
+  // Debian's lib3mf 1.8 leaks 160 bytes of libzip state per package entry it opens
+  // (NMR::COpcPackageReader::openZIPEntryIndexed, seen under LeakSanitizer): the reference
+  // reader's allocations are not counted. Our writer above runs before this and is checked.
+  CTMESH_LSAN_SCOPED_DISABLER;
   using namespace NMR;
   PLib3MFModel* model = nullptr;
   ASSERT_EQ(lib3mf_createmodel(&model), 0);

@@ -280,7 +280,11 @@ TEST(Vertebra, ClosestPointIsAFootPointToHighAccuracy) {
     EXPECT_LT(std::abs(v.distance_bound_mm(c)), 1e-10);  // on the surface
     const Vec3 n = v.normal(c);
     const Vec3 d = p0 - c;
-    EXPECT_LT((d - d.dot(n) * n).norm(), 1e-8);  // along the normal: a foot point
+    // Along the normal: a foot point. |p0 - c| is stationary there, so a tangential offset e
+    // changes it by only e^2 / 2R: below double rounding for e < ~1e-7 mm, where the descent
+    // (which accepts only steps that do not lengthen |p0 - c|) stops; gcc's build lands below
+    // 1e-8, clang's (sanitizer build) at 5e-8. Either is far below any distance measured.
+    EXPECT_LT((d - d.dot(n) * n).norm(), 2e-7);
     // no nearer surface point among the foot points of nearby probes
     const double dist = d.norm();
     EXPECT_LE(std::abs(f), dist + 1e-9);  // the field is a distance bound
