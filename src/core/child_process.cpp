@@ -47,6 +47,11 @@ std::optional<ChildResult> run_in_child(const std::function<int(int fd)>& body, 
     std::signal(SIGINT, SIG_DFL);
     std::signal(SIGTERM, SIG_DFL);
     std::signal(SIGABRT, SIG_DFL);
+    // A crash in the library ends the child by its signal in every build: AddressSanitizer's
+    // handler would turn TetGen's SEGV on a self-intersecting surface into "exit status 1",
+    // which the caller could not tell from a short result. (ASan's own reports, from
+    // instrumented code, still end the child with status 1.)
+    for (const int sig : {SIGSEGV, SIGBUS, SIGFPE, SIGILL}) std::signal(sig, SIG_DFL);
     if (options.silence_stdout) {
       const int devnull = ::open("/dev/null", O_WRONLY);
       if (devnull >= 0) ::dup2(devnull, 1);

@@ -28,10 +28,11 @@ struct ChildOptions {
 /// Exit status of a child whose body let an exception escape.
 constexpr int kChildUncaughtException = 125;
 
-/// Forks; the child runs `body(fd)` (fd: the write end of the pipe) with SIGINT, SIGTERM and
-/// SIGABRT at their default actions, and _exits with its return value. The parent reads the
-/// pipe to its end, reaps the child and returns how it ended. std::nullopt when no pipe or
-/// process could be created (errno tells why); the caller decides whether to run in-process.
+/// Forks; the child runs `body(fd)` (fd: the write end of the pipe) with SIGINT, SIGTERM,
+/// SIGABRT and the crash signals (SEGV, BUS, FPE, ILL) at their default actions, and _exits
+/// with its return value. The parent reads the pipe to its end, reaps the child and returns
+/// how it ended. std::nullopt when no pipe or process could be created (errno tells why); the
+/// caller decides whether to run in-process.
 std::optional<ChildResult> run_in_child(const std::function<int(int fd)>& body, const ChildOptions& options = {});
 
 /// Writes all `bytes` to `fd`, retrying on EINTR and short writes; false on an error.

@@ -1,6 +1,7 @@
 // Tests of src/phantom: analytic truth (distance, closest point, normal, measures,
 // topology) and the CT-like volumes (partial volume, determinism, rotation, PSF, noise).
 
+#include "support/params_check.h"
 #include "phantom/phantom.h"
 
 #include "core/errors.h"
@@ -77,39 +78,31 @@ TEST(PhantomParams, DefaultsMatchTheHeader) {
 }
 
 TEST(PhantomParams, ValidateNamesTheBadField) {
-  auto expect_bad = [](PhantomParams p, const std::string& field) {
-    try {
-      p.validate();
-      ADD_FAILURE() << "no throw for " << field;
-    } catch (const InvalidParameter& e) {
-      EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
-    }
-  };
   PhantomParams p;
   p.spacing_mm[1] = 0.0;
-  expect_bad(p, "spacing_mm");
+  test::expect_invalid_field(p, "spacing_mm");
   p = {};
   p.noise_hu = -1.0;
-  expect_bad(p, "noise_hu");
+  test::expect_invalid_field(p, "noise_hu");
   p = {};
   p.psf_sigma_mm = -0.1;
-  expect_bad(p, "psf_sigma_mm");
+  test::expect_invalid_field(p, "psf_sigma_mm");
   p = {};
   p.rotate_deg = 200.0;
-  expect_bad(p, "rotate_deg");
+  test::expect_invalid_field(p, "rotate_deg");
   p = {};
   p.bone_hu = p.tissue_hu;
-  expect_bad(p, "bone_hu");
+  test::expect_invalid_field(p, "bone_hu");
   p = {};
   p.supersample = 0;
-  expect_bad(p, "supersample");
+  test::expect_invalid_field(p, "supersample");
   p = {};
   p.dims_vox = {10, 0, 10};
-  expect_bad(p, "dims_vox");
+  test::expect_invalid_field(p, "dims_vox");
   p = {};
   p.shape = ShapeKind::torus;
   p.dims.minor_radius_mm = 20.0;
-  expect_bad(p, "minor_radius_mm");
+  test::expect_invalid_field(p, "minor_radius_mm");
   EXPECT_THROW(shape_kind_from_string("cube"), InvalidParameter);
   EXPECT_EQ(shape_kind_from_string("vertebra"), ShapeKind::vertebra);
 }

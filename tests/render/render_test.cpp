@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "support/params_check.h"
 #include "core/errors.h"
 #include "render/render.h"
 #include "support/shapes.h"
@@ -51,32 +52,24 @@ TEST(RenderParams, DefaultsAsDocumented) {
 }
 
 TEST(RenderParams, ValidateNamesTheField) {
-  auto expect_field = [](RenderParams p, const std::string& field) {
-    try {
-      p.validate();
-      ADD_FAILURE() << "no throw for " << field;
-    } catch (const InvalidParameter& e) {
-      EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
-    }
-  };
   RenderParams p;
   p.width_px = 8;
-  expect_field(p, "width_px");
+  test::expect_invalid_field(p, "width_px");
   p = {};
   p.supersample = 0;
-  expect_field(p, "supersample");
+  test::expect_invalid_field(p, "supersample");
   p = {};
   p.elevation_deg = 91;
-  expect_field(p, "elevation_deg");
+  test::expect_invalid_field(p, "elevation_deg");
   p = {};
   p.light_camera = {0, 0, 0};
-  expect_field(p, "light_camera");
+  test::expect_invalid_field(p, "light_camera");
   p = {};
   p.pixels_per_mm = -1;
-  expect_field(p, "pixels_per_mm");
+  test::expect_invalid_field(p, "pixels_per_mm");
   p = {};
   p.base_colour = {1.5f, 0, 0};
-  expect_field(p, "base_colour");
+  test::expect_invalid_field(p, "base_colour");
 }
 
 TEST(Render, ViewNamesRoundTrip) {

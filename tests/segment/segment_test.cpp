@@ -1,6 +1,7 @@
 // Tests of src/segment: components, cavity filling, exact EDT, selection, body mask,
 // Chan–Vese (scaling identity, noisy disc), and the real CT volumes when present.
 
+#include "support/params_check.h"
 #include "core/errors.h"
 #include "io/read_volume.h"
 #include "phantom/phantom.h"
@@ -266,62 +267,54 @@ TEST(SegmentParams, DefaultsMatchTheHeader) {
 }
 
 TEST(SegmentParams, ValidateNamesTheField) {
-  const auto expect_field = [](SegmentParams p, const std::string& field) {
-    try {
-      p.validate();
-      ADD_FAILURE() << "no exception for " << field;
-    } catch (const InvalidParameter& e) {
-      EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
-    }
-  };
   SegmentParams p;
   p.threshold = std::nan("");
-  expect_field(p, "threshold");
+  test::expect_invalid_field(p, "threshold");
   p = {};
   p.min_component_mm3 = -1;
-  expect_field(p, "min_component_mm3");
+  test::expect_invalid_field(p, "min_component_mm3");
   p = {};
   p.body_threshold = 300;  // above the bone threshold
-  expect_field(p, "body_threshold");
+  test::expect_invalid_field(p, "body_threshold");
   p = {};
   p.max_outside_body_fraction = 1.5;
-  expect_field(p, "max_outside_body_fraction");
+  test::expect_invalid_field(p, "max_outside_body_fraction");
   p = {};
   p.chan_vese.dt = 0;
-  expect_field(p, "dt");
+  test::expect_invalid_field(p, "dt");
   p = {};
   p.chan_vese.iterations = 0;
-  expect_field(p, "iterations");
+  test::expect_invalid_field(p, "iterations");
   p = {};
   p.chan_vese.lambda2 = -7;
-  expect_field(p, "lambda2");
+  test::expect_invalid_field(p, "lambda2");
   p = {};
   p.chan_vese.epsilon_px = 0;
-  expect_field(p, "epsilon_px");
+  test::expect_invalid_field(p, "epsilon_px");
   p = {};
   p.chan_vese.stable_sweeps = -1;
-  expect_field(p, "stable_sweeps");
+  test::expect_invalid_field(p, "stable_sweeps");
   p = {};
   p.min_body_coverage = 2;
-  expect_field(p, "min_body_coverage");
+  test::expect_invalid_field(p, "min_body_coverage");
   p = {};
   p.body_min_part_mm2 = std::nan("");
-  expect_field(p, "body_min_part_mm2");
+  test::expect_invalid_field(p, "body_min_part_mm2");
   p = {};
   p.window_lo = 100;
-  expect_field(p, "window_lo");
+  test::expect_invalid_field(p, "window_lo");
   p.window_hi = 50;
-  expect_field(p, "window_lo");
+  test::expect_invalid_field(p, "window_lo");
   p = {};
   p.init_clip_px = 0;
-  expect_field(p, "init_clip_px");
+  test::expect_invalid_field(p, "init_clip_px");
   p = {};
   p.mu_reference_pixel_mm = -1;
-  expect_field(p, "mu_reference_pixel_mm");
+  test::expect_invalid_field(p, "mu_reference_pixel_mm");
   p = {};
   p.selection = Selection::at_point;
   p.seed_point_lps_mm.x() = std::nan("");
-  expect_field(p, "seed_point_lps_mm");
+  test::expect_invalid_field(p, "seed_point_lps_mm");
 }
 
 // ---------------------------------------------------------------- segment: synthetic

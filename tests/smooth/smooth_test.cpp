@@ -12,6 +12,7 @@
 #include <random>
 #include <tuple>
 
+#include "support/params_check.h"
 #include "check/measures.h"
 #include "core/errors.h"
 #include "exporters/export.h"
@@ -119,35 +120,27 @@ TEST(SmoothParams, DefaultsMatchTheHeader) {
 }
 
 TEST(SmoothParams, ValidateNamesTheBadField) {
-  auto expect_bad = [](SmoothParams p, const std::string& field) {
-    try {
-      p.validate();
-      ADD_FAILURE() << "no exception for " << field;
-    } catch (const InvalidParameter& e) {
-      EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
-    }
-  };
   SmoothParams p;
   p.iterations = -1;
-  expect_bad(p, "iterations");
+  test::expect_invalid_field(p, "iterations");
   p = {};
   p.lambda = 0;
-  expect_bad(p, "lambda");
+  test::expect_invalid_field(p, "lambda");
   p = {};
   p.taubin_mu = -0.5;  // not < -taubin_lambda
-  expect_bad(p, "taubin_mu");
+  test::expect_invalid_field(p, "taubin_mu");
   p = {};
   p.hc_alpha = 1.5;
-  expect_bad(p, "hc_alpha");
+  test::expect_invalid_field(p, "hc_alpha");
   p = {};
   p.hc_beta = -0.1;
-  expect_bad(p, "hc_beta");
+  test::expect_invalid_field(p, "hc_beta");
   p = {};
   p.bilateral_sigma_c_mm = -1;
-  expect_bad(p, "bilateral_sigma_c_mm");
+  test::expect_invalid_field(p, "bilateral_sigma_c_mm");
   p = {};
   p.bilateral_sigma_s_mm = std::nan("");
-  expect_bad(p, "bilateral_sigma_s_mm");
+  test::expect_invalid_field(p, "bilateral_sigma_s_mm");
   EXPECT_THROW(smooth::parse_method("gauss"), InvalidParameter);
   EXPECT_THROW(smooth::parse_weights("mean"), InvalidParameter);
   EXPECT_EQ(smooth::parse_method("hc"), Method::hc);
