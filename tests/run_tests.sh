@@ -4,8 +4,9 @@
 # With CTMESH_SANITIZE_TESTS=1 it then builds the tests and the fuzz targets a second time
 # with clang, AddressSanitizer and UndefinedBehaviorSanitizer (every report is fatal), runs
 # the whole suite again under them and gives every fuzz target a short run from its seeds
-# and the checked-in regression inputs. That second half is not on by default yet: the whole
-# suite has not passed under the sanitizers (see issue #8), and with it CI takes ~30 min.
+# and the checked-in regression inputs. That second half is not on by default: it adds ~40 min
+# on 2 cores (clang build ~11 min, suite ~30 min), three times the 20 min CI aims at, and the
+# LIDC2 TetGen test exceeds its 900 s timeout under ASan (issue #8).
 # Environment: CTMESH_BUILD_DIR (default build/), CTMESH_SAN_BUILD_DIR (default build-san/),
 # CTMESH_SANITIZE_TESTS=1 adds the second half, CTMESH_FUZZ_SECONDS (per target, default 15).
 set -euo pipefail
