@@ -143,7 +143,9 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
 
   // E: normals, oriented by the mask's 3-D signed distance (§6.3).
   clock.restart();
-  const std::vector<float> sd = segment::signed_distance_mm(seg.mask);
+  // The field is sampled within a voxel of the points (half-pixel central differences), so the
+  // distance is computed near the bone only; 4 voxels of margin leave room for cap samples.
+  const std::vector<float> sd = segment::signed_distance_near_mm(seg.mask, 4);
   const pointcloud::OrientationField field{&seg.mask.grid, &sd, true};
   pointcloud::NormalResult nr = pointcloud::estimate_normals(pts.cloud, &field, params.normals);
   rep.normals = nr.report;

@@ -2,6 +2,7 @@
 
 #include "core/errors.h"
 
+#include <algorithm>
 #include <string>
 
 namespace ctmesh::segment {
@@ -15,10 +16,7 @@ void check_mask(const Mask& mask, const char* fn) {
                        " voxels");
 }
 
-}  // namespace
-
-Components label_components(const Mask& mask, Connectivity connectivity, bool of_background) {
-  check_mask(mask, "label_components");
+Components label_whole_grid(const Mask& mask, Connectivity connectivity, bool of_background) {
   const int nx = mask.grid.nx, ny = mask.grid.ny, nz = mask.grid.nz;
   const std::size_t n = mask.grid.voxel_count();
   const std::size_t sx = 1, sy = static_cast<std::size_t>(nx), sz = sy * static_cast<std::size_t>(ny);
@@ -66,8 +64,7 @@ Components label_components(const Mask& mask, Connectivity connectivity, bool of
   return out;
 }
 
-std::size_t fill_cavities(Mask& mask) {
-  check_mask(mask, "fill_cavities");
+std::size_t fill_cavities_whole_grid(Mask& mask) {
   const Components bg = label_components(mask, Connectivity::six, true);
   const int nx = mask.grid.nx, ny = mask.grid.ny, nz = mask.grid.nz;
   std::vector<char> open(bg.count() + 1, 0);  // background components touching the border
@@ -87,6 +84,111 @@ std::size_t fill_cavities(Mask& mask) {
       ++filled;
     }
   }
+  return filled;
+}
+
+}  // namespace
+
+std::size_t VoxelBox::voxel_count() const {
+  if (empty()) return 0;
+  std::size_t n = 1;
+  for (int a = 0; a < 3; ++a) n *= static_cast<std::size_t>(hi[a] - lo[a] + 1);
+  return n;
+}
+
+VoxelBox foreground_box(const Mask& mask, int margin_voxels) {
+  check_mask(mask, "foreground_box");
+  const Grid& G = mask.grid;
+  VoxelBox b;
+  b.lo[0] = G.nx;
+  b.lo[1] = G.ny;
+  b.lo[2] = G.nz;
+  for (int k = 0; k < G.nz; ++k)
+    for (int j = 0; j < G.ny; ++j) {
+      const std::size_t row = G.index(0, j, k);
+      int first = -1, last = -1;
+      for (int i = 0; i < G.nx; ++i)
+        if (mask.labels[row + static_cast<std::size_t>(i)] != 0) {
+          if (first < 0) first = i;
+          last = i;
+        }
+      if (first < 0) continue;
+      b.lo[0] = std::min(b.lo[0], first);
+      b.hi[0] = std::max(b.hi[0], last);
+      b.lo[1] = std::min(b.lo[1], j);
+      b.hi[1] = std::max(b.hi[1], j);
+      b.lo[2] = std::min(b.lo[2], k);
+      b.hi[2] = std::max(b.hi[2], k);
+    }
+  if (b.hi[0] < 0) return VoxelBox{};
+  const int n[3] = {G.nx, G.ny, G.nz};
+  for (int a = 0; a < 3; ++a) {
+    b.lo[a] = std::max(0, b.lo[a] - margin_voxels);
+    b.hi[a] = std::min(n[a] - 1, b.hi[a] + margin_voxels);
+  }
+  return b;
+}
+
+Mask crop_mask(const Mask& mask, const VoxelBox& box) {
+  check_mask(mask, "crop_mask");
+  const Grid& G = mask.grid;
+  if (box.empty() || box.lo[0] < 0 || box.lo[1] < 0 || box.lo[2] < 0 || box.hi[0] >= G.nx || box.hi[1] >= G.ny ||
+      box.hi[2] >= G.nz)
+    throw InvalidParameter("crop_mask: the box is empty or leaves the grid");
+  Mask sub;
+  sub.grid = G;
+  sub.grid.nx = box.hi[0] - box.lo[0] + 1;
+  sub.grid.ny = box.hi[1] - box.lo[1] + 1;
+  sub.grid.nz = box.hi[2] - box.lo[2] + 1;
+  sub.grid.slice_z_mm.assign(G.slice_z_mm.begin() + box.lo[2], G.slice_z_mm.begin() + box.hi[2] + 1);
+  const double z0 = sub.grid.slice_z_mm.front();
+  for (double& z : sub.grid.slice_z_mm) z -= z0;
+  sub.labels.resize(sub.grid.voxel_count());
+  for (int k = 0; k < sub.grid.nz; ++k)
+    for (int j = 0; j < sub.grid.ny; ++j) {
+      const auto from = mask.labels.begin() + static_cast<std::ptrdiff_t>(G.index(box.lo[0], j + box.lo[1], k + box.lo[2]));
+      std::copy(from, from + sub.grid.nx, sub.labels.begin() + static_cast<std::ptrdiff_t>(sub.grid.index(0, j, k)));
+    }
+  return sub;
+}
+
+Components label_components(const Mask& mask, Connectivity connectivity, bool of_background) {
+  check_mask(mask, "label_components");
+  if (of_background) return label_whole_grid(mask, connectivity, true);
+  const VoxelBox box = foreground_box(mask, 0);
+  const std::size_t n = mask.grid.voxel_count();
+  if (!box.empty() && box.voxel_count() == n) return label_whole_grid(mask, connectivity, false);
+  Components out;
+  out.labels.assign(n, 0);
+  if (box.empty()) return out;
+  // The box scanned in memory order visits its voxels in the whole grid's memory order, so the
+  // components get the same numbers.
+  const Mask sub = crop_mask(mask, box);
+  Components in_box = label_whole_grid(sub, connectivity, false);
+  for (int k = 0; k < sub.grid.nz; ++k)
+    for (int j = 0; j < sub.grid.ny; ++j) {
+      const auto from = in_box.labels.begin() + static_cast<std::ptrdiff_t>(sub.grid.index(0, j, k));
+      std::copy(from, from + sub.grid.nx,
+                out.labels.begin() + static_cast<std::ptrdiff_t>(mask.grid.index(box.lo[0], j + box.lo[1], k + box.lo[2])));
+    }
+  out.sizes = std::move(in_box.sizes);
+  return out;
+}
+
+std::size_t fill_cavities(Mask& mask) {
+  check_mask(mask, "fill_cavities");
+  const VoxelBox box = foreground_box(mask, 1);
+  if (box.empty()) return 0;
+  if (box.voxel_count() == mask.grid.voxel_count()) return fill_cavities_whole_grid(mask);
+  Mask sub = crop_mask(mask, box);
+  const std::size_t filled = fill_cavities_whole_grid(sub);
+  if (filled == 0) return 0;
+  for (int k = 0; k < sub.grid.nz; ++k)
+    for (int j = 0; j < sub.grid.ny; ++j) {
+      const auto from = sub.labels.begin() + static_cast<std::ptrdiff_t>(sub.grid.index(0, j, k));
+      std::copy(from, from + sub.grid.nx,
+                mask.labels.begin() + static_cast<std::ptrdiff_t>(mask.grid.index(box.lo[0], j + box.lo[1], k + box.lo[2])));
+    }
   return filled;
 }
 

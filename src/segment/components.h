@@ -26,9 +26,26 @@ struct Components {
   std::size_t count() const { return sizes.size(); }
 };
 
+/// An index box of a mask's grid: voxels lo[a] .. hi[a] (inclusive) along i, j, k.
+struct VoxelBox {
+  int lo[3] = {0, 0, 0};
+  int hi[3] = {-1, -1, -1};
+  bool empty() const { return hi[0] < lo[0]; }
+  std::size_t voxel_count() const;
+};
+
+/// Bounding box of the voxels with label != 0, grown by `margin_voxels` (>= 0) on every side and
+/// clamped to the grid; empty() when the mask has no such voxel.
+VoxelBox foreground_box(const Mask& mask, int margin_voxels);
+
+/// The part of `mask` inside `box` (non-empty, within the grid) as a mask of its own: same
+/// spacing, slice positions shifted to start at 0 (only differences count).
+Mask crop_mask(const Mask& mask, const VoxelBox& box);
+
 /// Labels the connected components of the voxels whose label is != 0
 /// (or == 0 when `of_background` is true), with a breadth-first flood fill on an
-/// explicit queue. O(voxels · neighbours).
+/// explicit queue. O(voxels · neighbours); foreground components are searched only in the
+/// foreground's bounding box (same labels and numbering as a search of the whole grid).
 /// \throws InvalidInput if the mask's label count does not match its grid.
 Components label_components(const Mask& mask, Connectivity connectivity = Connectivity::six,
                             bool of_background = false);
@@ -39,7 +56,9 @@ Components label_components(const Mask& mask, Connectivity connectivity = Connec
 /// corner into its own shell, so 26-connected filling left tiny inward shells that fail the
 /// print gate (*measured* on vtk_headsq at 1150: 3 extra carrier shells).
 /// A region open to the first or last slice (e.g. a spinal canal cut by the slab) is
-/// not a cavity. Returns the number of voxels filled.
+/// not a cavity. Works in the mask's bounding box grown by one voxel: its border layer is
+/// background connected to the volume's border (or is that border), so the result is the same
+/// as on the whole grid. Returns the number of voxels filled.
 /// \throws InvalidInput if the mask's label count does not match its grid.
 std::size_t fill_cavities(Mask& mask);
 

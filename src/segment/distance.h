@@ -33,4 +33,14 @@ std::vector<float> squared_distance_mm2(const Mask& mask);
 /// \throws InvalidInput if the mask's grid is invalid or its label count does not match.
 std::vector<float> signed_distance_mm(const Mask& mask);
 
+/// signed_distance_mm() near the mask only: exact (the same values) on the mask's bounding box
+/// grown by `margin_voxels` on every side (clamped to the grid), +infinity elsewhere. What an
+/// orientation field needs, which is sampled within a voxel of the boundary: a bone that fills
+/// 1 % of a 512 x 512 x 300 volume costs 1 % of the full transform. Exact inside the box because
+/// every mask voxel lies in it, and for an inside voxel the box's border layer (background,
+/// since margin_voxels >= 1) is at least as near as any background voxel beyond it (projection
+/// onto a box does not lengthen distances). An empty mask gives +infinity everywhere.
+/// \throws InvalidParameter if margin_voxels < 1; InvalidInput as signed_distance_mm().
+std::vector<float> signed_distance_near_mm(const Mask& mask, int margin_voxels);
+
 }  // namespace ctmesh::segment

@@ -67,6 +67,35 @@ double dice(const std::vector<std::uint8_t>& a, const std::vector<std::uint8_t>&
 
 // ---------------------------------------------------------------- components
 
+TEST(Components, BoxSearchGivesTheWholeGridResult) {
+  // Components and cavities are searched in the foreground's bounding box. Two extra voxels in
+  // opposite corners make that box the whole grid: the blob's labels are then one higher (the
+  // corner at index 0 is component 1) and its cavities the same.
+  std::mt19937 rng(3);
+  Mask m;
+  m.grid = Grid::uniform(24, 20, 14, 0.5, 0.5, 1.0);
+  m.labels.assign(m.grid.voxel_count(), 0);
+  std::bernoulli_distribution on(0.55);
+  for (int k = 3; k <= 9; ++k)
+    for (int j = 4; j <= 13; ++j)
+      for (int i = 5; i <= 17; ++i) m.labels[m.grid.index(i, j, k)] = on(rng) ? 1 : 0;
+  for (int k = 5; k <= 7; ++k)  // a closed shell with a cavity inside
+    for (int j = 15; j <= 18; ++j)
+      for (int i = 18; i <= 22; ++i) m.labels[m.grid.index(i, j, k)] = (k == 6 && j >= 16 && j <= 17 && i >= 19 && i <= 21) ? 0 : 1;
+  Mask whole = m;
+  whole.labels[0] = 1;
+  whole.labels.back() = 1;
+  const Components a = label_components(m), b = label_components(whole);
+  ASSERT_GT(a.count(), 3u);
+  ASSERT_EQ(b.count(), a.count() + 2);
+  for (std::size_t v = 1; v + 1 < m.labels.size(); ++v) ASSERT_EQ(b.labels[v], a.labels[v] ? a.labels[v] + 1 : 0) << v;
+  for (std::size_t c = 0; c < a.count(); ++c) EXPECT_EQ(b.sizes[c + 1], a.sizes[c]);
+  const std::size_t filled_a = fill_cavities(m), filled_b = fill_cavities(whole);
+  EXPECT_GE(filled_a, 6u);  // the shell's cavity at least
+  EXPECT_EQ(filled_a, filled_b);
+  for (std::size_t v = 1; v + 1 < m.labels.size(); ++v) ASSERT_EQ(m.labels[v], whole.labels[v]) << v;
+}
+
 TEST(Components, CountsSixVersusTwentySix) {
   Mask m;
   m.grid = Grid::uniform(5, 5, 5, 1, 1, 1);
@@ -208,6 +237,43 @@ TEST(Distance, EmptyAndFullMasks) {
   for (float f : signed_distance_mm(m)) EXPECT_TRUE(std::isinf(f) && f < 0);
   m.labels.resize(3);
   EXPECT_THROW(signed_distance_mm(m), InvalidInput);
+}
+
+TEST(Distance, NearVersionIsExactInTheGrownBoxAndInfiniteOutside) {
+  // A blob with holes (inside voxels whose nearest background is a hole, and others whose
+  // nearest background is the box's border layer) in a larger grid with uneven slices.
+  std::mt19937 rng(7);
+  Mask m;
+  m.grid = Grid::uniform(30, 26, 12, 0.6, 0.9, 1.0);
+  m.grid.slice_z_mm = {0.0, 1.0, 2.5, 3.0, 4.5, 6.0, 6.5, 8.0, 10.0, 10.5, 12.0, 13.5};
+  m.labels.assign(m.grid.voxel_count(), 0);
+  std::bernoulli_distribution hole(0.03);
+  for (int k = 4; k <= 8; ++k)
+    for (int j = 9; j <= 19; ++j)
+      for (int i = 12; i <= 24; ++i) m.labels[m.grid.index(i, j, k)] = hole(rng) ? 0 : 1;
+  const std::vector<float> full = signed_distance_mm(m);
+  for (int margin : {1, 3}) {
+    const std::vector<float> near = signed_distance_near_mm(m, margin);
+    ASSERT_EQ(near.size(), full.size());
+    std::size_t in_box = 0;
+    for (int k = 0; k < m.grid.nz; ++k)
+      for (int j = 0; j < m.grid.ny; ++j)
+        for (int i = 0; i < m.grid.nx; ++i) {
+          const std::size_t v = m.grid.index(i, j, k);
+          const bool box = i >= 12 - margin && i <= 24 + margin && j >= 9 - margin && j <= 19 + margin &&
+                           k >= 4 - margin && k <= 8 + margin;
+          if (box) {
+            ++in_box;
+            EXPECT_NEAR(near[v], full[v], 1e-5) << i << "," << j << "," << k << " margin " << margin;
+          } else {
+            EXPECT_TRUE(std::isinf(near[v]) && near[v] > 0) << i << "," << j << "," << k;
+          }
+        }
+    EXPECT_EQ(in_box, static_cast<std::size_t>((13 + 2 * margin) * (11 + 2 * margin) * (5 + 2 * margin)));
+  }
+  EXPECT_THROW(signed_distance_near_mm(m, 0), InvalidParameter);
+  m.labels.assign(m.grid.voxel_count(), 0);
+  for (float f : signed_distance_near_mm(m, 2)) EXPECT_TRUE(std::isinf(f) && f > 0);
 }
 
 TEST(Distance, BallSignedDistanceIsRadial) {
