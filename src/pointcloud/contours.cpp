@@ -101,6 +101,12 @@ std::vector<double> signed_distance_2d(const Mask& mask, int k) {
   return s;
 }
 
+bool slice_has_selected(const Mask& mask, int k) {
+  const std::size_t first = mask.grid.index(0, 0, k), count = static_cast<std::size_t>(mask.grid.nx) * mask.grid.ny;
+  const auto begin = mask.labels.begin() + static_cast<std::ptrdiff_t>(first);
+  return std::any_of(begin, begin + static_cast<std::ptrdiff_t>(count), [](auto l) { return l != 0; });
+}
+
 struct SliceOutput {
   std::vector<Eigen::Vector3d> points, normals;
   std::vector<PointSource> source;
@@ -357,13 +363,18 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
   std::vector<SliceOutput> slices(static_cast<std::size_t>(g.nz));
   tbb::parallel_for(0, g.nz, [&](int k) {
     trace_slice(g, f, k, slices[static_cast<std::size_t>(k)]);
-    if (need_sd) sd[static_cast<std::size_t>(k)] = signed_distance_2d(selected, k);
+    // A slice without selected pixels has +infinity everywhere (signed_distance_2d's value):
+    // kept as an empty map, read as +infinity by sd_at (most slices of a large volume).
+    if (need_sd && slice_has_selected(selected, k)) sd[static_cast<std::size_t>(k)] = signed_distance_2d(selected, k);
   });
 
   const double h = std::max(g.spacing_x_mm, g.spacing_y_mm);
   const int stride = params.sample_stride_px;
   auto keep_sparse = [&](int i, int j, double dist) { return dist <= 2.0 * stride * h || (i % stride == 0 && j % stride == 0); };
-  auto sd_at = [&](int k, int i, int j) { return sd[static_cast<std::size_t>(k)][static_cast<std::size_t>(i + g.nx * j)]; };
+  auto sd_at = [&](int k, int i, int j) {
+    const std::vector<double>& m = sd[static_cast<std::size_t>(k)];
+    return m.empty() ? std::numeric_limits<double>::infinity() : m[static_cast<std::size_t>(i + g.nx * j)];
+  };
   auto sd_grad = [&](int k, int i, int j) {
     const int i0 = std::max(i - 1, 0), i1 = std::min(i + 1, g.nx - 1), j0 = std::max(j - 1, 0), j1 = std::min(j + 1, g.ny - 1);
     const double gx = i1 > i0 ? (sd_at(k, i1, j) - sd_at(k, i0, j)) / ((i1 - i0) * g.spacing_x_mm) : 0.0;
