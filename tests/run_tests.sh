@@ -5,8 +5,9 @@
 # with clang, AddressSanitizer and UndefinedBehaviorSanitizer (every report is fatal), runs
 # the whole suite again under them and gives every fuzz target a short run from its seeds
 # and the checked-in regression inputs. That second half is not on by default: it adds ~40 min
-# on 2 cores (clang build ~11 min, suite ~30 min), three times the 20 min CI aims at, and the
-# LIDC2 TetGen test exceeds its 900 s timeout under ASan (issue #8).
+# on 2 cores (clang build ~11 min, suite ~30 min), three times the 20 min CI aims at; the
+# LIDC2 TetGen test took over 900 s under ASan, so the sanitizer build allows 3600 s per test
+# (tests/CMakeLists.txt; not re-run with it yet, issue #8).
 # Environment: CTMESH_BUILD_DIR (default build/), CTMESH_SAN_BUILD_DIR (default build-san/),
 # CTMESH_SANITIZE_TESTS=1 adds the second half, CTMESH_FUZZ_SECONDS (per target, default 15).
 set -euo pipefail
