@@ -71,6 +71,37 @@ struct Grid {
   void validate(const std::string& what = "grid") const;
 };
 
+/// An index box of a grid: voxels lo[a] .. hi[a] (inclusive) along i, j, k. Arrays laid out
+/// "in box order" hold one value per box voxel, i fastest, then j, then k (a cropped grid's
+/// memory order).
+struct VoxelBox {
+  int lo[3] = {0, 0, 0};
+  int hi[3] = {-1, -1, -1};
+
+  /// The box of every voxel of `g`.
+  static VoxelBox whole(const Grid& g) { return {{0, 0, 0}, {g.nx - 1, g.ny - 1, g.nz - 1}}; }
+  bool empty() const { return hi[0] < lo[0] || hi[1] < lo[1] || hi[2] < lo[2]; }
+  int size(int axis) const { return hi[axis] - lo[axis] + 1; }
+  std::size_t voxel_count() const {
+    return empty() ? 0
+                   : static_cast<std::size_t>(size(0)) * static_cast<std::size_t>(size(1)) *
+                         static_cast<std::size_t>(size(2));
+  }
+  bool contains(int i, int j, int k) const {
+    return i >= lo[0] && i <= hi[0] && j >= lo[1] && j <= hi[1] && k >= lo[2] && k <= hi[2];
+  }
+  /// Position of grid voxel (i, j, k) (which the box contains) in box order.
+  std::size_t index(int i, int j, int k) const {
+    return static_cast<std::size_t>(i - lo[0]) +
+           static_cast<std::size_t>(size(0)) *
+               (static_cast<std::size_t>(j - lo[1]) + static_cast<std::size_t>(size(1)) * static_cast<std::size_t>(k - lo[2]));
+  }
+  bool operator==(const VoxelBox& o) const {
+    return lo[0] == o.lo[0] && lo[1] == o.lo[1] && lo[2] == o.lo[2] && hi[0] == o.hi[0] && hi[1] == o.hi[1] &&
+           hi[2] == o.hi[2];
+  }
+};
+
 /// What the sample values of a Volume mean.
 enum class ValueUnit {
   hounsfield,  ///< Hounsfield units (after DICOM rescale slope / intercept)

@@ -145,8 +145,8 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   clock.restart();
   // The field is sampled within a voxel of the points (half-pixel central differences), so the
   // distance is computed near the bone only; 4 voxels of margin leave room for cap samples.
-  const std::vector<float> sd = segment::signed_distance_near_mm(seg.mask, 4);
-  const pointcloud::OrientationField field{&seg.mask.grid, &sd, true};
+  const segment::BoxField sd = segment::signed_distance_near_mm(seg.mask, 4);
+  const pointcloud::OrientationField field{&seg.mask.grid, &sd.values, true, &sd.box};
   pointcloud::NormalResult nr = pointcloud::estimate_normals(pts.cloud, &field, params.normals);
   rep.normals = nr.report;
   rep.seconds_normals = clock.seconds();

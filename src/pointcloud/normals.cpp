@@ -8,6 +8,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <limits>
 #include <cmath>
 #include <queue>
 #include <string>
@@ -55,7 +56,11 @@ double OrientationField::sample(const Eigen::Vector3d& p) const {
             k0 = std::min(static_cast<int>(fk), std::max(g.nz - 2, 0));
   const int i1 = std::min(i0 + 1, g.nx - 1), j1 = std::min(j0 + 1, g.ny - 1), k1 = std::min(k0 + 1, g.nz - 1);
   const double tx = fi - i0, ty = fj - j0, tz = fk - k0;
-  auto v = [&](int i, int j, int k) { return static_cast<double>((*values)[g.index(i, j, k)]); };
+  auto v = [&](int i, int j, int k) {
+    if (box == nullptr) return static_cast<double>((*values)[g.index(i, j, k)]);
+    return box->contains(i, j, k) ? static_cast<double>((*values)[box->index(i, j, k)])
+                                  : std::numeric_limits<double>::infinity();
+  };
   const double c00 = v(i0, j0, k0) * (1 - tx) + v(i1, j0, k0) * tx, c10 = v(i0, j1, k0) * (1 - tx) + v(i1, j1, k0) * tx;
   const double c01 = v(i0, j0, k1) * (1 - tx) + v(i1, j0, k1) * tx, c11 = v(i0, j1, k1) * (1 - tx) + v(i1, j1, k1) * tx;
   return ((c00 * (1 - ty) + c10 * ty) * (1 - tz)) + ((c01 * (1 - ty) + c11 * ty) * tz);
@@ -100,7 +105,7 @@ NormalResult estimate_normals(const PointCloud& input, const OrientationField* f
   params.validate();
   Stopwatch clock;
   if (field != nullptr && (field->grid == nullptr || field->values == nullptr ||
-                           field->values->size() != field->grid->voxel_count()))
+                           field->values->size() != (field->box ? field->box->voxel_count() : field->grid->voxel_count())))
     throw InvalidInput("estimate_normals: orientation field size does not match its grid");
   const bool has_prev = input.has_normals();
   const bool gate = has_prev && params.compatibility_gate_cos > -1.0;

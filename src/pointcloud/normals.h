@@ -19,8 +19,11 @@ namespace ctmesh::pointcloud {
 /// (HU increase into bone). Non-owning; the vectors must outlive the call.
 struct OrientationField {
   const Grid* grid = nullptr;                 ///< grid of `values` (grid frame, mm)
-  const std::vector<float>* values = nullptr; ///< grid->voxel_count() samples
+  const std::vector<float>* values = nullptr; ///< grid->voxel_count() samples, or box->voxel_count()
   bool increases_outward = true;              ///< true for a signed distance positive outside, false for HU
+  /// When set, `values` cover only this box of `grid` (in box order) and the field reads
+  /// +infinity outside it (segment::signed_distance_near_mm()); the gradient is then zero there.
+  const VoxelBox* box = nullptr;
 
   /// Outward unit gradient at a grid-frame point by central differences of trilinear
   /// interpolation (step half a pixel); zero vector outside the grid or where flat.

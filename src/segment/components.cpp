@@ -34,6 +34,7 @@ Components label_whole_grid(const Mask& mask, Connectivity connectivity, bool of
       }
 
   Components out;
+  out.box = VoxelBox::whole(mask.grid);
   out.labels.assign(n, 0);
   const auto member = [&](std::size_t v) { return (mask.labels[v] != 0) != of_background; };
   std::vector<std::size_t> queue;
@@ -64,6 +65,16 @@ Components label_whole_grid(const Mask& mask, Connectivity connectivity, bool of
   return out;
 }
 
+/// Copies the labels of a cropped mask (crop_mask(mask, box)) back into their places in `mask`.
+void paste_box(const Mask& sub, const VoxelBox& box, Mask& mask) {
+  const std::size_t w = static_cast<std::size_t>(box.size(0));
+  auto from = sub.labels.begin();
+  for (int k = box.lo[2]; k <= box.hi[2]; ++k)
+    for (int j = box.lo[1]; j <= box.hi[1]; ++j, from += static_cast<std::ptrdiff_t>(w))
+      std::copy(from, from + static_cast<std::ptrdiff_t>(w),
+                mask.labels.begin() + static_cast<std::ptrdiff_t>(mask.grid.index(box.lo[0], j, k)));
+}
+
 std::size_t fill_cavities_whole_grid(Mask& mask) {
   const Components bg = label_components(mask, Connectivity::six, true);
   const int nx = mask.grid.nx, ny = mask.grid.ny, nz = mask.grid.nz;
@@ -73,12 +84,12 @@ std::size_t fill_cavities_whole_grid(Mask& mask) {
       for (int i = 0; i < nx; ++i) {
         const bool border = i == 0 || j == 0 || k == 0 || i == nx - 1 || j == ny - 1 || k == nz - 1;
         if (!border) continue;
-        const std::int32_t c = bg.labels[mask.grid.index(i, j, k)];
+        const std::int32_t c = bg.at(i, j, k);
         if (c > 0) open[static_cast<std::size_t>(c)] = 1;
       }
   std::size_t filled = 0;
   for (std::size_t v = 0; v < mask.labels.size(); ++v) {
-    const std::int32_t c = bg.labels[v];
+    const std::int32_t c = bg.labels[v];  // bg covers the whole grid: box order = memory order
     if (c > 0 && !open[static_cast<std::size_t>(c)]) {
       mask.labels[v] = 1;
       ++filled;
@@ -88,13 +99,6 @@ std::size_t fill_cavities_whole_grid(Mask& mask) {
 }
 
 }  // namespace
-
-std::size_t VoxelBox::voxel_count() const {
-  if (empty()) return 0;
-  std::size_t n = 1;
-  for (int a = 0; a < 3; ++a) n *= static_cast<std::size_t>(hi[a] - lo[a] + 1);
-  return n;
-}
 
 VoxelBox foreground_box(const Mask& mask, int margin_voxels) {
   check_mask(mask, "foreground_box");
@@ -156,22 +160,12 @@ Components label_components(const Mask& mask, Connectivity connectivity, bool of
   check_mask(mask, "label_components");
   if (of_background) return label_whole_grid(mask, connectivity, true);
   const VoxelBox box = foreground_box(mask, 0);
-  const std::size_t n = mask.grid.voxel_count();
-  if (!box.empty() && box.voxel_count() == n) return label_whole_grid(mask, connectivity, false);
-  Components out;
-  out.labels.assign(n, 0);
-  if (box.empty()) return out;
+  if (box.empty()) return Components{};
+  if (box == VoxelBox::whole(mask.grid)) return label_whole_grid(mask, connectivity, false);
   // The box scanned in memory order visits its voxels in the whole grid's memory order, so the
-  // components get the same numbers.
-  const Mask sub = crop_mask(mask, box);
-  Components in_box = label_whole_grid(sub, connectivity, false);
-  for (int k = 0; k < sub.grid.nz; ++k)
-    for (int j = 0; j < sub.grid.ny; ++j) {
-      const auto from = in_box.labels.begin() + static_cast<std::ptrdiff_t>(sub.grid.index(0, j, k));
-      std::copy(from, from + sub.grid.nx,
-                out.labels.begin() + static_cast<std::ptrdiff_t>(mask.grid.index(box.lo[0], j + box.lo[1], k + box.lo[2])));
-    }
-  out.sizes = std::move(in_box.sizes);
+  // components get the same numbers as a search of the whole grid.
+  Components out = label_whole_grid(crop_mask(mask, box), connectivity, false);
+  out.box = box;
   return out;
 }
 
@@ -179,16 +173,11 @@ std::size_t fill_cavities(Mask& mask) {
   check_mask(mask, "fill_cavities");
   const VoxelBox box = foreground_box(mask, 1);
   if (box.empty()) return 0;
-  if (box.voxel_count() == mask.grid.voxel_count()) return fill_cavities_whole_grid(mask);
+  if (box == VoxelBox::whole(mask.grid)) return fill_cavities_whole_grid(mask);
   Mask sub = crop_mask(mask, box);
   const std::size_t filled = fill_cavities_whole_grid(sub);
   if (filled == 0) return 0;
-  for (int k = 0; k < sub.grid.nz; ++k)
-    for (int j = 0; j < sub.grid.ny; ++j) {
-      const auto from = sub.labels.begin() + static_cast<std::ptrdiff_t>(sub.grid.index(0, j, k));
-      std::copy(from, from + sub.grid.nx,
-                mask.labels.begin() + static_cast<std::ptrdiff_t>(mask.grid.index(box.lo[0], j + box.lo[1], k + box.lo[2])));
-    }
+  paste_box(sub, box, mask);
   return filled;
 }
 

@@ -18,20 +18,19 @@ enum class Connectivity {
 
 /// Components of the voxels with label != 0 (or == 0, see label_components()).
 struct Components {
-  /// Per voxel (layout of the mask): 0 = not part of any component, else 1..count().
-  /// Components are numbered in the order of their first voxel in memory order.
+  /// The part of the grid the labels cover: every component lies in it (for foreground
+  /// components the foreground's bounding box, for background ones the whole grid; empty when
+  /// there is no component). Nothing outside it is stored, so a small bone in a large volume
+  /// costs little memory.
+  VoxelBox box;
+  /// Per voxel of `box`, in box order: 0 = not part of any component, else 1..count().
+  /// Components are numbered in the order of their first voxel in the grid's memory order.
   std::vector<std::int32_t> labels;
   /// sizes[c - 1] = number of voxels of component c.
   std::vector<std::size_t> sizes;
   std::size_t count() const { return sizes.size(); }
-};
-
-/// An index box of a mask's grid: voxels lo[a] .. hi[a] (inclusive) along i, j, k.
-struct VoxelBox {
-  int lo[3] = {0, 0, 0};
-  int hi[3] = {-1, -1, -1};
-  bool empty() const { return hi[0] < lo[0]; }
-  std::size_t voxel_count() const;
+  /// Label of grid voxel (i, j, k): 0 outside `box`.
+  std::int32_t at(int i, int j, int k) const { return box.contains(i, j, k) ? labels[box.index(i, j, k)] : 0; }
 };
 
 /// Bounding box of the voxels with label != 0, grown by `margin_voxels` (>= 0) on every side and
@@ -44,8 +43,9 @@ Mask crop_mask(const Mask& mask, const VoxelBox& box);
 
 /// Labels the connected components of the voxels whose label is != 0
 /// (or == 0 when `of_background` is true), with a breadth-first flood fill on an
-/// explicit queue. O(voxels · neighbours); foreground components are searched only in the
-/// foreground's bounding box (same labels and numbering as a search of the whole grid).
+/// explicit queue. O(voxels · neighbours); foreground components are searched and stored only
+/// in the foreground's bounding box (Components::box; same labels and numbering as a search of
+/// the whole grid).
 /// \throws InvalidInput if the mask's label count does not match its grid.
 Components label_components(const Mask& mask, Connectivity connectivity = Connectivity::six,
                             bool of_background = false);

@@ -138,22 +138,14 @@ std::vector<float> signed_distance_mm(const Mask& mask) {
   return out;
 }
 
-std::vector<float> signed_distance_near_mm(const Mask& mask, int margin_voxels) {
+BoxField signed_distance_near_mm(const Mask& mask, int margin_voxels) {
   check_mask(mask, "signed_distance_near_mm");
   if (margin_voxels < 1)
     throw InvalidParameter("signed_distance_near_mm: margin_voxels must be >= 1, got " + std::to_string(margin_voxels));
-  const Grid& G = mask.grid;
-  std::vector<float> out(G.voxel_count(), std::numeric_limits<float>::infinity());
-  const VoxelBox box = foreground_box(mask, margin_voxels);
-  if (box.empty()) return out;
-  if (box.voxel_count() == G.voxel_count()) return signed_distance_mm(mask);
-  const Mask sub = crop_mask(mask, box);
-  const int lo[3] = {box.lo[0], box.lo[1], box.lo[2]};
-  const std::vector<float> d = signed_distance_mm(sub);
-  for (int k = 0; k < sub.grid.nz; ++k)
-    for (int j = 0; j < sub.grid.ny; ++j)
-      for (int i = 0; i < sub.grid.nx; ++i)
-        out[G.index(i + lo[0], j + lo[1], k + lo[2])] = d[sub.grid.index(i, j, k)];
+  BoxField out;
+  out.box = foreground_box(mask, margin_voxels);
+  if (out.box.empty()) return out;
+  out.values = out.box == VoxelBox::whole(mask.grid) ? signed_distance_mm(mask) : signed_distance_mm(crop_mask(mask, out.box));
   return out;
 }
 

@@ -5,6 +5,7 @@
 
 #include "core/volume.h"
 
+#include <limits>
 #include <vector>
 
 namespace ctmesh::segment {
@@ -33,14 +34,24 @@ std::vector<float> squared_distance_mm2(const Mask& mask);
 /// \throws InvalidInput if the mask's grid is invalid or its label count does not match.
 std::vector<float> signed_distance_mm(const Mask& mask);
 
+/// Values of a field on a box of a grid, in box order (VoxelBox); +infinity outside the box.
+struct BoxField {
+  VoxelBox box;               ///< empty when the field is +infinity everywhere
+  std::vector<float> values;  ///< box.voxel_count() values
+  float at(int i, int j, int k) const {
+    return box.contains(i, j, k) ? values[box.index(i, j, k)] : std::numeric_limits<float>::infinity();
+  }
+};
+
 /// signed_distance_mm() near the mask only: exact (the same values) on the mask's bounding box
-/// grown by `margin_voxels` on every side (clamped to the grid), +infinity elsewhere. What an
-/// orientation field needs, which is sampled within a voxel of the boundary: a bone that fills
-/// 1 % of a 512 x 512 x 300 volume costs 1 % of the full transform. Exact inside the box because
-/// every mask voxel lies in it, and for an inside voxel the box's border layer (background,
-/// since margin_voxels >= 1) is at least as near as any background voxel beyond it (projection
-/// onto a box does not lengthen distances). An empty mask gives +infinity everywhere.
+/// grown by `margin_voxels` on every side (clamped to the grid), +infinity elsewhere, and only
+/// that box is stored. What an orientation field needs, which is sampled within a voxel of the
+/// boundary: a bone that fills 1 % of a 512 x 512 x 300 volume costs 1 % of the full transform
+/// in time and memory. Exact inside the box because every mask voxel lies in it, and for an
+/// inside voxel the box's border layer (background, since margin_voxels >= 1) is at least as
+/// near as any background voxel beyond it (projection onto a box does not lengthen distances).
+/// An empty mask gives an empty box.
 /// \throws InvalidParameter if margin_voxels < 1; InvalidInput as signed_distance_mm().
-std::vector<float> signed_distance_near_mm(const Mask& mask, int margin_voxels);
+BoxField signed_distance_near_mm(const Mask& mask, int margin_voxels);
 
 }  // namespace ctmesh::segment

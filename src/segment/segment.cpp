@@ -8,7 +8,9 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
+#include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
 
 #include <algorithm>
 #include <cmath>
@@ -244,6 +246,18 @@ void run_chan_vese(const Volume& vol, const SegmentParams& p, const Mask* body, 
   }
 }
 
+/// Number of v in [0, n) with pred(v), over both cores (pred may write per-voxel results).
+template <class Pred>
+std::size_t parallel_count(std::size_t n, Pred pred) {
+  return tbb::parallel_reduce(
+      tbb::blocked_range<std::size_t>(0, n, std::size_t{1} << 16), std::size_t{0},
+      [&](const tbb::blocked_range<std::size_t>& r, std::size_t acc) {
+        for (std::size_t v = r.begin(); v != r.end(); ++v) acc += pred(v) ? 1 : 0;
+        return acc;
+      },
+      [](std::size_t a, std::size_t b) { return a + b; });
+}
+
 }  // namespace
 
 void SegmentParams::validate() const {
@@ -415,8 +429,10 @@ SegmentResult segment(const Volume& vol, const SegmentParams& p) {
   mask.grid = g;
   mask.labels.resize(n);
   const float thr = static_cast<float>(p.threshold);
-  for (std::size_t v = 0; v < n; ++v) mask.labels[v] = vol.values[v] > thr ? 1 : 0;
-  rep.voxels_above_threshold = static_cast<std::size_t>(std::count(mask.labels.begin(), mask.labels.end(), 1));
+  rep.voxels_above_threshold = parallel_count(n, [&](std::size_t v) {
+    mask.labels[v] = vol.values[v] > thr ? 1 : 0;
+    return mask.labels[v] != 0;
+  });
 
   Mask body;
   if (p.selection == Selection::body) {
@@ -429,8 +445,7 @@ SegmentResult segment(const Volume& vol, const SegmentParams& p) {
   }
   Selection selection = p.selection;
   if (selection == Selection::body) {
-    std::size_t in = 0;
-    for (std::size_t v = 0; v < n; ++v) in += mask.labels[v] && body.labels[v];
+    const std::size_t in = parallel_count(n, [&](std::size_t v) { return mask.labels[v] && body.labels[v]; });
     rep.body.bone_inside_fraction =
         rep.voxels_above_threshold ? static_cast<double>(in) / static_cast<double>(rep.voxels_above_threshold) : 1.0;
     rep.body.used = rep.body.coverage >= p.min_body_coverage;
@@ -450,10 +465,12 @@ SegmentResult segment(const Volume& vol, const SegmentParams& p) {
       throw ExternalToolError(std::string("segment: OpenCV failed in Chan-Vese: ") + e.what());
     }
   }
-  rep.voxels_before_selection = static_cast<std::size_t>(std::count(mask.labels.begin(), mask.labels.end(), 1));
+  rep.voxels_before_selection = parallel_count(n, [&](std::size_t v) { return mask.labels[v] != 0; });
 
-  // 3-D components and their statistics.
+  // 3-D components and their statistics. They lie in the foreground's box (comps.box): the
+  // per-voxel passes below visit only it.
   const Components comps = label_components(mask, Connectivity::six);
+  const VoxelBox& fg = comps.box;
   const std::size_t nc = comps.count();
   rep.components_found = nc;
   const std::vector<double> thick = slice_thickness_mm(g);
@@ -461,16 +478,15 @@ SegmentResult segment(const Volume& vol, const SegmentParams& p) {
   std::vector<ComponentInfo> info(nc);
   std::vector<Eigen::Vector3d> centroid(nc, Eigen::Vector3d::Zero());
   std::vector<std::size_t> outside(nc, 0);
-  for (int k = 0; k < g.nz; ++k)
-    for (int j = 0; j < g.ny; ++j)
-      for (int i = 0; i < g.nx; ++i) {
-        const std::size_t v = g.index(i, j, k);
-        const std::int32_t c = comps.labels[v];
+  for (int k = fg.lo[2]; k <= fg.hi[2]; ++k)
+    for (int j = fg.lo[1]; j <= fg.hi[1]; ++j)
+      for (int i = fg.lo[0]; i <= fg.hi[0]; ++i) {
+        const std::int32_t c = comps.at(i, j, k);
         if (c == 0) continue;
         const std::size_t ci = static_cast<std::size_t>(c - 1);
         info[ci].volume_mm3 += pixel_mm2 * thick[static_cast<std::size_t>(k)];
         centroid[ci] += g.grid_mm(i, j, k);
-        if (!body.labels.empty() && body.labels[v] == 0) ++outside[ci];
+        if (!body.labels.empty() && body.labels[g.index(i, j, k)] == 0) ++outside[ci];
       }
   for (std::size_t c = 0; c < nc; ++c) {
     info[c].voxels = comps.sizes[c];
@@ -509,7 +525,7 @@ SegmentResult segment(const Volume& vol, const SegmentParams& p) {
             << ", " << p.seed_point_lps_mm.z() << ")";
       if (i < 0 || j < 0 || k < 0 || i >= g.nx || j >= g.ny)
         throw InvalidParameter(where.str() + ": outside the volume");
-      std::int32_t chosen = comps.labels[g.index(i, j, k)];
+      std::int32_t chosen = comps.at(i, j, k);
       if (chosen == 0) {
         // Nearest bone voxel within seed_search_mm (brute force over a small box).
         const int ri = static_cast<int>(std::ceil(p.seed_search_mm / g.spacing_x_mm));
@@ -520,7 +536,7 @@ SegmentResult segment(const Volume& vol, const SegmentParams& p) {
           if (dz * dz > best) continue;
           for (int jj = std::max(0, j - rj); jj <= std::min(g.ny - 1, j + rj); ++jj)
             for (int ii = std::max(0, i - ri); ii <= std::min(g.nx - 1, i + ri); ++ii) {
-              const std::int32_t c = comps.labels[g.index(ii, jj, kk)];
+              const std::int32_t c = comps.at(ii, jj, kk);
               if (c == 0) continue;
               const double d2 = (g.grid_mm(ii, jj, kk) - gp).squaredNorm();
               if (d2 <= best) {
@@ -552,10 +568,12 @@ SegmentResult segment(const Volume& vol, const SegmentParams& p) {
 
   res.mask.grid = g;
   res.mask.labels.assign(n, 0);
-  for (std::size_t v = 0; v < n; ++v) {
-    const std::int32_t c = comps.labels[v];
-    if (c > 0 && info[static_cast<std::size_t>(c - 1)].fate == ComponentFate::kept) res.mask.labels[v] = 1;
-  }
+  for (int k = fg.lo[2]; k <= fg.hi[2]; ++k)
+    for (int j = fg.lo[1]; j <= fg.hi[1]; ++j)
+      for (int i = fg.lo[0]; i <= fg.hi[0]; ++i) {
+        const std::int32_t c = comps.at(i, j, k);
+        if (c > 0 && info[static_cast<std::size_t>(c - 1)].fate == ComponentFate::kept) res.mask.labels[g.index(i, j, k)] = 1;
+      }
   for (const auto& ci : info) {
     switch (ci.fate) {
       case ComponentFate::kept: ++rep.components_kept; break;
@@ -577,11 +595,11 @@ SegmentResult segment(const Volume& vol, const SegmentParams& p) {
     }
   }
 
-  for (int k = 0; k < g.nz; ++k) {
-    const std::size_t off = static_cast<std::size_t>(k) * static_cast<std::size_t>(g.nx) * static_cast<std::size_t>(g.ny);
+  // The kept voxels lie in `fg`, the cavities filled lie between them.
+  for (int k = fg.lo[2]; k <= fg.hi[2]; ++k) {
     std::size_t cnt = 0;
-    for (std::size_t v = off; v < off + static_cast<std::size_t>(g.nx) * static_cast<std::size_t>(g.ny); ++v)
-      cnt += res.mask.labels[v];
+    for (int j = fg.lo[1]; j <= fg.hi[1]; ++j)
+      for (int i = fg.lo[0]; i <= fg.hi[0]; ++i) cnt += res.mask.labels[g.index(i, j, k)];
     rep.voxels += cnt;
     rep.volume_mm3 += static_cast<double>(cnt) * pixel_mm2 * thick[static_cast<std::size_t>(k)];
   }

@@ -6,6 +6,9 @@
 
 #include <Eigen/Geometry>
 
+#include <algorithm>
+#include <array>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -72,7 +75,10 @@ InpDeck parse_inp(const std::string& text) {
     std::vector<std::string> f;
     std::stringstream ls(line);
     std::string tok;
-    while (std::getline(ls, tok, ',')) f.push_back(std::regex_replace(tok, std::regex("\\s+"), ""));
+    while (std::getline(ls, tok, ',')) {
+      tok.erase(std::remove_if(tok.begin(), tok.end(), [](unsigned char ch) { return std::isspace(ch) != 0; }), tok.end());
+      f.push_back(tok);
+    }
     if (keyword.rfind("*NODE", 0) == 0 && keyword.find("NSET") == std::string::npos && keyword.find("PRINT") == std::string::npos) {
       deck.nodes[std::stoi(f[0])] = {std::stod(f[1]), std::stod(f[2]), std::stod(f[3])};
     } else if (keyword.rfind("*ELEMENT", 0) == 0) {
@@ -246,39 +252,60 @@ TEST(InpWriter, CalculixSolvesUniaxialTensionExactly) {
 // conditions and the load to ctmesh's deck -> `ccx`.
 
 // Cross-section area of a linear tet mesh at the plane z = c (sum over tets of the
-// triangle or quadrilateral where the plane cuts the tet).
-double section_area_mm2(const InpDeck& deck, double c) {
-  double area = 0;
-  for (const auto& [id, el] : deck.elements) {
-    std::array<Eigen::Vector3d, 4> p;
-    for (std::size_t i = 0; i < 4; ++i) p[i] = deck.nodes.at(el[i]);
-    std::vector<int> below, above;
-    for (int i = 0; i < 4; ++i) (p[static_cast<std::size_t>(i)].z() < c ? below : above).push_back(i);
-    if (below.empty() || above.empty()) continue;
-    auto cut = [&](int a, int b) {
-      const Eigen::Vector3d& pa = p[static_cast<std::size_t>(a)];
-      const Eigen::Vector3d& pb = p[static_cast<std::size_t>(b)];
-      const double t = (c - pa.z()) / (pb.z() - pa.z());
-      return Eigen::Vector2d(pa.x() + t * (pb.x() - pa.x()), pa.y() + t * (pb.y() - pa.y()));
-    };
-    std::vector<Eigen::Vector2d> poly;
-    if (below.size() == 2) {  // quadrilateral: cycle (b0 a0) (b0 a1) (b1 a1) (b1 a0)
-      poly = {cut(below[0], above[0]), cut(below[0], above[1]), cut(below[1], above[1]), cut(below[1], above[0])};
-    } else {
-      const auto& one = below.size() == 1 ? below : above;
-      const auto& three = below.size() == 1 ? above : below;
-      for (int o : three) poly.push_back(cut(one[0], o));
+// triangle or quadrilateral where the plane cuts the tet). Built once per deck: the corners
+// of every element, so that the 400 stations of the compliance integral do no lookups.
+class Sections {
+ public:
+  explicit Sections(const InpDeck& deck) {
+    tets_.reserve(deck.elements.size());
+    for (const auto& [id, el] : deck.elements) {
+      std::array<Eigen::Vector3d, 4> p;
+      for (std::size_t i = 0; i < 4; ++i) p[i] = deck.nodes.at(el[i]);
+      tets_.push_back(p);
     }
-    double twice = 0;
-    for (std::size_t i = 0; i < poly.size(); ++i) {
-      const auto& a = poly[i];
-      const auto& b = poly[(i + 1) % poly.size()];
-      twice += a.x() * b.y() - a.y() * b.x();
-    }
-    area += 0.5 * std::abs(twice);
   }
-  return area;
-}
+  double area_mm2(double c) const {
+    double area = 0;
+    for (const auto& p : tets_) {
+      int below[4], above[4], nb = 0, na = 0;
+      for (int i = 0; i < 4; ++i) {
+        if (p[static_cast<std::size_t>(i)].z() < c) below[nb++] = i;
+        else above[na++] = i;
+      }
+      if (nb == 0 || na == 0) continue;
+      auto cut = [&](int a, int b) {
+        const Eigen::Vector3d& pa = p[static_cast<std::size_t>(a)];
+        const Eigen::Vector3d& pb = p[static_cast<std::size_t>(b)];
+        const double t = (c - pa.z()) / (pb.z() - pa.z());
+        return Eigen::Vector2d(pa.x() + t * (pb.x() - pa.x()), pa.y() + t * (pb.y() - pa.y()));
+      };
+      Eigen::Vector2d poly[4];
+      int np = 0;
+      if (nb == 2) {  // quadrilateral: cycle (b0 a0) (b0 a1) (b1 a1) (b1 a0)
+        poly[0] = cut(below[0], above[0]);
+        poly[1] = cut(below[0], above[1]);
+        poly[2] = cut(below[1], above[1]);
+        poly[3] = cut(below[1], above[0]);
+        np = 4;
+      } else {
+        const int* one = nb == 1 ? below : above;
+        const int* three = nb == 1 ? above : below;
+        for (int o = 0; o < 3; ++o) poly[np++] = cut(one[0], three[o]);
+      }
+      double twice = 0;
+      for (int i = 0; i < np; ++i) {
+        const auto& a = poly[i];
+        const auto& b = poly[(i + 1) % np];
+        twice += a.x() * b.y() - a.y() * b.x();
+      }
+      area += 0.5 * std::abs(twice);
+    }
+    return area;
+  }
+
+ private:
+  std::vector<std::array<Eigen::Vector3d, 4>> tets_;
+};
 
 struct AxialSolve {
   int ccx_exit = -1;
@@ -409,8 +436,9 @@ AxialSolve solve_axial_tension(const std::string& inp_text, const std::filesyste
   // Compliance of the bar as meshed: midpoint rule over 400 sections.
   const int stations = 400;
   const double dz = (r.z_top_mm - r.z_bottom_mm) / stations;
-  for (int i = 0; i < stations; ++i) r.compliance_per_mm += dz / section_area_mm2(deck, r.z_bottom_mm + (i + 0.5) * dz);
-  r.area_mid_mm2 = section_area_mm2(deck, 0.5 * (r.z_bottom_mm + r.z_top_mm));
+  const Sections sections(deck);
+  for (int i = 0; i < stations; ++i) r.compliance_per_mm += dz / sections.area_mm2(r.z_bottom_mm + (i + 0.5) * dz);
+  r.area_mid_mm2 = sections.area_mm2(0.5 * (r.z_bottom_mm + r.z_top_mm));
   return r;
 }
 

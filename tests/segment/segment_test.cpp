@@ -88,7 +88,16 @@ TEST(Components, BoxSearchGivesTheWholeGridResult) {
   const Components a = label_components(m), b = label_components(whole);
   ASSERT_GT(a.count(), 3u);
   ASSERT_EQ(b.count(), a.count() + 2);
-  for (std::size_t v = 1; v + 1 < m.labels.size(); ++v) ASSERT_EQ(b.labels[v], a.labels[v] ? a.labels[v] + 1 : 0) << v;
+  EXPECT_TRUE(a.box == foreground_box(m, 0));  // stored in the box only
+  EXPECT_EQ(a.labels.size(), a.box.voxel_count());
+  EXPECT_TRUE(b.box == VoxelBox::whole(m.grid));
+  for (int k = 0; k < m.grid.nz; ++k)
+    for (int j = 0; j < m.grid.ny; ++j)
+      for (int i = 0; i < m.grid.nx; ++i) {
+        const std::size_t v = m.grid.index(i, j, k);
+        if (v == 0 || v + 1 == m.labels.size()) continue;
+        ASSERT_EQ(b.at(i, j, k), a.at(i, j, k) ? a.at(i, j, k) + 1 : 0) << v;
+      }
   for (std::size_t c = 0; c < a.count(); ++c) EXPECT_EQ(b.sizes[c + 1], a.sizes[c]);
   const std::size_t filled_a = fill_cavities(m), filled_b = fill_cavities(whole);
   EXPECT_GE(filled_a, 6u);  // the shell's cavity at least
@@ -108,8 +117,8 @@ TEST(Components, CountsSixVersusTwentySix) {
   ASSERT_EQ(c6.count(), 3u);
   EXPECT_EQ(c6.sizes[0], 1u);
   EXPECT_EQ(c6.sizes[1], 2u);
-  EXPECT_EQ(c6.labels[m.grid.index(2, 2, 2)], c6.labels[m.grid.index(3, 2, 2)]);
-  EXPECT_NE(c6.labels[m.grid.index(1, 1, 1)], c6.labels[m.grid.index(2, 2, 2)]);
+  EXPECT_EQ(c6.at(2, 2, 2), c6.at(3, 2, 2));
+  EXPECT_NE(c6.at(1, 1, 1), c6.at(2, 2, 2));
   const Components c26 = label_components(m, Connectivity::twenty_six);
   EXPECT_EQ(c26.count(), 2u);
   const Components bg = label_components(m, Connectivity::six, true);
@@ -253,8 +262,9 @@ TEST(Distance, NearVersionIsExactInTheGrownBoxAndInfiniteOutside) {
       for (int i = 12; i <= 24; ++i) m.labels[m.grid.index(i, j, k)] = hole(rng) ? 0 : 1;
   const std::vector<float> full = signed_distance_mm(m);
   for (int margin : {1, 3}) {
-    const std::vector<float> near = signed_distance_near_mm(m, margin);
-    ASSERT_EQ(near.size(), full.size());
+    const BoxField near = signed_distance_near_mm(m, margin);
+    EXPECT_TRUE(near.box == foreground_box(m, margin));
+    ASSERT_EQ(near.values.size(), near.box.voxel_count());
     std::size_t in_box = 0;
     for (int k = 0; k < m.grid.nz; ++k)
       for (int j = 0; j < m.grid.ny; ++j)
@@ -264,16 +274,20 @@ TEST(Distance, NearVersionIsExactInTheGrownBoxAndInfiniteOutside) {
                            k >= 4 - margin && k <= 8 + margin;
           if (box) {
             ++in_box;
-            EXPECT_NEAR(near[v], full[v], 1e-5) << i << "," << j << "," << k << " margin " << margin;
+            EXPECT_TRUE(near.box.contains(i, j, k));
+            EXPECT_NEAR(near.at(i, j, k), full[v], 1e-5) << i << "," << j << "," << k << " margin " << margin;
           } else {
-            EXPECT_TRUE(std::isinf(near[v]) && near[v] > 0) << i << "," << j << "," << k;
+            EXPECT_TRUE(std::isinf(near.at(i, j, k)) && near.at(i, j, k) > 0) << i << "," << j << "," << k;
           }
         }
     EXPECT_EQ(in_box, static_cast<std::size_t>((13 + 2 * margin) * (11 + 2 * margin) * (5 + 2 * margin)));
   }
   EXPECT_THROW(signed_distance_near_mm(m, 0), InvalidParameter);
   m.labels.assign(m.grid.voxel_count(), 0);
-  for (float f : signed_distance_near_mm(m, 2)) EXPECT_TRUE(std::isinf(f) && f > 0);
+  const BoxField none = signed_distance_near_mm(m, 2);
+  EXPECT_TRUE(none.box.empty());
+  EXPECT_TRUE(none.values.empty());
+  EXPECT_TRUE(std::isinf(none.at(0, 0, 0)) && none.at(0, 0, 0) > 0);
 }
 
 TEST(Distance, BallSignedDistanceIsRadial) {
