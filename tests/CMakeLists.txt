@@ -1,22 +1,27 @@
 include(GoogleTest)
 find_package(GTest REQUIRED)
 
-# ctmesh_add_test(NAME SOURCES ... LIBS ...) builds the runner ctmesh_NAME_tests for one
+# ctmesh_add_test(NAME SOURCES ... LIBS ... [COST N]) builds the runner ctmesh_NAME_tests for one
 # module (tests/<module>/) and registers every TEST with ctest via gtest_discover_tests.
 # (One runner per module instead of one for all: modules build and relink independently.)
-# Per-test ctest timeout: ASan -O1 runs the real-volume tests several times slower (the LIDC2
-# TetGen test exceeded 900 s there, issue #8).
+# COST makes ctest start that module's tests first (it schedules by cost, highest first, when
+# a fresh build has no timings yet): the module holding the longest test should not start last.
+# Per-test ctest timeout: the sanitizer build runs the real-volume tests 10-15 times slower (the
+# LIDC2 TetGen test took 879 s there at -O2, 2026-12-19; over 900 s at -O1).
 if(CTMESH_SANITIZE)
   set(CTMESH_TEST_TIMEOUT_S 3600)
 else()
   set(CTMESH_TEST_TIMEOUT_S 900)
 endif()
 function(ctmesh_add_test name)
-  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(T "" "COST" "SOURCES;LIBS" ${ARGN})
+  if(NOT T_COST)
+    set(T_COST 0)
+  endif()
   add_executable(ctmesh_${name}_tests ${T_SOURCES})
   target_link_libraries(ctmesh_${name}_tests PRIVATE ctmesh::test_support ${T_LIBS} GTest::gtest GTest::gtest_main)
   ctmesh_set_warnings(ctmesh_${name}_tests)
-  gtest_discover_tests(ctmesh_${name}_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${CTMESH_TEST_TIMEOUT_S})
+  gtest_discover_tests(ctmesh_${name}_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${CTMESH_TEST_TIMEOUT_S} COST ${T_COST})
 endfunction()
 
 # Bench programs (*_bench) print figures and are never run by ctest; the sanitizer build

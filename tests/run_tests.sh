@@ -1,15 +1,15 @@
 #!/usr/bin/env bash
 # The README's test command: installs what is missing (Debian packages, the clients the
-# tests drive), builds everything and runs every test with ctest.
-# With CTMESH_SANITIZE_TESTS=1 it then builds the tests and the fuzz targets a second time
-# with clang, AddressSanitizer and UndefinedBehaviorSanitizer (every report is fatal), runs
-# the whole suite again under them and gives every fuzz target a short run from its seeds
-# and the checked-in regression inputs. That second half is not on by default: it adds ~40 min
-# on 2 cores (clang build ~11 min, suite ~30 min), three times the 20 min CI aims at; the
-# LIDC2 TetGen test took over 900 s under ASan, so the sanitizer build allows 3600 s per test
-# (tests/CMakeLists.txt; not re-run with it yet, issue #8).
+# tests drive), builds everything and runs every test with ctest. Then it builds the tests and
+# the fuzz targets a second time with clang, AddressSanitizer and UndefinedBehaviorSanitizer
+# (every report is fatal), runs the whole suite again under them and gives every fuzz target a
+# short run from its seeds and the checked-in regression inputs.
+# Time on the 2 cores here (2026-12-19, ccache warm): Release build + suite ~8 min, sanitizer
+# build + suite ~20 min (the longest test, TetGen on the LIDC2 reconstruction, ~15 min alone),
+# fuzz ~3 min. Without ccache add ~8 min per build.
 # Environment: CTMESH_BUILD_DIR (default build/), CTMESH_SAN_BUILD_DIR (default build-san/),
-# CTMESH_SANITIZE_TESTS=1 adds the second half, CTMESH_FUZZ_SECONDS (per target, default 15).
+# CTMESH_SANITIZE_TESTS=0 skips the sanitizer half (a quick local run; CI runs both),
+# CTMESH_FUZZ_SECONDS (per target, default 15).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 bash "$root/samples/scripts/install_deps.sh" test
@@ -17,16 +17,17 @@ bash "$root/samples/scripts/build.sh"
 build=${CTMESH_BUILD_DIR:-$root/build}
 (cd "$build" && ctest --output-on-failure -j"$(nproc)" --timeout 1200)
 
-[[ "${CTMESH_SANITIZE_TESTS:-0}" == 1 ]] || exit 0
+[[ "${CTMESH_SANITIZE_TESTS:-1}" == 0 ]] && exit 0
 san=${CTMESH_SAN_BUILD_DIR:-$root/build-san}
 launcher=()
 if command -v ccache >/dev/null 2>&1; then
   launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache -DCMAKE_C_COMPILER_LAUNCHER=ccache)
 fi
-# -O1 without -g: fast enough under the sanitizers, still exact reports (function names).
+# -O2 without -g: reports still name every function (frame pointers kept), and the suite runs
+# in ~20 min instead of ~40 at -O1 (*measured*: the headsq reconstruction 216 s -> 80 s).
 cmake -S "$root" -B "$san" -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ \
-  -DCMAKE_CXX_FLAGS_RELEASE="-O1 -DNDEBUG" -DCMAKE_C_FLAGS_RELEASE="-O1 -DNDEBUG" \
+  -DCMAKE_CXX_FLAGS_RELEASE="-O2 -DNDEBUG" -DCMAKE_C_FLAGS_RELEASE="-O2 -DNDEBUG" \
   -DCTMESH_SANITIZE=ON -DCTMESH_FUZZ=ON "${launcher[@]}" >/dev/null
 ninja -C "$san" -j"$(nproc)"
 supp=$root/tests/sanitizer.supp

@@ -92,52 +92,9 @@ TEST(ReconstructCli, ExitCodes) {
 // bone fragments): the mesh must pass the print gate by itself (no repair step). Before the
 // intersection guard, the 6-connected cavity fill and the tiny-shell drop it ended with 60-85
 // intersecting pairs, inward tiny shells and degenerate faces.
-/// Reads a volume of ../shared/data and reconstructs it with the defaults at `threshold_hu`.
-ReconstructResult reconstruct_shared(const char* relative, double threshold_hu) {
-  const Volume vol = io::read_volume(test::shared_data_dir() / relative).volume;
-  ReconstructParams p;
-  p.segment.threshold = threshold_hu;
-  return run_reconstruction(vol, p);
-}
-
-/// The pipeline's own check of its output passes the gate of `profile` (each violation listed).
-void expect_gate_passes(const ReconstructReport& rep, check::Profile profile) {
-  ASSERT_TRUE(rep.check_run);
-  const check::GateResult gate = check::apply_gate(rep.check, check::GateParams::for_profile(profile));
-  for (const auto& v : gate.violations) ADD_FAILURE() << v.rule << ": " << v.message;
-  EXPECT_TRUE(gate.passed);
-}
-
-// The TotalSegmentator slab (thin ribs at 0.98 x 0.98 x 2.0 mm, bones cut by the first and last
-// slice, the couch above the bone threshold): the optimisation leaves caps and folds there, and
-// the repair stage (H2) must fix them locally so that the surface passes the fem gate — shape
-// bounds included — and can go to TetGen. *Measured*: 58 caps flipped, ~45 edges collapsed,
-// ~310 faces removed and re-filled of 98.7 k.
-TEST(Reconstruct, TotalsegPassesTheFemGateAfterTheRepairStage) {
-  CTMESH_REQUIRE_SHARED_DATA("totalseg_abdomen_dicom/dicom_uncompressed");
-  const ReconstructResult r = reconstruct_shared("totalseg_abdomen_dicom/dicom_uncompressed", 200);
-  ASSERT_TRUE(r.report.repair_run);  // this volume does need it
-  const auto& rr = r.report.repair;
-  EXPECT_FALSE(rr.self_intersections_unresolved);
-  EXPECT_GT(rr.degenerate_edges_flipped + rr.degenerate_edges_collapsed, 0u);
-  // Local: at most 2 % of the faces touched, and the volume barely moves.
-  EXPECT_LT(rr.degenerate_faces_removed + rr.self_intersecting_faces_removed, rr.input_faces / 50);
-  EXPECT_NEAR(r.report.check.volume_mm3 / r.report.carrier.volume_mm3, 1.0, 0.05);  // -1.8 % measured
-  expect_gate_passes(r.report, check::Profile::kFem);
-  // The couch is not part of the bone (it lies below the body outline; SOURCES.md trap 2).
-  EXPECT_GT(r.report.check.topology.components.count, 1);
-}
-
-TEST(Reconstruct, HeadsqPassesThePrintGate) {
-  CTMESH_REQUIRE_SHARED_DATA("vtk_headsq/headsq.nrrd");
-  const ReconstructResult r = reconstruct_shared("vtk_headsq/headsq.nrrd", 1150);
-  expect_gate_passes(r.report, check::Profile::kPrint);
-  EXPECT_EQ(r.report.surface.optimize.self_intersections_left, 0u);
-  // The optimisation may not add intersections to the dual it starts from.
-  EXPECT_LE(r.report.surface.optimize.self_intersections_found, r.report.surface.optimize.self_intersections_dual);
-  // Volume close to the carrier's (marching cubes of the same selection, a staircase).
-  EXPECT_NEAR(r.report.check.volume_mm3 / r.report.carrier.volume_mm3, 1.0, 0.15);
-}
+// The real volumes of ../shared/data are reconstructed once each, in
+// tests/tetmesh/reconstructions_test.cpp (TetgenOnRealVolumes.*): the pipeline's gate, its repair
+// stage and TetGen are checked there on the same reconstruction.
 
 }  // namespace
 }  // namespace ctmesh::pipeline

@@ -1,6 +1,7 @@
 // TetGen on real reconstructions: the analytic phantoms (sphere, torus, vertebra,
 // cylinder) reconstructed by pipeline::run_reconstruction, and the real CT volumes of
-// ../shared/data (skipped when absent). Each surface goes through the fem gate first, as
+// ../shared/data (skipped when absent; their reconstruction is checked here too: gate,
+// repair stage, volume against the carrier). Each surface goes through the fem gate first, as
 // `ctmesh tetra` does. A surface that passes must tetrahedralise without failure, without
 // inverted tets, with the tets filling exactly the enclosed volume (1e-9 relative; the
 // surface is preserved) and with the surface triangulation as the tet boundary. A surface
@@ -11,6 +12,7 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <string>
 
@@ -113,24 +115,62 @@ TEST(TetgenOnPhantoms, Cylinder) {
   phantom_case(phantom::ShapeKind::cylinder, d, 0.5, "cylinder r 5 mm x 40 mm, 0.5 mm slices");
 }
 
-void real_case(const std::string& relative, double threshold, const std::string& label) {
+/// The pipeline's own check of its output passes the gate of `profile` (each violation listed).
+void expect_gate_passes(const pipeline::ReconstructReport& rep, check::Profile profile) {
+  ASSERT_TRUE(rep.check_run);
+  const check::GateResult gate = check::apply_gate(rep.check, check::GateParams::for_profile(profile));
+  for (const auto& v : gate.violations) ADD_FAILURE() << v.rule << ": " << v.message;
+  EXPECT_TRUE(gate.passed);
+}
+
+/// Reconstructs a volume of ../shared/data with the defaults of `ctmesh reconstruct` (body
+/// selection) at `threshold`, lets `expect` check the pipeline's report, then tetrahedralises.
+/// One reconstruction per volume for all of it (the slow part, above all under the sanitizers).
+void real_case(const std::string& relative, double threshold, const std::string& label,
+               const std::function<void(const pipeline::ReconstructResult&)>& expect = {}) {
   const auto path = test::shared_data_dir() / relative;
   const auto volume = io::read_volume(path).volume;
-  pipeline::ReconstructParams p;  // the defaults of `ctmesh reconstruct` (body selection)
+  pipeline::ReconstructParams p;
   p.segment.threshold = threshold;
   Stopwatch clock;
   const auto rec = pipeline::run_reconstruction(volume, p);
-  tetrahedralize_reconstruction(label, rec.mesh, clock.seconds());
+  const double seconds = clock.seconds();
+  if (expect) expect(rec);
+  tetrahedralize_reconstruction(label, rec.mesh, seconds);
 }
 
 TEST(TetgenOnRealVolumes, Headsq) {
   CTMESH_REQUIRE_SHARED_DATA("vtk_headsq/headsq.nrrd");
-  real_case("vtk_headsq/headsq.nrrd", 1150.0, "headsq at 1150");
+  real_case("vtk_headsq/headsq.nrrd", 1150.0, "headsq at 1150", [](const pipeline::ReconstructResult& r) {
+    expect_gate_passes(r.report, check::Profile::kPrint);
+    EXPECT_EQ(r.report.surface.optimize.self_intersections_left, 0u);
+    // The optimisation may not add intersections to the dual it starts from.
+    EXPECT_LE(r.report.surface.optimize.self_intersections_found, r.report.surface.optimize.self_intersections_dual);
+    // Volume close to the carrier's (marching cubes of the same selection, a staircase).
+    EXPECT_NEAR(r.report.check.volume_mm3 / r.report.carrier.volume_mm3, 1.0, 0.15);
+  });
 }
 
+// The TotalSegmentator slab (thin ribs at 0.98 x 0.98 x 2.0 mm, bones cut by the first and last
+// slice, the couch above the bone threshold): the optimisation leaves caps and folds there, and
+// the repair stage (H2) must fix them locally so that the surface passes the fem gate — shape
+// bounds included — and can go to TetGen. *Measured*: 58 caps flipped, ~45 edges collapsed,
+// ~310 faces removed and re-filled of 98.7 k.
 TEST(TetgenOnRealVolumes, TotalsegAbdomen) {
   CTMESH_REQUIRE_SHARED_DATA("totalseg_abdomen_dicom/dicom_uncompressed");
-  real_case("totalseg_abdomen_dicom/dicom_uncompressed", 200.0, "totalseg abdomen at 200 HU");
+  real_case("totalseg_abdomen_dicom/dicom_uncompressed", 200.0, "totalseg abdomen at 200 HU",
+            [](const pipeline::ReconstructResult& r) {
+              ASSERT_TRUE(r.report.repair_run);  // this volume does need it
+              const auto& rr = r.report.repair;
+              EXPECT_FALSE(rr.self_intersections_unresolved);
+              EXPECT_GT(rr.degenerate_edges_flipped + rr.degenerate_edges_collapsed, 0u);
+              // Local: at most 2 % of the faces touched, and the volume barely moves.
+              EXPECT_LT(rr.degenerate_faces_removed + rr.self_intersecting_faces_removed, rr.input_faces / 50);
+              EXPECT_NEAR(r.report.check.volume_mm3 / r.report.carrier.volume_mm3, 1.0, 0.05);  // -1.8 % measured
+              expect_gate_passes(r.report, check::Profile::kFem);
+              // The couch is not part of the bone (it lies below the body outline; SOURCES.md trap 2).
+              EXPECT_GT(r.report.check.topology.components.count, 1);
+            });
 }
 
 TEST(TetgenOnRealVolumes, Lidc2Chest) {
