@@ -85,6 +85,12 @@ void run_reconstruct(const ReconstructOptions& o) {
                   rep.bilateral.mean_displacement_mm, rep.bilateral.max_displacement_mm, rep.seconds_bilateral);
     h << line;
   }
+  if (rep.blur.run) {
+    std::snprintf(line, sizeof line, "  blur        PSF sigma %.3f mm: mean shift %+.4f mm, max %.4f mm, %zu fits failed (%.2f s)\n",
+                  rep.blur.psf_sigma_mm, rep.blur.mean_shift_mm, rep.blur.max_abs_shift_mm, rep.blur.fits_failed,
+                  rep.seconds_blur);
+    h << line;
+  }
   std::snprintf(line, sizeof line, "  surface     %zu spheres (T_err %g, T_a %g), %zu vertices, %zu triangles (carrier %.2f s, cover+mesh %.2f s)\n",
                 rep.surface.cover.spheres, p.surface.cover.t_err, rep.t_a, rep.vertices, rep.triangles,
                 rep.seconds_carrier, rep.seconds_surface);

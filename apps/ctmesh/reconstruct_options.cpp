@@ -18,6 +18,9 @@ void add_reconstruct_options(CLI::App& cmd, ReconstructCliOptions& o) {
                  "Point filter: compensated (default, volume-preserving), literal (the paper's, shrinks ~3 %) or off")
       ->check(CLI::IsMember({"compensated", "literal", "off"}));
   cmd.add_option("--passes", o.passes, "Bilateral passes, >= 0 (default 1; the paper uses 3, which moves the volume ~0.3 %)");
+  cmd.add_option("--psf-sigma-mm", o.psf_sigma_mm,
+                 "Scanner blur (Gaussian PSF standard deviation, mm) to compensate: points move out by sigma^2 x mean "
+                 "curvature, >= 0 (default 0 = off)");
   cmd.add_flag("--no-gap-samples", o.no_gap_samples, "Contours only (the paper literally; 19 deg normal error measured)");
   cmd.add_flag("--no-optimize", o.no_optimize, "Skip the mesh optimisation of ALGORITHMS.md 9.5");
   cmd.add_flag("--no-repair", o.no_repair,
@@ -40,6 +43,7 @@ pipeline::ReconstructParams to_params(const ReconstructCliOptions& o) {
   p.bilateral.mode = o.bilateral == "literal" ? pointcloud::BilateralParams::Mode::literal
                                               : pointcloud::BilateralParams::Mode::compensated;
   p.bilateral.passes = o.passes;
+  p.blur.psf_sigma_mm = o.psf_sigma_mm;
   p.surface.cover.t_err = o.t_err;
   if (o.t_a > 0) {
     p.t_a_from_slice_step = false;

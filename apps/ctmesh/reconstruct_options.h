@@ -20,13 +20,14 @@ struct ReconstructCliOptions {
   int k = 10;
   std::string bilateral = "compensated";
   int passes = pointcloud::BilateralParams{}.passes;  // the library default (1; see bilateral.h)
+  double psf_sigma_mm = 0.0;  // 0: no blur compensation
   bool no_gap_samples = false;
   bool no_optimize = false;
   bool no_repair = false;
   std::string spacing;
 };
 
-/// Adds --threshold, --segment, --selection, --terr, --ta, --k, --bilateral, --passes,
+/// Adds --threshold, --segment, --selection, --terr, --ta, --k, --bilateral, --passes, --psf-sigma-mm,
 /// --no-gap-samples, --no-optimize, --no-repair and --spacing to `cmd`.
 void add_reconstruct_options(CLI::App& cmd, ReconstructCliOptions& o);
 

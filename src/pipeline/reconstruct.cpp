@@ -18,6 +18,7 @@ void ReconstructParams::validate() const {
   contours.validate();
   normals.validate();
   bilateral.validate();
+  blur.validate();
   carrier.validate();
   surface.validate();
   repair.validate();
@@ -44,6 +45,7 @@ nlohmann::json to_json(const ReconstructReport& r) {
   j["bilateral"] = r.bilateral_run ? pointcloud::to_json(r.bilateral) : nlohmann::json(nullptr);
   j["bilateral_sigma_c_mm"] = r.sigma_c_mm;
   j["bilateral_sigma_s_mm"] = r.sigma_s_mm;
+  j["blur"] = pointcloud::to_json(r.blur);
   j["carrier"] = mc::to_json(r.carrier);
   j["surface"] = surface::to_json(r.surface);
   j["t_a"] = r.t_a;
@@ -56,7 +58,7 @@ nlohmann::json to_json(const ReconstructReport& r) {
   j["tiny_shells_dropped"] = r.tiny_shells_dropped;
   j["repair"] = r.repair_run ? repair::to_json(r.repair) : nlohmann::json(nullptr);
   j["seconds"] = {{"segment", r.seconds_segment}, {"points", r.seconds_points}, {"normals", r.seconds_normals},
-                  {"bilateral", r.seconds_bilateral}, {"carrier", r.seconds_carrier}, {"surface", r.seconds_surface}, {"repair", r.seconds_repair},
+                  {"bilateral", r.seconds_bilateral}, {"blur", r.seconds_blur}, {"carrier", r.seconds_carrier}, {"surface", r.seconds_surface}, {"repair", r.seconds_repair},
                   {"check", r.seconds_check}, {"total", r.seconds_total}};
   return j;
 }
@@ -173,6 +175,15 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   }
   rep.points_filtered = filtered.size();
   rep.seconds_bilateral = clock.seconds();
+
+  // F2: compensation of the scanner's blur (off unless a PSF is given).
+  if (params.blur.psf_sigma_mm > 0) {
+    clock.restart();
+    pointcloud::BlurResult blurred = pointcloud::compensate_blur(filtered, params.blur);
+    rep.blur = blurred.report;
+    filtered = std::move(blurred.cloud);
+    rep.seconds_blur = clock.seconds();
+  }
 
   // Carrier: marching cubes of the selected mask (closed, same topology as the selection).
   clock.restart();

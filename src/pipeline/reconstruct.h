@@ -13,6 +13,7 @@
 #include "core/volume.h"
 #include "mc/marching_cubes.h"
 #include "pointcloud/bilateral.h"
+#include "pointcloud/blur.h"
 #include "pointcloud/contours.h"
 #include "pointcloud/normals.h"
 #include "repair/repair.h"
@@ -39,6 +40,9 @@ struct ReconstructParams {
   bool bilateral_sigmas_from_pixels = true;
   double sigma_c_px = 3.0;  ///< > 0, used when bilateral_sigmas_from_pixels
   double sigma_s_px = 2.0;  ///< > 0, used when bilateral_sigmas_from_pixels
+  /// Stage F2: outward shift of the points by σ² H for a scanner PSF of standard deviation
+  /// blur.psf_sigma_mm (pointcloud/blur.h); off by default (σ = 0).
+  pointcloud::BlurParams blur;
   /// Carrier for the connectivity (§9): marching cubes of the selected mask. Its threshold
   /// and mode are set by the pipeline (mask input: level 0.5).
   mc::McParams carrier;
@@ -71,6 +75,7 @@ struct ReconstructReport {
   pointcloud::BilateralReport bilateral;
   bool bilateral_run = false;
   double sigma_c_mm = 0, sigma_s_mm = 0;  ///< bilateral widths used
+  pointcloud::BlurReport blur;            ///< stage F2 (run = false when off)
   mc::McReport carrier;
   surface::SurfaceReport surface;
   double t_a = 0;                         ///< T_a used
@@ -83,7 +88,7 @@ struct ReconstructReport {
   bool repair_run = false;                ///< stage H2 ran (the mesh failed the gate before it)
   repair::RepairReport repair;            ///< what stage H2 changed
   bool mirrored_grid = false;             ///< winding flipped when mapping to the patient frame
-  double seconds_segment = 0, seconds_points = 0, seconds_normals = 0, seconds_bilateral = 0,
+  double seconds_segment = 0, seconds_points = 0, seconds_normals = 0, seconds_bilateral = 0, seconds_blur = 0,
          seconds_carrier = 0, seconds_surface = 0, seconds_repair = 0, seconds_check = 0, seconds_total = 0;
 };
 nlohmann::json to_json(const ReconstructReport& report);

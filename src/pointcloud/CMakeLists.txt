@@ -1,6 +1,8 @@
 ctmesh_add_library(pointcloud
   bilateral.cpp
+  blur.cpp
   contours.cpp
+  height_fit.cpp
   knn.cpp
   normals.cpp)
 target_link_libraries(ctmesh_pointcloud

@@ -1,10 +1,10 @@
 #pragma once
 /// \file local_fit.h
-/// INTERNAL to src/surface: weighted quadratic height fits (MLS) and the
-/// per-centre sphere solver shared by the cover, the repair loop and the
-/// optimisation. Not part of the public API.
+/// INTERNAL to src/surface: the per-centre sphere solver shared by the cover, the repair loop
+/// and the optimisation, on the height fits of pointcloud/height_fit.h. Not part of the public API.
 
 #include "core/point_cloud.h"
+#include "pointcloud/height_fit.h"
 #include "surface/point_index.h"
 #include "surface/spherical_cover.h"
 
@@ -17,32 +17,10 @@
 
 namespace ctmesh::surface::detail {
 
-/// h(u, v) = Σ a_k φ_k(u/s, v/s) over {1, u, v, u², uv, v²} in the frame (t1, t2, n) at origin.
-struct LocalFit {
-  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
-  Eigen::Vector3d t1 = Eigen::Vector3d::UnitX(), t2 = Eigen::Vector3d::UnitY(), n = Eigen::Vector3d::UnitZ();
-  double scale = 1.0;
-  std::array<double, 6> a{};
-  bool valid = false;
-
-  /// Point of the fitted surface above/below x (projection along n).
-  Eigen::Vector3d project(const Eigen::Vector3d& x) const;
-  /// Unit normal of the fitted surface at the tangential position of x (oriented like n).
-  Eigen::Vector3d normal_at(const Eigen::Vector3d& x) const;
-  /// Mean curvature of the fitted surface at the origin, positive where convex seen from outside (1/mm).
-  double mean_curvature() const;
-  /// Largest absolute principal curvature at the origin (1/mm).
-  double max_abs_curvature() const;
-};
-
-/// Builds a frame with normal n (unit).
-void make_frame(const Eigen::Vector3d& n, Eigen::Vector3d& t1, Eigen::Vector3d& t2);
-
-/// Weighted least-squares quadratic height fit of points `idx` with weights `w`
-/// in the frame with normal `n` at `origin`; `scale` ~ support radius.
-/// Returns valid = false when fewer than 6 points or the system is ill-conditioned.
-LocalFit fit_height(const PointCloud& cloud, const std::vector<std::size_t>& idx, const std::vector<double>& w,
-                    const Eigen::Vector3d& origin, const Eigen::Vector3d& n, double scale);
+// The height fit itself is pointcloud's (pointcloud/height_fit.h), shared with stage F2.
+using pointcloud::fit_height;
+using pointcloud::LocalFit;
+using pointcloud::make_frame;
 
 /// Per-centre solver of ALGORITHMS.md §8.2–8.7; thread-safe const methods.
 class CoverSolver {

@@ -48,69 +48,6 @@ void CoverParams::validate() const {
 
 namespace detail {
 
-void make_frame(const Eigen::Vector3d& n, Eigen::Vector3d& t1, Eigen::Vector3d& t2) {
-  const Eigen::Vector3d a = std::abs(n.x()) < 0.6 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
-  t1 = (a - a.dot(n) * n).normalized();
-  t2 = n.cross(t1);
-}
-
-Eigen::Vector3d LocalFit::project(const Eigen::Vector3d& x) const {
-  const Eigen::Vector3d d = x - origin;
-  const double u = d.dot(t1), v = d.dot(t2);
-  const double us = u / scale, vs = v / scale;
-  const double h = a[0] + a[1] * us + a[2] * vs + a[3] * us * us + a[4] * us * vs + a[5] * vs * vs;
-  return origin + u * t1 + v * t2 + h * n;
-}
-
-Eigen::Vector3d LocalFit::normal_at(const Eigen::Vector3d& x) const {
-  const Eigen::Vector3d d = x - origin;
-  const double us = d.dot(t1) / scale, vs = d.dot(t2) / scale;
-  const double hu = (a[1] + 2 * a[3] * us + a[4] * vs) / scale;
-  const double hv = (a[2] + a[4] * us + 2 * a[5] * vs) / scale;
-  return (n - hu * t1 - hv * t2).normalized();
-}
-
-double LocalFit::mean_curvature() const {
-  // h_uu + h_vv > 0 means the surface bends towards +n (concave seen from outside).
-  return -(a[3] + a[5]) / (scale * scale);
-}
-
-double LocalFit::max_abs_curvature() const {
-  const double huu = 2 * a[3] / (scale * scale), hvv = 2 * a[5] / (scale * scale), huv = a[4] / (scale * scale);
-  const double m = 0.5 * (huu + hvv), d = std::sqrt(0.25 * (huu - hvv) * (huu - hvv) + huv * huv);
-  return std::max(std::abs(m + d), std::abs(m - d));
-}
-
-LocalFit fit_height(const PointCloud& cloud, const std::vector<std::size_t>& idx, const std::vector<double>& w,
-                    const Eigen::Vector3d& origin, const Eigen::Vector3d& n, double scale) {
-  LocalFit f;
-  f.origin = origin;
-  f.n = n;
-  f.scale = scale > 0 ? scale : 1.0;
-  make_frame(n, f.t1, f.t2);
-  if (idx.size() < 3) return f;
-  Eigen::Matrix<double, 6, 6> m = Eigen::Matrix<double, 6, 6>::Zero();
-  Eigen::Matrix<double, 6, 1> rhs = Eigen::Matrix<double, 6, 1>::Zero();
-  for (std::size_t k = 0; k < idx.size(); ++k) {
-    const Eigen::Vector3d d = cloud.points[idx[k]] - origin;
-    const double u = d.dot(f.t1) / f.scale, v = d.dot(f.t2) / f.scale, h = d.dot(n);
-    Eigen::Matrix<double, 6, 1> phi;
-    phi << 1, u, v, u * u, u * v, v * v;
-    m.noalias() += w[k] * phi * phi.transpose();
-    rhs.noalias() += w[k] * h * phi;
-  }
-  if (!(m(0, 0) > 0)) return f;
-  // Ridge on the slope/curvature terms: a support that lies on one slice contour constrains
-  // only one tangent direction; the ridge then keeps the unconstrained terms near zero
-  // (relative size 1e-4 of the total weight: negligible bias where the data constrain them).
-  for (int k = 1; k < 6; ++k) m(k, k) += 1e-4 * m(0, 0);
-  const Eigen::Matrix<double, 6, 1> sol = m.ldlt().solve(rhs);
-  if (!sol.allFinite()) return f;
-  for (int k = 0; k < 6; ++k) f.a[static_cast<std::size_t>(k)] = sol[k];
-  f.valid = true;
-  return f;
-}
-
 CoverSolver::CoverSolver(const PointCloud& cloud, const CoverParams& params)
     : cloud_(cloud), params_(params), index_(cloud.points) {
   const std::size_t n = cloud.size();

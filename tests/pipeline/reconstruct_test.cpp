@@ -58,6 +58,40 @@ TEST(Reconstruct, SpherePhantomGivesAClosedAccurateMesh) {
   EXPECT_NEAR(r.report.check.volume_mm3, exact, 0.005 * exact);
 }
 
+// A sphere imaged through the realistic-imaging PSF (Gaussian, σ 0.5 mm; 60 HU noise, 1 mm
+// slices): the mid-value threshold finds the blurred edge about σ²/R inside the true surface
+// (−3σ²/R of the volume, −0.94 % at R 8 mm). Stage F2 with the PSF's σ moves the points back
+// out: the volume must then be within 0.3 % of the truth, while without it the shrinkage must
+// be there (else this test would not test the stage).
+TEST(BlurredPhantom, PsfCompensationRecoversTheVolume) {
+  phantom::PhantomParams pp = phantom::realistic_imaging();
+  pp.shape = phantom::ShapeKind::sphere;
+  pp.dims.radius_mm = 8.0;
+  const phantom::PhantomResult ph = phantom::make_phantom(pp);
+  const double exact = ph.truth.exact_volume_mm3();
+  ReconstructParams p;
+  p.segment.threshold = 620.0;
+  p.segment.selection = segment::Selection::largest;
+  double volume_error[2], mean_signed[2];
+  for (int with = 0; with < 2; ++with) {
+    p.blur.psf_sigma_mm = with ? pp.psf_sigma_mm : 0.0;
+    const ReconstructResult r = run_reconstruction(ph.volume, p);
+    EXPECT_EQ(r.report.blur.run, with == 1);
+    double sum = 0;
+    for (const auto& v : r.mesh.vertices) sum += ph.truth.signed_distance_mm(v);
+    mean_signed[with] = sum / static_cast<double>(r.mesh.vertices.size());
+    volume_error[with] = (r.report.check.volume_mm3 - exact) / exact;
+    std::printf("PSF sigma %.2f mm, compensation %s: volume %+.3f %%, mean signed distance %+.4f mm, blur shift %+.4f mm\n",
+                pp.psf_sigma_mm, with ? "on" : "off", 100 * volume_error[with], mean_signed[with], r.report.blur.mean_shift_mm);
+  }
+  // *Measured*: -0.98 % / -0.018 mm off, +0.23 % / +0.015 mm on (vertex distances sit above the
+  // faces' chords, so their mean is not the area mean the volume reflects).
+  EXPECT_LT(volume_error[0], -0.006);  // the blur's shrinkage
+  EXPECT_LT(mean_signed[0], -0.010);
+  EXPECT_NEAR(volume_error[1], 0.0, 0.003);
+  EXPECT_LT(std::abs(mean_signed[1]), std::abs(mean_signed[0]));
+}
+
 TEST(Reconstruct, ParamsValidation) {
   // (An empty selection, threshold above every voxel, is not tested here: segment() with an
   // empty result currently corrupts the heap on that path; reported to the segment owner.)

@@ -1,0 +1,139 @@
+// Stage F2 (pointcloud/blur.h): the outward shift σ² H. On point sets of known curvature the
+// shift must be σ²/R on a sphere, σ²/2R on a cylinder and 0 on a plane; image noise in the
+// positions must not turn into a noisy shift; σ = 0 changes nothing. The whole pipeline on a
+// phantom imaged through a Gaussian PSF is tested in tests/pipeline (BlurredPhantom.*).
+
+#include "pointcloud/blur.h"
+
+#include "core/errors.h"
+#include "support/params_check.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+namespace ctmesh::pointcloud {
+namespace {
+
+// Points on contour rings like a CT slice stack: rings every `dz` mm, about one point per
+// `ds` mm along each ring; `radius_at(z)` is the ring radius (sphere or cylinder), normals exact.
+PointCloud rings(double dz, double ds, double z0, double z1, double (*radius_at)(double), double (*nz_at)(double)) {
+  PointCloud c;
+  for (double z = z0; z <= z1 + 1e-9; z += dz) {
+    const double r = radius_at(z);
+    if (!(r > 0)) continue;
+    const int n = std::max(8, static_cast<int>(std::lround(2 * M_PI * r / ds)));
+    const double nz = nz_at(z), nr = std::sqrt(std::max(0.0, 1 - nz * nz));
+    for (int i = 0; i < n; ++i) {
+      const double a = 2 * M_PI * i / n;
+      c.points.emplace_back(r * std::cos(a), r * std::sin(a), z);
+      c.normals.emplace_back(nr * std::cos(a), nr * std::sin(a), nz);
+      c.slice.push_back(0);
+      c.source.push_back(PointSource::contour);
+    }
+  }
+  return c;
+}
+
+constexpr double kR = 8.0;
+double sphere_r(double z) { return std::sqrt(std::max(0.0, kR * kR - z * z)); }
+double sphere_nz(double z) { return z / kR; }
+double cylinder_r(double) { return kR; }
+double cylinder_nz(double) { return 0.0; }
+
+TEST(Blur, DefaultsAndValidation) {
+  BlurParams p;
+  EXPECT_EQ(p.psf_sigma_mm, 0.0);
+  EXPECT_NO_THROW(p.validate());
+  const auto bad = [](void (*set)(BlurParams&)) {
+    BlurParams q;
+    set(q);
+    return q;
+  };
+  test::expect_invalid_field(bad([](BlurParams& q) { q.psf_sigma_mm = -0.1; }), "psf_sigma_mm");
+  test::expect_invalid_field(bad([](BlurParams& q) { q.fit_radius_mm = 0; }), "fit_radius_mm");
+  test::expect_invalid_field(bad([](BlurParams& q) { q.compatibility_cos = 1; }), "compatibility_cos");
+  test::expect_invalid_field(bad([](BlurParams& q) { q.max_shift_mm = 0; }), "max_shift_mm");
+}
+
+TEST(Blur, SphereMovesOutBySigmaSquaredOverRadius) {
+  const PointCloud c = rings(1.0, 0.352, -6.0, 6.0, sphere_r, sphere_nz);  // away from the poles
+  BlurParams p;
+  p.psf_sigma_mm = 0.5;
+  const BlurResult r = compensate_blur(c, p);
+  ASSERT_TRUE(r.report.run);
+  EXPECT_EQ(r.report.fits_failed, 0u);
+  const double expected = 0.25 / kR;  // σ² H, H = 1/R
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    const double shift = (r.cloud.points[i] - c.points[i]).dot(c.normals[i]);
+    // A quadric fitted over 3 mm of a sphere of radius 8 mm overestimates H by about 3 %
+    // (*measured*; 0.001 mm of shift); the end rings have one-sided neighbourhoods.
+    ASSERT_NEAR(shift, expected, (std::abs(c.points[i].z()) <= 4.0 ? 0.045 : 0.07) * expected) << i;
+    ASSERT_NEAR((r.cloud.points[i] - c.points[i]).norm(), std::abs(shift), 1e-12);  // along the normal only
+  }
+  EXPECT_NEAR(r.report.mean_curvature_mean_per_mm, 1.0 / kR, 0.05 / kR);
+  EXPECT_EQ(r.cloud.normals, c.normals);
+}
+
+TEST(Blur, CylinderMovesHalfAsMuchAndPlaneNotAtAll) {
+  const PointCloud cyl = rings(1.0, 0.352, -10.0, 10.0, cylinder_r, cylinder_nz);
+  BlurParams p;
+  p.psf_sigma_mm = 0.5;
+  const BlurResult r = compensate_blur(cyl, p);
+  const double expected = 0.25 / (2 * kR);
+  for (std::size_t i = 0; i < cyl.size(); ++i)
+    ASSERT_NEAR((r.cloud.points[i] - cyl.points[i]).dot(cyl.normals[i]), expected, 0.05 * expected) << i;
+
+  PointCloud plane;
+  for (int i = -20; i <= 20; ++i)
+    for (int k = -5; k <= 5; ++k) {
+      plane.points.emplace_back(0.352 * i, 0.0, 1.0 * k);
+      plane.normals.emplace_back(0.0, 1.0, 0.0);
+    }
+  const BlurResult q = compensate_blur(plane, p);
+  for (std::size_t i = 0; i < plane.size(); ++i) ASSERT_NEAR((q.cloud.points[i] - plane.points[i]).norm(), 0.0, 1e-9);
+}
+
+TEST(Blur, NoisyPositionsGiveASmoothShift) {
+  PointCloud c = rings(1.0, 0.352, -6.0, 6.0, sphere_r, sphere_nz);
+  std::mt19937 rng(3);
+  std::normal_distribution<double> noise(0.0, 0.02);  // about grey-contour noise at 20-60 HU
+  for (std::size_t i = 0; i < c.size(); ++i) c.points[i] += noise(rng) * c.normals[i];
+  BlurParams p;
+  p.psf_sigma_mm = 0.5;
+  const BlurResult r = compensate_blur(c, p);
+  double sum = 0, sum2 = 0;
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    const double s = (r.cloud.points[i] - c.points[i]).dot(c.normals[i]);
+    sum += s;
+    sum2 += s * s;
+  }
+  const double n = static_cast<double>(c.size()), mean = sum / n, sd = std::sqrt(std::max(0.0, sum2 / n - mean * mean));
+  EXPECT_NEAR(mean, 0.25 / kR, 0.07 * 0.25 / kR);
+  EXPECT_LT(sd, 0.2 * 0.25 / kR);  // the shift varies far less than the 0.02 mm noise
+}
+
+TEST(Blur, ZeroSigmaChangesNothingAndNormalsAreRequired) {
+  PointCloud c = rings(1.0, 0.352, -6.0, 6.0, sphere_r, sphere_nz);
+  const BlurResult r = compensate_blur(c, {});
+  EXPECT_FALSE(r.report.run);
+  EXPECT_EQ(r.cloud.points, c.points);
+  c.normals.clear();
+  BlurParams p;
+  p.psf_sigma_mm = 0.5;
+  EXPECT_THROW(compensate_blur(c, p), InvalidInput);
+}
+
+TEST(Blur, ShiftIsClamped) {
+  const PointCloud c = rings(1.0, 0.352, -6.0, 6.0, sphere_r, sphere_nz);
+  BlurParams p;
+  p.psf_sigma_mm = 2.0;  // σ²/R = 0.5 mm
+  p.max_shift_mm = 0.1;
+  const BlurResult r = compensate_blur(c, p);
+  EXPECT_EQ(r.report.shifts_clamped, c.size());
+  EXPECT_NEAR(r.report.max_abs_shift_mm, 0.1, 1e-12);
+}
+
+}  // namespace
+}  // namespace ctmesh::pointcloud
