@@ -155,7 +155,9 @@ TEST(Shape, ClosestPointIsOnTheSurfaceAndDistanceIsExact) {
       EXPECT_EQ(s.inside(p), d < 0.0) << s.name();
       const double bound = s.distance_bound_mm(p);
       EXPECT_LE(std::abs(bound), std::abs(d) + 1e-9) << s.name();
-      if (std::abs(d) > 1e-6) EXPECT_EQ(bound < 0.0, d < 0.0) << s.name();
+      if (std::abs(d) > 1e-6) {
+        EXPECT_EQ(bound < 0.0, d < 0.0) << s.name();
+      }
     }
   }
 }
@@ -357,8 +359,12 @@ TEST(MakePhantom, PartialVolumeMatchesTheExactVolume) {
       const int j = static_cast<int>((idx / static_cast<std::size_t>(g.nx)) % static_cast<std::size_t>(g.ny));
       const int k = static_cast<int>(idx / (static_cast<std::size_t>(g.nx) * g.ny));
       const double d = r.truth.signed_distance_mm(g.to_lps(g.grid_mm(i, j, k)));
-      if (d < -0.6) EXPECT_FLOAT_EQ(r.volume.values[idx], 1200.0f);
-      if (d > 0.6) EXPECT_FLOAT_EQ(r.volume.values[idx], 40.0f);
+      if (d < -0.6) {
+        EXPECT_FLOAT_EQ(r.volume.values[idx], 1200.0f);
+      }
+      if (d > 0.6) {
+        EXPECT_FLOAT_EQ(r.volume.values[idx], 40.0f);
+      }
     }
   }
 }
@@ -549,7 +555,9 @@ TEST(PhantomCommand, WritesTheVolumeAndTheTruthBesideIt) {
           EXPECT_GT(r.volume.at(i, j, k), 1000.0f);
           ++checked;
         }
-        if (d > 1.0) EXPECT_LT(r.volume.at(i, j, k), 200.0f);
+        if (d > 1.0) {
+          EXPECT_LT(r.volume.at(i, j, k), 200.0f);
+        }
       }
   EXPECT_GT(checked, 20);
 }
