@@ -85,10 +85,23 @@ void run_reconstruct(const ReconstructOptions& o) {
                   rep.bilateral.mean_displacement_mm, rep.bilateral.max_displacement_mm, rep.seconds_bilateral);
     h << line;
   }
+  if (rep.psf_estimated) {
+    const auto& e = rep.psf_estimate;
+    if (e.ok)
+      std::snprintf(line, sizeof line, "  psf         measured sigma %.3f mm in-plane (MAD %.3f, %zu of %zu profiles), %.3f mm axial (%.2f s)\n",
+                    e.sigma_mm, e.sigma_mad_mm, e.in_plane, e.profiles, e.sigma_axial_mm, e.seconds);
+    else if (e.in_plane >= 20)
+      std::snprintf(line, sizeof line, "  psf         not resolved: measured sigma %.3f mm is below 0.4 pixel; no blur compensation\n",
+                    e.sigma_mm);
+    else
+      std::snprintf(line, sizeof line, "  psf         not measured: %zu of %zu profiles fitted (20 needed); no blur compensation\n",
+                    e.in_plane, e.profiles);
+    h << line;
+  }
   if (rep.blur.run) {
-    std::snprintf(line, sizeof line, "  blur        PSF sigma %.3f mm: mean shift %+.4f mm, max %.4f mm, %zu fits failed (%.2f s)\n",
-                  rep.blur.psf_sigma_mm, rep.blur.mean_shift_mm, rep.blur.max_abs_shift_mm, rep.blur.fits_failed,
-                  rep.seconds_blur);
+    std::snprintf(line, sizeof line, "  blur        PSF sigma %.3f mm (axial %.3f): mean shift %+.4f mm, max %.4f mm, %zu fits failed (%.2f s)\n",
+                  rep.blur.psf_sigma_mm, rep.blur.psf_sigma_axial_mm, rep.blur.mean_shift_mm, rep.blur.max_abs_shift_mm,
+                  rep.blur.fits_failed, rep.seconds_blur);
     h << line;
   }
   std::snprintf(line, sizeof line, "  surface     %zu spheres (T_err %g, T_a %g), %zu vertices, %zu triangles (carrier %.2f s, cover+mesh %.2f s)\n",

@@ -2,6 +2,10 @@
 
 #include "cli.h"
 
+#include <cmath>
+#include <exception>
+#include <string>
+
 namespace ctmesh::cli {
 
 void add_reconstruct_options(CLI::App& cmd, ReconstructCliOptions& o) {
@@ -20,7 +24,21 @@ void add_reconstruct_options(CLI::App& cmd, ReconstructCliOptions& o) {
   cmd.add_option("--passes", o.passes, "Bilateral passes, >= 0 (default 1; the paper uses 3, which moves the volume ~0.3 %)");
   cmd.add_option("--psf-sigma-mm", o.psf_sigma_mm,
                  "Scanner blur (Gaussian PSF standard deviation, mm) to compensate: points move out by sigma^2 x mean "
-                 "curvature, >= 0 (default 0 = off)");
+                 "curvature; a number >= 0 (default 0 = off) or 'auto' (measured from the grey values along the normals)")
+      ->check(CLI::Validator(
+          [](std::string& v) -> std::string {
+            if (v == "auto") return {};
+            const std::string bad = "must be 'auto' or a number >= 0 (got '" + v + "')";
+            try {
+              std::size_t used = 0;
+              const double x = std::stod(v, &used);
+              if (used != v.size() || !std::isfinite(x) || x < 0) return bad;
+            } catch (const std::exception&) {
+              return bad;
+            }
+            return {};
+          },
+          "auto|SIGMA"));
   cmd.add_flag("--no-gap-samples", o.no_gap_samples, "Contours only (the paper literally; 19 deg normal error measured)");
   cmd.add_flag("--no-optimize", o.no_optimize, "Skip the mesh optimisation of ALGORITHMS.md 9.5");
   cmd.add_flag("--no-repair", o.no_repair,
@@ -43,7 +61,10 @@ pipeline::ReconstructParams to_params(const ReconstructCliOptions& o) {
   p.bilateral.mode = o.bilateral == "literal" ? pointcloud::BilateralParams::Mode::literal
                                               : pointcloud::BilateralParams::Mode::compensated;
   p.bilateral.passes = o.passes;
-  p.blur.psf_sigma_mm = o.psf_sigma_mm;
+  if (o.psf_sigma_mm == "auto")
+    p.estimate_psf = true;
+  else
+    p.blur.psf_sigma_mm = std::stod(o.psf_sigma_mm);  // checked by the option's validator
   p.surface.cover.t_err = o.t_err;
   if (o.t_a > 0) {
     p.t_a_from_slice_step = false;

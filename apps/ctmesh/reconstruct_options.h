@@ -20,7 +20,7 @@ struct ReconstructCliOptions {
   int k = 10;
   std::string bilateral = "compensated";
   int passes = pointcloud::BilateralParams{}.passes;  // the library default (1; see bilateral.h)
-  double psf_sigma_mm = 0.0;  // 0: no blur compensation
+  std::string psf_sigma_mm = "0";  // "0": no blur compensation; "auto": measured
   bool no_gap_samples = false;
   bool no_optimize = false;
   bool no_repair = false;

@@ -1,6 +1,7 @@
 #include "core/volume.h"
 
 #include <Eigen/Dense>
+#include <algorithm>
 
 #include <cmath>
 #include <sstream>
@@ -31,6 +32,36 @@ double Grid::slice_z_at(double k) const {
   const auto k0 = static_cast<std::size_t>(std::floor(k));
   const double t = k - static_cast<double>(k0);
   return (1.0 - t) * z[k0] + t * z[k0 + 1];
+}
+
+double Volume::sample_grid_mm(const Eigen::Vector3d& q, bool* inside) const {
+  const Grid& g = grid;
+  const double fi = q.x() / g.spacing_x_mm, fj = q.y() / g.spacing_y_mm;
+  // Fractional slice index from the true slice positions.
+  const auto& z = g.slice_z_mm;
+  double fk = 0;
+  if (z.size() > 1) {
+    const auto it = std::upper_bound(z.begin(), z.end(), q.z());
+    const std::size_t k1 = std::clamp<std::size_t>(static_cast<std::size_t>(it - z.begin()), 1, z.size() - 1);
+    fk = static_cast<double>(k1 - 1) + (q.z() - z[k1 - 1]) / (z[k1] - z[k1 - 1]);
+  }
+  const bool in = fi >= 0 && fj >= 0 && fk >= 0 && fi <= g.nx - 1 && fj <= g.ny - 1 && fk <= g.nz - 1;
+  if (inside) *inside = in;
+  const double ci = std::clamp(fi, 0.0, static_cast<double>(g.nx - 1));
+  const double cj = std::clamp(fj, 0.0, static_cast<double>(g.ny - 1));
+  const double ck = std::clamp(fk, 0.0, static_cast<double>(g.nz - 1));
+  const int i0 = std::min(static_cast<int>(ci), std::max(g.nx - 2, 0));
+  const int j0 = std::min(static_cast<int>(cj), std::max(g.ny - 2, 0));
+  const int k0 = std::min(static_cast<int>(ck), std::max(g.nz - 2, 0));
+  const double ti = ci - i0, tj = cj - j0, tk = ck - k0;
+  double value = 0;
+  for (int c = 0; c < 8; ++c) {
+    const int i = std::min(i0 + (c & 1), g.nx - 1), j = std::min(j0 + ((c >> 1) & 1), g.ny - 1),
+              k = std::min(k0 + ((c >> 2) & 1), g.nz - 1);
+    const double w = ((c & 1) ? ti : 1 - ti) * (((c >> 1) & 1) ? tj : 1 - tj) * (((c >> 2) & 1) ? tk : 1 - tk);
+    value += w * at(i, j, k);
+  }
+  return value;
 }
 
 bool Grid::mirrored() const { return axes.determinant() < 0.0; }

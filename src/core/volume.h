@@ -116,6 +116,9 @@ struct Volume {
   std::string source;  ///< file or folder it was read from ("" for generated volumes)
 
   float at(int i, int j, int k) const { return values[grid.index(i, j, k)]; }
+  /// Trilinear interpolation at a grid-frame point (mm; true slice positions along k). Outside
+  /// the grid the nearest border value is returned and *inside (when given) is set to false.
+  double sample_grid_mm(const Eigen::Vector3d& grid_point_mm, bool* inside = nullptr) const;
   /// Throws InvalidInput (naming `source`) when the grid is invalid, the sample count
   /// does not match, or a sample is not finite.
   void validate() const;

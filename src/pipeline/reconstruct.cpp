@@ -19,6 +19,7 @@ void ReconstructParams::validate() const {
   normals.validate();
   bilateral.validate();
   blur.validate();
+  psf_estimate.validate();
   carrier.validate();
   surface.validate();
   repair.validate();
@@ -46,6 +47,7 @@ nlohmann::json to_json(const ReconstructReport& r) {
   j["bilateral_sigma_c_mm"] = r.sigma_c_mm;
   j["bilateral_sigma_s_mm"] = r.sigma_s_mm;
   j["blur"] = pointcloud::to_json(r.blur);
+  j["psf_estimate"] = r.psf_estimated ? pointcloud::to_json(r.psf_estimate) : nlohmann::json(nullptr);
   j["carrier"] = mc::to_json(r.carrier);
   j["surface"] = surface::to_json(r.surface);
   j["t_a"] = r.t_a;
@@ -176,10 +178,17 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   rep.points_filtered = filtered.size();
   rep.seconds_bilateral = clock.seconds();
 
-  // F2: compensation of the scanner's blur (off unless a PSF is given).
-  if (params.blur.psf_sigma_mm > 0) {
+  // F2: compensation of the scanner's blur (off unless a PSF is given or estimated).
+  pointcloud::BlurParams blur = params.blur;
+  if (params.estimate_psf) {
+    rep.psf_estimate = pointcloud::estimate_psf(volume, filtered, params.psf_estimate);
+    rep.psf_estimated = true;
+    blur.psf_sigma_mm = rep.psf_estimate.ok ? rep.psf_estimate.sigma_mm : 0.0;
+    blur.psf_sigma_axial_mm = rep.psf_estimate.sigma_axial_mm;
+  }
+  if (blur.psf_sigma_mm > 0) {
     clock.restart();
-    pointcloud::BlurResult blurred = pointcloud::compensate_blur(filtered, params.blur);
+    pointcloud::BlurResult blurred = pointcloud::compensate_blur(filtered, blur);
     rep.blur = blurred.report;
     filtered = std::move(blurred.cloud);
     rep.seconds_blur = clock.seconds();

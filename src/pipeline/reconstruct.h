@@ -43,6 +43,10 @@ struct ReconstructParams {
   /// Stage F2: outward shift of the points by σ² H for a scanner PSF of standard deviation
   /// blur.psf_sigma_mm (pointcloud/blur.h); off by default (σ = 0).
   pointcloud::BlurParams blur;
+  /// Measure the PSF from the grey values (pointcloud::estimate_psf()) and compensate it: the
+  /// estimate replaces blur.psf_sigma_mm and blur.psf_sigma_axial_mm (none when it fails).
+  bool estimate_psf = false;
+  pointcloud::PsfEstimateParams psf_estimate;
   /// Carrier for the connectivity (§9): marching cubes of the selected mask. Its threshold
   /// and mode are set by the pipeline (mask input: level 0.5).
   mc::McParams carrier;
@@ -76,6 +80,8 @@ struct ReconstructReport {
   bool bilateral_run = false;
   double sigma_c_mm = 0, sigma_s_mm = 0;  ///< bilateral widths used
   pointcloud::BlurReport blur;            ///< stage F2 (run = false when off)
+  bool psf_estimated = false;             ///< estimate_psf was asked for
+  pointcloud::PsfEstimate psf_estimate;   ///< what it measured
   mc::McReport carrier;
   surface::SurfaceReport surface;
   double t_a = 0;                         ///< T_a used

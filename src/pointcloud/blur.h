@@ -8,10 +8,15 @@
 /// so the edge found is displaced inward by δ = σ² H (H the mean curvature, positive where
 /// convex; a sphere of radius R comes out σ²/R too small, a cylinder σ²/2R). This stage moves
 /// each point outward by that δ, with H from a weighted quadratic height fit of its neighbours.
+/// An anisotropic blur of covariance Σ (in-plane σ, a wider one along the slice axis from the
+/// slice thickness) moves it by δ = ½ tr(Σ_t II), Σ_t the tangential part of Σ and II the
+/// second fundamental form; σ²H is the isotropic case. estimate_psf() measures σ from the grey
+/// values by fitting a blurred step to the profiles along the normals.
 /// *Measured* on the realistic-imaging phantoms (σ 0.5 mm, 60 HU, 1 mm slices), see issue #3.
 /// Off by default (σ = 0): the scanner's σ is a property of the data, not of the method.
 
 #include "core/point_cloud.h"
+#include "core/volume.h"
 
 #include <nlohmann/json_fwd.hpp>
 
@@ -24,6 +29,9 @@ struct BlurParams {
   /// Standard deviation of the scanner's Gaussian point spread function (mm), >= 0; 0 (default)
   /// switches the stage off.
   double psf_sigma_mm = 0.0;
+  /// Standard deviation along the slice axis (grid k, mm): < 0 (default) means the same as
+  /// psf_sigma_mm; else >= 0. CT slices are boxes of the slice thickness w, which adds w²/12.
+  double psf_sigma_axial_mm = -1.0;
   /// Radius of the neighbourhood of the curvature fit (mm), > 0. Default 3.0: the fit needs
   /// neighbours on 5–7 slices of 1 mm; *measured* on the realistic torus, 2.0 left enough noise
   /// in H to raise the normal error from 4.49° to 4.57°.
@@ -42,6 +50,7 @@ struct BlurParams {
 struct BlurReport {
   bool run = false;                    ///< psf_sigma_mm > 0
   double psf_sigma_mm = 0;
+  double psf_sigma_axial_mm = 0;       ///< the axial σ used
   std::size_t points = 0;
   std::size_t fits_failed = 0;         ///< too few compatible neighbours or ill-conditioned: not moved
   std::size_t shifts_clamped = 0;      ///< |σ² H| above max_shift_mm
@@ -57,14 +66,57 @@ struct BlurResult {
   BlurReport report;
 };
 
-/// Moves every point p_i along its unit outward normal n_i by σ² H_i. H_i is the mean curvature
-/// at p_i of the height fit (pointcloud/height_fit.h) in the frame of n_i to the neighbours
-/// within fit_radius_mm whose normals are compatible (Gaussian weights of width
-/// fit_radius_mm / 2), averaged with the same weights over that neighbourhood. Every point uses
+/// Moves every point p_i along its unit outward normal n_i by δ_i = ½ tr(Σ_t II_i) (σ² H_i when
+/// isotropic), Σ = diag(σ², σ², σ_axial²) in the grid frame of the cloud. II_i is the second
+/// fundamental form at p_i of the height fit (pointcloud/height_fit.h) in the frame of n_i to
+/// the neighbours within fit_radius_mm whose normals are compatible (Gaussian weights of width
+/// fit_radius_mm / 2); δ is averaged with the same weights over that neighbourhood. Every point uses
 /// the input positions (the result does not depend on the order); points in parallel. σ = 0
 /// returns the input.
 /// \pre input.has_normals() (estimate_normals()).
 /// \throws InvalidParameter for bad params; InvalidInput when the input has no normals.
 BlurResult compensate_blur(const PointCloud& input, const BlurParams& params = {});
+
+/// Parameters of estimate_psf().
+struct PsfEstimateParams {
+  /// Profiles run from -L (inside) to +L along the normal, L = max(half_length_mm, 4 pixels),
+  /// > 0. Default 1.5 mm: 3σ of a 0.5 mm PSF, short enough to stay clear of the far side of
+  /// most cortical plates.
+  double half_length_mm = 1.5;
+  std::size_t max_profiles = 3000;  ///< points used, evenly strided over the cloud, >= 1
+  /// A fitted step must rise by at least this (volume units, HU) from outside to inside, >= 0.
+  double min_contrast = 100.0;
+  /// Only contour points whose normal has |n_k| <= this are profiled, in (0, 1]. Default 0.3
+  /// (17° from the slice plane): their in-plane profile is the edge's, little foreshortened.
+  double in_plane_max_nz = 0.3;
+  /// \throws InvalidParameter naming the bad field.
+  void validate() const;
+};
+
+/// What estimate_psf() measured.
+struct PsfEstimate {
+  bool ok = false;               ///< >= 20 profiles fitted and resolved
+  bool resolved = false;         ///< σ >= 0.4 pixel: sharper edges come out as the pixel's box
+  double sigma_mm = 0;           ///< in-plane σ: median over the fitted in-plane profiles
+  double sigma_mad_mm = 0;       ///< median absolute deviation of those σ
+  /// Along the slice axis: sqrt(σ² + (w² - p²)/12) for slice step w and pixel size p (the
+  /// slice box replaces the pixel's). Profiles along the slice axis are not fitted: sampled
+  /// every w and interpolated linearly, they would measure the interpolation too.
+  double sigma_axial_mm = 0;
+  std::size_t profiles = 0;      ///< profiles sampled
+  std::size_t fitted = 0;        ///< of them, fitted with the contrast and σ, t0 in range
+  std::size_t in_plane = 0;      ///< the same count (only in-plane profiles are fitted)
+  double seconds = 0;
+};
+nlohmann::json to_json(const PsfEstimate& estimate);
+
+/// Measures the scanner's blur from the grey values around the points: for up to max_profiles
+/// contour points (evenly strided; grid frame, outward normals near the slice plane) it takes
+/// the voxels of the point's slice within one pixel of the normal's line, at distance t along
+/// it, and fits a blurred step lo + (hi - lo) Φ(-(t - t0)/σ) by Levenberg–Marquardt; σ is the
+/// median. Slice thickness is taken equal to the slice step.
+/// \pre cloud in the grid frame of `volume`, with normals.
+/// \throws InvalidParameter for bad params.
+PsfEstimate estimate_psf(const Volume& volume, const PointCloud& cloud, const PsfEstimateParams& params = {});
 
 }  // namespace ctmesh::pointcloud

@@ -34,6 +34,13 @@ double LocalFit::mean_curvature() const {
   return -(a[3] + a[5]) / (scale * scale);
 }
 
+Eigen::Matrix2d LocalFit::second_fundamental_form() const {
+  const double s2 = scale * scale;
+  Eigen::Matrix2d ii;
+  ii << -2 * a[3] / s2, -a[4] / s2, -a[4] / s2, -2 * a[5] / s2;
+  return ii;
+}
+
 double LocalFit::max_abs_curvature() const {
   const double huu = 2 * a[3] / (scale * scale), hvv = 2 * a[5] / (scale * scale), huv = a[4] / (scale * scale);
   const double m = 0.5 * (huu + hvv), d = std::sqrt(0.25 * (huu - hvv) * (huu - hvv) + huv * huv);

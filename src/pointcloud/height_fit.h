@@ -28,6 +28,9 @@ struct LocalFit {
   Eigen::Vector3d normal_at(const Eigen::Vector3d& x) const;
   /// Mean curvature of the fitted surface at the origin, positive where convex seen from outside (1/mm).
   double mean_curvature() const;
+  /// Second fundamental form at the origin in the (t1, t2) basis (1/mm), positive where convex
+  /// seen from outside: its half trace is mean_curvature().
+  Eigen::Matrix2d second_fundamental_form() const;
   /// Largest absolute principal curvature at the origin (1/mm).
   double max_abs_curvature() const;
 };

@@ -27,34 +27,7 @@ void MaterialParams::validate() const {
 }
 
 double sample_trilinear(const Volume& volume, const Eigen::Vector3d& lps_mm, bool* inside) {
-  const Grid& g = volume.grid;
-  const Eigen::Vector3d q = g.to_grid(lps_mm);
-  const double fi = q.x() / g.spacing_x_mm, fj = q.y() / g.spacing_y_mm;
-  // Fractional slice index from the true slice positions.
-  const auto& z = g.slice_z_mm;
-  double fk = 0;
-  if (z.size() > 1) {
-    const auto it = std::upper_bound(z.begin(), z.end(), q.z());
-    const std::size_t k1 = std::clamp<std::size_t>(static_cast<std::size_t>(it - z.begin()), 1, z.size() - 1);
-    fk = static_cast<double>(k1 - 1) + (q.z() - z[k1 - 1]) / (z[k1] - z[k1 - 1]);
-  }
-  const bool in = fi >= 0 && fj >= 0 && fk >= 0 && fi <= g.nx - 1 && fj <= g.ny - 1 && fk <= g.nz - 1;
-  if (inside) *inside = in;
-  const double ci = std::clamp(fi, 0.0, static_cast<double>(g.nx - 1));
-  const double cj = std::clamp(fj, 0.0, static_cast<double>(g.ny - 1));
-  const double ck = std::clamp(fk, 0.0, static_cast<double>(g.nz - 1));
-  const int i0 = std::min(static_cast<int>(ci), std::max(g.nx - 2, 0));
-  const int j0 = std::min(static_cast<int>(cj), std::max(g.ny - 2, 0));
-  const int k0 = std::min(static_cast<int>(ck), std::max(g.nz - 2, 0));
-  const double ti = ci - i0, tj = cj - j0, tk = ck - k0;
-  double value = 0;
-  for (int c = 0; c < 8; ++c) {
-    const int i = std::min(i0 + (c & 1), g.nx - 1), j = std::min(j0 + ((c >> 1) & 1), g.ny - 1),
-              k = std::min(k0 + ((c >> 2) & 1), g.nz - 1);
-    const double w = ((c & 1) ? ti : 1 - ti) * (((c >> 1) & 1) ? tj : 1 - tj) * (((c >> 2) & 1) ? tk : 1 - tk);
-    value += w * volume.at(i, j, k);
-  }
-  return value;
+  return volume.sample_grid_mm(volume.grid.to_grid(lps_mm), inside);
 }
 
 MaterialResult assign_hu_materials(const TetMesh& mesh, const Volume& ct, const MaterialParams& params) {

@@ -72,29 +72,41 @@ TEST(BlurredPhantom, PsfCompensationRecoversTheVolume) {
   ReconstructParams p;
   p.segment.threshold = 620.0;
   p.segment.selection = segment::Selection::largest;
-  double volume_error[2], mean_signed[2];
-  for (int with = 0; with < 2; ++with) {
-    p.blur.psf_sigma_mm = with ? pp.psf_sigma_mm : 0.0;
+  // 0: no compensation, 1: the phantom's σ given, 2: σ measured from the grey values.
+  double volume_error[3], mean_signed[3];
+  for (int mode = 0; mode < 3; ++mode) {
+    p.blur.psf_sigma_mm = mode == 1 ? pp.psf_sigma_mm : 0.0;
+    p.estimate_psf = mode == 2;
     const ReconstructResult r = run_reconstruction(ph.volume, p);
-    EXPECT_EQ(r.report.blur.run, with == 1);
+    EXPECT_EQ(r.report.blur.run, mode > 0);
     double sum = 0;
     for (const auto& v : r.mesh.vertices) sum += ph.truth.signed_distance_mm(v);
-    mean_signed[with] = sum / static_cast<double>(r.mesh.vertices.size());
-    volume_error[with] = (r.report.check.volume_mm3 - exact) / exact;
-    std::printf("PSF sigma %.2f mm, compensation %s: volume %+.3f %%, mean signed distance %+.4f mm, blur shift %+.4f mm\n",
-                pp.psf_sigma_mm, with ? "on" : "off", 100 * volume_error[with], mean_signed[with], r.report.blur.mean_shift_mm);
+    mean_signed[mode] = sum / static_cast<double>(r.mesh.vertices.size());
+    volume_error[mode] = (r.report.check.volume_mm3 - exact) / exact;
+    std::printf("PSF sigma %.2f mm, compensation %d (sigma %.3f / axial %.3f mm): volume %+.3f %%, mean signed distance %+.4f mm, blur shift %+.4f mm\n",
+                pp.psf_sigma_mm, mode, r.report.blur.psf_sigma_mm, r.report.blur.psf_sigma_axial_mm, 100 * volume_error[mode],
+                mean_signed[mode], r.report.blur.mean_shift_mm);
+    if (mode == 2) {
+      // The edge's σ is the PSF's with the pixel's box (0.352 mm wide) added; along the slice
+      // axis the slice's box (1 mm) instead.
+      ASSERT_TRUE(r.report.psf_estimated && r.report.psf_estimate.ok);
+      const double in_plane = std::sqrt(0.25 + 0.352 * 0.352 / 12), axial = std::sqrt(0.25 + 1.0 / 12);
+      EXPECT_NEAR(r.report.psf_estimate.sigma_mm, in_plane, 0.05 * in_plane);
+      EXPECT_NEAR(r.report.psf_estimate.sigma_axial_mm, axial, 0.05 * axial);
+    }
   }
   // *Measured*: -0.98 % / -0.018 mm off, +0.23 % / +0.015 mm on (vertex distances sit above the
-  // faces' chords, so their mean is not the area mean the volume reflects).
+  // faces' chords, so their mean is not the area mean the volume reflects); measured σ: the
+  // volume over-shoots more (the pipeline already recovers part of the blur's shift).
   EXPECT_LT(volume_error[0], -0.006);  // the blur's shrinkage
   EXPECT_LT(mean_signed[0], -0.010);
   EXPECT_NEAR(volume_error[1], 0.0, 0.003);
   EXPECT_LT(std::abs(mean_signed[1]), std::abs(mean_signed[0]));
+  EXPECT_NEAR(volume_error[2], 0.0, 0.01);  // the realistic-imaging target
+  EXPECT_LT(std::abs(volume_error[2]), std::abs(volume_error[0]));
 }
 
 TEST(Reconstruct, ParamsValidation) {
-  // (An empty selection, threshold above every voxel, is not tested here: segment() with an
-  // empty result currently corrupts the heap on that path; reported to the segment owner.)
   ReconstructParams p;
   EXPECT_NO_THROW(p.validate());
   p.sigma_c_px = 0;
@@ -119,13 +131,27 @@ TEST(ReconstructCli, ExitCodes) {
   EXPECT_EQ(rc, 0) << out;
   EXPECT_TRUE(std::filesystem::exists(dir / "s.stl"));
   EXPECT_TRUE(std::filesystem::exists(dir / "r.json"));
+  // Nothing above the threshold: a one-line error naming the file, exit 2, no output.
+  const std::string in = (dir / "s.nrrd").string();
+  EXPECT_EQ(test::run_command(exe + " reconstruct " + in + " --threshold 5000 --quiet -o " + (dir / "e.stl").string(), &out), 2);
+  EXPECT_NE(out.find("s.nrrd: no bone selected above the threshold"), std::string::npos) << out;
+  EXPECT_FALSE(std::filesystem::exists(dir / "e.stl"));
+  for (const char* bad : {"-0.5", "fast", "0.5mm"}) {
+    EXPECT_EQ(test::run_command(exe + " reconstruct " + in + " --psf-sigma-mm " + bad + " -o " + (dir / "b.stl").string(), &out), 2) << bad;
+    EXPECT_NE(out.find("must be 'auto' or a number >= 0"), std::string::npos) << out;
+  }
+  // --psf-sigma-mm auto on this phantom (no PSF: the edge is the pixel's box) measures a blur
+  // below the pixel and leaves the points alone; the report says so.
+  ASSERT_EQ(test::run_command(exe + " reconstruct " + in + " --threshold 620 --selection largest --psf-sigma-mm auto -o " +
+                                  (dir / "a.stl").string() + " --report " + (dir / "a.json").string(),
+                              &out),
+            0)
+      << out;
+  EXPECT_NE(out.find("psf         not resolved"), std::string::npos) << out;
+  EXPECT_TRUE(std::filesystem::exists(dir / "a.stl"));
 }
 
 
-// Real data at 3.2 x 3.2 x 1.5 mm (thin skull plates, cavities leaking through voxel corners,
-// bone fragments): the mesh must pass the print gate by itself (no repair step). Before the
-// intersection guard, the 6-connected cavity fill and the tiny-shell drop it ended with 60-85
-// intersecting pairs, inward tiny shells and degenerate faces.
 // The real volumes of ../shared/data are reconstructed once each, in
 // tests/tetmesh/reconstructions_test.cpp (TetgenOnRealVolumes.*): the pipeline's gate, its repair
 // stage and TetGen are checked there on the same reconstruction.

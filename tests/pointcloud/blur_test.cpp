@@ -55,6 +55,19 @@ TEST(Blur, DefaultsAndValidation) {
   test::expect_invalid_field(bad([](BlurParams& q) { q.fit_radius_mm = 0; }), "fit_radius_mm");
   test::expect_invalid_field(bad([](BlurParams& q) { q.compatibility_cos = 1; }), "compatibility_cos");
   test::expect_invalid_field(bad([](BlurParams& q) { q.max_shift_mm = 0; }), "max_shift_mm");
+  test::expect_invalid_field(bad([](BlurParams& q) { q.psf_sigma_axial_mm = NAN; }), "psf_sigma_axial_mm");
+
+  PsfEstimateParams e;
+  EXPECT_NO_THROW(e.validate());
+  const auto bad_e = [](void (*set)(PsfEstimateParams&)) {
+    PsfEstimateParams q;
+    set(q);
+    return q;
+  };
+  test::expect_invalid_field(bad_e([](PsfEstimateParams& q) { q.half_length_mm = 0; }), "half_length_mm");
+  test::expect_invalid_field(bad_e([](PsfEstimateParams& q) { q.max_profiles = 0; }), "max_profiles");
+  test::expect_invalid_field(bad_e([](PsfEstimateParams& q) { q.min_contrast = -1; }), "min_contrast");
+  test::expect_invalid_field(bad_e([](PsfEstimateParams& q) { q.in_plane_max_nz = 0; }), "in_plane_max_nz");
 }
 
 TEST(Blur, SphereMovesOutBySigmaSquaredOverRadius) {
@@ -93,6 +106,98 @@ TEST(Blur, CylinderMovesHalfAsMuchAndPlaneNotAtAll) {
     }
   const BlurResult q = compensate_blur(plane, p);
   for (std::size_t i = 0; i < plane.size(); ++i) ASSERT_NEAR((q.cloud.points[i] - plane.points[i]).norm(), 0.0, 1e-9);
+}
+
+// Anisotropic blur Σ = diag(σ², σ², σa²): a shift of ½ tr(Σ_t II). On a sphere the equator's
+// tangent plane holds the slice axis, ½(σ² + σa²)/R; at the poles it does not, σ²/R. On a
+// cylinder along the slice axis the axial σ meets no curvature: σ²/2R as when isotropic.
+TEST(Blur, AxialSigmaActsWhereTheSliceAxisIsTangentAndCurved) {
+  BlurParams p;
+  p.psf_sigma_mm = 0.5;
+  p.psf_sigma_axial_mm = 1.0;
+  const PointCloud sph = rings(0.5, 0.352, -kR, kR, sphere_r, sphere_nz);
+  const BlurResult r = compensate_blur(sph, p);
+  EXPECT_NEAR(r.report.psf_sigma_axial_mm, 1.0, 0);
+  // The meridian tangent has slice-axis component sqrt(1 - nz²): shift ½(2σ² + (σa² - σ²)(1 - nz²))/R.
+  std::size_t equator = 0, high = 0;
+  for (std::size_t i = 0; i < sph.size(); ++i) {
+    const double nz = std::abs(sph.normals[i].z()), shift = (r.cloud.points[i] - sph.points[i]).dot(sph.normals[i]);
+    if (std::abs(sph.points[i].z()) > 5.5) continue;  // near the poles: one-sided neighbourhoods
+    const double expected = 0.5 * (2 * 0.25 + (1.0 - 0.25) * (1 - nz * nz)) / kR;
+    ASSERT_NEAR(shift, expected, 0.06 * expected) << i << " nz " << nz;
+    if (nz < 0.15) ++equator;
+    if (nz > 0.6) ++high;
+  }
+  EXPECT_GT(equator, 100u);
+  EXPECT_GT(high, 10u);
+  const PointCloud cyl = rings(1.0, 0.352, -10.0, 10.0, cylinder_r, cylinder_nz);
+  const BlurResult q = compensate_blur(cyl, p);
+  for (std::size_t i = 0; i < cyl.size(); ++i)
+    ASSERT_NEAR((q.cloud.points[i] - cyl.points[i]).dot(cyl.normals[i]), 0.25 / (2 * kR), 0.05 * 0.25 / (2 * kR)) << i;
+}
+
+// A volume of a cylinder (radius 8 mm, along the slice axis) blurred analytically with a
+// Gaussian of σ (its edge profile is Φ(-(r - R)/σ) to within 0.5 % at this radius), sampled at
+// 0.352 × 0.352 × 1.0 mm; points on the surface with exact normals.
+struct BlurredCylinder {
+  Volume volume;
+  PointCloud cloud;
+};
+BlurredCylinder blurred_cylinder(double sigma, double contrast, double noise_hu) {
+  BlurredCylinder b;
+  const int n = 64, nz = 12;
+  b.volume.grid = Grid::uniform(n, n, nz, 0.352, 0.352, 1.0);
+  b.volume.values.resize(b.volume.grid.voxel_count());
+  const double c = 0.352 * (n - 1) / 2;
+  std::mt19937 rng(5);
+  std::normal_distribution<double> noise(0.0, noise_hu);
+  for (int k = 0; k < nz; ++k)
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) {
+        const double r = std::hypot(0.352 * i - c, 0.352 * j - c);
+        const double v = 40 + contrast * 0.5 * std::erfc((r - kR) / (std::sqrt(2.0) * sigma)) + noise(rng);
+        b.volume.values[b.volume.grid.index(i, j, k)] = static_cast<float>(v);
+      }
+  for (int k = 2; k < nz - 2; ++k)
+    for (int a = 0; a < 120; ++a) {
+      const double t = 2 * M_PI * (a + 0.37 * k) / 120;
+      b.cloud.points.emplace_back(c + kR * std::cos(t), c + kR * std::sin(t), 1.0 * k);
+      b.cloud.normals.emplace_back(std::cos(t), std::sin(t), 0.0);
+      b.cloud.slice.push_back(k);
+      b.cloud.source.push_back(PointSource::contour);
+    }
+  return b;
+}
+
+TEST(PsfEstimate, RecoversTheSigmaOfABlurredEdge) {
+  for (double sigma : {0.4, 0.7}) {
+    const BlurredCylinder b = blurred_cylinder(sigma, 1160, 20);
+    const PsfEstimate e = estimate_psf(b.volume, b.cloud);
+    ASSERT_TRUE(e.ok) << sigma;
+    EXPECT_EQ(e.profiles, b.cloud.size());
+    EXPECT_EQ(e.in_plane, b.cloud.size());  // every profile converges on a clean edge
+    EXPECT_NEAR(e.sigma_mm, sigma, 0.03 * sigma) << sigma;
+    EXPECT_LT(e.sigma_mad_mm, 0.05 * sigma);
+    // The slice box (1 mm) replaces the pixel's (0.352 mm) along the slice axis.
+    EXPECT_NEAR(e.sigma_axial_mm, std::sqrt(e.sigma_mm * e.sigma_mm + (1.0 - 0.352 * 0.352) / 12), 1e-12);
+  }
+}
+
+TEST(PsfEstimate, RefusesFlatProfilesAndCloudsWithoutNormals) {
+  BlurredCylinder b = blurred_cylinder(0.5, 50, 20);  // contrast 50 < min_contrast 100
+  EXPECT_FALSE(estimate_psf(b.volume, b.cloud).ok);
+  b = blurred_cylinder(0.03, 1160, 20);  // sharper than the pixel: not resolved
+  const PsfEstimate sharp = estimate_psf(b.volume, b.cloud);
+  EXPECT_FALSE(sharp.ok);
+  EXPECT_FALSE(sharp.resolved);
+  b = blurred_cylinder(0.5, 1160, 20);
+  EXPECT_TRUE(estimate_psf(b.volume, b.cloud).resolved);
+  PsfEstimateParams p;
+  p.in_plane_max_nz = 0.01;
+  for (auto& nrm : b.cloud.normals) nrm = Eigen::Vector3d(nrm.x(), nrm.y(), 0.5).normalized();  // not in-plane
+  EXPECT_FALSE(estimate_psf(b.volume, b.cloud, p).ok);
+  b.cloud.normals.clear();
+  EXPECT_FALSE(estimate_psf(b.volume, b.cloud).ok);
 }
 
 TEST(Blur, NoisyPositionsGiveASmoothShift) {
