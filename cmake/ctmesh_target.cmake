@@ -8,6 +8,9 @@ function(ctmesh_add_library name)
     $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/src>
     $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>)
   ctmesh_set_warnings(ctmesh_${name})
+  if(CTMESH_FUZZ AND name IN_LIST CTMESH_FUZZED_LIBS)
+    target_compile_options(ctmesh_${name} PRIVATE -fsanitize=fuzzer-no-link)
+  endif()
 endfunction()
 
 function(ctmesh_set_warnings target)
@@ -29,6 +32,7 @@ if(CTMESH_SANITIZE OR CTMESH_FUZZ)
   add_compile_definitions(CTMESH_SANITIZED=1)
   add_link_options(-fsanitize=address,undefined)
 endif()
-if(CTMESH_FUZZ)
-  add_compile_options(-fsanitize=fuzzer-no-link)
-endif()
+# Coverage instrumentation only where the fuzz targets (fuzz/) spend their time: the readers
+# and what they call. It slows the code it is in, and the same build runs the whole test suite
+# under the sanitizers (tests/run_tests.sh), whose heavy parts are the geometry libraries.
+set(CTMESH_FUZZED_LIBS core io meshio)

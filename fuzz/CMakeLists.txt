@@ -1,6 +1,7 @@
 # libFuzzer targets, one per reader (CTMESH_FUZZ=ON with clang; see fuzz/README.md).
-# The libraries are built with -fsanitize=fuzzer-no-link,address,undefined
-# (cmake/ctmesh_target.cmake); the targets link libFuzzer's main with -fsanitize=fuzzer.
+# Every library is built with -fsanitize=address,undefined, the readers' (core, io, meshio) also
+# with -fsanitize=fuzzer-no-link (cmake/ctmesh_target.cmake); the targets link libFuzzer's main
+# with -fsanitize=fuzzer.
 set(CTMESH_FUZZ_TARGETS nrrd nhdr metaimage nifti dicom image_stack stl ply obj off)
 
 # Seed corpus maker (the project's writers + hand-built layouts of the other formats); built
