@@ -62,8 +62,14 @@ Eigen::Vector3f round_up(const Eigen::Vector3d& v) {
 }
 }  // namespace
 
-AabbTree::AabbTree(const TriangleMesh& mesh, const std::vector<std::uint8_t>& use_face, double margin_mm) {
+Box face_box(const TriangleMesh& mesh, int f, double margin_mm) {
   const Eigen::Vector3d margin = Eigen::Vector3d::Constant(margin_mm);
+  const auto& t = mesh.triangles[static_cast<std::size_t>(f)];
+  const auto &a = mesh.vertices[t[0]], &b = mesh.vertices[t[1]], &c = mesh.vertices[t[2]];
+  return {round_down(a.cwiseMin(b).cwiseMin(c) - margin), round_up(a.cwiseMax(b).cwiseMax(c) + margin)};
+}
+
+AabbTree::AabbTree(const TriangleMesh& mesh, const std::vector<std::uint8_t>& use_face, double margin_mm) {
   const int nf = static_cast<int>(mesh.triangles.size());
   boxes_.resize(nf);
   for (int f = 0; f < nf; ++f)
@@ -75,10 +81,8 @@ AabbTree::AabbTree(const TriangleMesh& mesh, const std::vector<std::uint8_t>& us
     for (int k = r.begin(); k < r.end(); ++k) {
       const int f = items_[k];
       const auto& t = mesh.triangles[f];
-      const auto &a = mesh.vertices[t[0]], &b = mesh.vertices[t[1]], &c = mesh.vertices[t[2]];
-      boxes_[f].lo = round_down(a.cwiseMin(b).cwiseMin(c) - margin);
-      boxes_[f].hi = round_up(a.cwiseMax(b).cwiseMax(c) + margin);
-      centroid[k] = (a + b + c) / 3.0;
+      boxes_[f] = detail::face_box(mesh, f, margin_mm);
+      centroid[k] = (mesh.vertices[t[0]] + mesh.vertices[t[1]] + mesh.vertices[t[2]]) / 3.0;
     }
   });
   Eigen::Vector3d lo = centroid[0], hi = lo;

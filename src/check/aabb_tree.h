@@ -28,6 +28,9 @@ struct Box {
   }
 };
 
+/// The box of face f (valid indices), grown by margin_mm on each side.
+Box face_box(const TriangleMesh& mesh, int f, double margin_mm = 0.0);
+
 class AabbTree {
  public:
   /// Builds the tree over faces with use_face[f] != 0 (valid indices, finite vertices). Every

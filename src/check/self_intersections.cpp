@@ -370,12 +370,12 @@ SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const s
 
 }  // namespace detail
 
-SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const SelfIntersectionParams& params) {
-  params.validate();
+namespace {
+/// Faces the test runs on: valid indices, finite coordinates, non-collinear vertices, and not a
+/// duplicate (by sorted index triple) of an earlier face.
+std::vector<std::uint8_t> testable_faces(const TriangleMesh& mesh) {
   const int nf = static_cast<int>(mesh.triangles.size());
   std::vector<std::uint8_t> use(nf, 0);
-  const std::vector<int> canon = detail::canonical_vertices(mesh);
-  // Duplicates by sorted index triple (the first copy is kept).
   std::vector<std::pair<std::array<int, 3>, int>> keys;
   keys.reserve(nf);
   for (int f = 0; f < nf; ++f) {
@@ -391,7 +391,45 @@ SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const S
   tbb::parallel_sort(keys.begin(), keys.end());
   for (std::size_t k = 0; k < keys.size(); ++k)
     if (k == 0 || keys[k].first != keys[k - 1].first) use[keys[k].second] = 1;
-  return detail::find_self_intersections(mesh, use, canon, params);
+  return use;
+}
+}  // namespace
+
+SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const SelfIntersectionParams& params) {
+  params.validate();
+  return detail::find_self_intersections(mesh, testable_faces(mesh), detail::canonical_vertices(mesh), params);
+}
+
+std::vector<std::array<int, 2>> intersecting_pairs_near(const TriangleMesh& mesh, const std::vector<std::uint8_t>& changed) {
+  if (changed.size() != mesh.triangles.size())
+    throw InvalidInput("intersecting_pairs_near: " + std::to_string(changed.size()) + " change flags for " +
+                       std::to_string(mesh.triangles.size()) + " faces");
+  std::vector<std::uint8_t> use = testable_faces(mesh);
+  std::vector<std::uint8_t> moved(use.size(), 0);
+  bool any = false;
+  for (std::size_t f = 0; f < use.size(); ++f) any |= (moved[f] = static_cast<std::uint8_t>(use[f] && changed[f])) != 0;
+  if (!any) return {};
+  // Every face that can meet a changed one has a box overlapping that face's box.
+  const detail::AabbTree around(mesh, moved);
+  const int nf = static_cast<int>(mesh.triangles.size());
+  tbb::parallel_for(tbb::blocked_range<int>(0, nf, 4096), [&](const tbb::blocked_range<int>& r) {
+    for (int f = r.begin(); f < r.end(); ++f) {
+      if (!use[static_cast<std::size_t>(f)] || moved[static_cast<std::size_t>(f)]) continue;
+      bool near = false;
+      around.query(detail::face_box(mesh, f), [&](int) { near = true; });
+      use[static_cast<std::size_t>(f)] = near;
+    }
+  });
+  SelfIntersectionParams sip;
+  sip.max_examples = std::numeric_limits<std::size_t>::max() / 2;
+  sip.near_fold_deg = 0;
+  sip.near_contact_rel = 0;
+  const SelfIntersectionReport rep = detail::find_self_intersections(mesh, use, detail::canonical_vertices(mesh), sip);
+  std::vector<std::array<int, 2>> out;
+  for (const auto& loc : rep.intersecting_pairs.examples)
+    if (changed[static_cast<std::size_t>(loc.faces[0])] || changed[static_cast<std::size_t>(loc.faces[1])])
+      out.push_back({loc.faces[0], loc.faces[1]});
+  return out;
 }
 
 nlohmann::json to_json(const SelfIntersectionReport& r) {

@@ -15,6 +15,7 @@
 #include <nlohmann/json_fwd.hpp>
 
 #include <cstddef>
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -56,6 +57,14 @@ struct SelfIntersectionReport {
 /// Runs the test on all faces that have valid indices, finite coordinates, non-collinear
 /// vertices and are not duplicates of an earlier face (those are reported by other checks).
 SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const SelfIntersectionParams& params = {});
+
+/// The intersecting pairs (faces[0] < faces[1], in increasing order) that involve a face with
+/// changed[f] != 0: what a re-test needs after only those faces moved (the pairs of the other
+/// faces are those of the last test). The changed faces are tested against every face whose
+/// box overlaps theirs, with the exact predicates of find_self_intersections(), so the result
+/// is the same as filtering a whole test. Used by the optimisation's guard and untangling.
+/// \throws InvalidInput when changed.size() differs from the face count.
+std::vector<std::array<int, 2>> intersecting_pairs_near(const TriangleMesh& mesh, const std::vector<std::uint8_t>& changed);
 
 namespace detail {
 /// Same, on the faces with use_face[f] != 0 (which must satisfy the conditions above).

@@ -289,15 +289,13 @@ class Optimiser {
   /// `faces_changed`: connectivity changed since the last test (splits), compare counts only.
   void guard(const std::vector<Vec>& before, bool faces_changed = false) {
     if (!guard_on_) return;
-    check::SelfIntersectionParams sip;
-    sip.max_examples = std::numeric_limits<std::size_t>::max() / 2;
-    sip.near_fold_deg = 0;
+    std::vector<std::pair<int, int>> now;
+    std::vector<std::uint8_t> changed;  // faces moved by the last reverts
     for (int it = 0; it < 50; ++it) {
-      const check::SelfIntersectionReport si = check::find_self_intersections(to_triangle_mesh(m_), sip);
+      // After the first test only the reverted vertices have moved: re-test around them.
+      now = it == 0 ? intersecting_pairs() : intersecting_pairs(now, changed);
       ++rep_.guard_tests;
-      std::vector<std::pair<int, int>> now;
-      for (const auto& loc : si.intersecting_pairs.examples) now.push_back({loc.faces[0], loc.faces[1]});
-      std::sort(now.begin(), now.end());
+      changed.assign(m_.n_faces(), 0);
       std::size_t reverted = 0;
       for (const auto& pr : now) {
         if (!faces_changed && std::binary_search(known_pairs_.begin(), known_pairs_.end(), pr)) continue;
@@ -307,6 +305,7 @@ class Optimiser {
             if (i < before.size() && ev(m_.point(v)) != before[i]) {
               m_.set_point(v, om(before[i]));
               ++reverted;
+              for (auto g : m_.vf_range(v)) changed[static_cast<std::size_t>(g.idx())] = 1;
             }
           }
       }
@@ -319,22 +318,43 @@ class Optimiser {
     }
   }
 
-  /// Starts the guard from the current mesh's intersecting pairs.
-  void start_guard() {
-    guard_on_ = true;
+  /// Intersecting face pairs of the current mesh (sorted): a whole test.
+  std::vector<std::pair<int, int>> intersecting_pairs() const {
     check::SelfIntersectionParams sip;
     sip.max_examples = std::numeric_limits<std::size_t>::max() / 2;
     sip.near_fold_deg = 0;
     const check::SelfIntersectionReport si = check::find_self_intersections(to_triangle_mesh(m_), sip);
-    known_pairs_.clear();
-    for (const auto& loc : si.intersecting_pairs.examples) known_pairs_.push_back({loc.faces[0], loc.faces[1]});
-    std::sort(known_pairs_.begin(), known_pairs_.end());
+    std::vector<std::pair<int, int>> pairs;
+    for (const auto& loc : si.intersecting_pairs.examples) pairs.push_back({loc.faces[0], loc.faces[1]});
+    std::sort(pairs.begin(), pairs.end());
+    return pairs;
+  }
+
+  /// The same, from the pairs `last` of the last test when only the faces with changed[f] != 0
+  /// have moved since (connectivity unchanged): the pairs of the other faces are kept, those of
+  /// the changed ones re-tested (check::intersecting_pairs_near()). Exact: the same pairs.
+  std::vector<std::pair<int, int>> intersecting_pairs(const std::vector<std::pair<int, int>>& last,
+                                                      const std::vector<std::uint8_t>& changed) {
+    ++rep_.local_intersection_tests;
+    std::vector<std::pair<int, int>> pairs;
+    for (const auto& pr : last)
+      if (!changed[static_cast<std::size_t>(pr.first)] && !changed[static_cast<std::size_t>(pr.second)]) pairs.push_back(pr);
+    for (const auto& pr : check::intersecting_pairs_near(to_triangle_mesh(m_), changed)) pairs.push_back({pr[0], pr[1]});
+    std::sort(pairs.begin(), pairs.end());
+    return pairs;
+  }
+
+  /// Starts the guard from the current mesh's intersecting pairs.
+  void start_guard() {
+    guard_on_ = true;
+    known_pairs_ = intersecting_pairs();
     rep_.self_intersections_dual = known_pairs_.size();
   }
 
   /// Flips the longest edge of near-degenerate faces (ρ < sliver_rr) when both new faces keep
   /// the orientation and the smaller ρ of the pair grows. Valences stay >= 3. Returns flips.
-  std::size_t sliver_flips(double sliver_rr) {
+  /// `changed` (when given, one flag per face) gets the two faces of every flipped edge.
+  std::size_t sliver_flips(double sliver_rr, std::vector<std::uint8_t>* changed = nullptr) {
     std::size_t done = 0;
     for (int pass = 0; pass < 5; ++pass) {
       std::size_t this_pass = 0;
@@ -364,6 +384,8 @@ class Optimiser {
         const Vec ref = n0.norm() > n1.norm() ? n0 : n1;
         const Vec na = (pi - pk).cross(pl - pk), nb = (pj - pl).cross(pk - pl);
         if (na.dot(ref) <= 0 || nb.dot(ref) <= 0 || na.dot(nb) <= 0) continue;
+        if (changed)
+          for (auto g : {m_.face_handle(g0), m_.face_handle(g1)}) (*changed)[static_cast<std::size_t>(g.idx())] = 1;
         m_.flip(e);
         ++this_pass;
       }
@@ -379,23 +401,21 @@ class Optimiser {
   /// (*Measured* on headsq: an extra outward push along the normals, meant to separate crossing
   /// sheets of thin plates, made it diverge: narrow gaps between bones close instead.)
   void untangle() {
-    check::SelfIntersectionParams sip;
-    sip.max_examples = std::numeric_limits<std::size_t>::max() / 2;
-    sip.near_fold_deg = 0;
+    std::vector<std::pair<int, int>> pairs;
+    std::vector<std::uint8_t> changed(m_.n_faces(), 0);  // faces moved or flipped since the last test
     for (int round = 0; round <= p_.untangle_rounds; ++round) {
-      rep_.sliver_flips += sliver_flips(0.05);
-      const TriangleMesh tm = to_triangle_mesh(m_);
-      const check::SelfIntersectionReport si = check::find_self_intersections(tm, sip);
-      if (round == 0) rep_.self_intersections_found = si.intersecting_pairs.count;
-      rep_.self_intersections_left = si.intersecting_pairs.count;
-      if (si.intersecting_pairs.count == 0 || round == p_.untangle_rounds) break;
+      rep_.sliver_flips += sliver_flips(0.05, &changed);
+      // From the second round on, only the smoothed 1-rings and the flips have changed.
+      pairs = round == 0 ? intersecting_pairs() : intersecting_pairs(pairs, changed);
+      if (round == 0) rep_.self_intersections_found = pairs.size();
+      rep_.self_intersections_left = pairs.size();
+      if (pairs.empty() || round == p_.untangle_rounds) break;
       ++rep_.untangle_rounds;
+      changed.assign(m_.n_faces(), 0);
       std::vector<char> core(m_.n_vertices(), 0);
-      for (const auto& loc : si.intersecting_pairs.examples)
-        for (int f : loc.faces) {
-          if (f < 0) continue;
+      for (const auto& pr : pairs)
+        for (int f : {pr.first, pr.second})
           for (auto v : m_.fv_range(HalfedgeMesh::FaceHandle(f))) core[static_cast<std::size_t>(v.idx())] = 1;
-        }
       // One ring around the offending faces (measured on headsq: growing the region or taking
       // full steps collapses thin parts and leaves more pairs).
       std::vector<char> sel = core;
@@ -414,6 +434,8 @@ class Optimiser {
           ++k;
         }
         if (k) next[i] = 0.5 * old[i] + 0.5 * (c / k);
+        if (next[i] != old[i])
+          for (auto g : m_.vf_range(v)) changed[static_cast<std::size_t>(g.idx())] = 1;
       }
       set_positions(next);
     }
@@ -495,6 +517,7 @@ nlohmann::json to_json(const OptimizeReport& r) {
                         {"self_intersections_dual", r.self_intersections_dual},
                         {"guard_tests", r.guard_tests},
                         {"guard_reverts", r.guard_reverts},
+                        {"local_intersection_tests", r.local_intersection_tests},
                         {"seconds", r.seconds}};
 }
 

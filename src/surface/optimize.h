@@ -55,6 +55,9 @@ struct OptimizeReport {
   int untangle_rounds = 0;                   ///< untangling rounds run
   std::size_t self_intersections_dual = 0;   ///< intersecting pairs of the input (dual) mesh
   std::size_t guard_tests = 0, guard_reverts = 0;  ///< intersection-guard tests and vertex reverts
+  /// Of the guard's and the untangling's intersection tests, those run only around the faces
+  /// changed since the last one (check::intersecting_pairs_near(); same pairs as a whole test).
+  std::size_t local_intersection_tests = 0;
   std::size_t sliver_flips = 0;              ///< flips of faces with radius ratio < 0.05 during untangling
   double seconds = 0.0;
 };

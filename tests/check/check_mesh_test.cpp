@@ -2,6 +2,7 @@
 // self-intersection broad phase against brute force, near folds, statistics and the gate.
 #include "check/check_mesh.h"
 #include "check/predicates.h"
+#include "check/self_intersections.h"
 #include "core/errors.h"
 #include "defects.h"
 #include "support/shapes.h"
@@ -9,6 +10,8 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <random>
 
@@ -148,6 +151,50 @@ TEST(CheckMesh, BroadPhaseMatchesBruteForce) {
   EXPECT_GT(brute, 0u);
   EXPECT_EQ(r.self_intersections.intersecting_pairs.count, brute);
   EXPECT_LT(r.self_intersections.candidate_pairs, static_cast<std::size_t>(nf) * 40);
+}
+
+// The local re-test of the optimisation: after moving some vertices of a crumpled sphere, the
+// pairs kept from the last whole test (no changed face) plus intersecting_pairs_near() must be
+// exactly the pairs of a new whole test.
+TEST(CheckMesh, LocalReTestMatchesAWholeTest) {
+  TriangleMesh m = test::icosphere(10.0, 6);
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (auto& p : m.vertices) p += 1.2 * Vector3d(u(rng), u(rng), u(rng));
+  SelfIntersectionParams sip;
+  sip.max_examples = 1000000;
+  sip.near_fold_deg = 0;
+  auto whole = [&] {
+    std::vector<std::array<int, 2>> pairs;
+    for (const auto& loc : find_self_intersections(m, sip).intersecting_pairs.examples)
+      pairs.push_back({loc.faces[0], loc.faces[1]});
+    std::sort(pairs.begin(), pairs.end());
+    return pairs;
+  };
+  std::vector<std::array<int, 2>> last = whole();
+  ASSERT_GT(last.size(), 20u);
+  EXPECT_TRUE(intersecting_pairs_near(m, std::vector<std::uint8_t>(m.triangles.size(), 0)).empty());
+  for (int round = 0; round < 4; ++round) {
+    // Move 3 % of the vertices; the faces around them are the changed ones.
+    std::vector<std::uint8_t> changed(m.triangles.size(), 0), moved(m.vertices.size(), 0);
+    for (std::size_t v = 0; v < m.vertices.size(); ++v)
+      if (std::uniform_int_distribution<int>(0, 99)(rng) < 3) {
+        m.vertices[v] += 1.5 * Vector3d(u(rng), u(rng), u(rng));
+        moved[v] = 1;
+      }
+    for (std::size_t f = 0; f < m.triangles.size(); ++f)
+      for (int v : m.triangles[f]) changed[f] |= moved[static_cast<std::size_t>(v)];
+    std::vector<std::array<int, 2>> local;
+    for (const auto& pr : last)
+      if (!changed[static_cast<std::size_t>(pr[0])] && !changed[static_cast<std::size_t>(pr[1])]) local.push_back(pr);
+    const auto near = intersecting_pairs_near(m, changed);
+    for (const auto& pr : near) EXPECT_TRUE(changed[static_cast<std::size_t>(pr[0])] || changed[static_cast<std::size_t>(pr[1])]);
+    local.insert(local.end(), near.begin(), near.end());
+    std::sort(local.begin(), local.end());
+    last = whole();
+    EXPECT_EQ(local, last) << "round " << round;
+  }
+  EXPECT_THROW(intersecting_pairs_near(m, {1, 0}), InvalidInput);
 }
 
 TEST(CheckMesh, NearFoldAndExactFold) {

@@ -85,8 +85,9 @@ TEST(ExportMesh, EveryFormatIsGatedWrittenAndReported) {
     EXPECT_TRUE(j.at("gate").at("passed").get<bool>());
     EXPECT_TRUE(j.at("float32").at("passed").get<bool>());
     EXPECT_NE(format_report(r).find("gate      print passed"), std::string::npos) << format_report(r);
-    if (f == "stl" || f == "ply" || f == "obj" || f == "off")
+    if (f == "stl" || f == "ply" || f == "obj" || f == "off") {
       EXPECT_EQ(meshio::read_mesh(dir / name).triangles.size(), mesh.triangles.size()) << name;
+    }
   }
 }
 
