@@ -1,4 +1,5 @@
 #include "pointcloud/blur.h"
+#include "core/stats.h"
 
 #include "core/errors.h"
 #include "core/timer.h"
@@ -224,13 +225,6 @@ StepFit fit_step(const std::vector<double>& t, const std::vector<double>& y, con
   return f;
 }
 
-double median_of(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  return *mid;
-}
-
 }  // namespace
 
 PsfEstimate estimate_psf(const Volume& volume, const PointCloud& cloud, const PsfEstimateParams& params) {
@@ -296,13 +290,13 @@ PsfEstimate estimate_psf(const Volume& volume, const PointCloud& cloud, const Ps
     if (sigma[c] > 0) fitted.push_back(sigma[c]);
   est.fitted = est.in_plane = fitted.size();
   if (fitted.size() >= 20) {
-    est.sigma_mm = median_of(fitted);
+    est.sigma_mm = median(fitted);
     // A step sharper than the pixel comes out as the pixel's own box, σ ≈ 0.29 pixel: below
     // 0.4 pixel the blur is not resolved (and its shift negligible).
     est.resolved = est.sigma_mm >= 0.4 * std::min(g.spacing_x_mm, g.spacing_y_mm);
     est.ok = est.resolved;
     for (double& v : fitted) v = std::abs(v - est.sigma_mm);
-    est.sigma_mad_mm = median_of(fitted);
+    est.sigma_mad_mm = median(fitted);
     const double w = g.mean_slice_step_mm(), pm = 0.5 * (g.spacing_x_mm + g.spacing_y_mm);
     est.sigma_axial_mm = std::sqrt(est.sigma_mm * est.sigma_mm + std::max(0.0, w * w - pm * pm) / 12.0);
   }

@@ -1,4 +1,5 @@
 #include "pointcloud/normals.h"
+#include "core/stats.h"
 
 #include "core/errors.h"
 #include "core/timer.h"
@@ -27,13 +28,6 @@ double fractional_slice(const Grid& g, double z) {
   const int k1 = static_cast<int>(it - zs.begin());
   const int k0 = k1 - 1;
   return k0 + (z - zs[static_cast<std::size_t>(k0)]) / (zs[static_cast<std::size_t>(k1)] - zs[static_cast<std::size_t>(k0)]);
-}
-
-double median_of(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  const std::size_t m = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + static_cast<long>(m), v.end());
-  return v[m];
 }
 
 struct Local {
@@ -181,13 +175,13 @@ NormalResult estimate_normals(const PointCloud& input, const OrientationField* f
     for (std::size_t i = 0; i < n; ++i) {
       std::vector<double> mj;
       for (int j : local[i].knn) mj.push_back(local[static_cast<std::size_t>(j)].mean_knn_distance_mm);
-      const double med = median_of(mj);
+      const double med = median(mj);
       if (med > 0) ratio[i] = local[i].mean_knn_distance_mm / med;
     }
-    const double med = median_of(ratio);
+    const double med = median(ratio);
     std::vector<double> dev(n);
     for (std::size_t i = 0; i < n; ++i) dev[i] = std::abs(ratio[i] - med);
-    const double mad = median_of(dev);
+    const double mad = median(dev);
     // Floor 2: the ratio distribution of a clean cloud is narrow (MAD ~ 0.05), so the MAD rule
     // alone flags the ends of sampling-density transitions; an isolated point has ratio >> 2.
     const double limit = std::max(med + params.outlier_mad_factor * 1.4826 * mad, 2.0 * med);

@@ -3,6 +3,7 @@
 // Faces keep their order through every fix (removals compact, additions append), and merged or
 // removed vertices are only dropped at the end, so that the result is a function of the input.
 #include "repair/repair.h"
+#include "core/stats.h"
 
 #include "check/edge_table.h"
 #include "check/measures.h"
@@ -475,9 +476,7 @@ class Repairer {
     std::vector<double> e;
     e.reserve(m_.triangles.size());
     for (const auto& t : m_.triangles) e.push_back((m_.vertices[t[1]] - m_.vertices[t[0]]).norm());
-    if (e.empty()) return 0.0;
-    std::nth_element(e.begin(), e.begin() + static_cast<std::ptrdiff_t>(e.size() / 2), e.end());
-    return e[e.size() / 2];
+    return median(std::move(e));
   }
 
   // Flips side l (t[l] → t[l+1]) of face f with the one face across it: f = (a, b, c) and

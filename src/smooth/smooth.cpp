@@ -2,6 +2,7 @@
 // than on the OpenMesh type: they need only vertex–vertex adjacency and the corners of each
 // triangle, and a flat array is several times faster to sweep in parallel than halfedges.
 #include "smooth/smooth.h"
+#include "core/stats.h"
 
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
@@ -196,13 +197,6 @@ void for_vertices_scratch(int n, const F& f) {
       f(v, s);
     }
   });
-}
-
-double median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  const std::size_t k = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
-  return v[k];
 }
 
 double mean_edge_length(const Adjacency& adj, const Points& x) {
