@@ -110,13 +110,19 @@ TEST(CheckMesh, LocatesTheDefects) {
   }
 }
 
-TEST(CheckMesh, BroadPhaseMatchesBruteForce) {
-  // A crumpled sphere: vertices moved randomly by up to 60 % of the edge length, so that many
-  // non-adjacent and adjacent faces intersect. The tree must find exactly the brute-force pairs.
+// A crumpled sphere: vertices moved randomly by up to 60 % of the edge length, so that many
+// non-adjacent and adjacent faces intersect.
+TriangleMesh crumpled_sphere(std::mt19937& rng) {
   TriangleMesh m = test::icosphere(10.0, 6);
-  std::mt19937 rng(7);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   for (auto& p : m.vertices) p += 1.2 * Vector3d(u(rng), u(rng), u(rng));
+  return m;
+}
+
+TEST(CheckMesh, BroadPhaseMatchesBruteForce) {
+  // The tree must find exactly the brute-force pairs.
+  std::mt19937 rng(7);
+  TriangleMesh m = crumpled_sphere(rng);
   CheckParams params;
   params.max_examples = 1000000;
   params.near_fold_deg = 0;
@@ -157,10 +163,9 @@ TEST(CheckMesh, BroadPhaseMatchesBruteForce) {
 // pairs kept from the last whole test (no changed face) plus intersecting_pairs_near() must be
 // exactly the pairs of a new whole test.
 TEST(CheckMesh, LocalReTestMatchesAWholeTest) {
-  TriangleMesh m = test::icosphere(10.0, 6);
   std::mt19937 rng(11);
+  TriangleMesh m = crumpled_sphere(rng);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
-  for (auto& p : m.vertices) p += 1.2 * Vector3d(u(rng), u(rng), u(rng));
   SelfIntersectionParams sip;
   sip.max_examples = 1000000;
   sip.near_fold_deg = 0;
