@@ -99,11 +99,11 @@ struct PsfEstimate {
   bool resolved = false;         ///< σ >= 0.4 pixel: sharper edges come out as the pixel's box
   double sigma_mm = 0;           ///< in-plane σ: median over the fitted in-plane profiles
   double sigma_mad_mm = 0;       ///< median absolute deviation of those σ
-  /// Along the slice axis: sqrt(σ² + (w² - p²)/12) for slice step w and pixel size p (the
-  /// slice box replaces the pixel's). Profiles along the slice axis are not fitted: sampled
+  /// Along the slice axis: sqrt(σ² + max(0, w² - p²)/12) for slice step w and mean pixel size
+  /// p (the slice box replaces the pixel's). Profiles along the slice axis are not fitted: sampled
   /// every w and interpolated linearly, they would measure the interpolation too.
   double sigma_axial_mm = 0;
-  std::size_t profiles = 0;      ///< profiles sampled
+  std::size_t profiles = 0;      ///< points chosen (every k-th); only in-plane contour points are profiled
   std::size_t fitted = 0;        ///< of them, fitted with the contrast and σ, t0 in range
   std::size_t in_plane = 0;      ///< the same count (only in-plane profiles are fitted)
   double seconds = 0;
@@ -115,7 +115,8 @@ nlohmann::json to_json(const PsfEstimate& estimate);
 /// the voxels of the point's slice within one pixel of the normal's line, at distance t along
 /// it, and fits a blurred step lo + (hi - lo) Φ(-(t - t0)/σ) by Levenberg–Marquardt; σ is the
 /// median. Slice thickness is taken equal to the slice step.
-/// \pre cloud in the grid frame of `volume`, with normals.
+/// \pre cloud in the grid frame of `volume`. A cloud without normals or slice indices gives
+/// ok = false.
 /// \throws InvalidParameter for bad params.
 PsfEstimate estimate_psf(const Volume& volume, const PointCloud& cloud, const PsfEstimateParams& params = {});
 
