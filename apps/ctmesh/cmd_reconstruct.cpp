@@ -89,13 +89,13 @@ void run_reconstruct(const ReconstructOptions& o) {
     const auto& e = rep.psf_estimate;
     if (e.ok)
       std::snprintf(line, sizeof line, "  psf         measured sigma %.3f mm in-plane (MAD %.3f, %zu of %zu profiles), %.3f mm axial (%.2f s)\n",
-                    e.sigma_mm, e.sigma_mad_mm, e.in_plane, e.profiles, e.sigma_axial_mm, e.seconds);
-    else if (e.in_plane >= 20)
+                    e.sigma_mm, e.sigma_mad_mm, e.fitted, e.profiles, e.sigma_axial_mm, e.seconds);
+    else if (e.sigma_mm > 0)  // measured, but not resolved
       std::snprintf(line, sizeof line, "  psf         not resolved: measured sigma %.3f mm is below 0.4 pixel; no blur compensation\n",
                     e.sigma_mm);
     else
-      std::snprintf(line, sizeof line, "  psf         not measured: %zu of %zu profiles fitted (20 needed); no blur compensation\n",
-                    e.in_plane, e.profiles);
+      std::snprintf(line, sizeof line, "  psf         not measured: %zu of %zu profiles fitted (%zu needed); no blur compensation\n",
+                    e.fitted, e.profiles, pointcloud::kMinPsfProfiles);
     h << line;
   }
   if (rep.blur.run) {

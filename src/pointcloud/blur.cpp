@@ -288,8 +288,8 @@ PsfEstimate estimate_psf(const Volume& volume, const PointCloud& cloud, const Ps
   std::vector<double> fitted;
   for (std::size_t c = 0; c < chosen.size(); ++c)
     if (sigma[c] > 0) fitted.push_back(sigma[c]);
-  est.fitted = est.in_plane = fitted.size();
-  if (fitted.size() >= 20) {
+  est.fitted = fitted.size();
+  if (fitted.size() >= kMinPsfProfiles) {
     est.sigma_mm = median(fitted);
     // A step sharper than the pixel comes out as the pixel's own box, σ ≈ 0.29 pixel: below
     // 0.4 pixel the blur is not resolved (and its shift negligible).
@@ -312,7 +312,6 @@ nlohmann::json to_json(const PsfEstimate& e) {
           {"sigma_axial_mm", e.sigma_axial_mm},
           {"profiles", e.profiles},
           {"fitted", e.fitted},
-          {"in_plane", e.in_plane},
           {"seconds", e.seconds}};
 }
 

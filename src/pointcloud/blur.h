@@ -93,11 +93,14 @@ struct PsfEstimateParams {
   void validate() const;
 };
 
+/// Fitted profiles estimate_psf() needs for a σ.
+inline constexpr std::size_t kMinPsfProfiles = 20;
+
 /// What estimate_psf() measured.
 struct PsfEstimate {
-  bool ok = false;               ///< >= 20 profiles fitted and resolved
+  bool ok = false;               ///< >= kMinPsfProfiles profiles fitted and resolved
   bool resolved = false;         ///< σ >= 0.4 pixel: sharper edges come out as the pixel's box
-  double sigma_mm = 0;           ///< in-plane σ: median over the fitted in-plane profiles
+  double sigma_mm = 0;           ///< in-plane σ: median over the fitted profiles (0: fewer than kMinPsfProfiles)
   double sigma_mad_mm = 0;       ///< median absolute deviation of those σ
   /// Along the slice axis: sqrt(σ² + max(0, w² - p²)/12) for slice step w and mean pixel size
   /// p (the slice box replaces the pixel's). Profiles along the slice axis are not fitted: sampled
@@ -105,7 +108,6 @@ struct PsfEstimate {
   double sigma_axial_mm = 0;
   std::size_t profiles = 0;      ///< points chosen (every k-th); only in-plane contour points are profiled
   std::size_t fitted = 0;        ///< of them, fitted with the contrast and σ, t0 in range
-  std::size_t in_plane = 0;      ///< the same count (only in-plane profiles are fitted)
   double seconds = 0;
 };
 nlohmann::json to_json(const PsfEstimate& estimate);

@@ -175,7 +175,7 @@ TEST(PsfEstimate, RecoversTheSigmaOfABlurredEdge) {
     const PsfEstimate e = estimate_psf(b.volume, b.cloud);
     ASSERT_TRUE(e.ok) << sigma;
     EXPECT_EQ(e.profiles, b.cloud.size());
-    EXPECT_EQ(e.in_plane, b.cloud.size());  // every profile converges on a clean edge
+    EXPECT_EQ(e.fitted, b.cloud.size());  // every profile converges on a clean edge
     EXPECT_NEAR(e.sigma_mm, sigma, 0.03 * sigma) << sigma;
     EXPECT_LT(e.sigma_mad_mm, 0.05 * sigma);
     // The slice box (1 mm) replaces the pixel's (0.352 mm) along the slice axis.
