@@ -36,15 +36,7 @@ double Grid::slice_z_at(double k) const {
 
 double Volume::sample_grid_mm(const Eigen::Vector3d& q, bool* inside) const {
   const Grid& g = grid;
-  const double fi = q.x() / g.spacing_x_mm, fj = q.y() / g.spacing_y_mm;
-  // Fractional slice index from the true slice positions.
-  const auto& z = g.slice_z_mm;
-  double fk = 0;
-  if (z.size() > 1) {
-    const auto it = std::upper_bound(z.begin(), z.end(), q.z());
-    const std::size_t k1 = std::clamp<std::size_t>(static_cast<std::size_t>(it - z.begin()), 1, z.size() - 1);
-    fk = static_cast<double>(k1 - 1) + (q.z() - z[k1 - 1]) / (z[k1] - z[k1 - 1]);
-  }
+  const double fi = q.x() / g.spacing_x_mm, fj = q.y() / g.spacing_y_mm, fk = g.fractional_slice(q.z());
   const bool in = fi >= 0 && fj >= 0 && fk >= 0 && fi <= g.nx - 1 && fj <= g.ny - 1 && fk <= g.nz - 1;
   if (inside) *inside = in;
   const double ci = std::clamp(fi, 0.0, static_cast<double>(g.nx - 1));
@@ -62,6 +54,14 @@ double Volume::sample_grid_mm(const Eigen::Vector3d& q, bool* inside) const {
     value += w * at(i, j, k);
   }
   return value;
+}
+
+double Grid::fractional_slice(double zq) const {
+  const auto& z = slice_z_mm;
+  if (z.size() < 2) return 0.0;
+  const auto it = std::upper_bound(z.begin(), z.end(), zq);
+  const std::size_t k1 = std::clamp<std::size_t>(static_cast<std::size_t>(it - z.begin()), 1, z.size() - 1);
+  return static_cast<double>(k1 - 1) + (zq - z[k1 - 1]) / (z[k1] - z[k1 - 1]);
 }
 
 bool Grid::mirrored() const { return axes.determinant() < 0.0; }

@@ -57,6 +57,10 @@ struct Grid {
   /// Grid-frame z (mm) of a fractional slice index, linear between true slice positions
   /// (extrapolated with the first / last step outside [0, nz-1]).
   double slice_z_at(double k) const;
+  /// Fractional slice index of a grid-frame z (mm), linear between the true slice positions and
+  /// extrapolated with the first / last step outside them (the inverse of slice_z_at()); 0 for
+  /// a single slice.
+  double fractional_slice(double z) const;
   /// Maps a grid-frame point (mm) to the LPS patient frame.
   Eigen::Vector3d to_lps(const Eigen::Vector3d& grid_point_mm) const { return origin_lps_mm + axes * grid_point_mm; }
   /// Maps an LPS point to the grid frame (inverse of to_lps()).

@@ -1,7 +1,7 @@
 #include "pointcloud/normals.h"
-#include "core/stats.h"
 
 #include "core/errors.h"
+#include "core/stats.h"
 #include "core/timer.h"
 
 #include <Eigen/Eigenvalues>
@@ -18,18 +18,6 @@ namespace ctmesh::pointcloud {
 
 namespace {
 
-// Fractional slice index of a grid-frame z, linear between the true slice positions.
-double fractional_slice(const Grid& g, double z) {
-  const auto& zs = g.slice_z_mm;
-  if (g.nz == 1) return 0.0;
-  if (z <= zs.front()) return 0.0;
-  if (z >= zs.back()) return g.nz - 1.0;
-  const auto it = std::upper_bound(zs.begin(), zs.end(), z);
-  const int k1 = static_cast<int>(it - zs.begin());
-  const int k0 = k1 - 1;
-  return k0 + (z - zs[static_cast<std::size_t>(k0)]) / (zs[static_cast<std::size_t>(k1)] - zs[static_cast<std::size_t>(k0)]);
-}
-
 struct Local {
   Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();
   double lambda[3] = {0, 0, 0};
@@ -45,7 +33,7 @@ double OrientationField::sample(const Eigen::Vector3d& p) const {
   const Grid& g = *grid;
   const double fi = std::clamp(p.x() / g.spacing_x_mm, 0.0, g.nx - 1.0);
   const double fj = std::clamp(p.y() / g.spacing_y_mm, 0.0, g.ny - 1.0);
-  const double fk = fractional_slice(g, p.z());
+  const double fk = std::clamp(g.fractional_slice(p.z()), 0.0, g.nz - 1.0);
   const int i0 = std::min(static_cast<int>(fi), std::max(g.nx - 2, 0)), j0 = std::min(static_cast<int>(fj), std::max(g.ny - 2, 0)),
             k0 = std::min(static_cast<int>(fk), std::max(g.nz - 2, 0));
   const int i1 = std::min(i0 + 1, g.nx - 1), j1 = std::min(j0 + 1, g.ny - 1), k1 = std::min(k0 + 1, g.nz - 1);
