@@ -400,35 +400,42 @@ SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const S
   return detail::find_self_intersections(mesh, testable_faces(mesh), detail::canonical_vertices(mesh), params);
 }
 
-std::vector<std::array<int, 2>> intersecting_pairs_near(const TriangleMesh& mesh, const std::vector<std::uint8_t>& changed) {
+std::vector<std::array<int, 2>> intersecting_pairs_near(const TriangleMesh& mesh, const std::vector<std::uint8_t>& changed,
+                                                        double near_fold_deg, double near_contact_mm) {
   if (changed.size() != mesh.triangles.size())
     throw InvalidInput("intersecting_pairs_near: " + std::to_string(changed.size()) + " change flags for " +
                        std::to_string(mesh.triangles.size()) + " faces");
+  SelfIntersectionParams sip;
+  sip.max_examples = std::numeric_limits<std::size_t>::max() / 2;
+  sip.near_fold_deg = near_fold_deg;
+  sip.near_contact_mm = near_contact_mm;
+  sip.near_contact_rel = 0;
+  sip.validate();
   std::vector<std::uint8_t> use = testable_faces(mesh);
   std::vector<std::uint8_t> moved(use.size(), 0);
   bool any = false;
   for (std::size_t f = 0; f < use.size(); ++f) any |= (moved[f] = static_cast<std::uint8_t>(use[f] && changed[f])) != 0;
   if (!any) return {};
-  // Every face that can meet a changed one has a box overlapping that face's box.
-  const detail::AabbTree around(mesh, moved);
+  // Every face that can meet (or come within the contact distance of) a changed one has a box
+  // overlapping that face's box, both grown by half the distance.
+  const double margin = 0.5 * near_contact_mm;
+  const detail::AabbTree around(mesh, moved, margin);
   const int nf = static_cast<int>(mesh.triangles.size());
   tbb::parallel_for(tbb::blocked_range<int>(0, nf, 4096), [&](const tbb::blocked_range<int>& r) {
     for (int f = r.begin(); f < r.end(); ++f) {
       if (!use[static_cast<std::size_t>(f)] || moved[static_cast<std::size_t>(f)]) continue;
       bool near = false;
-      around.query(detail::face_box(mesh, f), [&](int) { near = true; });
+      around.query(detail::face_box(mesh, f, margin), [&](int) { near = true; });
       use[static_cast<std::size_t>(f)] = near;
     }
   });
-  SelfIntersectionParams sip;
-  sip.max_examples = std::numeric_limits<std::size_t>::max() / 2;
-  sip.near_fold_deg = 0;
-  sip.near_contact_rel = 0;
   const SelfIntersectionReport rep = detail::find_self_intersections(mesh, use, detail::canonical_vertices(mesh), sip);
   std::vector<std::array<int, 2>> out;
-  for (const auto& loc : rep.intersecting_pairs.examples)
-    if (changed[static_cast<std::size_t>(loc.faces[0])] || changed[static_cast<std::size_t>(loc.faces[1])])
-      out.push_back({loc.faces[0], loc.faces[1]});
+  for (const Finding* finding : {&rep.intersecting_pairs, &rep.near_folds, &rep.near_contacts})
+    for (const auto& loc : finding->examples)
+      if (changed[static_cast<std::size_t>(loc.faces[0])] || changed[static_cast<std::size_t>(loc.faces[1])])
+        out.push_back({loc.faces[0], loc.faces[1]});
+  std::sort(out.begin(), out.end());
   return out;
 }
 

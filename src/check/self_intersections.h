@@ -62,9 +62,14 @@ SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const S
 /// changed[f] != 0: what a re-test needs after only those faces moved (the pairs of the other
 /// faces are those of the last test). The changed faces are tested against every face whose
 /// box overlaps theirs, with the exact predicates of find_self_intersections(), so the result
-/// is the same as filtering a whole test. Used by the optimisation's guard and untangling.
+/// is the same as filtering a whole test. Used by the optimisation's guard and untangling, and
+/// by the repair to undo a local fix that made an intersection. With near_fold_deg > 0 or
+/// near_contact_mm > 0, near folds and near contacts (SelfIntersectionParams, with that absolute
+/// distance) are returned as well.
 /// \throws InvalidInput when changed.size() differs from the face count.
-std::vector<std::array<int, 2>> intersecting_pairs_near(const TriangleMesh& mesh, const std::vector<std::uint8_t>& changed);
+/// \throws InvalidParameter when a tolerance is out of SelfIntersectionParams' range.
+std::vector<std::array<int, 2>> intersecting_pairs_near(const TriangleMesh& mesh, const std::vector<std::uint8_t>& changed,
+                                                        double near_fold_deg = 0.0, double near_contact_mm = 0.0);
 
 namespace detail {
 /// Same, on the faces with use_face[f] != 0 (which must satisfy the conditions above).

@@ -189,7 +189,9 @@ bool fill_hole(const TriangleMesh& mesh, const std::vector<int>& loop, const std
           ang = std::max(ang, k == m + 1 ? (apex[m] < 0 ? 0.0 : normal_angle(nt, outer_normal(m)))
                                          : normal_angle(nt, normal(b, P(q[o(m, k)]), c)));
           if (i == 0 && k == n - 1 && apex[n - 1] >= 0) ang = std::max(ang, normal_angle(nt, outer_normal(n - 1)));
-          if (check::radius_ratio(a, b, c) < params.min_radius_ratio) ang = std::max(ang, kBadTriangle);
+          if (check::radius_ratio(a, b, c) < params.min_radius_ratio ||
+              (params.min_angle_deg > 0 && check::min_angle_deg(a, b, c) < params.min_angle_deg))
+            ang = std::max(ang, kBadTriangle);
           const Weight cand{ang, wl.area + wr.area + 0.5 * nt.norm()};
           if (cand < best) {
             best = cand;

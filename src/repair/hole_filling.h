@@ -18,6 +18,7 @@ namespace ctmesh::repair::detail {
 
 struct FillParams {
   double min_radius_ratio = 1e-3;  ///< triangles below this are a last resort in the triangulation
+  double min_angle_deg = 0.0;      ///< ... and those with a smaller angle than this (0: no angle rule)
   int fairing_iterations = 100;    ///< Gauss–Seidel sweeps over the new vertices
   int max_dp_vertices = 400;       ///< loops above this get a centroid fan instead of the O(n³) triangulation
   double density_factor = 1.41421356237;  ///< Liepa's α: split when α·|centroid − vertex| exceeds the local edge length

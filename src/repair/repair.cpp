@@ -408,15 +408,24 @@ class Repairer {
     return n > 0;
   }
 
-  // Needles (a side below 1/10 of the longest): collapse the shortest side into its lower
-  // vertex. Caps (an angle near 180°): flip the longest side when the face across it makes two
-  // better triangles that turn the same way (the new edge must not exist yet); otherwise collapse
-  // the cap's shortest side when it is short against the mesh (below the median edge length),
-  // and only as the last resort remove the cap with its edge neighbours (the hole is refilled).
-  // A removal of a cap whose rim is nearly straight is refilled by another cap, so removal
-  // alone loops on the caps that reconstructions leave (*measured* on LIDC2: 200 rounds,
-  // 1,744 faces removed and refilled, 104 caps still there).
-  // Every vertex a fix touches is locked for the rest of the round.
+  // Needles (a side below 1/10 of the longest): collapse the shortest side. Caps (an angle near
+  // 180°): flip the longest side when the face across it makes two better triangles that turn the
+  // same way (the new edge must not exist yet); otherwise collapse the cap's shortest side when it
+  // is short against the mesh (below the median edge length). A collapse is done only when it
+  // keeps the topology (the link condition) and turns no face over (try_collapse). Otherwise one
+  // of the face's vertices moves along the surface to where its faces have the best shapes
+  // (try_relocate). A collapse, flip or move that makes an intersection is undone at the end of
+  // the round (undo_intersecting_moves). Only when none of these applies is the short edge
+  // collapsed regardless of the topology, or, as the last resort, the face removed with its
+  // edge neighbours (the hole is refilled).
+  // A collapse without the link condition pinches a handle that the smooth surface narrowed to
+  // an edge's length: 6 of the first 7 collapses on headsq did, and a cascade of duplicate, fin
+  // and tiny-shell removals cost 3 of its 103 handles (*measured*). A removal of a cap whose rim
+  // is nearly straight is refilled by another cap, so removal alone loops on the caps that
+  // reconstructions leave (*measured* on LIDC2: 200 rounds, 1,744 faces removed and refilled,
+  // 104 caps still there).
+  // A fix locks the vertices it moved and their neighbours for the rest of the round, so that
+  // each test sees the mesh that its fix changes.
   bool fix_degenerate(const CheckReport& rep) {
     if (rep.degenerate_faces.count == 0) return false;
     const VertexFaces vf(m_);
@@ -424,10 +433,7 @@ class Repairer {
     std::iota(map.begin(), map.end(), 0);
     std::vector<std::uint8_t> locked(m_.vertices.size(), 0), dead(m_.triangles.size(), 0);
     const double median_edge = median_edge_length();
-    std::size_t collapsed = 0, flipped = 0;
-    auto lock_face = [&](int f) {
-      for (int v : m_.triangles[f]) locked[v] = 1;
-    };
+    std::size_t collapsed = 0, flipped = 0, relocated = 0;
     for (int f : all_faces(rep.degenerate_faces)) {
       const auto t = m_.triangles[f];
       if (locked[t[0]] || locked[t[1]] || locked[t[2]] || dead[f]) continue;
@@ -436,23 +442,36 @@ class Repairer {
       const int s = static_cast<int>(std::min_element(len, len + 3) - len);
       const int l = static_cast<int>(std::max_element(len, len + 3) - len);
       const double longest = len[l];
-      if (len[s] < 0.1 * longest || longest == 0.0) {
-        const int a = t[s], b = t[(s + 1) % 3];
-        lock_face(f);
-        map[std::max(a, b)] = std::min(a, b);
+      const bool needle = len[s] < 0.1 * longest || longest == 0.0;
+      if (needle && try_collapse(t[s], t[(s + 1) % 3], vf, locked, map)) {
         ++collapsed;
         continue;
       }
-      if (flip_cap(f, l, vf, locked)) {
+      if (!needle && flip_cap(f, l, vf, locked)) {
         ++flipped;
         continue;
       }
-      if (len[s] < median_edge) {
-        const int a = t[s], b = t[(s + 1) % 3];
-        lock_face(f);
-        map[std::max(a, b)] = std::min(a, b);
+      if (!needle && len[s] < median_edge && try_collapse(t[s], t[(s + 1) % 3], vf, locked, map)) {
         ++collapsed;
         continue;
+      }
+      if (const std::size_t moved = try_relocate(f, vf, locked)) {
+        relocated += moved;
+        continue;
+      }
+      // When none of the fixes above applies, the old ones: the short edge is collapsed even
+      // where that changes the topology, and as the last resort the face is removed with its
+      // edge neighbours (the hole is refilled). Without the forced collapse, removal and refill
+      // loop on LIDC2's needles (*measured*: 200 rounds, holes left).
+      if (needle || len[s] < median_edge) {
+        const int a = t[s], b = t[(s + 1) % 3];
+        if (a != b && !locked[a] && !locked[b]) {
+          map[std::max(a, b)] = std::min(a, b);
+          lock_ring(a, vf, locked);
+          lock_ring(b, vf, locked);
+          ++collapsed;
+          continue;
+        }
       }
       dead[f] = 1;
       for (int k = 0; k < 3; ++k) {
@@ -461,15 +480,289 @@ class Repairer {
           if (has(m_.triangles[g], b)) dead[g] = 1;
         });
       }
-      lock_face(f);
+      for (int k = 0; k < 3; ++k) lock_ring(t[k], vf, locked);
     }
-    for (auto& t : m_.triangles)
-      for (int& v : t) v = map[v];
+    const std::size_t undone = undo_intersecting_moves(vf, map, collapsed, flipped, relocated);
     r_.degenerate_edges_collapsed += collapsed;
     r_.degenerate_edges_flipped += flipped;
+    r_.degenerate_vertices_moved += relocated;
     const std::size_t removed = remove_faces(m_, dead);
     r_.degenerate_faces_removed += removed;
-    return collapsed + flipped + removed > 0;
+    // An undone fix is progress too: the next round tries a shorter move, or something else.
+    return collapsed + flipped + relocated + removed + undone > 0;
+  }
+
+  // The vertices that share a face with v (sorted, without v); *boundary: an edge of v has one face.
+  void ring_of(int v, const VertexFaces& vf, std::vector<int>& out, bool* boundary = nullptr) const {
+    out.clear();
+    vf.each(v, [&](int f) {
+      for (int w : m_.triangles[f])
+        if (w != v) out.push_back(w);
+    });
+    std::sort(out.begin(), out.end());
+    if (boundary) {  // on a manifold every edge of v appears twice, once per face
+      *boundary = false;
+      for (std::size_t i = 0; i < out.size();) {
+        std::size_t j = i;
+        while (j < out.size() && out[j] == out[i]) ++j;
+        *boundary = *boundary || j - i == 1;
+        i = j;
+      }
+    }
+    out.erase(std::unique(out.begin(), out.end()), out.end());
+  }
+
+  void lock_ring(int v, const VertexFaces& vf, std::vector<std::uint8_t>& locked) const {
+    locked[v] = 1;
+    vf.each(v, [&](int f) {
+      for (int w : m_.triangles[f]) locked[w] = 1;
+    });
+  }
+
+  // Shape of a triangle against the thresholds that make a face degenerate here: the smaller of
+  // ρ / degenerate ρ and (when set) smallest angle / degenerate angle; below 1 is degenerate.
+  double shape(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c) const {
+    double q = check::radius_ratio(a, b, c) / std::max(cp_.degenerate_radius_ratio, 1e-3);
+    if (cp_.degenerate_min_angle_deg > 0) q = std::min(q, check::min_angle_deg(a, b, c) / cp_.degenerate_min_angle_deg);
+    return q;
+  }
+
+  // Calls visit(face, shape now, shape with v at p) for v's faces, other than those containing
+  // `skip`; returns false (and stops) when one of them turns over (its normal against the current one).
+  template <class Visit>
+  bool each_moved_face(int v, const Eigen::Vector3d& p, const VertexFaces& vf, int skip, Visit&& visit) const {
+    const auto& P = m_.vertices;
+    bool ok = true;
+    vf.each(v, [&](int f) {
+      const auto& t = m_.triangles[f];
+      if (!ok || (skip >= 0 && has(t, skip))) return;
+      Eigen::Vector3d x[3], y[3];
+      for (int k = 0; k < 3; ++k) {
+        x[k] = P[t[k]];
+        y[k] = t[k] == v ? p : P[t[k]];
+      }
+      const Eigen::Vector3d n0 = (x[1] - x[0]).cross(x[2] - x[0]), n1 = (y[1] - y[0]).cross(y[2] - y[0]);
+      if (!(n1.dot(n0) > 0)) {
+        ok = false;
+        return;
+      }
+      visit(f, shape(x[0], x[1], x[2]), shape(y[0], y[1], y[2]));
+    });
+    return ok;
+  }
+
+  // Collapses edge a–b (the higher index into the lower) when that keeps the topology and the
+  // orientation: the common neighbours of a and b are exactly the apexes of the faces on the edge
+  // (the link condition of Dey et al. 1999; an interior edge between two boundary vertices fails
+  // it too), and no remaining face around a or b turns over. The merged vertex goes to a, to b
+  // or to their midpoint, whichever leaves the best worst face (ties: that order).
+  bool try_collapse(int a, int b, const VertexFaces& vf, std::vector<std::uint8_t>& locked, std::vector<int>& map) {
+    if (a == b || locked[a] || locked[b] || banned_collapses_.count(key(a, b))) return false;
+    std::vector<int> ra, rb, common, apex;
+    bool a_boundary = false, b_boundary = false;
+    ring_of(a, vf, ra, &a_boundary);
+    ring_of(b, vf, rb, &b_boundary);
+    std::set_intersection(ra.begin(), ra.end(), rb.begin(), rb.end(), std::back_inserter(common));
+    vf.each(a, [&](int f) {
+      if (!has(m_.triangles[f], b)) return;
+      for (int w : m_.triangles[f])
+        if (w != a && w != b) apex.push_back(w);
+    });
+    std::sort(apex.begin(), apex.end());
+    if (apex.empty() || apex.size() > 2 || common != apex) return false;
+    if (apex.size() == 2 && a_boundary && b_boundary) return false;
+    if (ra.size() + rb.size() - common.size() <= 4) return false;  // a tetrahedron would fold flat
+    const auto& P = m_.vertices;
+    const Eigen::Vector3d candidates[3] = {P[a], P[b], 0.5 * (P[a] + P[b])};
+    double best = 0.0;
+    int pick = -1;
+    for (int c = 0; c < 3; ++c) {
+      double q = std::numeric_limits<double>::infinity();
+      const auto worst = [&q](int, double, double after) { q = std::min(q, after); };
+      if (!each_moved_face(a, candidates[c], vf, b, worst) || !each_moved_face(b, candidates[c], vf, a, worst)) continue;
+      if (q > best) {
+        best = q;
+        pick = c;
+      }
+    }
+    if (pick < 0 || best * std::max(cp_.degenerate_radius_ratio, 1e-3) < 1e-3) return false;
+    const int keep = std::min(a, b), gone = std::max(a, b);
+    Move mv;
+    mv.v = keep;
+    mv.old_position = P[keep];
+    mv.gone = gone;
+    moves_.push_back(mv);
+    m_.vertices[keep] = candidates[pick];
+    map[gone] = keep;
+    lock_ring(a, vf, locked);
+    lock_ring(b, vf, locked);
+    return true;
+  }
+
+  // Applies this round's collapses (`map`), then undoes the collapses and moves that made a face
+  // intersect another, and subtracts them from the counts. An undone collapse is not tried again;
+  // an undone move's vertex gets half the reach next time and no move after kMoveTries. A move in
+  // the tangent plane, or a collapse, can push a face through a nearby sheet (a handle narrowed
+  // to an edge's length, *measured* on headsq: 32 intersecting pairs, whose removal and
+  // refilling cost two handles).
+  std::size_t undo_intersecting_moves(const VertexFaces& vf, std::vector<int>& map, std::size_t& collapsed,
+                                      std::size_t& flipped, std::size_t& relocated) {
+    std::vector<std::array<int, 3>> before = m_.triangles;
+    const auto apply_map = [&] {
+      m_.triangles = before;
+      for (auto& t : m_.triangles)
+        for (int& v : t) v = map[v];
+    };
+    apply_map();
+    if (moves_.empty()) return 0;
+    std::vector<std::uint8_t> changed(m_.triangles.size(), 0);
+    const auto faces_of = [&](const Move& mv, auto&& visit) {
+      if (mv.v >= 0) vf.each(mv.v, visit);
+      if (mv.gone >= 0) vf.each(mv.gone, visit);
+      for (int f : mv.faces)
+        if (f >= 0) visit(f);
+    };
+    for (const auto& mv : moves_) faces_of(mv, [&](int f) { changed[f] = 1; });
+    std::vector<std::uint8_t> hit(m_.triangles.size(), 0);
+    double fold_deg = 0.0, contact_mm = 0.0;  // the near self-intersections the repair resolves, too
+    if (p_.resolve_near_self_intersections) {
+      if (gate_.require_no_near_folds) fold_deg = cp_.near_fold_deg;
+      if (gate_.require_no_near_contacts) {
+        Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+        for (const auto& t : m_.triangles)
+          for (int v : t) {
+            lo = lo.cwiseMin(m_.vertices[v]);
+            hi = hi.cwiseMax(m_.vertices[v]);
+          }
+        contact_mm = std::max(cp_.near_contact_mm, lo.x() <= hi.x() ? cp_.near_contact_rel * (hi - lo).norm() : 0.0);
+      }
+    }
+    // Only pairs the fixes made count: the same test on the mesh as it was before them.
+    TriangleMesh old_mesh;
+    old_mesh.vertices = m_.vertices;
+    old_mesh.triangles = before;
+    for (const auto& mv : moves_) {
+      if (mv.v >= 0) old_mesh.vertices[mv.v] = mv.old_position;
+      for (int k = 0; k < 2; ++k)
+        if (mv.faces[k] >= 0) old_mesh.triangles[mv.faces[k]] = mv.old_faces[k];
+    }
+    const auto old_pairs = check::intersecting_pairs_near(old_mesh, changed, fold_deg, contact_mm);
+    for (const auto& pr : check::intersecting_pairs_near(m_, changed, fold_deg, contact_mm))
+      if (!std::binary_search(old_pairs.begin(), old_pairs.end(), pr)) hit[pr[0]] = hit[pr[1]] = 1;
+    bool remap = false;
+    std::size_t undone = 0;
+    for (const auto& mv : moves_) {
+      bool bad = false;
+      faces_of(mv, [&](int f) { bad = bad || hit[f]; });
+      if (!bad) continue;
+      ++undone;
+      if (mv.faces[0] >= 0) {
+        for (int k = 0; k < 2; ++k) before[mv.faces[k]] = mv.old_faces[k];
+        std::vector<int> shared;  // the flipped edge: the two vertices the old faces share
+        for (int x : mv.old_faces[0])
+          if (has(mv.old_faces[1], x)) shared.push_back(x);
+        if (shared.size() == 2) banned_flips_.insert(key(shared[0], shared[1]));
+        remap = true;
+        --flipped;
+        continue;
+      }
+      m_.vertices[mv.v] = mv.old_position;
+      if (mv.gone >= 0) {
+        map[mv.gone] = mv.gone;
+        banned_collapses_.insert(key(mv.v, mv.gone));
+        remap = true;
+        --collapsed;
+      } else {
+        if (undone_moves_.size() < m_.vertices.size()) undone_moves_.resize(m_.vertices.size(), 0);
+        ++undone_moves_[mv.v];
+        --relocated;
+      }
+    }
+    if (remap) apply_map();
+    moves_.clear();
+    return undone;
+  }
+
+  // The shapes of v's faces with v at p, each capped at 1 (non-degenerate is good enough), in
+  // ascending order; empty when one of them turns over.
+  std::vector<double> ring_shapes(int v, const Eigen::Vector3d& p, const VertexFaces& vf) const {
+    std::vector<double> out;
+    const bool ok = each_moved_face(v, p, vf, -1, [&](int, double, double q) { out.push_back(std::min(q, 1.0)); });
+    if (!ok) return {};
+    std::sort(out.begin(), out.end());
+    return out;
+  }
+
+  // Whether shapes `a` are better than `b` (leximin: the worst face first, then the next): the
+  // first difference is a gain of at least `margin`.
+  static bool leximin_better(const std::vector<double>& a, const std::vector<double>& b, double margin) {
+    if (a.empty()) return false;
+    for (std::size_t i = 0; i < a.size(); ++i)
+      if (a[i] != b[i]) return a[i] >= b[i] + margin;
+    return false;
+  }
+
+  // Moves the vertices of face f along the surface, one after the other, each to where its faces
+  // have the best shapes (leximin, see shape()): a compass search in the vertex's tangent plane
+  // (the area-weighted normal of its faces), within half its mean edge length of where it was
+  // (halved for each of its undone moves),
+  // that turns no face over. A move is kept when it raises the leximin by at least 1 % of the
+  // degenerate threshold. Boundary vertices stay. Returns how many vertices moved.
+  std::size_t try_relocate(int f, const VertexFaces& vf, std::vector<std::uint8_t>& locked) {
+    const auto t = m_.triangles[f];
+    auto& P = m_.vertices;
+    std::vector<int> ring;
+    std::size_t moved = 0;
+    for (int v : t) {
+      const int tries = static_cast<std::size_t>(v) < undone_moves_.size() ? undone_moves_[v] : 0;
+      if (locked[v] || tries >= kMoveTries) continue;
+      bool boundary = false;
+      ring_of(v, vf, ring, &boundary);
+      if (boundary || ring.size() < 3) continue;
+      Eigen::Vector3d n = Eigen::Vector3d::Zero();
+      vf.each(v, [&](int g) {
+        const auto& u = m_.triangles[g];
+        n += (P[u[1]] - P[u[0]]).cross(P[u[2]] - P[u[0]]);
+      });
+      if (!(n.norm() > 0)) continue;
+      n.normalize();
+      double mean_edge = 0.0;
+      for (int w : ring) mean_edge += (P[w] - P[v]).norm();
+      mean_edge /= static_cast<double>(ring.size());
+      const Eigen::Vector3d e1 = n.unitOrthogonal(), e2 = n.cross(e1);
+      const Eigen::Vector3d start = P[v];
+      const std::vector<double> initial = ring_shapes(v, start, vf);
+      Eigen::Vector3d at = start;
+      std::vector<double> cur = initial;
+      const double reach = 0.5 * mean_edge / (1 << tries);
+      for (double h = 0.25 * mean_edge; h > 0.01 * mean_edge; h *= 0.5) {
+        bool improved = true;
+        for (int iter = 0; improved && iter < 8; ++iter) {
+          improved = false;
+          for (int k = 0; k < 8; ++k) {
+            const double a = k * (M_PI / 4);
+            const Eigen::Vector3d p = at + h * (std::cos(a) * e1 + std::sin(a) * e2);
+            if ((p - start).norm() > reach) continue;
+            std::vector<double> q = ring_shapes(v, p, vf);
+            if (leximin_better(q, cur, 1e-4)) {
+              cur = std::move(q);
+              at = p;
+              improved = true;
+            }
+          }
+        }
+      }
+      if (!leximin_better(cur, initial, 0.01)) continue;
+      Move mv;
+      mv.v = v;
+      mv.old_position = start;
+      moves_.push_back(mv);
+      P[v] = at;
+      ++moved;
+    }
+    if (moved > 0)
+      for (int v : t) lock_ring(v, vf, locked);
+    return moved;
   }
 
   double median_edge_length() const {
@@ -498,7 +791,7 @@ class Repairer {
     int d = -1;
     for (int k = 0; k < 3; ++k)
       if (u[k] == b && u[(k + 1) % 3] == a) d = u[(k + 2) % 3];
-    if (d < 0 || d == c || locked[d]) return false;
+    if (d < 0 || d == c || locked[d] || banned_flips_.count(key(a, b))) return false;
     bool exists = false;
     vf.each(c, [&](int h) { exists = exists || has(m_.triangles[h], d); });
     if (exists) return false;
@@ -510,6 +803,12 @@ class Repairer {
     const double before = std::min(rho(a, b, c), rho(b, a, d));
     const double after = std::min(rho(a, d, c), rho(d, b, c));
     if (!(after > before) || after < 1e-3) return false;
+    Move mv;
+    mv.faces[0] = f;
+    mv.faces[1] = g;
+    mv.old_faces[0] = m_.triangles[f];
+    mv.old_faces[1] = m_.triangles[g];
+    moves_.push_back(mv);
     m_.triangles[f] = {a, d, c};
     m_.triangles[g] = {d, b, c};
     locked[a] = locked[b] = locked[c] = locked[d] = 1;
@@ -552,6 +851,7 @@ class Repairer {
     auto has_edge = [&edges](int a, int b) { return edges.count(key(a, b)) > 0; };
     detail::FillParams fp;
     fp.min_radius_ratio = std::max(cp_.degenerate_radius_ratio, 1e-3);
+    fp.min_angle_deg = cp_.degenerate_min_angle_deg;
     fp.fairing_iterations = p_.fairing_iterations;
     std::size_t filled = 0, left = 0;
     double largest_left = 0.0;
@@ -700,6 +1000,18 @@ class Repairer {
   RepairParams p_;
   RepairReport r_;
   std::vector<int> origin_;  // vertex → the input vertex it came from (itself for added ones)
+  struct Move {
+    int v = -1;                    // the vertex moved (of a collapse: the one kept)
+    Eigen::Vector3d old_position = Eigen::Vector3d::Zero();  // where it was
+    int gone = -1;                 // of a collapse: the vertex merged into v
+    int faces[2] = {-1, -1};       // of a flip: the two faces, and what they were
+    std::array<int, 3> old_faces[2] = {};
+  };
+  std::vector<Move> moves_;        // this round's collapses and relocations
+  std::set<std::pair<int, int>> banned_collapses_;  // collapses undone (they made an intersection)
+  std::set<std::pair<int, int>> banned_flips_;      // edges whose flip was undone (likewise)
+  std::vector<std::uint8_t> undone_moves_;  // vertex → its relocations undone (they made an intersection)
+  static constexpr int kMoveTries = 3;  // a vertex's reach halves with each undone move; none after this many
   bool si_given_up_ = false;
   std::size_t si_removed_before_ = 0, holes_before_si_ = 0, hole_faces_before_si_ = 0, hole_vertices_before_si_ = 0;
 };
@@ -744,6 +1056,12 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
     r.input_gate = r.changed ? check::apply_gate(check::check_mesh(mesh, cp), full_gate)
                              : check::apply_gate(out.check, full_gate);
   }
+  if (params.min_radius_ratio > 0 || params.min_angle_deg > 0)
+    for (const auto& t : out.mesh.triangles) {
+      const auto &a = out.mesh.vertices[t[0]], &b = out.mesh.vertices[t[1]], &c = out.mesh.vertices[t[2]];
+      r.shape_faces_left += check::radius_ratio(a, b, c) < params.min_radius_ratio ||
+                            (params.min_angle_deg > 0 && check::min_angle_deg(a, b, c) < params.min_angle_deg);
+    }
   // Holes left: those of the output (a loop the last fill skipped may have gone since).
   r.holes_left = out.check.topology.holes.size();
   r.largest_hole_left_mm = 0.0;
@@ -768,7 +1086,9 @@ nlohmann::json to_json(const RepairReport& r) {
           {"t_junctions_split", r.t_junctions_split},
           {"degenerate_edges_collapsed", r.degenerate_edges_collapsed},
           {"degenerate_edges_flipped", r.degenerate_edges_flipped},
+          {"degenerate_vertices_moved", r.degenerate_vertices_moved},
           {"degenerate_faces_removed", r.degenerate_faces_removed},
+          {"shape_faces_left", r.shape_faces_left},
           {"self_intersection_rounds", r.self_intersection_rounds},
           {"self_intersecting_faces_removed", r.self_intersecting_faces_removed},
           {"self_intersections_unresolved", r.self_intersections_unresolved},
@@ -800,7 +1120,7 @@ std::string format_report(const RepairReport& r) {
   const nlohmann::json j = to_json(r);
   const char* counters[] = {"invalid_faces_removed", "vertices_merged", "duplicate_faces_removed", "fin_faces_removed",
                             "vertices_split", "t_junctions_split", "degenerate_edges_collapsed",
-                            "degenerate_edges_flipped", "degenerate_faces_removed", "self_intersection_rounds", "self_intersecting_faces_removed",
+                            "degenerate_edges_flipped", "degenerate_vertices_moved", "degenerate_faces_removed", "shape_faces_left", "self_intersection_rounds", "self_intersecting_faces_removed",
                             "holes_filled", "hole_faces_added", "hole_vertices_added", "holes_left", "faces_flipped",
                             "shells_flipped", "components_removed", "component_faces_removed",
                             "unreferenced_vertices_removed"};

@@ -9,7 +9,8 @@
 /// non-finite vertices, merge vertices within a tolerance, drop duplicate faces, remove fins
 /// (dangling faces on non-manifold edges; all faces of an edge that stays non-manifold), split
 /// non-manifold vertices into one vertex per fan, split the edge at a T-junction, collapse
-/// needles, flip or collapse caps (removing them only as the last resort), remove
+/// needles, flip or collapse caps, where a collapse would change the topology move a vertex
+/// along the surface instead (removing the face only as the last resort), remove
 /// self-intersecting faces (pairs within one component: folds)
 /// with a growing neighbourhood, fill
 /// holes (Liepa 2003: minimum-weight triangulation by dihedral angle then area, centroid
@@ -88,7 +89,12 @@ struct RepairReport {
   std::size_t t_junctions_split = 0;       ///< edges split at a T-junction vertex
   std::size_t degenerate_edges_collapsed = 0;  ///< short edges of needles (and of small caps) collapsed
   std::size_t degenerate_edges_flipped = 0;    ///< longest edges of caps flipped
+  std::size_t degenerate_vertices_moved = 0;   ///< vertices of bad faces moved along the surface (no collapse kept the topology)
   std::size_t degenerate_faces_removed = 0;    ///< caps removed with their edge neighbours (hole refilled)
+  /// Faces below min_radius_ratio or min_angle_deg left as they are (counted on the output): no
+  /// flip, collapse or vertex move fixes them without changing the topology or making an
+  /// intersection, and they are not degenerate by check.degenerate_*, so they are not cut out.
+  std::size_t shape_faces_left = 0;
   std::size_t self_intersection_rounds = 0;    ///< remove-and-refill rounds run
   std::size_t self_intersecting_faces_removed = 0;  ///< faces removed by those rounds (with the neighbourhood)
   bool self_intersections_unresolved = false;  ///< rounds ran out; those removals were undone

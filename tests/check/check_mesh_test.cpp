@@ -162,23 +162,28 @@ TEST(CheckMesh, BroadPhaseMatchesBruteForce) {
 // The local re-test of the optimisation: after moving some vertices of a crumpled sphere, the
 // pairs kept from the last whole test (no changed face) plus intersecting_pairs_near() must be
 // exactly the pairs of a new whole test.
-TEST(CheckMesh, LocalReTestMatchesAWholeTest) {
+// Kept pairs plus a local re-test after random moves equal a whole test: for intersections only,
+// and with near folds and near contacts at an absolute distance.
+static void local_retest_matches_whole_test(double near_fold_deg, double near_contact_mm) {
   std::mt19937 rng(11);
   TriangleMesh m = crumpled_sphere(rng);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   SelfIntersectionParams sip;
   sip.max_examples = 1000000;
-  sip.near_fold_deg = 0;
+  sip.near_fold_deg = near_fold_deg;
+  sip.near_contact_mm = near_contact_mm;
+  sip.near_contact_rel = 0;
   auto whole = [&] {
     std::vector<std::array<int, 2>> pairs;
-    for (const auto& loc : find_self_intersections(m, sip).intersecting_pairs.examples)
-      pairs.push_back({loc.faces[0], loc.faces[1]});
+    const auto rep = find_self_intersections(m, sip);
+    for (const Finding* f : {&rep.intersecting_pairs, &rep.near_folds, &rep.near_contacts})
+      for (const auto& loc : f->examples) pairs.push_back({loc.faces[0], loc.faces[1]});
     std::sort(pairs.begin(), pairs.end());
     return pairs;
   };
   std::vector<std::array<int, 2>> last = whole();
   ASSERT_GT(last.size(), 20u);
-  EXPECT_TRUE(intersecting_pairs_near(m, std::vector<std::uint8_t>(m.triangles.size(), 0)).empty());
+  EXPECT_TRUE(intersecting_pairs_near(m, std::vector<std::uint8_t>(m.triangles.size(), 0), near_fold_deg, near_contact_mm).empty());
   for (int round = 0; round < 4; ++round) {
     // Move 3 % of the vertices; the faces around them are the changed ones.
     std::vector<std::uint8_t> changed(m.triangles.size(), 0), moved(m.vertices.size(), 0);
@@ -192,7 +197,7 @@ TEST(CheckMesh, LocalReTestMatchesAWholeTest) {
     std::vector<std::array<int, 2>> local;
     for (const auto& pr : last)
       if (!changed[static_cast<std::size_t>(pr[0])] && !changed[static_cast<std::size_t>(pr[1])]) local.push_back(pr);
-    const auto near = intersecting_pairs_near(m, changed);
+    const auto near = intersecting_pairs_near(m, changed, near_fold_deg, near_contact_mm);
     for (const auto& pr : near) EXPECT_TRUE(changed[static_cast<std::size_t>(pr[0])] || changed[static_cast<std::size_t>(pr[1])]);
     local.insert(local.end(), near.begin(), near.end());
     std::sort(local.begin(), local.end());
@@ -200,6 +205,13 @@ TEST(CheckMesh, LocalReTestMatchesAWholeTest) {
     EXPECT_EQ(local, last) << "round " << round;
   }
   EXPECT_THROW(intersecting_pairs_near(m, {1, 0}), InvalidInput);
+}
+
+TEST(CheckMesh, LocalReTestMatchesAWholeTest) { local_retest_matches_whole_test(0.0, 0.0); }
+
+TEST(CheckMesh, LocalReTestWithNearTolerancesMatchesAWholeTest) {
+  local_retest_matches_whole_test(5.0, 0.05);
+  EXPECT_THROW(intersecting_pairs_near(TriangleMesh{}, {}, 91.0, 0.0), InvalidParameter);
 }
 
 TEST(CheckMesh, NearFoldAndExactFold) {

@@ -374,6 +374,35 @@ TEST(Repair, DegenerateCapsAreFlipped) {
   EXPECT_FALSE(repair_mesh(r.mesh).report.changed);
 }
 
+TEST(Repair, NeedleOnAThinHandleKeepsTheGenus) {
+  // A torus whose tube has three vertices around it: every edge around the tube closes a loop of
+  // three edges that is not a face, so collapsing one (what a needle collapse did before it
+  // checked the link condition) pinches the handle. One tube vertex is moved to 2 % of the way
+  // to its neighbour: the two faces on that edge become needles below the fem bounds. The
+  // repair must fix them without changing the genus: by moving vertices along the surface.
+  TriangleMesh m = test::torus(10.0, 1.0, 24, 3);
+  ASSERT_EQ(check::check_mesh(m).topology.component_info.at(0).genus, std::optional<int>(1));
+  m.vertices[1] = m.vertices[0] + 0.02 * (m.vertices[1] - m.vertices[0]);
+  RepairParams p;
+  p.profile = check::Profile::kFem;
+  p.min_radius_ratio = 0.1;
+  p.min_angle_deg = 5.0;
+  const check::CheckReport before = check::check_mesh(m, p.check);
+  ASSERT_LT(before.quality.radius_ratio_min, 0.1);
+  const RepairResult r = repair_mesh(m, p);
+  EXPECT_TRUE(r.report.output_gate.passed) << describe(r.report);
+  const auto& topo = r.check.topology;
+  ASSERT_EQ(topo.component_info.size(), 1u) << describe(r.report);
+  EXPECT_EQ(topo.component_info[0].genus, std::optional<int>(1)) << describe(r.report);
+  EXPECT_TRUE(topo.component_info[0].closed());
+  EXPECT_GT(r.report.degenerate_vertices_moved, 0u) << describe(r.report);
+  EXPECT_EQ(r.report.degenerate_edges_collapsed, 0u) << describe(r.report);
+  EXPECT_EQ(r.report.degenerate_faces_removed, 0u) << describe(r.report);
+  EXPECT_EQ(r.mesh.triangles.size(), m.triangles.size());
+  EXPECT_GE(r.check.quality.radius_ratio_min, 0.1);
+  EXPECT_FALSE(repair_mesh(r.mesh, p).report.changed);
+}
+
 TEST(RepairCli, RepairsWritesAndGates) {
   if (!std::filesystem::exists(test::ctmesh_exe()))
     GTEST_SKIP() << "the ctmesh executable is not built: " << test::ctmesh_exe().string();
