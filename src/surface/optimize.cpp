@@ -12,6 +12,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <limits>
 #include <cmath>
 #include <numeric>
 #include <sstream>
@@ -32,6 +33,7 @@ void OptimizeParams::validate() const {
   if (!(triangle_budget_rel >= 0 && std::isfinite(triangle_budget_rel))) fail("triangle_budget_rel", triangle_budget_rel, "[0, inf)");
   if (split_passes < 1) fail("split_passes", split_passes, "[1, inf)");
   if (untangle_rounds < 0) fail("untangle_rounds", untangle_rounds, "[0, inf)");
+  if (untangle_patience < 1) fail("untangle_patience", untangle_patience, "[1, inf)");
 }
 
 namespace {
@@ -397,19 +399,26 @@ class Optimiser {
 
   /// Final untangling (§9.4 second bullet, §10): the exact test of src/check finds the
   /// intersecting pairs; the vertices of those faces and their 1-rings move halfway to their
-  /// 1-ring centroid. Slivers are flipped first. Stops on a clean mesh or after untangle_rounds.
+  /// 1-ring centroid. Slivers are flipped first. Stops on a clean mesh, after untangle_rounds, or
+  /// when untangle_patience rounds have not lowered the fewest pairs seen.
   /// (*Measured* on headsq: an extra outward push along the normals, meant to separate crossing
   /// sheets of thin plates, made it diverge: narrow gaps between bones close instead.)
   void untangle() {
     std::vector<std::pair<int, int>> pairs;
     std::vector<std::uint8_t> changed(m_.n_faces(), 0);  // faces moved or flipped since the last test
+    std::size_t fewest = std::numeric_limits<std::size_t>::max();
+    int fewest_round = 0;
     for (int round = 0; round <= p_.untangle_rounds; ++round) {
       rep_.sliver_flips += sliver_flips(0.05, &changed);
       // From the second round on, only the smoothed 1-rings and the flips have changed.
       pairs = round == 0 ? intersecting_pairs() : intersecting_pairs(pairs, changed);
       if (round == 0) rep_.self_intersections_found = pairs.size();
       rep_.self_intersections_left = pairs.size();
-      if (pairs.empty() || round == p_.untangle_rounds) break;
+      if (pairs.size() < fewest) {
+        fewest = pairs.size();
+        fewest_round = round;
+      }
+      if (pairs.empty() || round == p_.untangle_rounds || round - fewest_round >= p_.untangle_patience) break;
       ++rep_.untangle_rounds;
       changed.assign(m_.n_faces(), 0);
       std::vector<char> core(m_.n_vertices(), 0);

@@ -34,8 +34,16 @@ struct OptimizeParams {
   /// relaxation, split pass and the sag offset). Default true.
   bool intersection_guard = true;
   /// Rounds of local Laplacian untangling of self-intersecting triangles at the end, >= 0.
-  /// Default 30 (headsq needs 12).
-  int untangle_rounds = 30;
+  /// Default 100. *Measured* with a fixed number of rounds (pairs left, genus against the
+  /// carrier's): headsq is clean after 12; TotalSegmentator 18 / 4 / 4 pairs after 30 / 70 / 300
+  /// (genus 224 → 227 of 228); LIDC2 248 / 136 / 74 after 30 / 100 / 300 (genus 924 / 927 / 929
+  /// of 953, optimisation 11.6 / 16.2 / 29.9 s).
+  int untangle_rounds = 100;
+  /// Untangling stops when this many rounds have not lowered the fewest pairs seen, >= 1.
+  /// Default 30. A fixed point of the smoothing ends it early: TotalSegmentator's last 4 pairs
+  /// from round 70 on (it stops at 98, genus 227). LIDC2's count rises and falls; it stops at
+  /// round 49 with 214 pairs (genus 925, optimisation 14.6 s).
+  int untangle_patience = 30;
 
   /// \throws InvalidParameter naming the first field outside its range.
   void validate() const;

@@ -307,10 +307,15 @@ TEST(OptimizeParams, DefaultsAndValidate) {
   EXPECT_DOUBLE_EQ(p.flip_max_dihedral_deg, 10.0);
   EXPECT_DOUBLE_EQ(p.triangle_budget_rel, 0.6);
   EXPECT_TRUE(p.chord_sag_offset);
+  EXPECT_EQ(p.untangle_rounds, 100);
+  EXPECT_EQ(p.untangle_patience, 30);
   EXPECT_NO_THROW(p.validate());
   OptimizeParams q;
   q.relax_lambda = 1.5;
   EXPECT_THROW(q.validate(), InvalidParameter);
+  OptimizeParams u;
+  u.untangle_patience = 0;
+  EXPECT_THROW(u.validate(), InvalidParameter);
   SurfaceParams s;
   s.optimize.split_passes = 0;
   EXPECT_THROW(s.validate(), InvalidParameter);
