@@ -637,6 +637,11 @@ class Repairer {
         contact_mm = std::max(cp_.near_contact_mm, lo.x() <= hi.x() ? cp_.near_contact_rel * (hi - lo).norm() : 0.0);
       }
     }
+    const auto new_pairs = check::intersecting_pairs_near(m_, changed, fold_deg, contact_mm);
+    if (new_pairs.empty()) {
+      moves_.clear();
+      return 0;
+    }
     // Only pairs the fixes made count: the same test on the mesh as it was before them.
     TriangleMesh old_mesh;
     old_mesh.vertices = m_.vertices;
@@ -647,7 +652,7 @@ class Repairer {
         if (mv.faces[k] >= 0) old_mesh.triangles[mv.faces[k]] = mv.old_faces[k];
     }
     const auto old_pairs = check::intersecting_pairs_near(old_mesh, changed, fold_deg, contact_mm);
-    for (const auto& pr : check::intersecting_pairs_near(m_, changed, fold_deg, contact_mm))
+    for (const auto& pr : new_pairs)
       if (!std::binary_search(old_pairs.begin(), old_pairs.end(), pr)) hit[pr[0]] = hit[pr[1]] = 1;
     bool remap = false;
     std::size_t undone = 0;
