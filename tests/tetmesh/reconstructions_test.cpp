@@ -21,6 +21,7 @@
 #include "core/timer.h"
 #include "exporters/export.h"
 #include "io/read_volume.h"
+#include "mc/marching_cubes.h"
 #include "phantom/phantom.h"
 #include "pipeline/reconstruct.h"
 #include "support/test_paths.h"
@@ -123,6 +124,27 @@ void expect_gate_passes(const pipeline::ReconstructReport& rep, check::Profile p
   EXPECT_TRUE(gate.passed);
 }
 
+/// Sum of the components' genus; every component must have one (closed, manifold, oriented).
+int total_genus(const TriangleMesh& mesh) {
+  const check::CheckReport rep = check::check_mesh(mesh, {});
+  int genus = 0;
+  for (const auto& c : rep.topology.component_info) {
+    EXPECT_TRUE(c.genus.has_value());
+    genus += c.genus.value_or(0);
+  }
+  return genus;
+}
+
+/// The genus of the reconstruction against the carrier's (marching cubes of the same selected
+/// mask): at most `max_lost` handles fewer, none more.
+void expect_genus_of_carrier(const pipeline::ReconstructResult& r, int max_lost) {
+  const int carrier = total_genus(mc::marching_cubes(r.mask).mesh);
+  const int ours = total_genus(r.mesh);
+  EXPECT_LE(ours, carrier);
+  EXPECT_GE(ours, carrier - max_lost) << "carrier genus " << carrier;
+  std::printf("genus %d, carrier %d\n", ours, carrier);
+}
+
 /// Reconstructs a volume of ../shared/data with the defaults of `ctmesh reconstruct` (body
 /// selection) at `threshold`, lets `expect` check the pipeline's report, then tetrahedralises.
 /// One reconstruction per volume for all of it (the slow part, above all under the sanitizers).
@@ -148,14 +170,17 @@ TEST(TetgenOnRealVolumes, Headsq) {
     EXPECT_LE(r.report.surface.optimize.self_intersections_found, r.report.surface.optimize.self_intersections_dual);
     // Volume close to the carrier's (marching cubes of the same selection, a staircase).
     EXPECT_NEAR(r.report.check.volume_mm3 / r.report.carrier.volume_mm3, 1.0, 0.15);
+    // The repair keeps the topology here (*measured*: 103 = the carrier's; 100 when its
+    // collapses ignored the link condition).
+    expect_genus_of_carrier(r, 0);
   });
 }
 
 // The TotalSegmentator slab (thin ribs at 0.98 x 0.98 x 2.0 mm, bones cut by the first and last
 // slice, the couch above the bone threshold): the optimisation leaves caps and folds there, and
 // the repair stage (H2) must fix them locally so that the surface passes the fem gate — shape
-// bounds included — and can go to TetGen. *Measured*: 58 caps flipped, ~45 edges collapsed,
-// ~310 faces removed and re-filled of 98.7 k.
+// bounds included — and can go to TetGen. *Measured*: 54 caps flipped, 38 edges collapsed, 34
+// vertices moved, 30 faces removed and re-filled of 98.6 k.
 TEST(TetgenOnRealVolumes, TotalsegAbdomen) {
   CTMESH_REQUIRE_SHARED_DATA("totalseg_abdomen_dicom/dicom_uncompressed");
   real_case("totalseg_abdomen_dicom/dicom_uncompressed", 200.0, "totalseg abdomen at 200 HU",
@@ -170,12 +195,15 @@ TEST(TetgenOnRealVolumes, TotalsegAbdomen) {
               expect_gate_passes(r.report, check::Profile::kFem);
               // The couch is not part of the bone (it lies below the body outline; SOURCES.md trap 2).
               EXPECT_GT(r.report.check.topology.components.count, 1);
+              expect_genus_of_carrier(r, 1);  // measured: 227 of 228
             });
 }
 
 TEST(TetgenOnRealVolumes, Lidc2Chest) {
   CTMESH_REQUIRE_SHARED_DATA("lidc2_chest/lidc2.nrrd");
-  real_case("lidc2_chest/lidc2.nrrd", 120.0, "lidc2 chest at 120");
+  real_case("lidc2_chest/lidc2.nrrd", 120.0, "lidc2 chest at 120", [](const pipeline::ReconstructResult& r) {
+    expect_genus_of_carrier(r, 35);  // measured: 925 of 953 (892 before the topology-keeping repair)
+  });
 }
 
 }  // namespace
