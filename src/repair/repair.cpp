@@ -700,9 +700,11 @@ class Repairer {
 
   // Whether shapes `a` are better than `b` (leximin: the worst face first, then the next): the
   // first difference is a gain of at least `margin`.
+  // Empty means a face turned over (or has no area now): anything else is better.
   static bool leximin_better(const std::vector<double>& a, const std::vector<double>& b, double margin) {
     if (a.empty()) return false;
-    for (std::size_t i = 0; i < a.size(); ++i)
+    if (b.empty()) return true;
+    for (std::size_t i = 0; i < std::min(a.size(), b.size()); ++i)
       if (a[i] != b[i]) return a[i] >= b[i] + margin;
     return false;
   }
