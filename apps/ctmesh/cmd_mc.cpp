@@ -74,8 +74,7 @@ void run_mc(const McOptions& o) {
   exporters::write_mesh(lps, o.output, ep);
   const double write_seconds = write_clock.seconds();
 
-  int genus_sum = 0;
-  for (const auto& c : topo.component_info) genus_sum += c.genus.value_or(0);
+  const int genus_sum = check::genus_sum(topo);
   const bool valid = topo.closed() && topo.manifold() && topo.oriented() && topo.duplicate_faces.count == 0;
 
   nlohmann::json j;

@@ -111,9 +111,9 @@ void run_reconstruct(const ReconstructOptions& o) {
   if (rep.repair_run) {
     const auto& rr = rep.repair;
     std::snprintf(line, sizeof line,
-                  "  repair      %zu caps flipped, %zu edges collapsed, %zu faces removed and %zu holes re-filled, %zu "
-                  "shells removed: %zu -> %zu faces (%.2f s)\n",
-                  rr.degenerate_edges_flipped, rr.degenerate_edges_collapsed,
+                  "  repair      %zu caps flipped, %zu edges collapsed, %zu vertices moved, %zu faces removed and %zu holes "
+                  "re-filled, %zu shells removed: %zu -> %zu faces (%.2f s)\n",
+                  rr.degenerate_edges_flipped, rr.degenerate_edges_collapsed, rr.degenerate_vertices_moved,
                   rr.degenerate_faces_removed + rr.self_intersecting_faces_removed, rr.holes_filled,
                   rr.components_removed, rr.input_faces, rr.output_faces, rep.seconds_repair);
     h << line;
@@ -122,6 +122,9 @@ void run_reconstruct(const ReconstructOptions& o) {
     std::snprintf(line, sizeof line, "  check       closed %s, manifold %s, oriented %s, self-intersections %zu, area %.1f mm2, volume %.1f mm3\n",
                   c.closed() ? "yes" : "no", c.manifold() ? "yes" : "no", c.oriented() && c.outward() ? "yes" : "no",
                   c.self_intersections.intersecting_pairs.count, c.area_mm2, c.volume_mm3);
+    h << line;
+    std::snprintf(line, sizeof line, "  topology    %d shells, genus %d; carrier (MC of the selection) %d shells, genus %d\n",
+                  c.topology.components.count, rep.genus, rep.carrier.components_kept, rep.carrier_genus);
     h << line;
   }
   std::snprintf(line, sizeof line, "  total       %.2f s\n", rep.seconds_total);

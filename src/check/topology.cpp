@@ -36,6 +36,18 @@ TopologyReport topology(const TriangleMesh& mesh, const TopologyParams& params) 
   return detail::topology(mesh, params, nullptr);
 }
 
+int genus_sum(const TopologyReport& report, int* without) {
+  int genus = 0, none = 0;
+  for (const auto& c : report.component_info) {
+    if (c.genus)
+      genus += *c.genus;
+    else
+      ++none;
+  }
+  if (without) *without = none;
+  return genus;
+}
+
 TopologyReport detail::topology(const TriangleMesh& mesh, const TopologyParams& params,
                                 std::vector<std::uint8_t>* kept_out) {
   params.validate();

@@ -90,6 +90,10 @@ struct TopologyParams {
 /// Runs the combinatorial checks. Never throws on defective input (that is what it reports).
 TopologyReport topology(const TriangleMesh& mesh, const TopologyParams& params = {});
 
+/// Genus summed over the components that have one (closed, manifold, oriented); `without`, if
+/// given, receives how many components have none.
+int genus_sum(const TopologyReport& report, int* without = nullptr);
+
 namespace detail {
 /// topology() that also returns which faces took part in the edge analysis (valid, not duplicate).
 TopologyReport topology(const TriangleMesh& mesh, const TopologyParams& params, std::vector<std::uint8_t>* kept);

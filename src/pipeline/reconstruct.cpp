@@ -1,6 +1,7 @@
 #include "pipeline/reconstruct.h"
 
 #include "check/measures.h"
+#include "check/topology.h"
 
 #include "core/errors.h"
 #include "core/timer.h"
@@ -49,6 +50,8 @@ nlohmann::json to_json(const ReconstructReport& r) {
   j["blur"] = pointcloud::to_json(r.blur);
   j["psf_estimate"] = r.psf_estimated ? pointcloud::to_json(r.psf_estimate) : nlohmann::json(nullptr);
   j["carrier"] = mc::to_json(r.carrier);
+  j["carrier_genus"] = r.carrier_genus;
+  j["genus"] = r.genus;
   j["surface"] = surface::to_json(r.surface);
   j["t_a"] = r.t_a;
   j["check"] = r.check_run ? check::to_json(r.check) : nlohmann::json(nullptr);
@@ -199,6 +202,11 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   mc::McParams mp = params.carrier;
   const mc::McResult carrier = mc::marching_cubes(seg.mask, mp);
   rep.carrier = carrier.report;
+  {
+    int without = 0;
+    const int genus = check::genus_sum(check::topology(carrier.mesh), &without);
+    rep.carrier_genus = without == 0 ? genus : -1;
+  }
   rep.seconds_carrier = clock.seconds();
 
   // G + H: spherical cover, connectivity, optimisation.
@@ -234,6 +242,9 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
     clock.restart();
     rep.check = check::check_mesh(result.mesh, params.check);
     rep.check_run = true;
+    int without = 0;
+    const int genus = check::genus_sum(rep.check.topology, &without);
+    rep.genus = without == 0 ? genus : -1;
     rep.seconds_check = clock.seconds();
   }
   result.points = std::move(filtered);

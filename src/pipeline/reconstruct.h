@@ -83,10 +83,14 @@ struct ReconstructReport {
   bool psf_estimated = false;             ///< estimate_psf was asked for
   pointcloud::PsfEstimate psf_estimate;   ///< what it measured
   mc::McReport carrier;
+  /// Genus summed over the carrier's shells: what the output's genus should be (§9); −1 when a
+  /// carrier shell has none (not closed, manifold and oriented).
+  int carrier_genus = -1;
   surface::SurfaceReport surface;
   double t_a = 0;                         ///< T_a used
   bool check_run = false;
   check::CheckReport check;               ///< of the final mesh (patient frame)
+  int genus = -1;                         ///< genus summed over the final mesh's shells (check run; −1 when one has none)
   std::size_t points_raw = 0;             ///< after stage C
   std::size_t points_filtered = 0;        ///< after stages E + F (input of the cover)
   std::size_t vertices = 0, triangles = 0;

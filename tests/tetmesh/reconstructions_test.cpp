@@ -18,6 +18,7 @@
 
 #include "check/check_mesh.h"
 #include "check/measures.h"
+#include "check/topology.h"
 #include "core/timer.h"
 #include "exporters/export.h"
 #include "io/read_volume.h"
@@ -85,7 +86,10 @@ void phantom_case(phantom::ShapeKind kind, const phantom::ShapeDims& dims, doubl
   p.segment.selection = segment::Selection::largest;
   Stopwatch clock;
   const auto rec = pipeline::run_reconstruction(ph.volume, p);
-  tetrahedralize_reconstruction(label, rec.mesh, clock.seconds());
+  const double seconds = clock.seconds();
+  EXPECT_EQ(rec.report.carrier_genus, ph.truth.genus()) << label;
+  EXPECT_EQ(rec.report.genus, ph.truth.genus()) << label;
+  tetrahedralize_reconstruction(label, rec.mesh, seconds);
 }
 
 TEST(TetgenOnPhantoms, Sphere) {
@@ -126,12 +130,9 @@ void expect_gate_passes(const pipeline::ReconstructReport& rep, check::Profile p
 
 /// Sum of the components' genus; every component must have one (closed, manifold, oriented).
 int total_genus(const TriangleMesh& mesh) {
-  const check::CheckReport rep = check::check_mesh(mesh, {});
-  int genus = 0;
-  for (const auto& c : rep.topology.component_info) {
-    EXPECT_TRUE(c.genus.has_value());
-    genus += c.genus.value_or(0);
-  }
+  int without = 0;
+  const int genus = check::genus_sum(check::topology(mesh), &without);
+  EXPECT_EQ(without, 0);
   return genus;
 }
 
@@ -140,6 +141,8 @@ int total_genus(const TriangleMesh& mesh) {
 void expect_genus_of_carrier(const pipeline::ReconstructResult& r, int max_lost) {
   const int carrier = total_genus(mc::marching_cubes(r.mask).mesh);
   const int ours = total_genus(r.mesh);
+  EXPECT_EQ(r.report.carrier_genus, carrier);  // what the report says
+  EXPECT_EQ(r.report.genus, ours);
   EXPECT_LE(ours, carrier);
   EXPECT_GE(ours, carrier - max_lost) << "carrier genus " << carrier;
   std::printf("genus %d, carrier %d\n", ours, carrier);
