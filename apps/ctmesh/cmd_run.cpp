@@ -237,9 +237,11 @@ CaseResult run_case(const RunOptions& o, const std::string& input, const fs::pat
     for (const auto& row : cmp.rows)
       if (!row.is_reference && row.to_reference) {
         char line[200];
-        std::snprintf(line, sizeof line, "distance to marching cubes mean %.3f / RMS %.3f / max %.3f mm, volume %+.2f %%",
+        std::snprintf(line, sizeof line,
+                      "distance to marching cubes mean %.3f / RMS %.3f / max %.3f mm, volume %+.2f %%; genus %d (carrier %d)",
                       row.to_reference->mean_mm, row.to_reference->rms_mm, row.to_reference->max_mm,
-                      100.0 * (row.summary.volume_mm3 / cmp.rows.front().summary.volume_mm3 - 1.0));
+                      100.0 * (row.summary.volume_mm3 / cmp.rows.front().summary.volume_mm3 - 1.0), r.report.genus,
+                      r.report.carrier_genus);
         c.figures = line;
       }
     c.outputs.push_back((dir / "compare.md").string());
