@@ -285,25 +285,28 @@ struct Hit {
 
 }  // namespace
 
+double contact_distance_mm(const TriangleMesh& mesh, const std::vector<std::uint8_t>& use_face,
+                           const SelfIntersectionParams& params) {
+  // Relative to the diagonal of the tested faces' bounding box.
+  double diagonal = 0.0;
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+  for (std::size_t f = 0; f < use_face.size(); ++f)
+    if (use_face[f])
+      for (int v : mesh.triangles[f]) {
+        lo = lo.cwiseMin(mesh.vertices[v]);
+        hi = hi.cwiseMax(mesh.vertices[v]);
+      }
+  if (lo.x() <= hi.x()) diagonal = (hi - lo).norm();
+  return std::max(params.near_contact_mm, params.near_contact_rel * diagonal);
+}
+
 SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const std::vector<std::uint8_t>& use_face,
                                                const std::vector<int>& canonical,
                                                const SelfIntersectionParams& params) {
   params.validate();
   Stopwatch watch;
   SelfIntersectionReport rep;
-  // The near-contact distance, relative to the diagonal of the tested faces' bounding box.
-  double diagonal = 0.0;
-  {
-    Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
-    for (std::size_t f = 0; f < use_face.size(); ++f)
-      if (use_face[f])
-        for (int v : mesh.triangles[f]) {
-          lo = lo.cwiseMin(mesh.vertices[v]);
-          hi = hi.cwiseMax(mesh.vertices[v]);
-        }
-    if (lo.x() <= hi.x()) diagonal = (hi - lo).norm();
-  }
-  const double contact = std::max(params.near_contact_mm, params.near_contact_rel * diagonal);
+  const double contact = contact_distance_mm(mesh, use_face, params);
   rep.near_contact_distance_mm = contact;
   const AabbTree tree(mesh, use_face, 0.5 * contact);
   rep.faces_tested = tree.items().size();
@@ -400,25 +403,32 @@ SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const S
   return detail::find_self_intersections(mesh, testable_faces(mesh), detail::canonical_vertices(mesh), params);
 }
 
+std::vector<std::array<int, 2>> intersecting_pairs_near(const TriangleMesh& mesh, const std::vector<std::uint8_t>& changed) {
+  SelfIntersectionParams only_intersections;
+  only_intersections.near_fold_deg = 0;
+  only_intersections.near_contact_mm = only_intersections.near_contact_rel = 0;
+  return intersecting_pairs_near(mesh, changed, only_intersections);
+}
+
 std::vector<std::array<int, 2>> intersecting_pairs_near(const TriangleMesh& mesh, const std::vector<std::uint8_t>& changed,
-                                                        double near_fold_deg, double near_contact_mm) {
+                                                        const SelfIntersectionParams& params) {
+  params.validate();
   if (changed.size() != mesh.triangles.size())
     throw InvalidInput("intersecting_pairs_near: " + std::to_string(changed.size()) + " change flags for " +
                        std::to_string(mesh.triangles.size()) + " faces");
-  SelfIntersectionParams sip;
-  sip.max_examples = std::numeric_limits<std::size_t>::max() / 2;
-  sip.near_fold_deg = near_fold_deg;
-  sip.near_contact_mm = near_contact_mm;
-  sip.near_contact_rel = 0;
-  sip.validate();
   std::vector<std::uint8_t> use = testable_faces(mesh);
   std::vector<std::uint8_t> moved(use.size(), 0);
   bool any = false;
   for (std::size_t f = 0; f < use.size(); ++f) any |= (moved[f] = static_cast<std::uint8_t>(use[f] && changed[f])) != 0;
   if (!any) return {};
-  // Every face that can meet (or come within the contact distance of) a changed one has a box
-  // overlapping that face's box, both grown by half the distance.
-  const double margin = 0.5 * near_contact_mm;
+  // The contact distance of a whole test (relative to all tested faces), then only faces near
+  // the changed ones: every face that can meet (or come within that distance of) a changed one
+  // has a box overlapping that face's box, both grown by half the distance.
+  SelfIntersectionParams sip = params;
+  sip.max_examples = std::numeric_limits<std::size_t>::max() / 2;
+  sip.near_contact_mm = detail::contact_distance_mm(mesh, use, params);
+  sip.near_contact_rel = 0;
+  const double margin = 0.5 * sip.near_contact_mm;
   const detail::AabbTree around(mesh, moved, margin);
   const int nf = static_cast<int>(mesh.triangles.size());
   tbb::parallel_for(tbb::blocked_range<int>(0, nf, 4096), [&](const tbb::blocked_range<int>& r) {

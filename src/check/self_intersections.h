@@ -62,23 +62,29 @@ SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const S
 /// changed[f] != 0: what a re-test needs after only those faces moved (the pairs of the other
 /// faces are those of the last test). The changed faces are tested against every face whose
 /// box overlaps theirs, with the exact predicates of find_self_intersections(), so the result
-/// is the same as filtering a whole test. Used by the optimisation's guard and untangling, and
-/// by the repair to undo a local fix that made an intersection. With near_fold_deg > 0 or
-/// near_contact_mm > 0, near folds and near contacts (SelfIntersectionParams, with that absolute
-/// distance) are returned as well.
+/// is the same as filtering a whole test. Used by the optimisation's guard and untangling.
 /// \throws InvalidInput when changed.size() differs from the face count.
-/// \throws InvalidParameter when a tolerance is out of SelfIntersectionParams' range.
+std::vector<std::array<int, 2>> intersecting_pairs_near(const TriangleMesh& mesh, const std::vector<std::uint8_t>& changed);
+
+/// The same with the near self-intersections of `params` too: near folds and near contacts,
+/// the contact distance taken against the bounding box of all tested faces as in a whole test
+/// (max_examples is ignored). Used by the repair to undo a local fix that made one.
+/// \throws InvalidInput as above; InvalidParameter for bad params.
 std::vector<std::array<int, 2>> intersecting_pairs_near(const TriangleMesh& mesh, const std::vector<std::uint8_t>& changed,
-                                                        double near_fold_deg = 0.0, double near_contact_mm = 0.0);
+                                                        const SelfIntersectionParams& params);
 
 namespace detail {
-/// Same, on the faces with use_face[f] != 0 (which must satisfy the conditions above).
+/// find_self_intersections() on the faces with use_face[f] != 0 (which must satisfy the conditions above).
 /// `canonical[v]` maps each vertex to the first vertex at the same position.
 SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const std::vector<std::uint8_t>& use_face,
                                                const std::vector<int>& canonical,
                                                const SelfIntersectionParams& params);
 /// canonical[v] = lowest vertex index at exactly the same position as v (non-finite: itself).
 std::vector<int> canonical_vertices(const TriangleMesh& mesh);
+/// The near-contact distance of a test on the faces with use_face[f] != 0: the larger of
+/// near_contact_mm and near_contact_rel × the diagonal of their bounding box.
+double contact_distance_mm(const TriangleMesh& mesh, const std::vector<std::uint8_t>& use_face,
+                           const SelfIntersectionParams& params);
 }  // namespace detail
 
 nlohmann::json to_json(const SelfIntersectionReport& report);

@@ -69,6 +69,13 @@ nlohmann::json to_json(const ReconstructReport& r) {
 }
 
 namespace {
+// The genus summed over the shells, or −1 when one of them has none (ReconstructReport).
+int genus_of_all_shells(const check::TopologyReport& topology) {
+  int without = 0;
+  const int genus = check::genus_sum(topology, &without);
+  return without == 0 ? genus : -1;
+}
+
 std::size_t drop_tiny_shells(TriangleMesh& mesh, const check::CheckParams& cp) {
   const check::Components comp = check::face_components(mesh);
   if (comp.count <= 1) return 0;
@@ -202,11 +209,7 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   mc::McParams mp = params.carrier;
   const mc::McResult carrier = mc::marching_cubes(seg.mask, mp);
   rep.carrier = carrier.report;
-  {
-    int without = 0;
-    const int genus = check::genus_sum(check::topology(carrier.mesh), &without);
-    rep.carrier_genus = without == 0 ? genus : -1;
-  }
+  rep.carrier_genus = genus_of_all_shells(check::topology(carrier.mesh));
   rep.seconds_carrier = clock.seconds();
 
   // G + H: spherical cover, connectivity, optimisation.
@@ -242,9 +245,7 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
     clock.restart();
     rep.check = check::check_mesh(result.mesh, params.check);
     rep.check_run = true;
-    int without = 0;
-    const int genus = check::genus_sum(rep.check.topology, &without);
-    rep.genus = without == 0 ? genus : -1;
+    rep.genus = genus_of_all_shells(rep.check.topology);
     rep.seconds_check = clock.seconds();
   }
   result.points = std::move(filtered);

@@ -104,6 +104,7 @@ class Repairer {
     cp_.self_intersections = true;
     cp_.degenerate_radius_ratio = std::max(cp_.degenerate_radius_ratio, p.min_radius_ratio);
     cp_.degenerate_min_angle_deg = std::max(cp_.degenerate_min_angle_deg, p.min_angle_deg);
+    degenerate_rho_ = std::max(cp_.degenerate_radius_ratio, 1e-3);
     gate_ = check::GateParams::for_profile(p.profile);
     gate_.min_radius_ratio = gate_.min_radius_ratio_p5 = gate_.min_angle_deg = 0.0;  // not repaired
     origin_.resize(m_.vertices.size());
@@ -209,6 +210,7 @@ class Repairer {
 
   check::GateParams gate_;
   check::CheckParams cp_;
+  double degenerate_rho_ = 1e-3;  // ρ below which the repair treats a face as degenerate (>= 1e-3)
 
  private:
   // Self-intersecting (and, if asked, nearly intersecting) pairs within one component: folds,
@@ -443,15 +445,12 @@ class Repairer {
       const int l = static_cast<int>(std::max_element(len, len + 3) - len);
       const double longest = len[l];
       const bool needle = len[s] < 0.1 * longest || longest == 0.0;
-      if (needle && try_collapse(t[s], t[(s + 1) % 3], vf, locked, map)) {
-        ++collapsed;
-        continue;
-      }
+      const bool short_side = needle || len[s] < median_edge;  // worth collapsing
       if (!needle && flip_cap(f, l, vf, locked)) {
         ++flipped;
         continue;
       }
-      if (!needle && len[s] < median_edge && try_collapse(t[s], t[(s + 1) % 3], vf, locked, map)) {
+      if (short_side && try_collapse(t[s], t[(s + 1) % 3], vf, locked, map)) {
         ++collapsed;
         continue;
       }
@@ -463,12 +462,10 @@ class Repairer {
       // where that changes the topology, and as the last resort the face is removed with its
       // edge neighbours (the hole is refilled). Without the forced collapse, removal and refill
       // loop on LIDC2's needles (*measured*: 200 rounds, holes left).
-      if (needle || len[s] < median_edge) {
+      if (short_side) {
         const int a = t[s], b = t[(s + 1) % 3];
         if (a != b && !locked[a] && !locked[b]) {
-          map[std::max(a, b)] = std::min(a, b);
-          lock_ring(a, vf, locked);
-          lock_ring(b, vf, locked);
+          merge(a, b, m_.vertices[std::min(a, b)], vf, locked, map);
           ++collapsed;
           continue;
         }
@@ -522,7 +519,7 @@ class Repairer {
   // Shape of a triangle against the thresholds that make a face degenerate here: the smaller of
   // ρ / degenerate ρ and (when set) smallest angle / degenerate angle; below 1 is degenerate.
   double shape(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c) const {
-    double q = check::radius_ratio(a, b, c) / std::max(cp_.degenerate_radius_ratio, 1e-3);
+    double q = check::radius_ratio(a, b, c) / degenerate_rho_;
     if (cp_.degenerate_min_angle_deg > 0) q = std::min(q, check::min_angle_deg(a, b, c) / cp_.degenerate_min_angle_deg);
     return q;
   }
@@ -585,18 +582,24 @@ class Repairer {
         pick = c;
       }
     }
-    if (pick < 0 || best * std::max(cp_.degenerate_radius_ratio, 1e-3) < 1e-3) return false;
-    const int keep = std::min(a, b), gone = std::max(a, b);
+    if (pick < 0 || best * degenerate_rho_ < 1e-3) return false;  // a new face would be degenerate by ρ
     Move mv;
-    mv.v = keep;
-    mv.old_position = P[keep];
-    mv.gone = gone;
+    mv.v = std::min(a, b);
+    mv.old_position = P[mv.v];
+    mv.gone = std::max(a, b);
     moves_.push_back(mv);
-    m_.vertices[keep] = candidates[pick];
-    map[gone] = keep;
+    merge(a, b, candidates[pick], vf, locked, map);
+    return true;
+  }
+
+  // Merges the higher of a, b into the lower (applied to the faces at the end of the round),
+  // which moves to p; locks both rings.
+  void merge(int a, int b, const Eigen::Vector3d& p, const VertexFaces& vf, std::vector<std::uint8_t>& locked,
+             std::vector<int>& map) {
+    m_.vertices[std::min(a, b)] = p;
+    map[std::max(a, b)] = std::min(a, b);
     lock_ring(a, vf, locked);
     lock_ring(b, vf, locked);
-    return true;
   }
 
   // Applies this round's collapses (`map`), then undoes the collapses and moves that made a face
@@ -624,20 +627,14 @@ class Repairer {
     };
     for (const auto& mv : moves_) faces_of(mv, [&](int f) { changed[f] = 1; });
     std::vector<std::uint8_t> hit(m_.triangles.size(), 0);
-    double fold_deg = 0.0, contact_mm = 0.0;  // the near self-intersections the repair resolves, too
-    if (p_.resolve_near_self_intersections) {
-      if (gate_.require_no_near_folds) fold_deg = cp_.near_fold_deg;
-      if (gate_.require_no_near_contacts) {
-        Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
-        for (const auto& t : m_.triangles)
-          for (int v : t) {
-            lo = lo.cwiseMin(m_.vertices[v]);
-            hi = hi.cwiseMax(m_.vertices[v]);
-          }
-        contact_mm = std::max(cp_.near_contact_mm, lo.x() <= hi.x() ? cp_.near_contact_rel * (hi - lo).norm() : 0.0);
-      }
-    }
-    const auto new_pairs = check::intersecting_pairs_near(m_, changed, fold_deg, contact_mm);
+    // The near self-intersections that the repair resolves count too (local_pairs()).
+    check::SelfIntersectionParams near;
+    const bool folds = p_.resolve_near_self_intersections && gate_.require_no_near_folds;
+    const bool contacts = p_.resolve_near_self_intersections && gate_.require_no_near_contacts;
+    near.near_fold_deg = folds ? cp_.near_fold_deg : 0.0;
+    near.near_contact_mm = contacts ? cp_.near_contact_mm : 0.0;
+    near.near_contact_rel = contacts ? cp_.near_contact_rel : 0.0;
+    const auto new_pairs = check::intersecting_pairs_near(m_, changed, near);
     if (new_pairs.empty()) {
       moves_.clear();
       return 0;
@@ -651,7 +648,7 @@ class Repairer {
       for (int k = 0; k < 2; ++k)
         if (mv.faces[k] >= 0) old_mesh.triangles[mv.faces[k]] = mv.old_faces[k];
     }
-    const auto old_pairs = check::intersecting_pairs_near(old_mesh, changed, fold_deg, contact_mm);
+    const auto old_pairs = check::intersecting_pairs_near(old_mesh, changed, near);
     for (const auto& pr : new_pairs)
       if (!std::binary_search(old_pairs.begin(), old_pairs.end(), pr)) hit[pr[0]] = hit[pr[1]] = 1;
     bool remap = false;
@@ -663,10 +660,7 @@ class Repairer {
       ++undone;
       if (mv.faces[0] >= 0) {
         for (int k = 0; k < 2; ++k) before[mv.faces[k]] = mv.old_faces[k];
-        std::vector<int> shared;  // the flipped edge: the two vertices the old faces share
-        for (int x : mv.old_faces[0])
-          if (has(mv.old_faces[1], x)) shared.push_back(x);
-        if (shared.size() == 2) banned_flips_.insert(key(shared[0], shared[1]));
+        banned_flips_.insert(mv.flipped_edge);
         remap = true;
         --flipped;
         continue;
@@ -815,6 +809,7 @@ class Repairer {
     mv.faces[1] = g;
     mv.old_faces[0] = m_.triangles[f];
     mv.old_faces[1] = m_.triangles[g];
+    mv.flipped_edge = key(a, b);
     moves_.push_back(mv);
     m_.triangles[f] = {a, d, c};
     m_.triangles[g] = {d, b, c};
@@ -857,7 +852,7 @@ class Repairer {
     const VertexFaces vf(m_);
     auto has_edge = [&edges](int a, int b) { return edges.count(key(a, b)) > 0; };
     detail::FillParams fp;
-    fp.min_radius_ratio = std::max(cp_.degenerate_radius_ratio, 1e-3);
+    fp.min_radius_ratio = degenerate_rho_;
     fp.min_angle_deg = cp_.degenerate_min_angle_deg;
     fp.fairing_iterations = p_.fairing_iterations;
     std::size_t filled = 0, left = 0;
@@ -1011,8 +1006,9 @@ class Repairer {
     int v = -1;                    // the vertex moved (of a collapse: the one kept)
     Eigen::Vector3d old_position = Eigen::Vector3d::Zero();  // where it was
     int gone = -1;                 // of a collapse: the vertex merged into v
-    int faces[2] = {-1, -1};       // of a flip: the two faces, and what they were
+    int faces[2] = {-1, -1};       // of a flip: the two faces, what they were, and the edge flipped
     std::array<int, 3> old_faces[2] = {};
+    std::pair<int, int> flipped_edge;
   };
   std::vector<Move> moves_;        // this round's collapses and relocations
   std::set<std::pair<int, int>> banned_collapses_;  // collapses undone (they made an intersection)

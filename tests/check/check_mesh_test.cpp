@@ -164,15 +164,21 @@ TEST(CheckMesh, BroadPhaseMatchesBruteForce) {
 // exactly the pairs of a new whole test.
 // Kept pairs plus a local re-test after random moves equal a whole test: for intersections only,
 // and with near folds and near contacts at an absolute distance.
-static void local_retest_matches_whole_test(double near_fold_deg, double near_contact_mm) {
+static void local_retest_matches_whole_test(const SelfIntersectionParams* near) {
   std::mt19937 rng(11);
   TriangleMesh m = crumpled_sphere(rng);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   SelfIntersectionParams sip;
+  if (near) {
+    sip = *near;
+  } else {
+    sip.near_fold_deg = 0;
+    sip.near_contact_rel = 0;
+  }
   sip.max_examples = 1000000;
-  sip.near_fold_deg = near_fold_deg;
-  sip.near_contact_mm = near_contact_mm;
-  sip.near_contact_rel = 0;
+  const auto local_test = [&](const std::vector<std::uint8_t>& changed) {
+    return near ? intersecting_pairs_near(m, changed, *near) : intersecting_pairs_near(m, changed);
+  };
   auto whole = [&] {
     std::vector<std::array<int, 2>> pairs;
     const auto rep = find_self_intersections(m, sip);
@@ -183,7 +189,7 @@ static void local_retest_matches_whole_test(double near_fold_deg, double near_co
   };
   std::vector<std::array<int, 2>> last = whole();
   ASSERT_GT(last.size(), 20u);
-  EXPECT_TRUE(intersecting_pairs_near(m, std::vector<std::uint8_t>(m.triangles.size(), 0), near_fold_deg, near_contact_mm).empty());
+  EXPECT_TRUE(local_test(std::vector<std::uint8_t>(m.triangles.size(), 0)).empty());
   for (int round = 0; round < 4; ++round) {
     // Move 3 % of the vertices; the faces around them are the changed ones.
     std::vector<std::uint8_t> changed(m.triangles.size(), 0), moved(m.vertices.size(), 0);
@@ -197,9 +203,9 @@ static void local_retest_matches_whole_test(double near_fold_deg, double near_co
     std::vector<std::array<int, 2>> local;
     for (const auto& pr : last)
       if (!changed[static_cast<std::size_t>(pr[0])] && !changed[static_cast<std::size_t>(pr[1])]) local.push_back(pr);
-    const auto near = intersecting_pairs_near(m, changed, near_fold_deg, near_contact_mm);
-    for (const auto& pr : near) EXPECT_TRUE(changed[static_cast<std::size_t>(pr[0])] || changed[static_cast<std::size_t>(pr[1])]);
-    local.insert(local.end(), near.begin(), near.end());
+    const auto retest = local_test(changed);
+    for (const auto& pr : retest) EXPECT_TRUE(changed[static_cast<std::size_t>(pr[0])] || changed[static_cast<std::size_t>(pr[1])]);
+    local.insert(local.end(), retest.begin(), retest.end());
     std::sort(local.begin(), local.end());
     last = whole();
     EXPECT_EQ(local, last) << "round " << round;
@@ -207,11 +213,22 @@ static void local_retest_matches_whole_test(double near_fold_deg, double near_co
   EXPECT_THROW(intersecting_pairs_near(m, {1, 0}), InvalidInput);
 }
 
-TEST(CheckMesh, LocalReTestMatchesAWholeTest) { local_retest_matches_whole_test(0.0, 0.0); }
+TEST(CheckMesh, LocalReTestMatchesAWholeTest) { local_retest_matches_whole_test(nullptr); }
 
 TEST(CheckMesh, LocalReTestWithNearTolerancesMatchesAWholeTest) {
-  local_retest_matches_whole_test(5.0, 0.05);
-  EXPECT_THROW(intersecting_pairs_near(TriangleMesh{}, {}, 91.0, 0.0), InvalidParameter);
+  SelfIntersectionParams absolute;  // a contact distance in mm
+  absolute.near_fold_deg = 5.0;
+  absolute.near_contact_mm = 0.05;
+  absolute.near_contact_rel = 0;
+  local_retest_matches_whole_test(&absolute);
+  SelfIntersectionParams relative;  // relative to the bounding box of all tested faces
+  relative.near_fold_deg = 5.0;
+  relative.near_contact_mm = 0;
+  relative.near_contact_rel = 2e-3;
+  local_retest_matches_whole_test(&relative);
+  SelfIntersectionParams bad;
+  bad.near_fold_deg = 91.0;
+  EXPECT_THROW(intersecting_pairs_near(TriangleMesh{}, {}, bad), InvalidParameter);
 }
 
 TEST(CheckMesh, NearFoldAndExactFold) {
