@@ -34,6 +34,7 @@ void OptimizeParams::validate() const {
   if (split_passes < 1) fail("split_passes", split_passes, "[1, inf)");
   if (untangle_rounds < 0) fail("untangle_rounds", untangle_rounds, "[0, inf)");
   if (untangle_patience < 1) fail("untangle_patience", untangle_patience, "[1, inf)");
+  if (sag_iterations < 1) fail("sag_iterations", sag_iterations, "[1, inf)");
 }
 
 namespace {
@@ -74,8 +75,8 @@ class Optimiser {
                    const std::vector<double>* max_move = nullptr) {
     const std::size_t nv = pos.size();
     kappa_.assign(nv, 0.0);
-    mean_h_.assign(nv, 0.0);
     fit_normal_.assign(nv, Vec::UnitZ());
+    fits_.assign(nv, detail::LocalFit{});
     std::vector<double> moved(nv, 0.0);
     std::vector<char> failed(nv, 0);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nv), [&](const tbb::blocked_range<std::size_t>& r) {
@@ -96,8 +97,8 @@ class Optimiser {
         moved[i] = (q - pos[i]).norm();
         pos[i] = q;
         fit_normal_[i] = f.normal_at(q);
+        fits_[i] = f;
         kappa_[i] = f.max_abs_curvature();
-        mean_h_[i] = f.mean_curvature();
       }
     });
     if (record) {
@@ -257,28 +258,72 @@ class Optimiser {
     return chosen.size();
   }
 
-  /// Moves every vertex by H·ē²/8 along its fitted normal (chord-sag compensation).
+  /// Chord-sag compensation (§9.5): offsets the re-projected vertices `pos` along their fitted
+  /// normals so that each vertex's star deviates from the fitted surface by zero on average
+  /// (area-weighted). A triangle's mean deviation from a quadratic surface is the mean of the
+  /// deviations at its edge midpoints (exact for quadratics); each midpoint's is measured with
+  /// the fits of the edge's two end vertices (a vertex whose fit failed stays in place). Jacobi
+  /// iterations: the first offsets vertices on the surface by their star's sag, the next ones
+  /// correct what neighbours that stay in place, or offsets that differ, leave. Returns the mean
+  /// |offset| over the vertices.
+  double chord_sag(std::vector<Vec>& pos) const {
+    const std::vector<Vec> start = pos;
+    const std::size_t nv = pos.size();
+    std::vector<double> dev_e(m_.n_edges(), 0.0);
+    std::vector<char> ok_e(m_.n_edges(), 0);
+    for (int it = 0; it < p_.sag_iterations; ++it) {
+      tbb::parallel_for(tbb::blocked_range<std::size_t>(0, m_.n_edges()), [&](const tbb::blocked_range<std::size_t>& r) {
+        for (std::size_t e = r.begin(); e != r.end(); ++e) {
+          const auto h = m_.halfedge_handle(HalfedgeMesh::EdgeHandle(static_cast<int>(e)), 0);
+          const std::size_t a = static_cast<std::size_t>(m_.from_vertex_handle(h).idx());
+          const std::size_t b = static_cast<std::size_t>(m_.to_vertex_handle(h).idx());
+          const Vec mid = 0.5 * (pos[a] + pos[b]);
+          const double len = (pos[a] - pos[b]).norm();
+          double sum = 0;
+          int k = 0;
+          for (std::size_t v : {a, b}) {
+            if (!fits_[v].valid) continue;
+            sum += (fits_[v].project(mid) - mid).dot(fits_[v].n);
+            ++k;
+          }
+          ok_e[e] = k > 0;
+          dev_e[e] = k ? std::clamp(sum / k, -0.25 * len, 0.25 * len) : 0.0;
+        }
+      });
+      std::vector<double> num(nv, 0.0), den(nv, 0.0);
+      for (auto f : m_.faces()) {
+        double d = 0;
+        int k = 0;
+        for (auto e : m_.fe_range(f)) {
+          if (!ok_e[static_cast<std::size_t>(e.idx())]) continue;
+          d += dev_e[static_cast<std::size_t>(e.idx())];
+          ++k;
+        }
+        if (!k) continue;
+        auto hf = m_.halfedge_handle(f);
+        const Vec& pa = pos[static_cast<std::size_t>(m_.from_vertex_handle(hf).idx())];
+        const Vec& pb = pos[static_cast<std::size_t>(m_.to_vertex_handle(hf).idx())];
+        const Vec& pc = pos[static_cast<std::size_t>(m_.to_vertex_handle(m_.next_halfedge_handle(hf)).idx())];
+        const double area = 0.5 * (pb - pa).cross(pc - pa).norm();
+        for (auto v : m_.fv_range(f)) {
+          num[static_cast<std::size_t>(v.idx())] += area * d / k;
+          den[static_cast<std::size_t>(v.idx())] += area;
+        }
+      }
+      for (std::size_t i = 0; i < nv; ++i)
+        if (fits_[i].valid && den[i] > 0) pos[i] += (num[i] / den[i]) * fit_normal_[i];
+    }
+    double s = 0;
+    for (std::size_t i = 0; i < nv; ++i) s += (pos[i] - start[i]).norm();
+    return nv ? s / static_cast<double>(nv) : 0.0;
+  }
+
+  /// Re-projects every vertex, then offsets it by chord_sag().
   void sag_offset() {
     std::vector<Vec> pos = positions();
     const std::vector<Vec> n = vertex_normals();
     project_all(pos, n, true, &half_mean_edges(pos));
-    double s = 0;
-    for (auto v : m_.vertices()) {
-      const std::size_t i = static_cast<std::size_t>(v.idx());
-      double el = 0;
-      int k = 0;
-      for (auto w : m_.vv_range(v)) {
-        el += (pos[static_cast<std::size_t>(w.idx())] - pos[i]).norm();
-        ++k;
-      }
-      if (k == 0) continue;
-      el /= k;
-      // The sag of a chord of length ē is at most ē/2 (semicircle); larger |H·ē²/8| is a bad fit.
-      const double d = std::clamp(mean_h_[i] * el * el / 8.0, -0.1 * el, 0.1 * el);
-      s += std::abs(d);
-      pos[i] += d * fit_normal_[i];
-    }
-    rep_.mean_sag_offset_mm = m_.n_vertices() ? s / static_cast<double>(m_.n_vertices()) : 0.0;
+    rep_.mean_sag_offset_mm = chord_sag(pos);
     const std::vector<Vec> before = positions();
     set_positions(pos);
     guard(before);
@@ -455,10 +500,11 @@ class Optimiser {
   HalfedgeMesh& m_;
   const OptimizeParams& p_;
   OptimizeReport& rep_;
-  std::vector<double> kappa_, mean_h_, limit_;
+  std::vector<double> kappa_, limit_;
   bool guard_on_ = false;
   std::vector<std::pair<int, int>> known_pairs_;  ///< intersecting face pairs at the last guard test
   std::vector<Vec> fit_normal_;
+  std::vector<detail::LocalFit> fits_;  ///< the last re-projection's fit per vertex (valid = false when it failed)
 };
 
 }  // namespace

@@ -28,8 +28,18 @@ struct OptimizeParams {
   double triangle_budget_rel = 0.6;
   /// Split passes (each followed by flips) sharing the budget, >= 1. Default 3.
   int split_passes = 3;
-  /// Moves each vertex outward by H·ē²/8 at the end (chord sag of an inscribed triangle). Default true.
+  /// Chord-sag compensation at the end: offsets each vertex along its fitted normal so that its
+  /// star deviates from the local fit by zero on average (deviations measured at the edge
+  /// midpoints, exact for a quadratic surface), instead of interpolating it from inside.
+  /// Default true. *Measured* against grey-value MC (volume, `ctmesh run`): headsq −1.77 % →
+  /// −1.08 %, TotalSegmentator −3.53 % → −2.48 %, LIDC2 −3.26 % → −0.81 %, with the former
+  /// H·ē²/8 offset (isotropic estimate from the vertex's mean curvature) as the baseline.
   bool chord_sag_offset = true;
+  /// Jacobi iterations of the chord-sag offset, >= 1. Default 2. *Measured* (volume vs MC on
+  /// headsq / TotalSegmentator / LIDC2; vertebra phantom at 1 mm slices, normal RMS): 1: −1.22 /
+  /// −2.66 / −1.38 %, 8.52°; 2: −1.08 / −2.48 / −0.81 %, 8.72°; 3: −1.01 / −2.40 / −0.59 %,
+  /// 8.90° (H·ē²/8: 8.41°), and with 3 the mean distance to MC grows by 4–5 % on headsq and LIDC2.
+  int sag_iterations = 2;
   /// Reject vertex moves that create new self-intersecting pairs (exact test after every
   /// relaxation, split pass and the sag offset). Default true.
   bool intersection_guard = true;
@@ -57,7 +67,7 @@ struct OptimizeReport {
   int rounds = 0;
   std::size_t projection_failures = 0;  ///< vertex fits that failed (vertex kept in place)
   double mean_projection_mm = 0.0;      ///< mean move of the last re-projection
-  double mean_sag_offset_mm = 0.0;      ///< mean |H·ē²/8|
+  double mean_sag_offset_mm = 0.0;      ///< mean |chord-sag offset| over the vertices
   std::size_t self_intersections_found = 0;  ///< intersecting triangle pairs before untangling
   std::size_t self_intersections_left = 0;   ///< after untangling (0 is the target)
   int untangle_rounds = 0;                   ///< untangling rounds run

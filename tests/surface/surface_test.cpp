@@ -307,6 +307,7 @@ TEST(OptimizeParams, DefaultsAndValidate) {
   EXPECT_DOUBLE_EQ(p.flip_max_dihedral_deg, 10.0);
   EXPECT_DOUBLE_EQ(p.triangle_budget_rel, 0.6);
   EXPECT_TRUE(p.chord_sag_offset);
+  EXPECT_EQ(p.sag_iterations, 2);
   EXPECT_EQ(p.untangle_rounds, 100);
   EXPECT_EQ(p.untangle_patience, 30);
   EXPECT_NO_THROW(p.validate());
@@ -316,9 +317,44 @@ TEST(OptimizeParams, DefaultsAndValidate) {
   OptimizeParams u;
   u.untangle_patience = 0;
   EXPECT_THROW(u.validate(), InvalidParameter);
+  OptimizeParams g;
+  g.sag_iterations = 0;
+  EXPECT_THROW(g.validate(), InvalidParameter);
   SurfaceParams s;
   s.optimize.split_passes = 0;
   EXPECT_THROW(s.validate(), InvalidParameter);
+}
+
+TEST(OptimizeSurface, ChordSagOffsetKeepsTheVolumeOfACoarseMesh) {
+  // A coarse mesh (edges 2–5 mm) of a 12 × 6 × 6 mm ellipsoid, optimised without splits: with
+  // its vertices on the surface it lies inside (the chord sag). The offset must remove that
+  // deficit, also where the curvature is anisotropic (the long axis).
+  const double a = 12, b = 6, c = 6;
+  PointCloud pc = ellipsoid_cloud(a, b, c, 0.2, 31);
+  const TriangleMesh coarse = warp(icosphere(1.0, 2), [&](const Eigen::Vector3d& v) {
+    const Eigen::Vector3d u = v.normalized();
+    return Eigen::Vector3d(a * u.x(), b * u.y(), c * u.z());
+  });
+  const double truth = 4.0 / 3.0 * kPi * a * b * c;
+  auto run = [&](bool sag) {
+    OptimizeParams p;
+    p.triangle_budget_rel = 0;
+    p.chord_sag_offset = sag;
+    const OptimizeResult r = optimize_surface(coarse, pc, coarse.triangles.size(), p);
+    EXPECT_TRUE(topology(r.mesh).closed_oriented);
+    return std::make_pair(quality(r.mesh, [](const Eigen::Vector3d&) { return 0.0; },
+                                  [](const Eigen::Vector3d& x) { return Eigen::Vector3d(x.normalized()); })
+                              .volume / truth - 1.0,
+                          r.report.mean_sag_offset_mm);
+  };
+  const auto [without, off0] = run(false);
+  const auto [with, off1] = run(true);
+  RecordProperty("volume_error_without_sag", std::to_string(without));
+  RecordProperty("volume_error_with_sag", std::to_string(with));
+  EXPECT_LT(without, -0.02) << "the inscribed coarse mesh should lose volume";
+  EXPECT_LT(std::abs(with), 0.15 * std::abs(without)) << "without " << without << " with " << with;
+  EXPECT_EQ(off0, 0.0);
+  EXPECT_GT(off1, 0.0);
 }
 
 TEST(ReconstructSurface, SphereQualityAndDeterminism) {
