@@ -15,6 +15,7 @@ enum class PointSource : std::uint8_t {
   contour = 0,  ///< a vertex of a sub-pixel slice contour
   gap = 1,      ///< a between-slices sample (surface nearly parallel to the slices)
   cap = 2,      ///< a cap sample where the bone ends or is cut by the first / last slice
+  rim = 3,      ///< a wall sample between the first / last slice and its cap (the cut's rim)
 };
 
 /// Structure of arrays; every non-empty per-point array has points.size() entries.

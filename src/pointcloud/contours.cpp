@@ -306,7 +306,7 @@ void ContourParams::validate() const {
 nlohmann::json to_json(const ContourReport& r) {
   return {{"slices_with_contours", r.slices_with_contours}, {"contours", r.contours}, {"holes", r.holes},
           {"open_chains", r.open_chains}, {"contour_points", r.contour_points}, {"gap_points", r.gap_points},
-          {"cap_points", r.cap_points}, {"sign_disagreements", r.sign_disagreements},
+          {"cap_points", r.cap_points}, {"rim_points", r.rim_points}, {"sign_disagreements", r.sign_disagreements},
           {"level_set_negated", r.level_set_negated}, {"seconds", r.seconds}};
 }
 
@@ -537,6 +537,23 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
           out.slice.push_back(-1);
           out.local_contour.push_back(-1);
         }
+      if (params.cap_rim_samples) {
+        // The slice's contours continued straight up (or down) to the cap plane: the first /
+        // last voxel layer reaches it, so the wall does too (rows at most h apart).
+        const SliceOutput& sl = slices[static_cast<std::size_t>(k)];
+        const double zk = g.slice_z_mm[static_cast<std::size_t>(k)];
+        const int rows = std::max(1, static_cast<int>(std::ceil(std::abs(z - zk) / h - 1e-9)));
+        for (std::size_t q = 0; q < sl.points.size(); ++q) {
+          if (sl.source[q] != PointSource::contour) continue;
+          for (int r = 1; r <= rows; ++r) {
+            out.points.emplace_back(sl.points[q].x(), sl.points[q].y(), zk + (z - zk) * r / rows);
+            out.normals.push_back(sl.normals[q]);
+            out.source.push_back(PointSource::rim);
+            out.slice.push_back(-1);
+            out.local_contour.push_back(-1);
+          }
+        }
+      }
     }
   }
 
@@ -568,6 +585,7 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
   for (PointSource s : cloud.source) {
     if (s == PointSource::contour) ++result.report.contour_points;
     else if (s == PointSource::gap) ++result.report.gap_points;
+    else if (s == PointSource::rim) ++result.report.rim_points;
     else ++result.report.cap_points;
   }
   result.report.contours = result.contours.size();

@@ -31,6 +31,13 @@ struct ContourParams {
   bool gap_samples = true;
   /// Add samples half a slice beyond the first / last slice over the bone interior (§4.3).
   bool cap_samples = true;
+  /// With cap_samples: also continue the first / last slice's contours as a vertical wall up to
+  /// the cap plane (rows at most one pixel apart, the last one on the plane), so that a bone cut
+  /// by the scan's range ends in a sharp rim, as marching cubes closes it, instead of a corner
+  /// rounded by the local fits over the unsampled half slice. Default true. *Measured* (volume
+  /// vs grey MC, `ctmesh run`): TotalSegmentator (a 40 mm slab, 2 mm slices) −2.48 % → −0.77 %,
+  /// LIDC2 −0.81 % → −0.50 %, headsq −1.08 % → −0.58 %.
+  bool cap_rim_samples = true;
   /// How the height of a gap sample between two slices is found (§4.3).
   enum class GapHeight {
     /// Shape-based interpolation of the in-plane signed distances to the two slices'
@@ -73,6 +80,7 @@ struct ContourReport {
   std::size_t contour_points = 0;
   std::size_t gap_points = 0;
   std::size_t cap_points = 0;
+  std::size_t rim_points = 0;      ///< wall samples between the first / last slice and its cap
   std::size_t sign_disagreements = 0;  ///< voxels whose field sign was forced to agree with the mask
   bool level_set_negated = false;      ///< level_set source: the level set was negative inside
   double seconds = 0.0;

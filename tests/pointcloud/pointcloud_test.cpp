@@ -192,6 +192,7 @@ TEST(Contours, DefaultsAndValidation) {
   EXPECT_EQ(p.iso_value, 300.0);
   EXPECT_TRUE(p.gap_samples);
   EXPECT_TRUE(p.cap_samples);
+  EXPECT_TRUE(p.cap_rim_samples);
   EXPECT_EQ(p.sample_stride_px, 2);
   EXPECT_EQ(p.gap_height, ContourParams::GapHeight::partial_volume);
   ContourParams bad;
@@ -212,7 +213,8 @@ TEST(Contours, GreyContoursOfNoisySphereLieOnTheSurface) {
   EXPECT_GT(r.report.contour_points, 500u);
   EXPECT_GT(r.report.gap_points, 50u) << "top and bottom of the sphere need gap samples";
   EXPECT_EQ(r.report.cap_points, 0u) << "the sphere is not cut by the first or last slice";
-  ASSERT_EQ(r.cloud.size(), r.report.contour_points + r.report.gap_points + r.report.cap_points);
+  EXPECT_EQ(r.report.rim_points, 0u);
+  ASSERT_EQ(r.cloud.size(), r.report.contour_points + r.report.gap_points + r.report.cap_points + r.report.rim_points);
   ASSERT_TRUE(r.cloud.has_normals());
   ASSERT_EQ(r.contour_id.size(), r.cloud.size());
   for (const Contour& c : r.contours) {
@@ -340,6 +342,26 @@ TEST(Contours, CapsCloseABoneCutByTheFirstAndLastSlice) {
     }
   }
   EXPECT_EQ(bottom, top);
+  // The rim: the first and last slice's contours continued up to the cap planes, on the wall,
+  // with horizontal normals, in rows at most one pixel apart (here 0.5 mm / 0.352 mm: 2 rows).
+  std::size_t first_last = 0;
+  for (std::size_t i = 0; i < r.cloud.size(); ++i)
+    if (r.cloud.source[i] == PointSource::contour && (r.cloud.slice[i] == 0 || r.cloud.slice[i] == 4)) ++first_last;
+  ASSERT_GT(first_last, 0u);
+  EXPECT_EQ(r.report.rim_points, 2 * first_last);
+  std::size_t at_plane = 0;
+  for (std::size_t i = 0; i < r.cloud.size(); ++i) {
+    if (r.cloud.source[i] != PointSource::rim) continue;
+    const auto& q = r.cloud.points[i];
+    EXPECT_LT(std::abs(cyl.sd(q)), 0.05) << "on the wall";
+    EXPECT_TRUE((q.z() >= -0.5 && q.z() < 0) || (q.z() > 4.0 && q.z() <= 4.5)) << q.z();
+    EXPECT_NEAR(r.cloud.normals[i].z(), 0.0, 1e-12);
+    at_plane += (q.z() == -0.5 || q.z() == 4.5) ? 1 : 0;
+  }
+  EXPECT_EQ(at_plane, first_last);
+  ASSERT_EQ(r.cloud.size(), r.report.contour_points + r.report.gap_points + r.report.cap_points + r.report.rim_points);
+  p.cap_rim_samples = false;
+  EXPECT_EQ(extract_points(vol, mask, nullptr, p).report.rim_points, 0u);
   p.cap_samples = false;
   EXPECT_EQ(extract_points(vol, mask, nullptr, p).report.cap_points, 0u);
 }
