@@ -48,7 +48,32 @@ constexpr double kPi = 3.14159265358979323846;
 class Optimiser {
  public:
   Optimiser(const detail::CoverSolver& solver, HalfedgeMesh& m, const OptimizeParams& p, OptimizeReport& rep)
-      : solver_(solver), m_(m), p_(p), rep_(rep) {}
+      : solver_(solver), m_(m), p_(p), rep_(rep) {
+    // The cap planes: cap samples close a bone cut by the first or last slice (grid frame, the
+    // slices along z), so nothing of the surface belongs beyond them. Fits of the sharp rim
+    // there overshoot (*measured* on headsq, 3.2 mm pixels: vertices up to 4.8 mm beyond).
+    const PointCloud& cl = solver.cloud();
+    double z_other_lo = std::numeric_limits<double>::infinity(), z_other_hi = -z_other_lo;
+    double z_cap_lo = z_other_lo, z_cap_hi = z_other_hi;
+    for (std::size_t i = 0; i < cl.size(); ++i) {
+      const double z = cl.points[i].z();
+      if (i < cl.source.size() && cl.source[i] == PointSource::cap) {
+        z_cap_lo = std::min(z_cap_lo, z);
+        z_cap_hi = std::max(z_cap_hi, z);
+      } else {
+        z_other_lo = std::min(z_other_lo, z);
+        z_other_hi = std::max(z_other_hi, z);
+      }
+    }
+    if (z_cap_lo <= z_other_lo) z_lo_ = z_cap_lo;
+    if (z_cap_hi >= z_other_hi) z_hi_ = z_cap_hi;
+  }
+
+  /// x with its height clamped between the cap planes (where there are caps).
+  Vec inside_caps(Vec x) const {
+    x.z() = std::clamp(x.z(), z_lo_, z_hi_);
+    return x;
+  }
 
   Vec face_normal(HalfedgeMesh::FaceHandle f) const {
     auto h = m_.halfedge_handle(f);
@@ -119,7 +144,7 @@ class Optimiser {
     return pos;
   }
   void set_positions(const std::vector<Vec>& pos) {
-    for (auto v : m_.vertices()) m_.set_point(v, om(pos[static_cast<std::size_t>(v.idx())]));
+    for (auto v : m_.vertices()) m_.set_point(v, om(inside_caps(pos[static_cast<std::size_t>(v.idx())])));
   }
 
   /// Tangential relaxation (Jacobi, λ) followed by re-projection onto the local fit.
@@ -248,7 +273,7 @@ class Optimiser {
     }
     const std::vector<Vec> plain_mid = mid;
     project_all(mid, mid_n, false, &mid_limit);
-    for (std::size_t q = 0; q < chosen.size(); ++q) m_.split(HalfedgeMesh::EdgeHandle(chosen[q]), om(mid[q]));
+    for (std::size_t q = 0; q < chosen.size(); ++q) m_.split(HalfedgeMesh::EdgeHandle(chosen[q]), om(inside_caps(mid[q])));
     // Fallback positions for the guard: old vertices where they were, new ones at the plain
     // midpoint (on the split edge, so the split alone cannot create an intersection).
     std::vector<Vec> fallback = pos;
@@ -504,6 +529,8 @@ class Optimiser {
   bool guard_on_ = false;
   std::vector<std::pair<int, int>> known_pairs_;  ///< intersecting face pairs at the last guard test
   std::vector<Vec> fit_normal_;
+  double z_lo_ = -std::numeric_limits<double>::infinity();  ///< lower cap plane (inside_caps())
+  double z_hi_ = std::numeric_limits<double>::infinity();   ///< upper cap plane
   std::vector<detail::LocalFit> fits_;  ///< the last re-projection's fit per vertex (valid = false when it failed)
 };
 

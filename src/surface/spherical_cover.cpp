@@ -35,6 +35,8 @@ void CoverParams::validate() const {
   require(max_radius_thickness_rel >= 0 && std::isfinite(max_radius_thickness_rel), "max_radius_thickness_rel",
           max_radius_thickness_rel, "[0, inf)");
   require(thickness_neighbours >= 2, "thickness_neighbours", thickness_neighbours, "[2, inf)");
+  require(max_radius_crease_rel >= 0 && std::isfinite(max_radius_crease_rel), "max_radius_crease_rel",
+          max_radius_crease_rel, "[0, inf)");
   require(cover_factor > 0 && cover_factor <= 1, "cover_factor", cover_factor, "(0, 1]");
   require(normal_gate_cos >= -1 && normal_gate_cos < 1, "normal_gate_cos", normal_gate_cos, "[-1, 1)");
   require(weight_neighbours >= 1, "weight_neighbours", weight_neighbours, "[1, inf)");
@@ -132,6 +134,9 @@ void minimise(const Quadric& q, double cutoff, Eigen::Vector3d& y, double& q_min
 }
 }  // namespace
 
+/// The crease limit's point: the third nearest that the normal gate refuses (CoverParams).
+constexpr int kCreasePoints = 3;
+
 Sphere CoverSolver::solve(std::size_t ci, double r_cap_mm, bool* mls_failed) const {
   const Eigen::Vector3d c = cloud_.points[ci];
   const Eigen::Vector3d nc = cloud_.normals[ci];
@@ -148,11 +153,16 @@ Sphere CoverSolver::solve(std::size_t ci, double r_cap_mm, bool* mls_failed) con
 
   std::vector<std::pair<std::size_t, double>> raw;
   std::vector<std::pair<std::size_t, double>> gated;  // (index, d²), sorted by distance
+  // Nearest point (other than the centre's own sheet) whose normal the gate refuses: a crease,
+  // or another sheet. A sphere that reaches it spans surfaces its quadric does not see.
+  double out_d2 = std::numeric_limits<double>::infinity();
   auto query = [&](double big_r) {
-    index_.radius(c, big_r, raw);
+    index_.radius(c, big_r, raw);  // sorted by distance
     gated.clear();
+    int refused = 0;
     for (const auto& m : raw)
       if (cloud_.normals[m.first].dot(nc) > params_.normal_gate_cos) gated.push_back(m);
+      else if (++refused == kCreasePoints) out_d2 = std::min(out_d2, m.second);
   };
   auto accumulate = [&](double r) {
     Quadric q;
@@ -171,6 +181,8 @@ Sphere CoverSolver::solve(std::size_t ci, double r_cap_mm, bool* mls_failed) con
     return q;
   };
   auto error_at = [&](double r) {
+    const double crease = params_.max_radius_crease_rel;
+    if (crease > 0 && crease * r * crease * r > out_d2) return std::numeric_limits<double>::infinity();
     const Quadric q = accumulate(r);
     Eigen::Vector3d y;
     double qm;

@@ -45,6 +45,15 @@ struct CoverParams {
   double max_radius_thickness_rel = 0.5;
   /// Neighbours searched for the thickness, >= 2. Default 32.
   int thickness_neighbours = 32;
+  /// Crease limit: a sphere's radius is at most this factor times the distance from its centre
+  /// to the third nearest point whose normal the gate (normal_gate_cos) refuses: a crease or
+  /// another sheet, which the gated quadric does not see, so that without the limit a flat
+  /// face's sphere grows across the edge and its triangles cut the edge off (*measured* on the
+  /// TotalSegmentator slab, bones cut square by the first and last slice: radii up to 17 mm,
+  /// distance to MC up to 4.1 mm at the rims; with the limit 4.9 mm and 1.8 mm, volume vs MC
+  /// −1.83 % → −0.60 %). The third point, not the first, so that one stray normal does not
+  /// shrink a sphere. [0, inf); 0 disables. Default 1.
+  double max_radius_crease_rel = 1.0;
   /// Shrink factor α: a sphere covers points within α·r, in (0, 1]. Default 1.
   double cover_factor = 1.0;
   /// Normal gate: support points need n_j·n_c > this, in [-1, 1). Default 0.5 (thin plates).

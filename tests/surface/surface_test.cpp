@@ -42,6 +42,7 @@ TEST(CoverParams, DocumentedDefaults) {
   EXPECT_DOUBLE_EQ(p.cover_factor, 1.0);
   EXPECT_EQ(p.aux_method, AuxPointMethod::mls_height_fit);
   EXPECT_EQ(p.normalisation, ErrorNormalisation::unit_diagonal);
+  EXPECT_DOUBLE_EQ(p.max_radius_crease_rel, 1.0);
   EXPECT_NO_THROW(p.validate());
 }
 
@@ -60,6 +61,9 @@ TEST(CoverParams, ValidateNamesTheBadField) {
   CoverParams r;
   r.min_support = 3;
   EXPECT_THROW(r.validate(), InvalidParameter);
+  CoverParams c;
+  c.max_radius_crease_rel = -1;
+  EXPECT_THROW(c.validate(), InvalidParameter);
 }
 
 TEST(SphericalCover, RejectsEmptyOrUnorientedCloud) {
@@ -117,6 +121,48 @@ TEST(SphericalCover, RadiiFollowCurvature) {
   EXPECT_GT(median(pole), 1.5 * median(rim)) << "pole " << median(pole) << " rim " << median(rim);
   EXPECT_GE(res.report.radius_min_mm, params.r_min_mm * (1 - 1e-9));
   EXPECT_LE(res.report.radius_max_mm, res.report.r_max_mm * (1 + 1e-9));
+}
+
+TEST(SphericalCover, CreaseLimitKeepsSpheresOnOneFace) {
+  // A 20 mm cube: flat faces give zero quadric error, so spheres grow to r_max. The gated
+  // quadric does not see the neighbouring face; the crease limit must stop a sphere before it
+  // takes in that face's points (at most two, the limit's allowance for stray normals).
+  PointCloud pc;
+  const double h = 10.0, step = 0.25;
+  for (int axis = 0; axis < 3; ++axis)
+    for (int side = -1; side <= 1; side += 2)
+      for (double u = -h + step / 2; u < h; u += step)
+        for (double v = -h + step / 2; v < h; v += step) {
+          Eigen::Vector3d x, n = Eigen::Vector3d::Zero();
+          x[axis] = side * h;
+          x[(axis + 1) % 3] = u;
+          x[(axis + 2) % 3] = v;
+          n[axis] = side;
+          pc.points.push_back(x);
+          pc.normals.push_back(n);
+        }
+  pc.slice.assign(pc.size(), -1);
+  pc.source.assign(pc.size(), PointSource::contour);
+  auto crossing = [&](const CoverResult& res) {
+    std::size_t spheres = 0;
+    for (const auto& s : res.spheres) {
+      const Eigen::Vector3d& nc = pc.normals[static_cast<std::size_t>(s.centre_index)];
+      int other = 0;
+      for (std::size_t i = 0; i < pc.size(); ++i)
+        if ((pc.points[i] - s.centre).norm() <= s.radius_mm && pc.normals[i].dot(nc) <= 0.5) ++other;
+      spheres += other >= 3 ? 1 : 0;
+    }
+    return spheres;
+  };
+  CoverParams p;
+  p.r_max_rel = 0.2;  // up to 6.9 mm
+  const CoverResult limited = spherical_cover(pc, p);
+  p.max_radius_crease_rel = 0;
+  const CoverResult unlimited = spherical_cover(pc, p);
+  EXPECT_EQ(crossing(limited), 0u);
+  EXPECT_GT(crossing(unlimited), 10u);
+  EXPECT_GT(limited.report.spheres, unlimited.report.spheres);
+  EXPECT_GT(unlimited.report.radius_max_mm, 5.0);
 }
 
 TEST(SphericalCover, DeterministicAndJson) {

@@ -10,15 +10,18 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <functional>
+#include <limits>
 #include <fstream>
 #include <string>
 
 #include "check/check_mesh.h"
 #include "check/measures.h"
 #include "check/topology.h"
+#include "core/mesh.h"
 #include "core/timer.h"
 #include "exporters/export.h"
 #include "io/read_volume.h"
@@ -148,6 +151,23 @@ void expect_genus_of_carrier(const pipeline::ReconstructResult& r, int max_lost)
   std::printf("genus %d, carrier %d\n", ours, carrier);
 }
 
+/// Bones cut by the first or last slice are closed by the cap planes half a slice out, like
+/// marching cubes: nothing of the surface lies beyond them.
+void expect_within_the_slab(const pipeline::ReconstructResult& r) {
+  const Grid& g = r.mask.grid;
+  const TriangleMesh m = to_grid_frame(r.mesh, g);
+  const auto& z = g.slice_z_mm;
+  ASSERT_GE(z.size(), 2u);
+  const double lo = z.front() - 0.5 * (z[1] - z[0]), hi = z.back() + 0.5 * (z.back() - z[z.size() - 2]);
+  double zmin = std::numeric_limits<double>::infinity(), zmax = -zmin;
+  for (const auto& v : m.vertices) {
+    zmin = std::min(zmin, v.z());
+    zmax = std::max(zmax, v.z());
+  }
+  EXPECT_GE(zmin, lo - 1e-6);
+  EXPECT_LE(zmax, hi + 1e-6);
+}
+
 /// Reconstructs a volume of ../shared/data with the defaults of `ctmesh reconstruct` (body
 /// selection) at `threshold`, lets `expect` check the pipeline's report, then tetrahedralises.
 /// One reconstruction per volume for all of it (the slow part, above all under the sanitizers).
@@ -180,6 +200,7 @@ TEST(TetgenOnRealVolumes, Headsq) {
     // handles are lost in the repair (the optimised mesh has all 103): forced collapses on
     // handles thinner than three edges. Before the topology-keeping repair: 100 at one seed.
     expect_genus_of_carrier(r, 3);
+    expect_within_the_slab(r);
   });
 }
 
@@ -202,6 +223,7 @@ TEST(TetgenOnRealVolumes, TotalsegAbdomen) {
               expect_gate_passes(r.report, check::Profile::kFem);
               // The couch is not part of the bone (it lies below the body outline; SOURCES.md trap 2).
               EXPECT_GT(r.report.check.topology.components.count, 1);
+              expect_within_the_slab(r);
               expect_genus_of_carrier(r, 5);  // measured: 227 of 228; 223–227 at cover seeds 1–3
             });
 }
