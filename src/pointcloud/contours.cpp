@@ -446,11 +446,22 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
             const std::size_t kk = static_cast<std::size_t>(k);
             const bool in_below = f0 > 0;
             const double vin = f[g.index(i, j, in_below ? k - 1 : k + 2)], vout = f[g.index(i, j, in_below ? k + 2 : k - 1)];
-            if (vin > 0 && vout < 0) {
+            // The model holds for one edge in the window: the column runs monotonically from
+            // bone to tissue. A thin plate or a rib (bone in one or two slices) does not, and its
+            // window ends are not the bone and tissue levels.
+            const double fa = f[g.index(i, j, k - 1)], fd = f[g.index(i, j, k + 2)];
+            const bool one_edge = in_below ? (fa >= f0 && f0 >= f1 && f1 >= fd) : (fa <= f0 && f0 <= f1 && f1 <= fd);
+            if (vin > 0 && vout < 0 && one_edge) {
               auto frac = [&](double v) { return std::clamp((v - vout) / (vin - vout), 0.0, 1.0); };
               const double tk = 0.5 * (zs[kk + 1] - zs[kk - 1]), tk1 = 0.5 * (zs[kk + 2] - zs[kk]);
-              const double zr = in_below ? 0.5 * (zs[kk - 1] + zs[kk]) + frac(f0) * tk + frac(f1) * tk1
-                                         : 0.5 * (zs[kk + 1] + zs[kk + 2]) - frac(f1) * tk1 - frac(f0) * tk;
+              double zr = in_below ? 0.5 * (zs[kk - 1] + zs[kk]) + frac(f0) * tk + frac(f1) * tk1
+                                   : 0.5 * (zs[kk + 1] + zs[kk + 2]) - frac(f1) * tk1 - frac(f0) * tk;
+              // That is the half-level boundary; the in-plane contours lie at the threshold. Under
+              // the box slice profile the threshold's crossing is (½ − τ)·Δz farther out, τ the
+              // threshold's place between the tissue and bone levels (0 where it is the midpoint).
+              const double tau = std::clamp(-vout / (vin - vout), 0.0, 1.0);
+              const double shift = (0.5 - tau) * 0.5 * (tk + tk1);
+              zr += in_below ? shift : -shift;
               if (zr >= z0 - 0.5 * tk && zr <= z1 + 0.5 * tk1) pv_z = zr;
             }
           }
@@ -506,7 +517,12 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
           }
           const double len = n.norm();
           n = len > 0 ? Eigen::Vector3d(n / len) : Eigen::Vector3d(0, 0, f0 > 0 ? 1.0 : -1.0);
-          if (std::isfinite(pv_z)) t = (pv_z - z0) / dz;  // position from the partial volume, normal from the shape
+          // Position from the partial volume, normal from the shape; where the partial-volume
+          // model does not hold, the linear crossing of the grey values along the column (as
+          // marching cubes places it).
+          if (std::isfinite(pv_z)) t = (pv_z - z0) / dz;
+          else if (params.source == Source::grey && params.gap_height == ContourParams::GapHeight::partial_volume)
+            t = f0 / (f0 - f1);
           out.points.emplace_back(q.x(), q.y(), z0 + t * dz);
           out.normals.push_back(n);
           out.source.push_back(PointSource::gap);

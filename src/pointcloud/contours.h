@@ -48,7 +48,14 @@ struct ContourParams {
     field_linear,
     /// Grey source: the bone fraction of the column's two voxels (levels from the samples one
     /// slice beyond), i.e. the partial-volume height; exact for planes under box slice profiles.
-    /// Normals and the fallback (window outside the grid, ends not saturated) as shape_based.
+    /// Moved to the threshold's level, (½ − τ)·Δz out with τ the threshold's place between the
+    /// two levels, so that it matches the in-plane contours (on the phantoms the threshold is
+    /// the midpoint, τ = ½). Only where the column runs monotonically over the four slices (one
+    /// edge); elsewhere (thin plates, window outside the grid) the linear crossing of the grey
+    /// values. Normals as shape_based. *Measured*: without the two rules (threshold level,
+    /// one edge) the gap samples lay 0.56 mm inside MC on headsq (−1.21 % of volume) and the
+    /// vertebra phantom at 1 mm slices had RMS 0.062 mm, max 0.87 mm, normals 8.7°; with them
+    /// −0.46 %, and 0.036 mm, 0.27 mm, 5.3°.
     partial_volume,
   };
   /// Default partial_volume. *Measured* (ctmesh_pointcloud_bench, 1.0 mm slices, 20 HU): gap

@@ -268,6 +268,23 @@ TEST(Contours, ShapeBasedGapHeightsBeatTheLinearColumnCrossing) {
   EXPECT_LT(std::abs(pv.mean_signed_mm), 0.02);
 }
 
+TEST(Contours, PartialVolumeGapHeightsFollowAThresholdOffTheMidpoint) {
+  // Threshold at a quarter of the way from tissue (0) to bone (1000): the in-plane contours lie
+  // on that level, outside the half-level boundary. The gap samples must follow them, not stay
+  // on the half level (their mean offsets from the sphere then differ by ~(½ − ¼) of a slice).
+  const auto [vol, mask] = sphere_volume(20.0);
+  ContourParams p;
+  p.iso_value = 0.25 * kBoneHu;
+  const ContourResult r = extract_points(vol, mask, nullptr, p);
+  const Accuracy contour = accuracy(r.cloud, kSphere, static_cast<int>(PointSource::contour));
+  const Accuracy gap = accuracy(r.cloud, kSphere, static_cast<int>(PointSource::gap));
+  std::printf("threshold 250 of 1000: contour points mean d %+.4f mm, gap samples %+.4f mm (n=%zu)\n",
+              contour.mean_signed_mm, gap.mean_signed_mm, gap.n);
+  ASSERT_GT(gap.n, 50u);
+  EXPECT_GT(contour.mean_signed_mm, 0.05);  // the quarter level lies outside
+  EXPECT_NEAR(gap.mean_signed_mm, contour.mean_signed_mm, 0.08);
+}
+
 TEST(Contours, GreyBeatsBinaryMaskContours) {
   const auto [vol, mask] = sphere_volume(0.0);
   ContourParams p;
