@@ -569,6 +569,34 @@ McResult marching_cubes_within(const Volume& volume, const Mask& region, int mar
   const float below = std::nextafter(static_cast<float>(params.threshold), -std::numeric_limits<float>::infinity());
   for (std::size_t i = 0; i < a.size(); ++i)
     if (!a[i]) restricted.values[i] = std::min(restricted.values[i], below);
+  // Bone of the margin that is not connected to the region (6-connected above the threshold,
+  // MC's foreground rule) is another structure's edge, not the region's surface: drop it too.
+  std::vector<std::uint8_t> reached(a.size(), 0);
+  std::vector<std::size_t> queue;
+  const auto above = [&](std::size_t i) { return restricted.values[i] > params.threshold; };
+  for (std::size_t i = 0; i < a.size(); ++i)
+    if (region.labels[i] != 0 && above(i)) {
+      reached[i] = 1;
+      queue.push_back(i);
+    }
+  for (std::size_t q = 0; q < queue.size(); ++q) {
+    const std::size_t i = queue[q];
+    const int x = static_cast<int>(i % stride[1]), y = static_cast<int>((i / stride[1]) % static_cast<std::size_t>(g.ny)),
+              z = static_cast<int>(i / stride[2]);
+    const int c[3] = {x, y, z};
+    for (int axis = 0; axis < 3; ++axis)
+      for (int d = -1; d <= 1; d += 2) {
+        const int t = c[axis] + d;
+        if (t < 0 || t >= n[axis]) continue;
+        const std::size_t j = d < 0 ? i - stride[axis] : i + stride[axis];
+        if (!reached[j] && above(j)) {
+          reached[j] = 1;
+          queue.push_back(j);
+        }
+      }
+  }
+  for (std::size_t i = 0; i < a.size(); ++i)
+    if (!reached[i]) restricted.values[i] = std::min(restricted.values[i], below);
   return marching_cubes(restricted, params);
 }
 

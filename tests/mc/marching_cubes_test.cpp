@@ -368,6 +368,19 @@ TEST(MarchingCubes, WithinARegionKeepsOnlyTheSelectedBoneAtGreyAccuracy) {
   const auto largest = mc::marching_cubes(v, p);
   EXPECT_EQ(within.mesh.triangles.size(), largest.mesh.triangles.size());
   EXPECT_NEAR(within.report.volume_mm3, largest.report.volume_mm3, 1e-9 * largest.report.volume_mm3);
+  // Bone within the margin but not connected to the region (a neighbour's edge) is left out:
+  // a small ball 1.2 mm from the first one's surface, inside the 2-voxel margin only in part.
+  const Eigen::Vector3d d(5, 5, 8.9);
+  const Volume v2 = make_volume(grid, [&](const Eigen::Vector3d& q) {
+    return float(std::max({3.0 - (q - a).norm(), 2.0 - (q - b).norm(), 0.6 - (q - d).norm()}));
+  });
+  mc::McParams p2;
+  p2.threshold = 0.0;
+  const auto plain = mc::marching_cubes(v2, p2);
+  EXPECT_EQ(plain.report.components_kept, 3);
+  const auto within2 = mc::marching_cubes_within(v2, region, 2, p2);
+  EXPECT_EQ(within2.report.components_kept, 1);
+  EXPECT_EQ(within2.mesh.triangles.size(), within.mesh.triangles.size());
   // A margin of 0 voxels is refused, as is a region of another size.
   EXPECT_THROW(mc::marching_cubes_within(v, region, 0, p), InvalidParameter);
   Mask small = region;
