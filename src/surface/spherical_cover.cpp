@@ -153,8 +153,8 @@ Sphere CoverSolver::solve(std::size_t ci, double r_cap_mm, bool* mls_failed) con
 
   std::vector<std::pair<std::size_t, double>> raw;
   std::vector<std::pair<std::size_t, double>> gated;  // (index, d²), sorted by distance
-  // Nearest point (other than the centre's own sheet) whose normal the gate refuses: a crease,
-  // or another sheet. A sphere that reaches it spans surfaces its quadric does not see.
+  // Squared distance of the kCreasePoints-th nearest point whose normal the gate refuses: a
+  // crease, or another sheet. A sphere that reaches it spans surfaces its quadric does not see.
   double out_d2 = std::numeric_limits<double>::infinity();
   auto query = [&](double big_r) {
     index_.radius(c, big_r, raw);  // sorted by distance
