@@ -99,8 +99,9 @@ void run_reconstruct(const ReconstructOptions& o) {
     h << line;
   }
   if (rep.blur.run) {
-    std::snprintf(line, sizeof line, "  blur        PSF sigma %.3f mm (axial %.3f): mean shift %+.4f mm, max %.4f mm, %zu fits failed (%.2f s)\n",
-                  rep.blur.psf_sigma_mm, rep.blur.psf_sigma_axial_mm, rep.blur.mean_shift_mm, rep.blur.max_abs_shift_mm,
+    std::snprintf(line, sizeof line,
+                  "  blur        PSF sigma %.3f mm, axial %.3f with the %.2f mm slice profile: mean shift %+.4f mm, max %.4f mm, %zu fits failed (%.2f s)\n",
+                  rep.blur.psf_sigma_mm, rep.blur.sigma_axial_total_mm, rep.blur.slice_thickness_mm, rep.blur.mean_shift_mm, rep.blur.max_abs_shift_mm,
                   rep.blur.fits_failed, rep.seconds_blur);
     h << line;
   }

@@ -39,6 +39,10 @@ void add_reconstruct_options(CLI::App& cmd, ReconstructCliOptions& o) {
             return {};
           },
           "auto|SIGMA"));
+  cmd.add_option("--slice-thickness-mm", o.slice_thickness_mm,
+                 "Slice profile (a box along the slice axis) compensated with the blur: its thickness in mm, > 0, "
+                 "or 0 = none (default: the mean slice step)")
+      ->check(CLI::NonNegativeNumber);
   cmd.add_flag("--no-gap-samples", o.no_gap_samples, "Contours only (the paper literally; 19 deg normal error measured)");
   cmd.add_flag("--no-optimize", o.no_optimize, "Skip the mesh optimisation of ALGORITHMS.md 9.5");
   cmd.add_flag("--no-repair", o.no_repair,
@@ -65,6 +69,8 @@ pipeline::ReconstructParams to_params(const ReconstructCliOptions& o) {
     p.estimate_psf = true;
   else
     p.blur.psf_sigma_mm = std::stod(o.psf_sigma_mm);  // checked by the option's validator
+  if (o.slice_thickness_mm == 0.0) p.slice_profile = false;
+  else if (o.slice_thickness_mm > 0) p.blur.slice_thickness_mm = o.slice_thickness_mm;
   p.surface.cover.t_err = o.t_err;
   if (o.t_a > 0) {
     p.t_a_from_slice_step = false;

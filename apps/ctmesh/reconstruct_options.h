@@ -20,6 +20,7 @@ struct ReconstructCliOptions {
   int k = 10;
   std::string bilateral = "compensated";
   int passes = pointcloud::BilateralParams{}.passes;  // the library default (1; see bilateral.h)
+  double slice_thickness_mm = -1.0;  // < 0: the mean slice step; 0: no slice-profile compensation
   std::string psf_sigma_mm = "0";  // "0": no blur compensation; "auto": measured
   bool no_gap_samples = false;
   bool no_optimize = false;

@@ -9,6 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -188,15 +189,25 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   rep.points_filtered = filtered.size();
   rep.seconds_bilateral = clock.seconds();
 
-  // F2: compensation of the scanner's blur (off unless a PSF is given or estimated).
+  // F2: compensation of the slice profile and of the scanner's PSF (when given or estimated).
   pointcloud::BlurParams blur = params.blur;
+  // The curvature fit needs neighbours on a few pixels and slices whatever the grid.
+  blur.fit_radius_mm = std::max({blur.fit_radius_mm, 3.0 * std::max(g.spacing_x_mm, g.spacing_y_mm), 1.5 * g.mean_slice_step_mm()});
+  if (!params.slice_profile) blur.slice_thickness_mm = 0.0;
+  else if (blur.slice_thickness_mm == 0.0) blur.slice_thickness_mm = g.mean_slice_step_mm();
   if (params.estimate_psf) {
     rep.psf_estimate = pointcloud::estimate_psf(volume, filtered, params.psf_estimate);
     rep.psf_estimated = true;
-    blur.psf_sigma_mm = rep.psf_estimate.ok ? rep.psf_estimate.sigma_mm : 0.0;
-    blur.psf_sigma_axial_mm = rep.psf_estimate.sigma_axial_mm;
+    if (rep.psf_estimate.ok) {
+      blur.psf_sigma_mm = rep.psf_estimate.sigma_mm;
+      blur.psf_sigma_axial_mm = rep.psf_estimate.sigma_axial_mm;
+      blur.slice_thickness_mm = 0.0;  // the estimate's axial σ includes the slice profile
+    } else {
+      blur.psf_sigma_mm = 0.0;
+      blur.psf_sigma_axial_mm = -1.0;
+    }
   }
-  if (blur.psf_sigma_mm > 0) {
+  if (blur.psf_sigma_mm > 0 || blur.slice_thickness_mm > 0) {
     clock.restart();
     pointcloud::BlurResult blurred = pointcloud::compensate_blur(filtered, blur);
     rep.blur = blurred.report;

@@ -43,6 +43,15 @@ struct ReconstructParams {
   /// Stage F2: outward shift of the points by σ² H for a scanner PSF of standard deviation
   /// blur.psf_sigma_mm (pointcloud/blur.h); off by default (σ = 0).
   pointcloud::BlurParams blur;
+  /// true (default): stage F2 also compensates the slice profile, a box of the slice thickness
+  /// along the slice axis; blur.slice_thickness_mm is the volume's mean slice step unless it is
+  /// given (> 0). Like the PSF, it moves a threshold's edge inward where the surface is curved
+  /// across the slices (by w²κ/24 on a cylinder lying in the slice plane: 0.044 mm for the
+  /// vertebra phantom's 0.95 mm processes at 1 mm slices). false: only the PSF. Not applied with
+  /// estimate_psf, whose axial σ includes the slice profile. *Measured* (vertebra phantom,
+  /// 1 mm slices, 20 HU): distance to the truth mean 0.026 → 0.024 mm, RMS 0.036 → 0.033 mm,
+  /// area −0.35 → −0.00 %.
+  bool slice_profile = true;
   /// Measure the PSF from the grey values (pointcloud::estimate_psf()) and compensate it: the
   /// estimate replaces blur.psf_sigma_mm and blur.psf_sigma_axial_mm (none when it fails).
   bool estimate_psf = false;

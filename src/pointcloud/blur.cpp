@@ -62,6 +62,7 @@ void BlurParams::validate() const {
   };
   if (!(std::isfinite(psf_sigma_mm) && psf_sigma_mm >= 0)) bad("psf_sigma_mm", psf_sigma_mm, "finite and >= 0");
   if (!std::isfinite(psf_sigma_axial_mm)) bad("psf_sigma_axial_mm", psf_sigma_axial_mm, "finite (< 0: as psf_sigma_mm)");
+  if (!(std::isfinite(slice_thickness_mm) && slice_thickness_mm >= 0)) bad("slice_thickness_mm", slice_thickness_mm, "finite and >= 0");
   if (!(std::isfinite(fit_radius_mm) && fit_radius_mm > 0)) bad("fit_radius_mm", fit_radius_mm, "finite and > 0");
   if (!(compatibility_cos >= -1 && compatibility_cos < 1)) bad("compatibility_cos", compatibility_cos, "in [-1, 1)");
   if (!(std::isfinite(max_shift_mm) && max_shift_mm > 0)) bad("max_shift_mm", max_shift_mm, "finite and > 0");
@@ -76,8 +77,11 @@ BlurResult compensate_blur(const PointCloud& input, const BlurParams& params) {
   rep.psf_sigma_mm = params.psf_sigma_mm;
   const double axial = params.psf_sigma_axial_mm < 0 ? params.psf_sigma_mm : params.psf_sigma_axial_mm;
   rep.psf_sigma_axial_mm = axial;
+  rep.slice_thickness_mm = params.slice_thickness_mm;
+  const double var_axial = axial * axial + params.slice_thickness_mm * params.slice_thickness_mm / 12.0;
+  rep.sigma_axial_total_mm = std::sqrt(var_axial);
   rep.points = input.size();
-  if (params.psf_sigma_mm == 0.0 || input.size() == 0) {
+  if ((params.psf_sigma_mm == 0.0 && var_axial == 0.0) || input.size() == 0) {
     rep.seconds = clock.seconds();
     return res;
   }
@@ -85,7 +89,7 @@ BlurResult compensate_blur(const PointCloud& input, const BlurParams& params) {
   rep.run = true;
   const KdTree tree(input.points);
   const Eigen::Matrix3d cov = Eigen::Vector3d(params.psf_sigma_mm * params.psf_sigma_mm,
-                                              params.psf_sigma_mm * params.psf_sigma_mm, axial * axial).asDiagonal();
+                                              params.psf_sigma_mm * params.psf_sigma_mm, var_axial).asDiagonal();
   std::vector<PointFit> fits(input.size());
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, input.size(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
     for (std::size_t i = r.begin(); i != r.end(); ++i) fits[i] = fit_curvature(input, tree, i, params, cov);
@@ -124,6 +128,11 @@ BlurResult compensate_blur(const PointCloud& input, const BlurParams& params) {
       ++rep.shifts_clamped;
     }
     res.cloud.points[i] = input.points[i] + shift * input.normals[i];
+    // Cap and rim samples close a bone cut by the first or last slice on the cut's plane (a cut,
+    // not an imaged edge): they keep their height, as in the bilateral filter, so that nothing
+    // moves beyond the scanned slab (the optimisation clamps to the cap planes).
+    if (i < input.source.size() && (input.source[i] == PointSource::cap || input.source[i] == PointSource::rim))
+      res.cloud.points[i].z() = input.points[i].z();
     shift_sum += shift;
     rep.max_abs_shift_mm = std::max(rep.max_abs_shift_mm, std::abs(shift));
   }
@@ -139,6 +148,8 @@ nlohmann::json to_json(const BlurReport& r) {
   return {{"run", r.run},
           {"psf_sigma_mm", r.psf_sigma_mm},
           {"psf_sigma_axial_mm", r.psf_sigma_axial_mm},
+          {"slice_thickness_mm", r.slice_thickness_mm},
+          {"sigma_axial_total_mm", r.sigma_axial_total_mm},
           {"points", r.points},
           {"fits_failed", r.fits_failed},
           {"shifts_clamped", r.shifts_clamped},

@@ -32,9 +32,17 @@ struct BlurParams {
   /// Standard deviation along the slice axis (grid k, mm): < 0 (default) means the same as
   /// psf_sigma_mm; else >= 0. CT slices are boxes of the slice thickness w, which adds w²/12.
   double psf_sigma_axial_mm = -1.0;
+  /// Thickness of the slice profile (mm), >= 0: each slice averages the bone over a box of this
+  /// width along the slice axis, which blurs the edge like a Gaussian of variance w²/12 there (to
+  /// first order) on top of the PSF. 0 (default here) = none; pipeline::reconstruct() sets the
+  /// volume's mean slice step (ReconstructParams::slice_profile). The stage runs when either
+  /// variance is above 0.
+  double slice_thickness_mm = 0.0;
   /// Radius of the neighbourhood of the curvature fit (mm), > 0. Default 3.0: the fit needs
   /// neighbours on 5–7 slices of 1 mm; *measured* on the realistic torus, 2.0 left enough noise
-  /// in H to raise the normal error from 4.49° to 4.57°.
+  /// in H to raise the normal error from 4.49° to 4.57°. pipeline::reconstruct() widens it to at
+  /// least 3 in-plane pixels and 1.5 slice steps: with 3 mm, 99 % of the fits failed on headsq's
+  /// 3.2 mm pixels and a third on LIDC2's 1.4 × 1.4 × 2.5 mm voxels.
   double fit_radius_mm = 3.0;
   /// Neighbours whose normal makes more than acos(this) with the point's are left out of the
   /// fit (the other side of a thin plate), in [-1, 1). Default 0.5 (60°).
@@ -48,9 +56,11 @@ struct BlurParams {
 
 /// What compensate_blur() did.
 struct BlurReport {
-  bool run = false;                    ///< psf_sigma_mm > 0
+  bool run = false;                    ///< psf_sigma_mm > 0 or slice_thickness_mm > 0
   double psf_sigma_mm = 0;
-  double psf_sigma_axial_mm = 0;       ///< the axial σ used
+  double psf_sigma_axial_mm = 0;       ///< the PSF's axial σ used
+  double slice_thickness_mm = 0;       ///< the slice profile's box width used
+  double sigma_axial_total_mm = 0;     ///< sqrt(σ_axial² + w²/12): the axial blur compensated
   std::size_t points = 0;
   std::size_t fits_failed = 0;         ///< too few compatible neighbours or ill-conditioned: not moved
   std::size_t shifts_clamped = 0;      ///< |σ² H| above max_shift_mm
@@ -67,12 +77,12 @@ struct BlurResult {
 };
 
 /// Moves every point p_i along its unit outward normal n_i by δ_i = ½ tr(Σ_t II_i) (σ² H_i when
-/// isotropic), Σ = diag(σ², σ², σ_axial²) in the grid frame of the cloud. II_i is the second
+/// isotropic), Σ = diag(σ², σ², σ_axial² + w²/12) in the grid frame of the cloud. II_i is the second
 /// fundamental form at p_i of the height fit (pointcloud/height_fit.h) in the frame of n_i to
 /// the neighbours within fit_radius_mm whose normals are compatible (Gaussian weights of width
 /// fit_radius_mm / 2); δ is averaged with the same weights over that neighbourhood. Every point uses
-/// the input positions (the result does not depend on the order); points in parallel. σ = 0
-/// returns the input.
+/// the input positions (the result does not depend on the order); points in parallel. σ = 0 and
+/// w = 0 return the input.
 /// \pre input.has_normals() (estimate_normals()).
 /// \throws InvalidParameter for bad params; InvalidInput when the input has no normals.
 BlurResult compensate_blur(const PointCloud& input, const BlurParams& params = {});

@@ -3,7 +3,7 @@
 // volume to writing the STL, <= 6 s on 2 cores, peak RSS <= 3 GiB). Not a ctest.
 // Usage: ctmesh_reconstruct_bench [phantom] [headsq] [totalseg] [lidc2] [--size NX NY NZ]
 //        [--shape NAME] [--chan-vese]   (default: phantom totalseg)
-// Per case: read / segment / points / normals / bilateral / carrier / surface (cover, dual,
+// Per case: read / segment / points / normals / bilateral / blur / carrier / surface (cover, dual,
 // optimise) / check / write times, triangles, print-gate result, volume against the carrier
 // (marching cubes of the selected mask), radius ratio min / mean, process CPU time, peak RSS.
 #include "check/check_mesh.h"
@@ -60,10 +60,10 @@ void run_case(const std::string& name, const std::filesystem::path& input, doubl
   std::printf("%s (%d x %d x %d, %s): total %.2f s wall, %.2f s CPU, peak RSS %.0f MiB\n", name.c_str(), vol.grid.nx,
               vol.grid.ny, vol.grid.nz, chan_vese ? "chan-vese" : "threshold", t_total, cpu_seconds() - cpu0,
               peak_rss_mib());
-  std::printf("  read %.2f | segment %.2f | points %.2f | normals %.2f | bilateral %.2f | carrier %.2f | surface %.2f "
+  std::printf("  read %.2f | segment %.2f | points %.2f | normals %.2f | bilateral %.2f | blur %.2f | carrier %.2f | surface %.2f "
               "(cover %.2f, dual %.2f, optimise %.2f) | check %.2f | write %.2f s\n",
               t_read, rep.seconds_segment, rep.seconds_points, rep.seconds_normals, rep.seconds_bilateral,
-              rep.seconds_carrier, rep.seconds_surface, rep.surface.cover.seconds, rep.surface.connectivity.seconds,
+              rep.seconds_blur, rep.seconds_carrier, rep.seconds_surface, rep.surface.cover.seconds, rep.surface.connectivity.seconds,
               rep.surface.optimize.seconds, rep.seconds_check, t_write);
   const auto& q = rep.check.quality;
   std::printf("  points %zu, spheres %zu, triangles %zu (carrier %zu, %.2fx), gate %s", rep.points_filtered,

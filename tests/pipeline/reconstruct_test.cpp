@@ -72,9 +72,11 @@ TEST(BlurredPhantom, PsfCompensationRecoversTheVolume) {
   ReconstructParams p;
   p.segment.threshold = 620.0;
   p.segment.selection = segment::Selection::largest;
-  // 0: no compensation, 1: the phantom's σ given, 2: σ measured from the grey values.
+  // 0: no compensation (neither the PSF nor the slice profile), 1: the phantom's σ given (with
+  // the slice profile, the default), 2: σ measured from the grey values.
   double volume_error[3], mean_signed[3];
   for (int mode = 0; mode < 3; ++mode) {
+    p.slice_profile = mode > 0;
     p.blur.psf_sigma_mm = mode == 1 ? pp.psf_sigma_mm : 0.0;
     p.estimate_psf = mode == 2;
     const ReconstructResult r = run_reconstruction(ph.volume, p);

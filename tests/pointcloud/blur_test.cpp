@@ -56,6 +56,8 @@ TEST(Blur, DefaultsAndValidation) {
   test::expect_invalid_field(bad([](BlurParams& q) { q.compatibility_cos = 1; }), "compatibility_cos");
   test::expect_invalid_field(bad([](BlurParams& q) { q.max_shift_mm = 0; }), "max_shift_mm");
   test::expect_invalid_field(bad([](BlurParams& q) { q.psf_sigma_axial_mm = NAN; }), "psf_sigma_axial_mm");
+  test::expect_invalid_field(bad([](BlurParams& q) { q.slice_thickness_mm = -1; }), "slice_thickness_mm");
+  EXPECT_EQ(p.slice_thickness_mm, 0.0);
 
   PsfEstimateParams e;
   EXPECT_NO_THROW(e.validate());
@@ -134,6 +136,40 @@ TEST(Blur, AxialSigmaActsWhereTheSliceAxisIsTangentAndCurved) {
   const BlurResult q = compensate_blur(cyl, p);
   for (std::size_t i = 0; i < cyl.size(); ++i)
     ASSERT_NEAR((q.cloud.points[i] - cyl.points[i]).dot(cyl.normals[i]), 0.25 / (2 * kR), 0.05 * 0.25 / (2 * kR)) << i;
+}
+
+// The slice profile alone (no PSF): a box of width w along the slice axis acts like an axial
+// variance w²/12, so on the sphere the shift is ½ (w²/12)(1 − nz²)/R: largest at the equator,
+// where the slice axis is a tangent of curvature 1/R, and none at the poles. With a PSF as well
+// the two axial variances add.
+TEST(Blur, SliceProfileAddsTheBoxVarianceAlongTheSliceAxis) {
+  BlurParams p;
+  p.slice_thickness_mm = 1.2;
+  const PointCloud sph = rings(0.5, 0.352, -kR, kR, sphere_r, sphere_nz);
+  const BlurResult r = compensate_blur(sph, p);
+  EXPECT_TRUE(r.report.run);
+  EXPECT_NEAR(r.report.sigma_axial_total_mm, 1.2 / std::sqrt(12.0), 1e-12);
+  const double var = 1.2 * 1.2 / 12;
+  std::size_t equator = 0;
+  for (std::size_t i = 0; i < sph.size(); ++i) {
+    if (std::abs(sph.points[i].z()) > 5.5) continue;  // near the poles: one-sided neighbourhoods
+    const double nz = std::abs(sph.normals[i].z()), shift = (r.cloud.points[i] - sph.points[i]).dot(sph.normals[i]);
+    const double expected = 0.5 * var * (1 - nz * nz) / kR;
+    // 6 % of the equator's shift: the shift is averaged over the 3 mm fit neighbourhood.
+    ASSERT_NEAR(shift, expected, 0.06 * 0.5 * var / kR) << i << " nz " << nz;
+    if (nz < 0.15) ++equator;
+  }
+  EXPECT_GT(equator, 100u);
+  p.psf_sigma_mm = 0.5;
+  p.psf_sigma_axial_mm = 0.6;
+  const BlurResult both = compensate_blur(sph, p);
+  EXPECT_NEAR(both.report.sigma_axial_total_mm, std::sqrt(0.36 + var), 1e-12);
+  for (std::size_t i = 0; i < sph.size(); ++i) {
+    if (std::abs(sph.points[i].z()) > 5.5) continue;
+    const double nz = std::abs(sph.normals[i].z()), shift = (both.cloud.points[i] - sph.points[i]).dot(sph.normals[i]);
+    const double expected = 0.5 * (2 * 0.25 + (0.36 + var - 0.25) * (1 - nz * nz)) / kR;
+    ASSERT_NEAR(shift, expected, 0.06 * expected) << i << " nz " << nz;
+  }
 }
 
 // A volume of a cylinder (radius 8 mm, along the slice axis) blurred analytically with a

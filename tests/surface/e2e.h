@@ -7,6 +7,7 @@
 #include "mc/marching_cubes.h"
 #include "phantom/phantom.h"
 #include "pointcloud/bilateral.h"
+#include "pointcloud/blur.h"
 #include "pointcloud/contours.h"
 #include "pointcloud/normals.h"
 #include "surface/reconstruct_surface.h"
@@ -47,6 +48,12 @@ inline E2eRun run_e2e(const phantom::PhantomParams& pp, const SurfaceParams& sp 
   const pointcloud::NormalResult normals = pointcloud::estimate_normals(contours.cloud, &field);
   r.raw = normals.cloud;
   r.filtered = pointcloud::bilateral_filter(normals.cloud, &field).cloud;
+  // Stage F2 as pipeline::reconstruct() runs it by default: the slice profile (a box of the
+  // slice thickness) and the PSF when the phantom has one.
+  pointcloud::BlurParams bp;
+  bp.psf_sigma_mm = pp.psf_sigma_mm;
+  bp.slice_thickness_mm = r.ph.report.slice_thickness_mm;
+  r.filtered = pointcloud::compensate_blur(r.filtered, bp).cloud;
   r.seconds_points = sw.seconds();
   sw.restart();
   mc::McParams mp;
