@@ -18,6 +18,11 @@ enum class PointSource : std::uint8_t {
   rim = 3,      ///< a wall sample between the first / last slice and its cap (the cut's rim)
 };
 
+/// Cap and rim samples: placed by construction on the plane (and wall) that closes a bone cut by
+/// the first or last slice, not measured from an imaged edge. The point filters keep their
+/// height, so that nothing of the surface moves beyond the scanned slab.
+inline bool is_closing_sample(PointSource s) { return s == PointSource::cap || s == PointSource::rim; }
+
 /// Structure of arrays; every non-empty per-point array has points.size() entries.
 struct PointCloud {
   std::vector<Eigen::Vector3d> points;   ///< positions, mm, grid frame

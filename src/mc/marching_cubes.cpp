@@ -16,6 +16,7 @@
 #include "core/errors.h"
 #include "core/memory.h"
 #include "core/timer.h"
+#include "segment/components.h"
 
 namespace ctmesh::mc {
 namespace {
@@ -571,32 +572,24 @@ McResult marching_cubes_within(const Volume& volume, const Mask& region, int mar
     if (!a[i]) restricted.values[i] = std::min(restricted.values[i], below);
   // Bone of the margin that is not connected to the region (6-connected above the threshold,
   // MC's foreground rule) is another structure's edge, not the region's surface: drop it too.
-  std::vector<std::uint8_t> reached(a.size(), 0);
-  std::vector<std::size_t> queue;
-  const auto above = [&](std::size_t i) { return restricted.values[i] > params.threshold; };
-  for (std::size_t i = 0; i < a.size(); ++i)
-    if (region.labels[i] != 0 && above(i)) {
-      reached[i] = 1;
-      queue.push_back(i);
-    }
-  for (std::size_t q = 0; q < queue.size(); ++q) {
-    const std::size_t i = queue[q];
-    const int x = static_cast<int>(i % stride[1]), y = static_cast<int>((i / stride[1]) % static_cast<std::size_t>(g.ny)),
-              z = static_cast<int>(i / stride[2]);
-    const int c[3] = {x, y, z};
-    for (int axis = 0; axis < 3; ++axis)
-      for (int d = -1; d <= 1; d += 2) {
-        const int t = c[axis] + d;
-        if (t < 0 || t >= n[axis]) continue;
-        const std::size_t j = d < 0 ? i - stride[axis] : i + stride[axis];
-        if (!reached[j] && above(j)) {
-          reached[j] = 1;
-          queue.push_back(j);
+  Mask above;
+  above.grid = g;
+  above.labels.resize(a.size());
+  for (std::size_t i = 0; i < a.size(); ++i) above.labels[i] = restricted.values[i] > params.threshold ? 1 : 0;
+  const segment::Components comp = segment::label_components(above, segment::Connectivity::six);
+  std::vector<std::uint8_t> touches(comp.count() + 1, 0);  // component has a voxel of the region
+  for (int k = 0; k < g.nz; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 0; i < g.nx; ++i)
+        if (region.labels[g.index(i, j, k)] != 0) touches[static_cast<std::size_t>(comp.at(i, j, k))] = 1;
+  touches[0] = 0;
+  for (int k = 0; k < g.nz; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 0; i < g.nx; ++i)
+        if (!touches[static_cast<std::size_t>(comp.at(i, j, k))]) {
+          float& x = restricted.values[g.index(i, j, k)];
+          x = std::min(x, below);
         }
-      }
-  }
-  for (std::size_t i = 0; i < a.size(); ++i)
-    if (!reached[i]) restricted.values[i] = std::min(restricted.values[i], below);
   return marching_cubes(restricted, params);
 }
 

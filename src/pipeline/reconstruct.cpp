@@ -190,11 +190,7 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   rep.seconds_bilateral = clock.seconds();
 
   // F2: compensation of the slice profile and of the scanner's PSF (when given or estimated).
-  pointcloud::BlurParams blur = params.blur;
-  // The curvature fit needs neighbours on a few pixels and slices whatever the grid.
-  blur.fit_radius_mm = std::max({blur.fit_radius_mm, 3.0 * std::max(g.spacing_x_mm, g.spacing_y_mm), 1.5 * g.mean_slice_step_mm()});
-  if (!params.slice_profile) blur.slice_thickness_mm = 0.0;
-  else if (blur.slice_thickness_mm == 0.0) blur.slice_thickness_mm = g.mean_slice_step_mm();
+  pointcloud::BlurParams blur = pointcloud::blur_params_for_grid(params.blur, g, params.slice_profile);
   if (params.estimate_psf) {
     rep.psf_estimate = pointcloud::estimate_psf(volume, filtered, params.psf_estimate);
     rep.psf_estimated = true;

@@ -74,11 +74,9 @@ BilateralResult bilateral_filter(const PointCloud& input, const OrientationField
         clamped.fetch_add(1, std::memory_order_relaxed);
       }
       moved[i] = p + step * ni;
-      // Cap and rim samples lie on the plane that closes a bone cut by the first or last slice
-      // (by construction, not measured): they keep their height, so that nothing of the
-      // surface is pushed beyond the scanned slab (*measured* before: 0.25 mm beyond, the step
+      // Closing samples keep their height (*measured* before: 0.25 mm beyond the slab, the step
       // limit, at the rims).
-      if (cloud.source[i] == PointSource::cap || cloud.source[i] == PointSource::rim) moved[i].z() = p.z();
+      if (is_closing_sample(cloud.source[i])) moved[i].z() = p.z();
     });
     cloud.points.swap(moved);
     // Re-estimate and re-orient the normals from the moved points (§7.2), keeping the sign of

@@ -68,6 +68,15 @@ void BlurParams::validate() const {
   if (!(std::isfinite(max_shift_mm) && max_shift_mm > 0)) bad("max_shift_mm", max_shift_mm, "finite and > 0");
 }
 
+BlurParams blur_params_for_grid(BlurParams params, const Grid& grid, bool slice_profile) {
+  const double step = grid.mean_slice_step_mm();
+  params.fit_radius_mm =
+      std::max({params.fit_radius_mm, 3.0 * std::max(grid.spacing_x_mm, grid.spacing_y_mm), 1.5 * step});
+  if (!slice_profile) params.slice_thickness_mm = 0.0;
+  else if (params.slice_thickness_mm == 0.0) params.slice_thickness_mm = step;
+  return params;
+}
+
 BlurResult compensate_blur(const PointCloud& input, const BlurParams& params) {
   params.validate();
   Stopwatch clock;
@@ -128,11 +137,9 @@ BlurResult compensate_blur(const PointCloud& input, const BlurParams& params) {
       ++rep.shifts_clamped;
     }
     res.cloud.points[i] = input.points[i] + shift * input.normals[i];
-    // Cap and rim samples close a bone cut by the first or last slice on the cut's plane (a cut,
-    // not an imaged edge): they keep their height, as in the bilateral filter, so that nothing
-    // moves beyond the scanned slab (the optimisation clamps to the cap planes).
-    if (i < input.source.size() && (input.source[i] == PointSource::cap || input.source[i] == PointSource::rim))
-      res.cloud.points[i].z() = input.points[i].z();
+    // Closing samples keep their height, as in the bilateral filter (else the optimisation's cap
+    // clamp, derived from the cloud, is lost: vertices 3.6 mm beyond headsq's slab).
+    if (i < input.source.size() && is_closing_sample(input.source[i])) res.cloud.points[i].z() = input.points[i].z();
     shift_sum += shift;
     rep.max_abs_shift_mm = std::max(rep.max_abs_shift_mm, std::abs(shift));
   }

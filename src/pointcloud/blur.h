@@ -54,6 +54,13 @@ struct BlurParams {
   void validate() const;
 };
 
+/// `params` with its grid-dependent parts filled in for a volume on `grid`: fit_radius_mm at
+/// least 3 in-plane pixels and 1.5 mean slice steps (the curvature fit needs neighbours on a few
+/// pixels and slices), and, when `slice_profile` is true and no thickness is given
+/// (slice_thickness_mm == 0), the mean slice step as the slice thickness; `slice_profile` false
+/// sets it to 0. What pipeline::reconstruct() runs.
+BlurParams blur_params_for_grid(BlurParams params, const Grid& grid, bool slice_profile);
+
 /// What compensate_blur() did.
 struct BlurReport {
   bool run = false;                    ///< psf_sigma_mm > 0 or slice_thickness_mm > 0

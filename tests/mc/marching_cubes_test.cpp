@@ -4,6 +4,7 @@
 
 #include <Eigen/Geometry>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <random>
 #include <set>
@@ -60,6 +61,19 @@ Volume make_volume(const Grid& grid, const std::function<float(const Eigen::Vect
     for (int j = 0; j < grid.ny; ++j)
       for (int i = 0; i < grid.nx; ++i) v.values[grid.index(i, j, k)] = f(grid.grid_mm(i, j, k));
   return v;
+}
+
+struct Ball {
+  Eigen::Vector3d centre;
+  double radius_mm;
+};
+/// The union of balls as a signed field (positive inside): max over the balls of r − |p − c|.
+Volume balls_volume(const Grid& grid, const std::vector<Ball>& balls) {
+  return make_volume(grid, [&](const Eigen::Vector3d& p) {
+    double f = -std::numeric_limits<double>::infinity();
+    for (const Ball& b : balls) f = std::max(f, b.radius_mm - (p - b.centre).norm());
+    return float(f);
+  });
 }
 
 /// A grid of spacing (h, h, dz) covering the box [lo, hi] (grid frame, mm), voxel 0 at lo.
@@ -318,9 +332,7 @@ TEST(MarchingCubes, ComponentFilters) {
   // Two balls, radii 3 and 1.5 mm, and a tiny one of radius 0.6 mm.
   const Grid grid = box_grid(Eigen::Vector3d(20, 10, 10), 0.352, 0.5);
   const Eigen::Vector3d a(5, 5, 5), b(12, 5, 5), s(17, 5, 5);
-  const Volume v = make_volume(grid, [&](const Eigen::Vector3d& p) {
-    return float(std::max({3.0 - (p - a).norm(), 1.5 - (p - b).norm(), 0.6 - (p - s).norm()}));
-  });
+  const Volume v = balls_volume(grid, {{a, 3.0}, {b, 1.5}, {s, 0.6}});
   mc::McParams p;
   p.threshold = 0.0;
   const auto all = mc::marching_cubes(v, p);
@@ -346,9 +358,7 @@ TEST(MarchingCubes, WithinARegionKeepsOnlyTheSelectedBoneAtGreyAccuracy) {
   // Two balls; the region marks the voxels of the first one only (as a segmentation would).
   const Grid grid = box_grid(Eigen::Vector3d(20, 10, 10), 0.352, 0.5);
   const Eigen::Vector3d a(5, 5, 5), b(14, 5, 5);
-  const Volume v = make_volume(grid, [&](const Eigen::Vector3d& p) {
-    return float(std::max(3.0 - (p - a).norm(), 2.0 - (p - b).norm()));
-  });
+  const Volume v = balls_volume(grid, {{a, 3.0}, {b, 2.0}});
   Mask region;
   region.grid = grid;
   region.labels.assign(grid.voxel_count(), 0);
@@ -371,9 +381,7 @@ TEST(MarchingCubes, WithinARegionKeepsOnlyTheSelectedBoneAtGreyAccuracy) {
   // Bone within the margin but not connected to the region (a neighbour's edge) is left out:
   // a small ball 1.2 mm from the first one's surface, inside the 2-voxel margin only in part.
   const Eigen::Vector3d d(5, 5, 8.9);
-  const Volume v2 = make_volume(grid, [&](const Eigen::Vector3d& q) {
-    return float(std::max({3.0 - (q - a).norm(), 2.0 - (q - b).norm(), 0.6 - (q - d).norm()}));
-  });
+  const Volume v2 = balls_volume(grid, {{a, 3.0}, {b, 2.0}, {d, 0.6}});
   mc::McParams p2;
   p2.threshold = 0.0;
   const auto plain = mc::marching_cubes(v2, p2);

@@ -172,6 +172,23 @@ TEST(Blur, SliceProfileAddsTheBoxVarianceAlongTheSliceAxis) {
   }
 }
 
+// The grid-dependent parts: the fit covers 3 pixels and 1.5 slice steps on coarse grids, the
+// slice thickness defaults to the mean slice step, a given one is kept, and none without the
+// slice profile.
+TEST(Blur, ParamsForGridWidenTheFitAndTakeTheSliceStep) {
+  const Grid coarse = Grid::uniform(8, 8, 8, 3.2, 3.2, 1.5), fine = Grid::uniform(8, 8, 8, 0.352, 0.352, 1.0);
+  const BlurParams c = blur_params_for_grid({}, coarse, true);
+  EXPECT_DOUBLE_EQ(c.fit_radius_mm, 9.6);
+  EXPECT_DOUBLE_EQ(c.slice_thickness_mm, 1.5);
+  const BlurParams f = blur_params_for_grid({}, fine, true);
+  EXPECT_DOUBLE_EQ(f.fit_radius_mm, 3.0);
+  EXPECT_DOUBLE_EQ(f.slice_thickness_mm, 1.0);
+  BlurParams given;
+  given.slice_thickness_mm = 2.0;
+  EXPECT_DOUBLE_EQ(blur_params_for_grid(given, fine, true).slice_thickness_mm, 2.0);
+  EXPECT_DOUBLE_EQ(blur_params_for_grid(given, fine, false).slice_thickness_mm, 0.0);
+}
+
 // A volume of a cylinder (radius 8 mm, along the slice axis) blurred analytically with a
 // Gaussian of σ (its edge profile is Φ(-(r - R)/σ) to within 0.5 % at this radius), sampled at
 // 0.352 × 0.352 × 1.0 mm; points on the surface with exact normals.

@@ -52,8 +52,7 @@ inline E2eRun run_e2e(const phantom::PhantomParams& pp, const SurfaceParams& sp 
   // slice thickness) and the PSF when the phantom has one.
   pointcloud::BlurParams bp;
   bp.psf_sigma_mm = pp.psf_sigma_mm;
-  bp.slice_thickness_mm = r.ph.report.slice_thickness_mm;
-  r.filtered = pointcloud::compensate_blur(r.filtered, bp).cloud;
+  r.filtered = pointcloud::compensate_blur(r.filtered, pointcloud::blur_params_for_grid(bp, vol.grid, true)).cloud;
   r.seconds_points = sw.seconds();
   sw.restart();
   mc::McParams mp;
