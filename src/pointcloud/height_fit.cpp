@@ -77,4 +77,62 @@ LocalFit fit_height(const PointCloud& cloud, const std::vector<std::size_t>& idx
   return f;
 }
 
+namespace {
+/// |u4| below this times |u| (per mm) is a plane: the sphere's radius would exceed 1e6 mm.
+constexpr double kPlaneRatio = 1e-6;
+}  // namespace
+
+Eigen::Vector3d AlgebraicSphere::project(const Eigen::Vector3d& x) const {
+  const Eigen::Vector3d y = x - origin;
+  if (std::abs(u4) <= kPlaneRatio * u.norm()) return x - (u0 + u.dot(y)) / u.squaredNorm() * u;
+  const Eigen::Vector3d c = -u / (2 * u4);  // centre, relative to origin
+  const double r2 = c.squaredNorm() - u0 / u4;
+  const Eigen::Vector3d d = y - c;
+  const double dn = d.norm();
+  if (!(r2 > 0) || dn < 1e-12) return x;
+  return origin + c + (std::sqrt(r2) / dn) * d;
+}
+
+Eigen::Vector3d AlgebraicSphere::normal_at(const Eigen::Vector3d& x) const {
+  const Eigen::Vector3d g = u + 2 * u4 * (x - origin);
+  return g.norm() > 0 ? Eigen::Vector3d(g.normalized()) : Eigen::Vector3d::UnitZ();
+}
+
+AlgebraicSphere fit_algebraic_sphere(const PointCloud& cloud, const std::vector<std::size_t>& idx,
+                                     const std::vector<double>& w, const Eigen::Vector3d& origin, double scale) {
+  AlgebraicSphere f;
+  f.origin = origin;
+  if (idx.size() < 4 || !(scale > 0)) return f;
+  // In units of `scale` about the origin (conditioning); weighted sums of the closed form.
+  double sw = 0, spn = 0, spp = 0;
+  Eigen::Vector3d sp = Eigen::Vector3d::Zero(), sn = Eigen::Vector3d::Zero();
+  for (std::size_t k = 0; k < idx.size(); ++k) {
+    const Eigen::Vector3d y = (cloud.points[idx[k]] - origin) / scale;
+    const Eigen::Vector3d& n = cloud.normals[idx[k]];
+    sw += w[k];
+    sp += w[k] * y;
+    sn += w[k] * n;
+    spn += w[k] * y.dot(n);
+    spp += w[k] * y.squaredNorm();
+  }
+  if (!(sw > 0)) return f;
+  const double den = spp - sp.squaredNorm() / sw;  // weighted spread of the points, > 0 unless one point
+  if (!(den > 1e-12 * sw)) return f;
+  const double u4 = 0.5 * (spn - sp.dot(sn) / sw) / den;
+  const Eigen::Vector3d u = (sn - 2 * u4 * sp) / sw;
+  const double u0 = -(u.dot(sp) + u4 * spp) / sw;
+  if (!(u.norm() > 1e-9) || !std::isfinite(u0) || !std::isfinite(u4)) return f;
+  // Back to mm: s_mm(y) = s(y / scale) · scale keeps |∇s| ≈ 1.
+  f.u0 = u0 * scale;
+  f.u = u;
+  f.u4 = u4 / scale;
+  // An imaginary sphere (no real zero set): not a surface.
+  if (std::abs(f.u4) > kPlaneRatio * f.u.norm()) {
+    const Eigen::Vector3d c = -f.u / (2 * f.u4);
+    if (!(c.squaredNorm() - f.u0 / f.u4 > 0)) return f;
+  }
+  f.valid = true;
+  return f;
+}
+
 }  // namespace ctmesh::pointcloud

@@ -1,7 +1,7 @@
 #pragma once
 /// \file height_fit.h
-/// Weighted quadratic height fits (moving least squares) of oriented point sets: the local
-/// surface model shared by the blur compensation (stage F2, mean curvature) and the spherical
+/// Weighted quadratic height fits (moving least squares) and algebraic spheres of oriented point
+/// sets: the local surface models shared by the blur compensation (stage F2, mean curvature) and the spherical
 /// cover, its connectivity repair and the optimisation (src/surface: projection, normals).
 
 #include "core/point_cloud.h"
@@ -34,6 +34,30 @@ struct LocalFit {
   /// Largest absolute principal curvature at the origin (1/mm).
   double max_abs_curvature() const;
 };
+
+/// Algebraic sphere s(y) = u0 + u·y + u4·|y|², y = x − origin (mm), fitted to oriented points
+/// with their normals as constraints (Guennebaud & Gross 2007, "Algebraic point set surfaces",
+/// closed form). Unlike a height field it stays a good model where the support wraps around a
+/// thin part (radius near the support's size) and reproduces spheres and planes exactly.
+/// s is scaled so that |∇s| ≈ 1 on the surface; ∇s points outward (like the normals).
+struct AlgebraicSphere {
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
+  Eigen::Vector3d u = Eigen::Vector3d::Zero();  ///< 1
+  double u0 = 0;  ///< mm
+  double u4 = 0;  ///< 1/mm; > 0 where convex seen from outside (curvature 1/radius = 2·u4 on a sphere)
+  bool valid = false;
+
+  /// Nearest point of the fitted sphere (or plane) to x.
+  Eigen::Vector3d project(const Eigen::Vector3d& x) const;
+  /// Unit normal ∇s/|∇s| at x (outward).
+  Eigen::Vector3d normal_at(const Eigen::Vector3d& x) const;
+};
+
+/// Fits the algebraic sphere to points `idx` (their normals) with weights `w` about `origin`;
+/// `scale` ~ support radius (conditioning only). valid = false with fewer than 4 points, a
+/// degenerate support or an imaginary sphere.
+AlgebraicSphere fit_algebraic_sphere(const PointCloud& cloud, const std::vector<std::size_t>& idx,
+                                     const std::vector<double>& w, const Eigen::Vector3d& origin, double scale);
 
 /// Builds a frame with normal n (unit).
 void make_frame(const Eigen::Vector3d& n, Eigen::Vector3d& t1, Eigen::Vector3d& t2);

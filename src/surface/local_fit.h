@@ -18,6 +18,7 @@
 namespace ctmesh::surface::detail {
 
 // The height fit itself is pointcloud's (pointcloud/height_fit.h), shared with stage F2.
+using pointcloud::AlgebraicSphere;
 using pointcloud::fit_height;
 using pointcloud::LocalFit;
 using pointcloud::make_frame;
@@ -41,7 +42,10 @@ class CoverSolver {
 
   /// MLS fit of the `k` nearest cloud points to x whose normals agree with `normal_hint`
   /// (dot > gate); frame normal = weighted mean normal. Used for re-projection.
-  LocalFit fit_near(const Eigen::Vector3d& x, const Eigen::Vector3d& normal_hint, int k) const;
+  /// With `sphere`, also the algebraic sphere on the same points and weights (left invalid when
+  /// the height fit is).
+  LocalFit fit_near(const Eigen::Vector3d& x, const Eigen::Vector3d& normal_hint, int k,
+                    AlgebraicSphere* sphere = nullptr) const;
 
  private:
   double error_of(double q_min, double sum_w) const;

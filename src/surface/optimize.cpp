@@ -106,13 +106,16 @@ class Optimiser {
     std::vector<char> failed(nv, 0);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nv), [&](const tbb::blocked_range<std::size_t>& r) {
       for (std::size_t i = r.begin(); i != r.end(); ++i) {
-        const detail::LocalFit f = solver_.fit_near(pos[i], normals[i], p_.projection_neighbours);
+        detail::AlgebraicSphere sphere;
+        const detail::LocalFit f =
+            solver_.fit_near(pos[i], normals[i], p_.projection_neighbours, p_.project_on_sphere ? &sphere : nullptr);
         if (!f.valid) {
           failed[i] = 1;
           fit_normal_[i] = normals[i];
           continue;
         }
-        const Vec q = f.project(pos[i]);
+        const bool on_sphere = p_.project_on_sphere && sphere.valid;
+        const Vec q = on_sphere ? sphere.project(pos[i]) : f.project(pos[i]);
         // Guard against a fit that would throw the vertex far away (bad support).
         if ((q - pos[i]).norm() > 4 * f.scale || (max_move && (q - pos[i]).norm() > (*max_move)[i])) {
           failed[i] = 1;
@@ -121,7 +124,7 @@ class Optimiser {
         }
         moved[i] = (q - pos[i]).norm();
         pos[i] = q;
-        fit_normal_[i] = f.normal_at(q);
+        fit_normal_[i] = on_sphere ? sphere.normal_at(q) : f.normal_at(q);
         fits_[i] = f;
         kappa_[i] = f.max_abs_curvature();
       }

@@ -274,7 +274,9 @@ Sphere CoverSolver::solve(std::size_t ci, double r_cap_mm, bool* mls_failed) con
   return s;
 }
 
-LocalFit CoverSolver::fit_near(const Eigen::Vector3d& x, const Eigen::Vector3d& hint, int k) const {
+LocalFit CoverSolver::fit_near(const Eigen::Vector3d& x, const Eigen::Vector3d& hint, int k,
+                               AlgebraicSphere* sphere) const {
+  if (sphere) *sphere = AlgebraicSphere{};
   std::vector<std::size_t> idx, sel;
   std::vector<double> d2, w;
   index_.knn(x, static_cast<std::size_t>(k), idx, d2);
@@ -292,7 +294,9 @@ LocalFit CoverSolver::fit_near(const Eigen::Vector3d& x, const Eigen::Vector3d& 
     nm += om * nj;
   }
   if (sel.size() < 6 || nm.norm() < 1e-12) return bad;
-  return fit_height(cloud_, sel, w, x, nm.normalized(), h);
+  LocalFit f = fit_height(cloud_, sel, w, x, nm.normalized(), h);
+  if (sphere && f.valid) *sphere = pointcloud::fit_algebraic_sphere(cloud_, sel, w, x, h);
+  return f;
 }
 
 }  // namespace detail

@@ -1,4 +1,4 @@
-ctmesh_add_test(pointcloud SOURCES pointcloud_test.cpp blur_test.cpp LIBS ctmesh::pointcloud TBB::tbb)
+ctmesh_add_test(pointcloud SOURCES pointcloud_test.cpp blur_test.cpp height_fit_test.cpp LIBS ctmesh::pointcloud TBB::tbb)
 
 # Accuracy benchmark on the analytic phantoms (run by hand; not part of ctest).
 if(TARGET ctmesh_phantom AND TARGET ctmesh_segment)

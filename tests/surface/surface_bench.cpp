@@ -1,13 +1,14 @@
 // ctmesh_surface_bench: measured figures of reconstruct_surface() against the analytic truth
 // for phantom shapes (sphere, torus, vertebra) at 0.352×0.352×{1.0, 0.5} mm, noise 20 HU,
 // random rotation. Not a unit test (a few seconds per case); prints one line per case.
-// Usage: ctmesh_surface_bench [--k N] [--dz MM] [--no-sag] [--t-err X] [shape ...]
+// Usage: ctmesh_surface_bench [--k N] [--dz MM] [--no-sag] [--t-err X] [--seed N] [shape ...]
 //        (default: sphere torus vertebra at dz 1.0 and 0.5)
 #include "e2e.h"
 #include "io/read_volume.h"
 #include "support/test_paths.h"
 #include "check/self_intersections.h"
 
+#include <cstdint>
 #include <nlohmann/json.hpp>
 
 #include <cstdio>
@@ -24,12 +25,14 @@ static int run_bench(int argc, char** argv) {
   std::vector<std::string> shapes;
   SurfaceParams sp;
   std::vector<double> dzs = {1.0, 0.5};
+  std::uint64_t seed = 3;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--k" && i + 1 < argc) sp.optimize.projection_neighbours = std::stoi(argv[++i]);
     else if (a == "--dz" && i + 1 < argc) dzs = {std::stod(argv[++i])};
     else if (a == "--no-sag") sp.optimize.chord_sag_offset = false;
     else if (a == "--t-err" && i + 1 < argc) sp.cover.t_err = std::stod(argv[++i]);
+    else if (a == "--seed" && i + 1 < argc) seed = std::stoull(argv[++i]);
     else shapes.push_back(a);
   }
   if (shapes.size() == 1 && shapes[0] == "headsq") {
@@ -79,7 +82,7 @@ static int run_bench(int argc, char** argv) {
       if (pp.shape == phantom::ShapeKind::sphere) pp.dims.radius_mm = 6.0;
       pp.spacing_mm = {0.352, 0.352, dz};
       pp.noise_hu = 20.0;
-      pp.seed = 3;
+      pp.seed = seed;
       const E2eRun r = run_e2e(pp, sp);
       double ref_a = r.ph.truth.has_closed_form_measures() ? r.ph.truth.exact_area_mm2() : 0.0;
       double ref_v = r.ph.truth.has_closed_form_measures() ? r.ph.truth.exact_volume_mm3() : r.ph.report.exact_volume_mm3;
@@ -115,5 +118,5 @@ static int run_bench(int argc, char** argv) {
 }
 
 int main(int argc, char** argv) {
-  return ctmesh::test::bench_main(argc, argv, "Usage: ctmesh_surface_bench [--k N] [--dz MM] [--no-sag] [--t-err X] [shape ...]\n  reconstruct_surface() against the analytic truth (default: sphere torus vertebra at dz 1.0 and 0.5)", [&] { return run_bench(argc, argv); });
+  return ctmesh::test::bench_main(argc, argv, "Usage: ctmesh_surface_bench [--k N] [--dz MM] [--no-sag] [--t-err X] [--seed N] [shape ...]\n  reconstruct_surface() against the analytic truth (default: sphere torus vertebra at dz 1.0 and 0.5)", [&] { return run_bench(argc, argv); });
 }

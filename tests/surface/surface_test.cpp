@@ -350,6 +350,7 @@ TEST(OptimizeParams, DefaultsAndValidate) {
   EXPECT_EQ(p.rounds_after_split, 2);
   EXPECT_DOUBLE_EQ(p.relax_lambda, 0.5);
   EXPECT_EQ(p.projection_neighbours, 40);
+  EXPECT_TRUE(p.project_on_sphere);
   EXPECT_DOUBLE_EQ(p.flip_max_dihedral_deg, 10.0);
   EXPECT_DOUBLE_EQ(p.triangle_budget_rel, 0.6);
   EXPECT_TRUE(p.chord_sag_offset);

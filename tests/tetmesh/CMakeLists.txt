@@ -1,6 +1,6 @@
 ctmesh_add_test(tetmesh SOURCES tetrahedralize_test.cpp reconstructions_test.cpp tetra_cli_test.cpp
                 LIBS ctmesh::tetmesh ctmesh::check ctmesh::pipeline ctmesh::phantom ctmesh::io ctmesh::exporters
-                COST 1000)  # TetgenOnRealVolumes.Lidc2Chest is the longest test (~15 min under the sanitizers)
+                COST 1000)  # TetgenOnRealVolumes.Lidc2Chest is the longest test (skipped under the sanitizers)
 # The CLI tests run the ctmesh executable.
 if(TARGET ctmesh)
   add_dependencies(ctmesh_tetmesh_tests ctmesh)

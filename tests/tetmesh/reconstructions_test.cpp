@@ -230,6 +230,12 @@ TEST(TetgenOnRealVolumes, TotalsegAbdomen) {
 
 TEST(TetgenOnRealVolumes, Lidc2Chest) {
   CTMESH_REQUIRE_SHARED_DATA("lidc2_chest/lidc2.nrrd");
+#if defined(CTMESH_SANITIZED)
+  // 700 s alone under ASan+UBSan on the 2 cores here (*measured* 2026-12-20), two thirds of the
+  // sanitizer suite's wall time: the Release pass runs it, and the same stages run under the
+  // sanitizers on headsq and TotalSegmentator above.
+  GTEST_SKIP() << "LIDC2 runs in the Release pass only: 700 s under the sanitizers";
+#endif
   real_case("lidc2_chest/lidc2.nrrd", 120.0, "lidc2 chest at 120", [](const pipeline::ReconstructResult& r) {
     expect_genus_of_carrier(r, 35);  // measured: 927 of 953; 928 and 929 at cover seeds 1 and 2 (892 before the topology-keeping repair)
   });
