@@ -70,14 +70,15 @@ struct TruthQuality {
   long euler = 0;
   int genus = -1;
   double dist_mean = 0, dist_rms = 0, dist_max = 0;  ///< vertices and face centroids, mm
-  double normal_rms_deg = 0;
+  double normal_rms_deg = 0;       ///< per face (each face counts once: small faces weigh as much as large ones)
+  double normal_rms_area_deg = 0;  ///< area-weighted, as `ctmesh compare --truth` measures it
   double volume_err = 0, area_err = 0;  ///< relative; NaN when no reference
   double rr_mean = 0, rr_min = 1, rr_above_08 = 0;
   std::size_t triangles = 0;
   std::string str() const {
     std::ostringstream s;
     s << "closed " << closed_oriented << " genus " << genus << " | dist mean " << dist_mean << " rms " << dist_rms
-      << " max " << dist_max << " | normal " << normal_rms_deg << " deg | dV " << 100 * volume_err << " % dA "
+      << " max " << dist_max << " | normal " << normal_rms_deg << " deg (area-weighted " << normal_rms_area_deg << ") | dV " << 100 * volume_err << " % dA "
       << 100 * area_err << " % | rr " << rr_mean << " min " << rr_min << " >0.8 " << rr_above_08 << " | tris "
       << triangles;
     return s.str();
@@ -112,7 +113,7 @@ inline TruthQuality truth_quality(const TriangleMesh& m, const Grid& grid, const
   const double sgn = grid.axes.determinant() < 0 ? -1.0 : 1.0;
   std::vector<Eigen::Vector3d> p(m.vertices.size());
   for (std::size_t i = 0; i < p.size(); ++i) p[i] = grid.to_lps(m.vertices[i]);
-  double s = 0, s2 = 0, n2 = 0, vol = 0, area = 0;
+  double s = 0, s2 = 0, n2 = 0, n2a = 0, vol = 0, area = 0;
   std::size_t n = 0, good = 0;
   auto add = [&](const Eigen::Vector3d& x) {
     const double d = std::abs(shape.signed_distance_mm(x));
@@ -133,6 +134,7 @@ inline TruthQuality truth_quality(const TriangleMesh& m, const Grid& grid, const
     const double ang = std::acos(std::clamp(nf.normalized().dot(shape.normal(shape.closest_point(cen))), -1.0, 1.0)) * 180 /
                        3.14159265358979323846;
     n2 += ang * ang;
+    n2a += 0.5 * nf.norm() * ang * ang;
     const double rr = rr_of(a, b, c);
     q.rr_mean += rr;
     q.rr_min = std::min(q.rr_min, rr);
@@ -142,6 +144,7 @@ inline TruthQuality truth_quality(const TriangleMesh& m, const Grid& grid, const
   q.dist_mean = s / static_cast<double>(std::max<std::size_t>(n, 1));
   q.dist_rms = std::sqrt(s2 / static_cast<double>(std::max<std::size_t>(n, 1)));
   q.normal_rms_deg = std::sqrt(n2 / nf);
+  q.normal_rms_area_deg = area > 0 ? std::sqrt(n2a / area) : 0.0;
   q.volume_err = ref_volume_mm3 > 0 ? vol / ref_volume_mm3 - 1 : std::nan("");
   q.area_err = ref_area_mm2 > 0 ? area / ref_area_mm2 - 1 : std::nan("");
   q.rr_mean /= nf;

@@ -73,7 +73,7 @@ static int run_bench(int argc, char** argv) {
     return 0;
   }
   if (shapes.empty()) shapes = {"sphere", "torus", "vertebra"};
-  std::printf("| shape | dz mm | closed | genus (truth) | mean mm | RMS mm | max mm | normal RMS deg | dV %% | dA %% | rr mean | rr min | rr>0.8 | tris | MC tris | ratio | points s | MC s | surface s |\n");
+  std::printf("| shape | dz mm | closed | genus (truth) | mean mm | RMS mm | max mm | normal RMS deg per face / area-weighted | dV %% | dA %% | rr mean | rr min | rr>0.8 | tris | MC tris | ratio | points s | MC s | surface s |\n");
   std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (const auto& name : shapes) {
     for (double dz : dzs) {
@@ -92,9 +92,9 @@ static int run_bench(int argc, char** argv) {
         ref_v = sm.volume_extrapolated_mm3;
       }
       const TruthQuality q = truth_quality(r.result.mesh, r.ph.volume.grid, r.ph.truth, ref_v, ref_a);
-      std::printf("| %s | %.1f | %s | %d (%d) | %.4f | %.4f | %.3f | %.2f | %+.3f | %+.3f | %.3f | %.3f | %.3f | %zu | %zu | %.2f | %.2f | %.2f | %.2f |\n",
+      std::printf("| %s | %.1f | %s | %d (%d) | %.4f | %.4f | %.3f | %.2f / %.2f | %+.3f | %+.3f | %.3f | %.3f | %.3f | %zu | %zu | %.2f | %.2f | %.2f | %.2f |\n",
                   name.c_str(), dz, q.closed_oriented ? "yes" : "NO", q.genus, r.ph.truth.genus(), q.dist_mean,
-                  q.dist_rms, q.dist_max, q.normal_rms_deg, 100 * q.volume_err, 100 * q.area_err, q.rr_mean,
+                  q.dist_rms, q.dist_max, q.normal_rms_deg, q.normal_rms_area_deg, 100 * q.volume_err, 100 * q.area_err, q.rr_mean,
                   q.rr_min, q.rr_above_08, q.triangles, r.carrier.triangles.size(),
                   static_cast<double>(q.triangles) / static_cast<double>(r.carrier.triangles.size()), r.seconds_points,
                   r.seconds_mc, r.seconds_surface);
