@@ -35,6 +35,7 @@ void OptimizeParams::validate() const {
   if (untangle_rounds < 0) fail("untangle_rounds", untangle_rounds, "[0, inf)");
   if (untangle_patience < 1) fail("untangle_patience", untangle_patience, "[1, inf)");
   if (sag_iterations < 1) fail("sag_iterations", sag_iterations, "[1, inf)");
+  if (!(cap_flip_radius_ratio >= 0 && cap_flip_radius_ratio < 1)) fail("cap_flip_radius_ratio", cap_flip_radius_ratio, "[0, 1)");
 }
 
 namespace {
@@ -481,6 +482,7 @@ class Optimiser {
     std::vector<std::uint8_t> changed(m_.n_faces(), 0);  // faces moved or flipped since the last test
     std::size_t fewest = std::numeric_limits<std::size_t>::max();
     int fewest_round = 0;
+    if (p_.cap_flip_radius_ratio > 0) rep_.cap_flips = sliver_flips(p_.cap_flip_radius_ratio, &changed);
     for (int round = 0; round <= p_.untangle_rounds; ++round) {
       rep_.sliver_flips += sliver_flips(0.05, &changed);
       // From the second round on, only the smoothed 1-rings and the flips have changed.
@@ -599,6 +601,7 @@ nlohmann::json to_json(const OptimizeReport& r) {
                         {"self_intersections_left", r.self_intersections_left},
                         {"untangle_rounds", r.untangle_rounds},
                         {"sliver_flips", r.sliver_flips},
+                        {"cap_flips", r.cap_flips},
                         {"self_intersections_dual", r.self_intersections_dual},
                         {"guard_tests", r.guard_tests},
                         {"guard_reverts", r.guard_reverts},

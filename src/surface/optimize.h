@@ -64,6 +64,12 @@ struct OptimizeParams {
   /// from round 70 on (it stops at 98, genus 227). LIDC2's count rises and falls; it stops at
   /// round 49 with 214 pairs (genus 925, optimisation 14.6 s).
   int untangle_patience = 30;
+  /// Before the untangling, the longest edge of every face with a radius ratio below this is
+  /// flipped where the smaller ratio of the edge's two faces grows and both keep their
+  /// orientation (caps: one angle near 180°, left by the sag offset and the relaxation near thin
+  /// parts), in [0, 1). The untangling then tests the flipped faces too. Default 0.3 (the
+  /// issue's minimum); 0 switches it off.
+  double cap_flip_radius_ratio = 0.3;
 
   /// \throws InvalidParameter naming the first field outside its range.
   void validate() const;
@@ -87,6 +93,7 @@ struct OptimizeReport {
   /// changed since the last one (check::intersecting_pairs_near(); same pairs as a whole test).
   std::size_t local_intersection_tests = 0;
   std::size_t sliver_flips = 0;              ///< flips of faces with radius ratio < 0.05 during untangling
+  std::size_t cap_flips = 0;                 ///< flips of faces below cap_flip_radius_ratio before it
   double seconds = 0.0;
 };
 

@@ -5,6 +5,7 @@
 
 #include "analytic.h"
 #include "e2e.h"
+#include "check/measures.h"
 #include "check/self_intersections.h"
 #include "core/errors.h"
 
@@ -367,6 +368,10 @@ TEST(OptimizeParams, DefaultsAndValidate) {
   OptimizeParams g;
   g.sag_iterations = 0;
   EXPECT_THROW(g.validate(), InvalidParameter);
+  EXPECT_DOUBLE_EQ(p.cap_flip_radius_ratio, 0.3);
+  OptimizeParams cf;
+  cf.cap_flip_radius_ratio = 1.0;
+  EXPECT_THROW(cf.validate(), InvalidParameter);
   SurfaceParams s;
   s.optimize.split_passes = 0;
   EXPECT_THROW(s.validate(), InvalidParameter);
@@ -402,6 +407,44 @@ TEST(OptimizeSurface, ChordSagOffsetKeepsTheVolumeOfACoarseMesh) {
   EXPECT_LT(std::abs(with), 0.15 * std::abs(without)) << "without " << without << " with " << with;
   EXPECT_EQ(off0, 0.0);
   EXPECT_GT(off1, 0.0);
+}
+
+TEST(OptimizeSurface, CapFlipsRaiseTheSmallestRadiusRatio) {
+  // An icosphere on a sphere cloud with one vertex pushed (on the sphere) to near the middle of
+  // the opposite edge of one of its faces: that face becomes a cap (an angle near 180°). With
+  // no relaxation, splits or sag, only the cap flips before the untangling can repair it.
+  const double radius = 8.0;
+  const PointCloud pc = ellipsoid_cloud(radius, radius, radius, 0.2, 5);
+  TriangleMesh m = icosphere(radius, 3);
+  const auto& f = m.triangles[0];
+  const Eigen::Vector3d mid = 0.5 * (m.vertices[static_cast<std::size_t>(f[1])] + m.vertices[static_cast<std::size_t>(f[2])]);
+  Eigen::Vector3d& a = m.vertices[static_cast<std::size_t>(f[0])];
+  a = radius * (mid + 0.12 * (a - mid)).normalized();
+  auto min_rr = [](const TriangleMesh& t) {
+    double r = 1;
+    for (const auto& g : t.triangles)
+      r = std::min(r, check::radius_ratio(t.vertices[static_cast<std::size_t>(g[0])], t.vertices[static_cast<std::size_t>(g[1])],
+                                          t.vertices[static_cast<std::size_t>(g[2])]));
+    return r;
+  };
+  const double before = min_rr(m);
+  auto run = [&](double cap_rr) {
+    OptimizeParams p;
+    p.rounds_before_split = p.rounds_after_split = 0;
+    p.triangle_budget_rel = 0;
+    p.chord_sag_offset = false;
+    p.cap_flip_radius_ratio = cap_rr;
+    return optimize_surface(m, pc, m.triangles.size(), p);
+  };
+  const OptimizeResult off = run(0.0), on = run(0.3);
+  EXPECT_TRUE(topology(on.mesh).closed_oriented);
+  EXPECT_EQ(topology(on.mesh).euler, 2);
+  EXPECT_EQ(off.report.cap_flips, 0u);
+  EXPECT_GT(on.report.cap_flips, 0u);
+  EXPECT_NEAR(min_rr(off.mesh), before, 1e-12);
+  EXPECT_LT(before, 0.2);
+  EXPECT_GT(min_rr(on.mesh), 0.3) << "before " << before;
+  EXPECT_EQ(on.report.self_intersections_left, 0u);
 }
 
 TEST(ReconstructSurface, SphereQualityAndDeterminism) {
