@@ -43,9 +43,9 @@ class CoverSolver {
   /// MLS fit of the `k` nearest cloud points to x whose normals agree with `normal_hint`
   /// (dot > gate); frame normal = weighted mean normal. Used for re-projection.
   /// With `sphere`, also the algebraic sphere on the same points and weights (left invalid when
-  /// the height fit is).
+  /// the height fit is). With `nearest_mm`, the distance from x to its nearest cloud point.
   LocalFit fit_near(const Eigen::Vector3d& x, const Eigen::Vector3d& normal_hint, int k,
-                    AlgebraicSphere* sphere = nullptr) const;
+                    AlgebraicSphere* sphere = nullptr, double* nearest_mm = nullptr) const;
 
  private:
   double error_of(double q_min, double sum_w) const;

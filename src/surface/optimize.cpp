@@ -35,6 +35,7 @@ void OptimizeParams::validate() const {
   if (untangle_rounds < 0) fail("untangle_rounds", untangle_rounds, "[0, inf)");
   if (untangle_patience < 1) fail("untangle_patience", untangle_patience, "[1, inf)");
   if (sag_iterations < 1) fail("sag_iterations", sag_iterations, "[1, inf)");
+  if (!(off_data_spacings >= 0)) fail("off_data_spacings", off_data_spacings, "[0, inf]");
   if (!(cap_flip_radius_ratio >= 0 && cap_flip_radius_ratio < 1)) fail("cap_flip_radius_ratio", cap_flip_radius_ratio, "[0, 1)");
 }
 
@@ -105,12 +106,16 @@ class Optimiser {
     fits_.assign(nv, detail::LocalFit{});
     std::vector<double> moved(nv, 0.0);
     std::vector<char> failed(nv, 0);
+    off_data_.assign(nv, 0);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nv), [&](const tbb::blocked_range<std::size_t>& r) {
       for (std::size_t i = r.begin(); i != r.end(); ++i) {
         detail::AlgebraicSphere sphere;
-        const detail::LocalFit f =
-            solver_.fit_near(pos[i], normals[i], p_.projection_neighbours, p_.project_on_sphere ? &sphere : nullptr);
-        if (!f.valid) {
+        double nearest_mm = 0;
+        const detail::LocalFit f = solver_.fit_near(pos[i], normals[i], p_.projection_neighbours,
+                                                    p_.project_on_sphere ? &sphere : nullptr, &nearest_mm);
+        const bool off_data = p_.off_data_spacings > 0 && nearest_mm > p_.off_data_spacings * solver_.mean_spacing_mm();
+        off_data_[i] = off_data ? 1 : 0;
+        if (!f.valid || off_data) {
           failed[i] = 1;
           fit_normal_[i] = normals[i];
           continue;
@@ -155,7 +160,7 @@ class Optimiser {
   void relax() {
     const std::vector<Vec> n = vertex_normals();
     const std::vector<Vec> old = positions();
-    std::vector<Vec> pos(old.size());
+    std::vector<Vec> pos(old.size()), centroid(old);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, old.size()), [&](const tbb::blocked_range<std::size_t>& r) {
       for (std::size_t i = r.begin(); i != r.end(); ++i) {
         const HalfedgeMesh::VertexHandle vh(static_cast<int>(i));
@@ -171,9 +176,19 @@ class Optimiser {
         }
         const Vec d = c / k - old[i];
         pos[i] = old[i] + p_.relax_lambda * (d - d.dot(n[i]) * n[i]);
+        centroid[i] = c / k;
       }
     });
     project_all(pos, n, true, &half_mean_edges(old));
+    // No cloud point near the vertex (a spike or a sheet the cover or the relaxation left off the
+    // data): no fit to follow, so it takes its 1-ring's centroid (a full Laplacian step).
+    std::size_t off = 0;
+    for (std::size_t i = 0; i < pos.size(); ++i)
+      if (off_data_[i]) {
+        pos[i] = centroid[i];
+        ++off;
+      }
+    rep_.off_data_vertices = off;
     set_positions(pos);
     guard(old);
   }
@@ -531,6 +546,7 @@ class Optimiser {
   const OptimizeParams& p_;
   OptimizeReport& rep_;
   std::vector<double> kappa_, limit_;
+  std::vector<char> off_data_;  ///< per vertex, last re-projection: no cloud point near it (off_data_spacings)
   bool guard_on_ = false;
   std::vector<std::pair<int, int>> known_pairs_;  ///< intersecting face pairs at the last guard test
   std::vector<Vec> fit_normal_;
@@ -602,6 +618,7 @@ nlohmann::json to_json(const OptimizeReport& r) {
                         {"untangle_rounds", r.untangle_rounds},
                         {"sliver_flips", r.sliver_flips},
                         {"cap_flips", r.cap_flips},
+                        {"off_data_vertices", r.off_data_vertices},
                         {"self_intersections_dual", r.self_intersections_dual},
                         {"guard_tests", r.guard_tests},
                         {"guard_reverts", r.guard_reverts},

@@ -32,6 +32,14 @@ struct OptimizeParams {
   /// for the chord sag the vertebra got worse (5.94°, volume +0.41 %): on a cylinder the
   /// sphere bends along the axis too.
   bool project_on_sphere = true;
+  /// A vertex whose nearest cloud point is farther than this many mean point spacings has no
+  /// data to follow: its re-projection is not applied, and in the relaxation it takes its
+  /// 1-ring's centroid (a full Laplacian step), so that spikes and sheets that the cover or the
+  /// relaxation left off the data are pulled back in. >= 0, 0 = off. Default 3. *Measured*
+  /// (LIDC2 at 120, d(S→MC)): max 6.7 → 2.8 mm, vertices farther than 2 mm 19 → 4 (a 6 mm
+  /// finger of 4 vertices, and a spike from the cover 5.9 mm above the bone); the phantoms do
+  /// not change (no vertex that far from its points).
+  double off_data_spacings = 3.0;
   /// Edge flips only between faces whose normals differ by less than this, degrees, in (0, 180]. Default 10.
   double flip_max_dihedral_deg = 10.0;
   /// Triangle budget as a fraction of the carrier's triangle count, >= 0 (0: no splits). Default 0.6.
@@ -94,6 +102,7 @@ struct OptimizeReport {
   std::size_t local_intersection_tests = 0;
   std::size_t sliver_flips = 0;              ///< flips of faces with radius ratio < 0.05 during untangling
   std::size_t cap_flips = 0;                 ///< flips of faces below cap_flip_radius_ratio before it
+  std::size_t off_data_vertices = 0;         ///< vertices off the data (off_data_spacings) in the last relaxation
   double seconds = 0.0;
 };
 

@@ -372,6 +372,10 @@ TEST(OptimizeParams, DefaultsAndValidate) {
   OptimizeParams cf;
   cf.cap_flip_radius_ratio = 1.0;
   EXPECT_THROW(cf.validate(), InvalidParameter);
+  EXPECT_DOUBLE_EQ(p.off_data_spacings, 3.0);
+  OptimizeParams od;
+  od.off_data_spacings = -1;
+  EXPECT_THROW(od.validate(), InvalidParameter);
   SurfaceParams s;
   s.optimize.split_passes = 0;
   EXPECT_THROW(s.validate(), InvalidParameter);
@@ -445,6 +449,31 @@ TEST(OptimizeSurface, CapFlipsRaiseTheSmallestRadiusRatio) {
   EXPECT_LT(before, 0.2);
   EXPECT_GT(min_rr(on.mesh), 0.3) << "before " << before;
   EXPECT_EQ(on.report.self_intersections_left, 0u);
+}
+
+TEST(OptimizeSurface, VerticesOffTheDataArePulledBackIn) {
+  // One vertex of an icosphere on a sphere cloud lifted 3 mm out (a spike, as the cover left one
+  // 5.9 mm above the bone on LIDC2): its re-projection is refused (the move exceeds the limit),
+  // so without the off-data rule it stays out; with it the relaxation takes it back.
+  const double radius = 8.0;
+  const PointCloud pc = ellipsoid_cloud(radius, radius, radius, 0.2, 5);
+  TriangleMesh m = icosphere(radius, 3);
+  Eigen::Vector3d& a = m.vertices[0];
+  a *= (radius + 3.0) / a.norm();
+  auto run = [&](double spacings) {
+    OptimizeParams p;
+    p.rounds_before_split = 4;
+    p.rounds_after_split = 0;
+    p.triangle_budget_rel = 0;
+    p.chord_sag_offset = false;
+    p.off_data_spacings = spacings;
+    return optimize_surface(m, pc, m.triangles.size(), p);
+  };
+  const OptimizeResult off = run(0.0), on = run(3.0);
+  EXPECT_GT(off.mesh.vertices[0].norm() - radius, 1.0);
+  EXPECT_LT(std::abs(on.mesh.vertices[0].norm() - radius), 0.1) << on.mesh.vertices[0].norm();
+  EXPECT_EQ(off.report.off_data_vertices, 0u);
+  EXPECT_TRUE(topology(on.mesh).closed_oriented);
 }
 
 TEST(ReconstructSurface, SphereQualityAndDeterminism) {
