@@ -43,9 +43,13 @@ class CoverSolver {
   /// MLS fit of the `k` nearest cloud points to x whose normals agree with `normal_hint`
   /// (dot > gate); frame normal = weighted mean normal. Used for re-projection.
   /// With `sphere`, also the algebraic sphere on the same points and weights (left invalid when
-  /// the height fit is). With `nearest_mm`, the distance from x to its nearest cloud point.
+  /// the height fit is). With `nearest`, x's nearest cloud point (distance, index).
+  struct Nearest {
+    double distance_mm = std::numeric_limits<double>::infinity();
+    std::size_t index = 0;
+  };
   LocalFit fit_near(const Eigen::Vector3d& x, const Eigen::Vector3d& normal_hint, int k,
-                    AlgebraicSphere* sphere = nullptr, double* nearest_mm = nullptr) const;
+                    AlgebraicSphere* sphere = nullptr, Nearest* nearest = nullptr) const;
 
  private:
   double error_of(double q_min, double sum_w) const;

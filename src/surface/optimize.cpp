@@ -110,10 +110,14 @@ class Optimiser {
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nv), [&](const tbb::blocked_range<std::size_t>& r) {
       for (std::size_t i = r.begin(); i != r.end(); ++i) {
         detail::AlgebraicSphere sphere;
-        double nearest_mm = 0;
+        detail::CoverSolver::Nearest nearest;
         const detail::LocalFit f = solver_.fit_near(pos[i], normals[i], p_.projection_neighbours,
-                                                    p_.project_on_sphere ? &sphere : nullptr, &nearest_mm);
-        const bool off_data = p_.off_data_spacings > 0 && nearest_mm > p_.off_data_spacings * solver_.mean_spacing_mm();
+                                                    p_.project_on_sphere ? &sphere : nullptr, &nearest);
+        // Cap and rim samples are strided (sample_stride_px): sparse by design, not off the data.
+        const bool off_data = p_.off_data_spacings > 0 &&
+                              nearest.distance_mm > p_.off_data_spacings * solver_.mean_spacing_mm() &&
+                              !(nearest.index < solver_.cloud().source.size() &&
+                                is_closing_sample(solver_.cloud().source[nearest.index]));
         off_data_[i] = off_data ? 1 : 0;
         if (!f.valid || off_data) {
           failed[i] = 1;

@@ -35,7 +35,9 @@ struct OptimizeParams {
   /// A vertex whose nearest cloud point is farther than this many mean point spacings has no
   /// data to follow: its re-projection is not applied, and in the relaxation it takes its
   /// 1-ring's centroid (a full Laplacian step), so that spikes and sheets that the cover or the
-  /// relaxation left off the data are pulled back in. >= 0, 0 = off. Default 3. *Measured*
+  /// relaxation left off the data are pulled back in. Not where the nearest point is a cap or
+  /// rim sample (strided, sparse by design: on headsq's 3.2 mm pixels 52 vertices of the caps
+  /// would count, and the volume moved by −0.13 %). >= 0, 0 = off. Default 3. *Measured*
   /// (LIDC2 at 120, d(S→MC)): max 6.7 → 2.8 mm, vertices farther than 2 mm 19 → 4 (a 6 mm
   /// finger of 4 vertices, and a spike from the cover 5.9 mm above the bone); the phantoms do
   /// not change (no vertex that far from its points).

@@ -275,16 +275,16 @@ Sphere CoverSolver::solve(std::size_t ci, double r_cap_mm, bool* mls_failed) con
 }
 
 LocalFit CoverSolver::fit_near(const Eigen::Vector3d& x, const Eigen::Vector3d& hint, int k,
-                               AlgebraicSphere* sphere, double* nearest_mm) const {
+                               AlgebraicSphere* sphere, Nearest* nearest) const {
   if (sphere) *sphere = AlgebraicSphere{};
-  if (nearest_mm) *nearest_mm = std::numeric_limits<double>::infinity();
+  if (nearest) *nearest = Nearest{};
   std::vector<std::size_t> idx, sel;
   std::vector<double> d2, w;
   index_.knn(x, static_cast<std::size_t>(k), idx, d2);
   LocalFit bad;
   if (idx.empty()) return bad;
   const double h = std::max(std::sqrt(d2.back()), 1e-9);
-  if (nearest_mm) *nearest_mm = std::sqrt(d2.front());
+  if (nearest) *nearest = Nearest{std::sqrt(d2.front()), idx.front()};
   const double inv = 1.0 / (2 * (0.5 * h) * (0.5 * h));
   Eigen::Vector3d nm = Eigen::Vector3d::Zero();
   for (std::size_t j = 0; j < idx.size(); ++j) {
