@@ -77,9 +77,13 @@ struct OptimizeParams {
   /// Before the untangling, the longest edge of every face with a radius ratio below this is
   /// flipped where the smaller ratio of the edge's two faces grows and both keep their
   /// orientation (caps: one angle near 180°, left by the sag offset and the relaxation near thin
-  /// parts), in [0, 1). The untangling then tests the flipped faces too. Default 0.3 (the
-  /// issue's minimum); 0 switches it off.
-  double cap_flip_radius_ratio = 0.3;
+  /// parts), in [0, 1). The untangling then tests the flipped faces too. 0 switches it off.
+  /// Default 0.35, a margin over the minimum of 0.30. *Measured* (ρ min): vertebra
+  /// phantom at 1 mm, seeds 1 / 3 / 6, none 0.344 / 0.358 / 0.315 in the pipeline (0.22 and
+  /// 0.16 at seeds 2 and 6 of the surface bench); 0.3: 0.344 / 0.358 / 0.315 (bench 0.44, 0.38),
+  /// realistic vertebra with a measured PSF 0.300; 0.35: 0.373 / 0.358 / 0.421, realistic 0.399.
+  /// Distances and normals do not change.
+  double cap_flip_radius_ratio = 0.35;
 
   /// \throws InvalidParameter naming the first field outside its range.
   void validate() const;

@@ -368,7 +368,7 @@ TEST(OptimizeParams, DefaultsAndValidate) {
   OptimizeParams g;
   g.sag_iterations = 0;
   EXPECT_THROW(g.validate(), InvalidParameter);
-  EXPECT_DOUBLE_EQ(p.cap_flip_radius_ratio, 0.3);
+  EXPECT_DOUBLE_EQ(p.cap_flip_radius_ratio, 0.35);
   OptimizeParams cf;
   cf.cap_flip_radius_ratio = 1.0;
   EXPECT_THROW(cf.validate(), InvalidParameter);
