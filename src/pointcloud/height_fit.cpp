@@ -80,13 +80,22 @@ LocalFit fit_height(const PointCloud& cloud, const std::vector<std::size_t>& idx
 namespace {
 /// |u4| below this times |u| (per mm) is a plane: the sphere's radius would exceed 1e6 mm.
 constexpr double kPlaneRatio = 1e-6;
+
+bool is_plane(const AlgebraicSphere& s) { return std::abs(s.u4) <= kPlaneRatio * s.u.norm(); }
+
+/// Centre (relative to the origin) and squared radius of a sphere that is not a plane; the
+/// squared radius is <= 0 for an imaginary sphere (no real zero set).
+double squared_radius(const AlgebraicSphere& s, Eigen::Vector3d& centre) {
+  centre = -s.u / (2 * s.u4);
+  return centre.squaredNorm() - s.u0 / s.u4;
+}
 }  // namespace
 
 Eigen::Vector3d AlgebraicSphere::project(const Eigen::Vector3d& x) const {
   const Eigen::Vector3d y = x - origin;
-  if (std::abs(u4) <= kPlaneRatio * u.norm()) return x - (u0 + u.dot(y)) / u.squaredNorm() * u;
-  const Eigen::Vector3d c = -u / (2 * u4);  // centre, relative to origin
-  const double r2 = c.squaredNorm() - u0 / u4;
+  if (is_plane(*this)) return x - (u0 + u.dot(y)) / u.squaredNorm() * u;
+  Eigen::Vector3d c;
+  const double r2 = squared_radius(*this, c);
   const Eigen::Vector3d d = y - c;
   const double dn = d.norm();
   if (!(r2 > 0) || dn < 1e-12) return x;
@@ -126,12 +135,9 @@ AlgebraicSphere fit_algebraic_sphere(const PointCloud& cloud, const std::vector<
   f.u0 = u0 * scale;
   f.u = u;
   f.u4 = u4 / scale;
-  // An imaginary sphere (no real zero set): not a surface.
-  if (std::abs(f.u4) > kPlaneRatio * f.u.norm()) {
-    const Eigen::Vector3d c = -f.u / (2 * f.u4);
-    if (!(c.squaredNorm() - f.u0 / f.u4 > 0)) return f;
-  }
-  f.valid = true;
+  // An imaginary sphere (no real zero set) is not a surface.
+  Eigen::Vector3d c;
+  f.valid = is_plane(f) || squared_radius(f, c) > 0;
   return f;
 }
 

@@ -40,14 +40,16 @@ class CoverSolver {
   Sphere solve(std::size_t centre_index, double r_cap_mm = std::numeric_limits<double>::infinity(),
                bool* mls_failed = nullptr) const;
 
-  /// MLS fit of the `k` nearest cloud points to x whose normals agree with `normal_hint`
-  /// (dot > gate); frame normal = weighted mean normal. Used for re-projection.
-  /// With `sphere`, also the algebraic sphere on the same points and weights (left invalid when
-  /// the height fit is). With `nearest`, x's nearest cloud point (distance, index).
+  /// A query point's nearest cloud point.
   struct Nearest {
     double distance_mm = std::numeric_limits<double>::infinity();
     std::size_t index = 0;
   };
+
+  /// MLS fit of the `k` nearest cloud points to x whose normals agree with `normal_hint`
+  /// (dot > gate); frame normal = weighted mean normal. Used for re-projection.
+  /// With `sphere`, also the algebraic sphere on the same points and weights (left invalid when
+  /// the height fit is). With `nearest`, x's nearest cloud point.
   LocalFit fit_near(const Eigen::Vector3d& x, const Eigen::Vector3d& normal_hint, int k,
                     AlgebraicSphere* sphere = nullptr, Nearest* nearest = nullptr) const;
 

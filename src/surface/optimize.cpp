@@ -113,13 +113,8 @@ class Optimiser {
         detail::CoverSolver::Nearest nearest;
         const detail::LocalFit f = solver_.fit_near(pos[i], normals[i], p_.projection_neighbours,
                                                     p_.project_on_sphere ? &sphere : nullptr, &nearest);
-        // Cap and rim samples are strided (sample_stride_px): sparse by design, not off the data.
-        const bool off_data = p_.off_data_spacings > 0 &&
-                              nearest.distance_mm > p_.off_data_spacings * solver_.mean_spacing_mm() &&
-                              !(nearest.index < solver_.cloud().source.size() &&
-                                is_closing_sample(solver_.cloud().source[nearest.index]));
-        off_data_[i] = off_data ? 1 : 0;
-        if (!f.valid || off_data) {
+        off_data_[i] = is_off_data(nearest) ? 1 : 0;
+        if (!f.valid || off_data_[i]) {
           failed[i] = 1;
           fit_normal_[i] = normals[i];
           continue;
@@ -149,6 +144,15 @@ class Optimiser {
       rep_.mean_projection_mm = nv ? s / static_cast<double>(nv) : 0.0;
       rep_.projection_failures = nf;
     }
+  }
+
+  /// No cloud point within off_data_spacings mean spacings. Cap and rim samples are strided
+  /// (sample_stride_px), sparse by design: a vertex nearest to one is not off the data.
+  bool is_off_data(const detail::CoverSolver::Nearest& nearest) const {
+    if (!(p_.off_data_spacings > 0) || nearest.distance_mm <= p_.off_data_spacings * solver_.mean_spacing_mm())
+      return false;
+    const PointCloud& cl = solver_.cloud();
+    return !(nearest.index < cl.source.size() && is_closing_sample(cl.source[nearest.index]));
   }
 
   std::vector<Vec> positions() const {

@@ -8,9 +8,9 @@
 #include "support/test_paths.h"
 #include "check/self_intersections.h"
 
-#include <cstdint>
 #include <nlohmann/json.hpp>
 
+#include <cstdint>
 #include <cstdio>
 #include <iostream>
 #include <string>
