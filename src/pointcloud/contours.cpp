@@ -114,6 +114,7 @@ struct SliceOutput {
   std::vector<int> local_contour;  // contour index within this slice output, -1 otherwise
   std::vector<Contour> contours;   // `first` relative to this slice output
   std::size_t holes = 0, open_chains = 0;
+  std::size_t partial_volume_gaps = 0;  // gap samples placed by the partial-volume height
 };
 
 // Marching squares of one slice of the (sign-consistent) field `f` at level 0; f > 0 inside.
@@ -306,6 +307,7 @@ void ContourParams::validate() const {
 nlohmann::json to_json(const ContourReport& r) {
   return {{"slices_with_contours", r.slices_with_contours}, {"contours", r.contours}, {"holes", r.holes},
           {"open_chains", r.open_chains}, {"contour_points", r.contour_points}, {"gap_points", r.gap_points},
+          {"gap_points_partial_volume", r.gap_points_partial_volume},
           {"cap_points", r.cap_points}, {"rim_points", r.rim_points}, {"sign_disagreements", r.sign_disagreements},
           {"level_set_negated", r.level_set_negated}, {"seconds", r.seconds}};
 }
@@ -450,7 +452,13 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
             // bone to tissue. A thin plate or a rib (bone in one or two slices) does not, and its
             // window ends are not the bone and tissue levels.
             const double fa = f[g.index(i, j, k - 1)], fd = f[g.index(i, j, k + 2)];
-            const bool one_edge = in_below ? (fa >= f0 && f0 >= f1 && f1 >= fd) : (fa <= f0 && f0 <= f1 && f1 <= fd);
+            // Monotonic within the noise: two voxels at the same level (both bone at a flat top,
+            // both tissue beyond it) differ by the noise only, so the comparisons allow a tenth
+            // of the contrast. *Measured* (vertebra phantom, 1 mm slices, 20 HU): compared
+            // exactly, about half of the gap samples fell back to the linear crossing, and the
+            // mesh's mean distance to the truth was 0.021–0.023 mm against 0.015–0.016 mm.
+            const double tol = 0.1 * std::abs(vin - vout);
+            const bool one_edge = in_below ? (fa >= f0 - tol && f1 >= fd - tol) : (fa <= f0 + tol && f1 <= fd + tol);
             if (vin > 0 && vout < 0 && one_edge) {
               auto frac = [&](double v) { return std::clamp((v - vout) / (vin - vout), 0.0, 1.0); };
               const double tk = 0.5 * (zs[kk + 1] - zs[kk - 1]), tk1 = 0.5 * (zs[kk + 2] - zs[kk]);
@@ -520,7 +528,10 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
           // Position from the partial volume, normal from the shape; where the partial-volume
           // model does not hold, the linear crossing of the grey values along the column (as
           // marching cubes places it).
-          if (std::isfinite(pv_z)) t = (pv_z - z0) / dz;
+          if (std::isfinite(pv_z)) {
+            t = (pv_z - z0) / dz;
+            ++out.partial_volume_gaps;
+          }
           else if (params.source == Source::grey && params.gap_height == ContourParams::GapHeight::partial_volume)
             t = f0 / (f0 - f1);
           out.points.emplace_back(q.x(), q.y(), z0 + t * dz);
@@ -596,6 +607,7 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
     result.report.open_chains += s.open_chains;
     append(s);
     append(gaps[static_cast<std::size_t>(k)]);
+    result.report.gap_points_partial_volume += gaps[static_cast<std::size_t>(k)].partial_volume_gaps;
   }
   append(caps[1]);
   for (PointSource s : cloud.source) {

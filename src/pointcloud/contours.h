@@ -86,6 +86,10 @@ struct ContourReport {
   std::size_t open_chains = 0;     ///< unclosed chains dropped (0 unless the field is degenerate)
   std::size_t contour_points = 0;
   std::size_t gap_points = 0;
+  /// Gap samples placed by the partial-volume height (GapHeight::partial_volume); the others
+  /// take the linear crossing of the column (a thin bone in one or two slices, a window cut
+  /// by the first or last slice).
+  std::size_t gap_points_partial_volume = 0;
   std::size_t cap_points = 0;
   std::size_t rim_points = 0;      ///< wall samples between the first / last slice and its cap
   std::size_t sign_disagreements = 0;  ///< voxels whose field sign was forced to agree with the mask

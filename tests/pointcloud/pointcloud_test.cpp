@@ -285,6 +285,28 @@ TEST(Contours, PartialVolumeGapHeightsFollowAThresholdOffTheMidpoint) {
   EXPECT_NEAR(gap.mean_signed_mm, contour.mean_signed_mm, 0.08);
 }
 
+TEST(Contours, PartialVolumeGapHeightsSurviveTheNoise) {
+  // The partial-volume height needs the column to run from bone to tissue; two voxels at the
+  // same level differ only by the noise, which must not send the sample to the linear crossing.
+  ContourParams p;
+  p.iso_value = kIsoHu;
+  const auto [clean_vol, clean_mask] = sphere_volume(0.0);
+  const ContourResult clean = extract_points(clean_vol, clean_mask, nullptr, p);
+  const auto [vol, mask] = sphere_volume(20.0);
+  const ContourResult noisy = extract_points(vol, mask, nullptr, p);
+  const Accuracy a_clean = accuracy(clean.cloud, kSphere, static_cast<int>(PointSource::gap));
+  const Accuracy a_noisy = accuracy(noisy.cloud, kSphere, static_cast<int>(PointSource::gap));
+  std::printf("gap samples by partial volume: %zu of %zu noise-free, %zu of %zu at 20 HU; mean |d| %.4f -> %.4f mm\n",
+              clean.report.gap_points_partial_volume, clean.report.gap_points, noisy.report.gap_points_partial_volume,
+              noisy.report.gap_points, a_clean.mean_abs_mm, a_noisy.mean_abs_mm);
+  ASSERT_GT(clean.report.gap_points, 50u);
+  EXPECT_GT(clean.report.gap_points_partial_volume, clean.report.gap_points / 2);
+  EXPECT_LE(clean.report.gap_points_partial_volume, clean.report.gap_points);
+  EXPECT_GE(static_cast<double>(noisy.report.gap_points_partial_volume) / noisy.report.gap_points,
+            0.95 * static_cast<double>(clean.report.gap_points_partial_volume) / clean.report.gap_points);
+  EXPECT_LT(a_noisy.mean_abs_mm, a_clean.mean_abs_mm + 0.02);
+}
+
 TEST(Contours, GreyBeatsBinaryMaskContours) {
   const auto [vol, mask] = sphere_volume(0.0);
   ContourParams p;
