@@ -21,6 +21,10 @@ void add_reconstruct_options(CLI::App& cmd, ReconstructCliOptions& o) {
   cmd.add_option("--bilateral", o.bilateral,
                  "Point filter: compensated (default, volume-preserving), literal (the paper's, shrinks ~3 %) or off")
       ->check(CLI::IsMember({"compensated", "literal", "off"}));
+  cmd.add_option("--bilateral-strength", o.bilateral_strength,
+                 "Compensated filter's step: auto (default: scaled by the noise it measures, n^2 / (n^2 + 0.025^2 mm^2)) "
+                 "or full")
+      ->check(CLI::IsMember({"auto", "full"}));
   cmd.add_option("--passes", o.passes, "Bilateral passes, >= 0 (default 1; the paper uses 3, which moves the volume ~0.3 %)");
   cmd.add_option("--psf-sigma-mm", o.psf_sigma_mm,
                  "Scanner blur (Gaussian PSF standard deviation, mm) to compensate: points move out by sigma^2 x mean "
@@ -65,6 +69,7 @@ pipeline::ReconstructParams to_params(const ReconstructCliOptions& o) {
   p.bilateral.mode = o.bilateral == "literal" ? pointcloud::BilateralParams::Mode::literal
                                               : pointcloud::BilateralParams::Mode::compensated;
   p.bilateral.passes = o.passes;
+  p.bilateral.adaptive_strength = o.bilateral_strength == "auto";
   if (o.psf_sigma_mm == "auto")
     p.estimate_psf = true;
   else

@@ -19,6 +19,7 @@ struct ReconstructCliOptions {
   double t_a = 0.0;  // 0: from the slice step
   int k = 10;
   std::string bilateral = "compensated";
+  std::string bilateral_strength = "auto";
   int passes = pointcloud::BilateralParams{}.passes;  // the library default (1; see bilateral.h)
   double slice_thickness_mm = -1.0;  // < 0: the mean slice step; 0: no slice-profile compensation
   std::string psf_sigma_mm = "0";  // "0": no blur compensation; "auto": measured
@@ -28,7 +29,7 @@ struct ReconstructCliOptions {
   std::string spacing;
 };
 
-/// Adds --threshold, --segment, --selection, --terr, --ta, --k, --bilateral, --passes, --psf-sigma-mm,
+/// Adds --threshold, --segment, --selection, --terr, --ta, --k, --bilateral, --bilateral-strength, --passes, --psf-sigma-mm,
 /// --no-gap-samples, --no-optimize, --no-repair and --spacing to `cmd`.
 void add_reconstruct_options(CLI::App& cmd, ReconstructCliOptions& o);
 

@@ -24,13 +24,16 @@ void BilateralParams::validate() const {
   if (passes < 0) bad("passes (must be >= 0)", passes);
   if (!(compatibility_gate_cos >= -1 && compatibility_gate_cos <= 1)) bad("compatibility_gate_cos (must be in [-1, 1])", compatibility_gate_cos);
   if (!(max_step_mm > 0)) bad("max_step_mm (must be > 0)", max_step_mm);
+  if (!(noise_reference_mm > 0) || !std::isfinite(noise_reference_mm))
+    bad("noise_reference_mm (must be > 0)", noise_reference_mm);
 }
 
 nlohmann::json to_json(const BilateralReport& r) {
   return {{"passes", r.passes}, {"points", r.points}, {"points_moved", r.points_moved},
           {"steps_clamped", r.steps_clamped}, {"mean_displacement_mm", r.mean_displacement_mm},
           {"max_displacement_mm", r.max_displacement_mm},
-          {"mean_signed_displacement_mm", r.mean_signed_displacement_mm}, {"seconds", r.seconds}};
+          {"mean_signed_displacement_mm", r.mean_signed_displacement_mm}, {"noise_mm", r.noise_mm},
+          {"strength", r.strength}, {"seconds", r.seconds}};
 }
 
 BilateralResult bilateral_filter(const PointCloud& input, const OrientationField* field, const BilateralParams& params) {
@@ -51,13 +54,13 @@ BilateralResult bilateral_filter(const PointCloud& input, const OrientationField
 
   for (int pass = 0; pass < params.passes && n > 0; ++pass) {
     const KdTree tree(cloud.points);
-    std::vector<Eigen::Vector3d> moved(n);
+    std::vector<double> step(n, 0.0), spread2(n, 0.0);
     tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
       const Eigen::Vector3d& p = cloud.points[i];
       const Eigen::Vector3d& ni = cloud.normals[i];
       const std::vector<Neighbour> nb = params.use_ball ? tree.radius(p, 2.0 * params.sigma_c_mm, static_cast<int>(i))
                                                          : neighbourhood(cloud, tree, static_cast<int>(i), params.neighbourhood);
-      double num = 0, den = 0;
+      double num = 0, num2 = 0, den = 0;
       for (const Neighbour& q : nb) {
         const std::size_t j = static_cast<std::size_t>(q.index);
         const Eigen::Vector3d& nj = cloud.normals[j];
@@ -66,14 +69,41 @@ BilateralResult bilateral_filter(const PointCloud& input, const OrientationField
         const double h = compensated ? 0.5 * (ni + nj).dot(d) : ni.dot(d);
         const double w = std::exp(-q.distance_sq_mm2 * inv2c) * std::exp(-h * h * inv2s);
         num += w * h;
+        num2 += w * h * h;
         den += w;
       }
-      double step = den > 0 ? num / den : 0.0;
-      if (std::abs(step) > params.max_step_mm) {
-        step = std::copysign(params.max_step_mm, step);
+      if (den > 0) {
+        step[i] = num / den;
+        spread2[i] = std::max(num2 / den - step[i] * step[i], 0.0);
+      }
+    });
+    // The noise this pass sees, and the strength it takes from it.
+    double lambda = 1.0, noise = 0.0;
+    {
+      std::vector<double> s2;
+      for (std::size_t i = 0; i < n; ++i)
+        if (cloud.source[i] == PointSource::contour) s2.push_back(spread2[i]);
+      if (s2.empty()) s2 = spread2;
+      const auto mid = s2.begin() + static_cast<std::ptrdiff_t>(s2.size() / 2);
+      std::nth_element(s2.begin(), mid, s2.end());
+      noise = std::sqrt(*mid);
+      if (params.adaptive_strength && compensated) {
+        const double r2 = params.noise_reference_mm * params.noise_reference_mm;
+        lambda = noise * noise / (noise * noise + r2);
+      }
+    }
+    result.report.noise_mm.push_back(noise);
+    result.report.strength.push_back(lambda);
+    std::vector<Eigen::Vector3d> moved(n);
+    tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
+      const Eigen::Vector3d& p = cloud.points[i];
+      const Eigen::Vector3d& ni = cloud.normals[i];
+      double d = lambda * step[i];
+      if (std::abs(d) > params.max_step_mm) {
+        d = std::copysign(params.max_step_mm, d);
         clamped.fetch_add(1, std::memory_order_relaxed);
       }
-      moved[i] = p + step * ni;
+      moved[i] = p + d * ni;
       // Closing samples keep their height (*measured* before: 0.25 mm beyond the slab, the step
       // limit, at the rims).
       if (is_closing_sample(cloud.source[i])) moved[i].z() = p.z();

@@ -10,6 +10,7 @@
 #include <nlohmann/json_fwd.hpp>
 
 #include <cstddef>
+#include <vector>
 
 namespace ctmesh::pointcloud {
 
@@ -44,6 +45,22 @@ struct BilateralParams {
   /// Bound of one pass's displacement (mm), > 0: |d_i| is clamped to it. Default 0.25 mm
   /// (well above the sub-pixel noise of grey contours, below a pixel).
   double max_step_mm = 0.25;
+  /// Strength from the noise the pass finds (default true). Each point's step is multiplied by
+  /// λ = σ̂² / (σ̂² + noise_reference_mm²), σ̂ the median over the contour points (all points
+  /// when there are none) of the weighted spread of their neighbours' offsets h_j about the
+  /// step: about the positional noise, since the compensated offsets of a smooth surface vanish
+  /// to second order. A step removes noise but moves points on features smaller than the
+  /// neighbourhood (tips, ridges, fillets), and the surface stage's 40-point fits average noise
+  /// again: where the noise is low the filter costs more than it gains. *Measured* (issue #3):
+  /// σ̂ 0.012–0.021 mm on the 20 HU phantoms at 1 mm slices (λ 0.19–0.41), 0.049–0.054 mm on
+  /// the realistic ones (60 HU, PSF 0.5 mm; λ 0.79–0.82), 0.34 mm on headsq (λ ≈ 1). Against
+  /// this, the full step cost the vertebra at 20 HU 0.18–0.23° of normal error and +0.08 % of
+  /// volume; no filter cost the realistic sphere 0.5° and doubled its largest distance.
+  /// false, or Mode::literal (the paper's filter): the full step.
+  bool adaptive_strength = true;
+  /// σ_ref of the strength λ (mm), > 0: the positional noise at which a pass takes half its
+  /// step. Default 0.025 mm.
+  double noise_reference_mm = 0.025;
   /// Normal re-estimation between passes (§7.2); its gate and outlier removal are set by the filter.
   NormalParams normals;
 
@@ -60,6 +77,8 @@ struct BilateralReport {
   double mean_displacement_mm = 0;   ///< mean |p' − p| over all points (input to output)
   double max_displacement_mm = 0;
   double mean_signed_displacement_mm = 0;  ///< mean (p' − p) · n (negative = inward)
+  /// Per pass: the noise estimate σ̂ (mm) and the strength λ applied (1 without adaptive_strength).
+  std::vector<double> noise_mm, strength;
   double seconds = 0;
 };
 nlohmann::json to_json(const BilateralReport& report);

@@ -647,5 +647,43 @@ TEST(Bilateral, CompensatedKeepsTheVolumeWithinAFewHundredthsOfAPercent) {
   EXPECT_LT(a.mean_abs_mm, 0.7 * before.mean_abs_mm) << "the default must still remove noise";
 }
 
+TEST(Bilateral, StrengthFollowsTheNoise) {
+  // λ = σ̂² / (σ̂² + σ_ref²): little noise, a small step; much noise, nearly the full step. The
+  // estimate σ̂ is the spread of the neighbours' offsets, about the noise of the points.
+  const double R = 10.0;
+  const Sphere truth{{0, 0, 0}, R};
+  BilateralParams p;
+  double last_strength = 0;
+  for (double sigma : {0.005, 0.025, 0.08}) {
+    const NormalResult est = estimate_normals(sampled_sphere(R, sigma, 11u), nullptr);
+    const Accuracy before = accuracy(est.cloud, truth);
+    const BilateralResult r = bilateral_filter(est.cloud, nullptr, p);
+    ASSERT_EQ(r.report.noise_mm.size(), 1u);
+    ASSERT_EQ(r.report.strength.size(), 1u);
+    const double nz = r.report.noise_mm[0], lam = r.report.strength[0];
+    const Accuracy after = accuracy(r.cloud, truth);
+    std::printf("noise %.3f mm: estimate %.4f mm, strength %.3f, |d| %.4f -> %.4f mm\n", sigma, nz, lam,
+                before.mean_abs_mm, after.mean_abs_mm);
+    EXPECT_GT(nz, 0.7 * sigma);
+    EXPECT_LT(nz, 1.6 * sigma + 0.003);
+    const double ref2 = p.noise_reference_mm * p.noise_reference_mm;
+    EXPECT_NEAR(lam, nz * nz / (nz * nz + ref2), 1e-12);
+    EXPECT_GT(lam, last_strength) << "more noise, a stronger step";
+    last_strength = lam;
+    EXPECT_LT(after.mean_abs_mm, before.mean_abs_mm) << "any strength still removes noise";
+  }
+  EXPECT_GT(last_strength, 0.85);
+  // Without adaptation, and in the literal mode, the full step.
+  const NormalResult est = estimate_normals(sampled_sphere(R, 0.005, 11u), nullptr);
+  p.adaptive_strength = false;
+  EXPECT_EQ(bilateral_filter(est.cloud, nullptr, p).report.strength.at(0), 1.0);
+  p.adaptive_strength = true;
+  p.mode = BilateralParams::Mode::literal;
+  EXPECT_EQ(bilateral_filter(est.cloud, nullptr, p).report.strength.at(0), 1.0);
+  p = {};
+  p.noise_reference_mm = 0.0;
+  EXPECT_THROW(p.validate(), InvalidParameter);
+}
+
 }  // namespace
 }  // namespace ctmesh::pointcloud
