@@ -380,8 +380,13 @@ class Partition {
     s.centre = x;
     s.centre_index = -1;
     s.radius_mm = std::max(0.5 * k_.mean_edge[static_cast<std::size_t>(v)], 1e-6);
+    // The carrier vertex lies within about a voxel of the data: a fit that would move it
+    // farther than two of its edges is a bad support (both sides of a thin rib), not the
+    // surface. *Measured* on LIDC2 with the old bound of 4 r_max (100 mm there): a seed 6 mm
+    // from every cloud point, a spike the optimisation could not pull back.
+    const double limit = 2.0 * k_.mean_edge[static_cast<std::size_t>(v)];
     const detail::LocalFit f = solver_.fit_near(x, n, 40);
-    if (f.valid && (f.project(x) - x).norm() < 4 * solver_.r_max_mm()) {
+    if (f.valid && (f.project(x) - x).norm() <= limit) {
       s.aux_point = f.project(x);
       s.normal = f.normal_at(x);
     } else {

@@ -11,6 +11,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <functional>
@@ -28,6 +29,7 @@
 #include "mc/marching_cubes.h"
 #include "phantom/phantom.h"
 #include "pipeline/reconstruct.h"
+#include "pointcloud/knn.h"
 #include "support/test_paths.h"
 #include "tetmesh/second_order.h"
 #include "tetmesh/tetrahedralize.h"
@@ -168,6 +170,25 @@ void expect_within_the_slab(const pipeline::ReconstructResult& r) {
   EXPECT_LE(zmax, hi + 1e-6);
 }
 
+/// No vertex far from the data: a spike or a sheet the cover or the optimisation left off the
+/// points. *Measured*: on LIDC2 before the vertex-seed bound of dual_mesh.cpp a vertex 6.1 mm
+/// (4.3 pixels) from every cloud point, now 2.6 mm (1.85 pixels); headsq 1.64, TotalSegmentator
+/// 1.62 pixels.
+void expect_near_the_points(const pipeline::ReconstructResult& r, double max_pixels) {
+  const Grid& g = r.mask.grid;
+  const TriangleMesh m = to_grid_frame(r.mesh, g);
+  const pointcloud::KdTree tree(r.points.points);
+  double worst = 0;
+  for (const auto& v : m.vertices) {
+    const auto nb = tree.knn(v, 1);
+    ASSERT_FALSE(nb.empty());
+    worst = std::max(worst, std::sqrt(nb.front().distance_sq_mm2));
+  }
+  const double pixel = std::max(g.spacing_x_mm, g.spacing_y_mm);
+  std::printf("farthest vertex from the points: %.2f mm (%.2f pixels)\n", worst, worst / pixel);
+  EXPECT_LE(worst, max_pixels * pixel);
+}
+
 /// Reconstructs a volume of ../shared/data with the defaults of `ctmesh reconstruct` (body
 /// selection) at `threshold`, lets `expect` check the pipeline's report, then tetrahedralises.
 /// One reconstruction per volume for all of it (the slow part, above all under the sanitizers).
@@ -201,6 +222,7 @@ TEST(TetgenOnRealVolumes, Headsq) {
     // handles thinner than three edges. Before the topology-keeping repair: 100 at one seed.
     expect_genus_of_carrier(r, 3);
     expect_within_the_slab(r);
+    expect_near_the_points(r, 3.0);
   });
 }
 
@@ -224,6 +246,7 @@ TEST(TetgenOnRealVolumes, TotalsegAbdomen) {
               // The couch is not part of the bone (it lies below the body outline; SOURCES.md trap 2).
               EXPECT_GT(r.report.check.topology.components.count, 1);
               expect_within_the_slab(r);
+              expect_near_the_points(r, 3.0);
               expect_genus_of_carrier(r, 5);  // measured: 227 of 228; 223–227 at cover seeds 1–3
             });
 }
@@ -237,6 +260,7 @@ TEST(TetgenOnRealVolumes, Lidc2Chest) {
   GTEST_SKIP() << "LIDC2 runs in the Release pass only: 700 s under the sanitizers";
 #endif
   real_case("lidc2_chest/lidc2.nrrd", 120.0, "lidc2 chest at 120", [](const pipeline::ReconstructResult& r) {
+    expect_near_the_points(r, 3.0);
     expect_genus_of_carrier(r, 35);  // measured: 927 of 953; 928 and 929 at cover seeds 1 and 2 (892 before the topology-keeping repair)
   });
 }
