@@ -38,12 +38,16 @@ struct BlurParams {
   /// volume's mean slice step (ReconstructParams::slice_profile). The stage runs when either
   /// variance is above 0.
   double slice_thickness_mm = 0.0;
-  /// Radius of the neighbourhood of the curvature fit (mm), > 0. Default 3.0: the fit needs
-  /// neighbours on 5–7 slices of 1 mm; *measured* on the realistic torus, 2.0 left enough noise
-  /// in H to raise the normal error from 4.49° to 4.57°. pipeline::reconstruct() widens it to at
+  /// Radius of the neighbourhood of the curvature fit (mm), > 0. Default 2.0: the fit needs
+  /// neighbours on 3–5 slices of 1 mm, and a wider one averages the curvature of thin parts
+  /// with their surroundings. *Measured* on the realistic phantoms (σ 0.5 mm, 60 HU, 1 mm
+  /// slices, `--psf-sigma-mm auto`), 3.0 → 2.0: vertebra RMS distance 0.052 → 0.049 mm, normals
+  /// 5.34 → 5.19°, area −0.50 → −0.01 %; sphere 3.04 → 3.12°, torus 3.55 → 3.64° (noisier H);
+  /// 1.5 gave the vertebra 0.048 mm but the torus 3.84°. pipeline::reconstruct() widens it to at
   /// least 3 in-plane pixels and 1.5 slice steps: with 3 mm, 99 % of the fits failed on headsq's
-  /// 3.2 mm pixels and a third on LIDC2's 1.4 × 1.4 × 2.5 mm voxels.
-  double fit_radius_mm = 3.0;
+  /// 3.2 mm pixels and a third on LIDC2's 1.4 × 1.4 × 2.5 mm voxels (so on the real volumes of
+  /// ../shared/data, all at slices of 1.5 mm or more, the default does not matter).
+  double fit_radius_mm = 2.0;
   /// Neighbours whose normal makes more than acos(this) with the point's are left out of the
   /// fit (the other side of a thin plate), in [-1, 1). Default 0.5 (60°).
   double compatibility_cos = 0.5;

@@ -82,9 +82,10 @@ TEST(Blur, SphereMovesOutBySigmaSquaredOverRadius) {
   const double expected = 0.25 / kR;  // σ² H, H = 1/R
   for (std::size_t i = 0; i < c.size(); ++i) {
     const double shift = (r.cloud.points[i] - c.points[i]).dot(c.normals[i]);
-    // A quadric fitted over 3 mm of a sphere of radius 8 mm overestimates H by about 3 %
-    // (*measured*; 0.001 mm of shift); the end rings have one-sided neighbourhoods.
-    ASSERT_NEAR(shift, expected, (std::abs(c.points[i].z()) <= 4.0 ? 0.045 : 0.07) * expected) << i;
+    // A quadric fitted over 2–3 mm of a sphere of radius 8 mm is off in H by about 3 %
+    // (*measured*; 0.001 mm of shift); the end rings have one-sided neighbourhoods (9 % low
+    // with the 2 mm default).
+    ASSERT_NEAR(shift, expected, (std::abs(c.points[i].z()) <= 4.0 ? 0.045 : 0.10) * expected) << i;
     ASSERT_NEAR((r.cloud.points[i] - c.points[i]).norm(), std::abs(shift), 1e-12);  // along the normal only
   }
   EXPECT_NEAR(r.report.mean_curvature_mean_per_mm, 1.0 / kR, 0.05 / kR);
@@ -181,7 +182,8 @@ TEST(Blur, ParamsForGridWidenTheFitAndTakeTheSliceStep) {
   EXPECT_DOUBLE_EQ(c.fit_radius_mm, 9.6);
   EXPECT_DOUBLE_EQ(c.slice_thickness_mm, 1.5);
   const BlurParams f = blur_params_for_grid({}, fine, true);
-  EXPECT_DOUBLE_EQ(f.fit_radius_mm, 3.0);
+  EXPECT_DOUBLE_EQ(f.fit_radius_mm, 2.0);  // the default: more than 3 pixels and 1.5 slices
+  EXPECT_DOUBLE_EQ(blur_params_for_grid({}, Grid::uniform(8, 8, 8, 0.98, 0.98, 2.0), true).fit_radius_mm, 3.0);
   EXPECT_DOUBLE_EQ(f.slice_thickness_mm, 1.0);
   BlurParams given;
   given.slice_thickness_mm = 2.0;
