@@ -3,6 +3,7 @@
 /// The chain phantom → threshold mask → contour points → normals → bilateral →
 /// marching-cubes carrier → reconstruct_surface(), and measures against the analytic truth.
 
+#include "check/measures.h"
 #include "core/timer.h"
 #include "mc/marching_cubes.h"
 #include "phantom/phantom.h"
@@ -15,6 +16,9 @@
 #include <Eigen/Geometry>
 
 #include <algorithm>
+#include <vector>
+#include <functional>
+#include <array>
 #include <cmath>
 #include <map>
 #include <sstream>
@@ -65,6 +69,65 @@ inline E2eRun run_e2e(const phantom::PhantomParams& pp, const SurfaceParams& sp 
   return r;
 }
 
+/// Distances, normals and shape of a mesh against an analytic surface, in the surface's frame.
+struct SurfaceStats {
+  double dist_mean = 0, dist_rms = 0, dist_max = 0;  ///< |sd| over vertices and face centroids, mm
+  double normal_rms_deg = 0;       ///< per face (each face counts once: small faces weigh as much as large ones)
+  double normal_rms_area_deg = 0;  ///< area-weighted, as `ctmesh compare --truth` measures it
+  double volume = 0, area = 0;     ///< mm³, mm²
+  double rr_mean = 0, rr_min = 1, rr_above_08 = 0;
+  std::string str() const {
+    std::ostringstream s;
+    s << "dist mean " << dist_mean << " rms " << dist_rms << " max " << dist_max << " | normal rms " << normal_rms_deg
+      << " deg (area-weighted " << normal_rms_area_deg << ") | V " << volume << " A " << area << " | rr mean " << rr_mean
+      << " min " << rr_min << " >0.8 " << rr_above_08;
+    return s.str();
+  }
+};
+
+/// `p`: the vertex positions in the frame of `sd` (signed distance, mm) and `normal` (unit outward
+/// normal of the closest surface point); `orientation` -1 flips the faces (a left-handed grid).
+inline SurfaceStats surface_stats(const std::vector<Eigen::Vector3d>& p, const std::vector<std::array<int, 3>>& triangles,
+                                  const std::function<double(const Eigen::Vector3d&)>& sd,
+                                  const std::function<Eigen::Vector3d(const Eigen::Vector3d&)>& normal,
+                                  double orientation = 1.0) {
+  SurfaceStats q;
+  double s = 0, s2 = 0, n2 = 0, n2a = 0;
+  std::size_t n = 0, good = 0;
+  auto add = [&](const Eigen::Vector3d& x) {
+    const double d = std::abs(sd(x));
+    s += d;
+    s2 += d * d;
+    q.dist_max = std::max(q.dist_max, d);
+    ++n;
+  };
+  for (const auto& x : p) add(x);
+  for (const auto& f : triangles) {
+    const Eigen::Vector3d &a = p[static_cast<std::size_t>(f[0])], &b = p[static_cast<std::size_t>(f[1])],
+                          &c = p[static_cast<std::size_t>(f[2])];
+    const Eigen::Vector3d cen = (a + b + c) / 3.0;
+    add(cen);
+    const Eigen::Vector3d nf = orientation * (b - a).cross(c - a);
+    q.area += 0.5 * nf.norm();
+    q.volume += orientation * a.dot(b.cross(c)) / 6.0;
+    const double ang = std::acos(std::clamp(nf.normalized().dot(normal(cen)), -1.0, 1.0)) * 180 / 3.14159265358979323846;
+    n2 += ang * ang;
+    n2a += 0.5 * nf.norm() * ang * ang;
+    const double rr = check::radius_ratio(a, b, c);
+    q.rr_mean += rr;
+    q.rr_min = std::min(q.rr_min, rr);
+    good += rr > 0.8 ? 1 : 0;
+  }
+  const double nf = static_cast<double>(std::max<std::size_t>(triangles.size(), 1));
+  q.dist_mean = s / static_cast<double>(std::max<std::size_t>(n, 1));
+  q.dist_rms = std::sqrt(s2 / static_cast<double>(std::max<std::size_t>(n, 1)));
+  q.normal_rms_deg = std::sqrt(n2 / nf);
+  q.normal_rms_area_deg = q.area > 0 ? std::sqrt(n2a / q.area) : 0.0;
+  q.rr_mean /= nf;
+  q.rr_above_08 = static_cast<double>(good) / nf;
+  return q;
+}
+
 struct TruthQuality {
   bool closed_oriented = false;
   long euler = 0;
@@ -84,14 +147,6 @@ struct TruthQuality {
     return s.str();
   }
 };
-
-inline double rr_of(const Eigen::Vector3d& p0, const Eigen::Vector3d& p1, const Eigen::Vector3d& p2) {
-  const double a = (p1 - p2).norm(), b = (p2 - p0).norm(), c = (p0 - p1).norm();
-  const double k = 0.5 * (p1 - p0).cross(p2 - p0).norm();
-  const double s = 0.5 * (a + b + c);
-  if (a * b * c == 0 || k < 1e-14 * (a * a + b * b + c * c)) return 0.0;
-  return std::clamp(8 * k * k / (s * a * b * c), 0.0, 1.0);
-}
 
 /// Measures a grid-frame mesh against the posed analytic shape (LPS = grid.to_lps).
 inline TruthQuality truth_quality(const TriangleMesh& m, const Grid& grid, const phantom::Shape& shape,
@@ -113,42 +168,19 @@ inline TruthQuality truth_quality(const TriangleMesh& m, const Grid& grid, const
   const double sgn = grid.axes.determinant() < 0 ? -1.0 : 1.0;
   std::vector<Eigen::Vector3d> p(m.vertices.size());
   for (std::size_t i = 0; i < p.size(); ++i) p[i] = grid.to_lps(m.vertices[i]);
-  double s = 0, s2 = 0, n2 = 0, n2a = 0, vol = 0, area = 0;
-  std::size_t n = 0, good = 0;
-  auto add = [&](const Eigen::Vector3d& x) {
-    const double d = std::abs(shape.signed_distance_mm(x));
-    s += d;
-    s2 += d * d;
-    q.dist_max = std::max(q.dist_max, d);
-    ++n;
-  };
-  for (const auto& x : p) add(x);
-  for (const auto& f : m.triangles) {
-    const Eigen::Vector3d &a = p[static_cast<std::size_t>(f[0])], &b = p[static_cast<std::size_t>(f[1])],
-                          &c = p[static_cast<std::size_t>(f[2])];
-    const Eigen::Vector3d cen = (a + b + c) / 3.0;
-    add(cen);
-    const Eigen::Vector3d nf = sgn * (b - a).cross(c - a);
-    area += 0.5 * nf.norm();
-    vol += sgn * a.dot(b.cross(c)) / 6.0;
-    const double ang = std::acos(std::clamp(nf.normalized().dot(shape.normal(shape.closest_point(cen))), -1.0, 1.0)) * 180 /
-                       3.14159265358979323846;
-    n2 += ang * ang;
-    n2a += 0.5 * nf.norm() * ang * ang;
-    const double rr = rr_of(a, b, c);
-    q.rr_mean += rr;
-    q.rr_min = std::min(q.rr_min, rr);
-    good += rr > 0.8 ? 1 : 0;
-  }
-  const double nf = static_cast<double>(std::max<std::size_t>(m.triangles.size(), 1));
-  q.dist_mean = s / static_cast<double>(std::max<std::size_t>(n, 1));
-  q.dist_rms = std::sqrt(s2 / static_cast<double>(std::max<std::size_t>(n, 1)));
-  q.normal_rms_deg = std::sqrt(n2 / nf);
-  q.normal_rms_area_deg = area > 0 ? std::sqrt(n2a / area) : 0.0;
-  q.volume_err = ref_volume_mm3 > 0 ? vol / ref_volume_mm3 - 1 : std::nan("");
-  q.area_err = ref_area_mm2 > 0 ? area / ref_area_mm2 - 1 : std::nan("");
-  q.rr_mean /= nf;
-  q.rr_above_08 = static_cast<double>(good) / nf;
+  const SurfaceStats st = surface_stats(
+      p, m.triangles, [&](const Eigen::Vector3d& x) { return shape.signed_distance_mm(x); },
+      [&](const Eigen::Vector3d& x) { return shape.normal(shape.closest_point(x)); }, sgn);
+  q.dist_mean = st.dist_mean;
+  q.dist_rms = st.dist_rms;
+  q.dist_max = st.dist_max;
+  q.normal_rms_deg = st.normal_rms_deg;
+  q.normal_rms_area_deg = st.normal_rms_area_deg;
+  q.volume_err = ref_volume_mm3 > 0 ? st.volume / ref_volume_mm3 - 1 : std::nan("");
+  q.area_err = ref_area_mm2 > 0 ? st.area / ref_area_mm2 - 1 : std::nan("");
+  q.rr_mean = st.rr_mean;
+  q.rr_min = st.rr_min;
+  q.rr_above_08 = st.rr_above_08;
   return q;
 }
 

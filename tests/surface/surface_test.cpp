@@ -274,66 +274,11 @@ TEST(DualMesh, TorusCarrierGivesClosedGenusOne) {
 
 namespace {
 
-/// Radius ratio ρ = 8K²/(s·a·b·c) (ALGORITHMS.md §12.3).
-double radius_ratio(const Eigen::Vector3d& p0, const Eigen::Vector3d& p1, const Eigen::Vector3d& p2) {
-  const double a = (p1 - p2).norm(), b = (p2 - p0).norm(), c = (p0 - p1).norm();
-  const double k = 0.5 * (p1 - p0).cross(p2 - p0).norm();
-  const double s = 0.5 * (a + b + c);
-  if (a * b * c == 0 || k < 1e-14 * (a * a + b * b + c * c)) return 0.0;
-  return std::clamp(8 * k * k / (s * a * b * c), 0.0, 1.0);
-}
-
-struct Quality {
-  double dist_mean = 0, dist_rms = 0, dist_max = 0;  ///< over vertices and face centroids
-  double normal_rms_deg = 0;
-  double volume = 0, area = 0;
-  double rr_mean = 0, rr_min = 1, rr_above_08 = 0;
-  std::string str() const {
-    std::ostringstream s;
-    s << "dist mean " << dist_mean << " rms " << dist_rms << " max " << dist_max << " | normal rms " << normal_rms_deg
-      << " deg | V " << volume << " A " << area << " | rr mean " << rr_mean << " min " << rr_min << " >0.8 "
-      << rr_above_08;
-    return s.str();
-  }
-};
-
 /// sd(x): signed distance to the analytic surface; grad(x): its unit outward normal.
+using Quality = SurfaceStats;
 Quality quality(const TriangleMesh& m, const std::function<double(const Eigen::Vector3d&)>& sd,
                 const std::function<Eigen::Vector3d(const Eigen::Vector3d&)>& grad) {
-  Quality q;
-  double s = 0, s2 = 0, n2 = 0;
-  std::size_t n = 0;
-  auto add = [&](const Eigen::Vector3d& x) {
-    const double d = std::abs(sd(x));
-    s += d;
-    s2 += d * d;
-    q.dist_max = std::max(q.dist_max, d);
-    ++n;
-  };
-  for (const auto& v : m.vertices) add(v);
-  std::size_t good = 0;
-  for (const auto& f : m.triangles) {
-    const Eigen::Vector3d &a = m.vertices[static_cast<std::size_t>(f[0])], &b = m.vertices[static_cast<std::size_t>(f[1])],
-                          &c = m.vertices[static_cast<std::size_t>(f[2])];
-    const Eigen::Vector3d cen = (a + b + c) / 3.0;
-    add(cen);
-    const Eigen::Vector3d nf = (b - a).cross(c - a);
-    q.area += 0.5 * nf.norm();
-    q.volume += a.dot(b.cross(c)) / 6.0;
-    const double ang = std::acos(std::clamp(nf.normalized().dot(grad(cen)), -1.0, 1.0)) * 180 / kPi;
-    n2 += ang * ang;
-    const double rr = radius_ratio(a, b, c);
-    q.rr_mean += rr;
-    q.rr_min = std::min(q.rr_min, rr);
-    good += rr > 0.8 ? 1 : 0;
-  }
-  const double nf = static_cast<double>(m.triangles.size());
-  q.dist_mean = s / static_cast<double>(n);
-  q.dist_rms = std::sqrt(s2 / static_cast<double>(n));
-  q.normal_rms_deg = std::sqrt(n2 / nf);
-  q.rr_mean /= nf;
-  q.rr_above_08 = static_cast<double>(good) / nf;
-  return q;
+  return surface_stats(m.vertices, m.triangles, sd, grad);
 }
 
 std::string bytes(const TriangleMesh& m) {
