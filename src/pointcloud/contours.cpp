@@ -300,6 +300,9 @@ class SliceContourDistance {
 void ContourParams::validate() const {
   if (!std::isfinite(iso_value))
     throw InvalidParameter("ContourParams.iso_value must be finite, got " + std::to_string(iso_value));
+  if (!(dense_rim_max_relative_noise >= 0) || !std::isfinite(dense_rim_max_relative_noise))
+    throw InvalidParameter("ContourParams.dense_rim_max_relative_noise must be >= 0 and finite, got " +
+                           std::to_string(dense_rim_max_relative_noise));
   if (sample_stride_px < 1)
     throw InvalidParameter("ContourParams.sample_stride_px must be >= 1, got " + std::to_string(sample_stride_px));
 }
@@ -309,6 +312,8 @@ nlohmann::json to_json(const ContourReport& r) {
           {"open_chains", r.open_chains}, {"contour_points", r.contour_points}, {"gap_points", r.gap_points},
           {"gap_points_partial_volume", r.gap_points_partial_volume},
           {"cap_points", r.cap_points}, {"rim_points", r.rim_points}, {"sign_disagreements", r.sign_disagreements},
+          {"relative_noise", std::isfinite(r.relative_noise) ? nlohmann::json(r.relative_noise) : nlohmann::json(nullptr)},
+          {"dense_rim_gap_samples", r.dense_rim_gap_samples},
           {"level_set_negated", r.level_set_negated}, {"seconds", r.seconds}};
 }
 
@@ -372,6 +377,55 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
 
   const double h = std::max(g.spacing_x_mm, g.spacing_y_mm);
   const int stride = params.sample_stride_px;
+
+  // Relative noise of the grey values (for the density of the rim gap samples): neighbouring
+  // differences deep inside the selection (more than two pixels from the slice's contour, inside
+  // in the neighbouring slices too) against the contrast to a shell 2–4 pixels outside; every
+  // second pixel.
+  if (params.gap_samples && params.source != Source::mask && g.nz >= 3) {
+    struct Samples { std::vector<float> deep, diff, shell; };
+    std::vector<Samples> per(static_cast<std::size_t>(g.nz));
+    const auto& vals = volume.values;
+    tbb::parallel_for(1, g.nz - 1, [&](int k) {
+      const std::vector<double>& m = sd[static_cast<std::size_t>(k)];
+      if (m.empty()) return;
+      Samples& out = per[static_cast<std::size_t>(k)];
+      auto deep_at = [&](int i, int j) {
+        return m[static_cast<std::size_t>(i + g.nx * j)] < -2.0 * h && f[g.index(i, j, k - 1)] > 0 && f[g.index(i, j, k + 1)] > 0;
+      };
+      for (int j = 0; j < g.ny; j += 2)
+        for (int i = 0; i + 1 < g.nx; i += 2) {
+          const double d = m[static_cast<std::size_t>(i + g.nx * j)];
+          if (d > 2.0 * h && d < 4.0 * h) {
+            out.shell.push_back(vals[g.index(i, j, k)]);
+          } else if (deep_at(i, j)) {
+            out.deep.push_back(vals[g.index(i, j, k)]);
+            if (deep_at(i + 1, j)) out.diff.push_back(vals[g.index(i + 1, j, k)] - vals[g.index(i, j, k)]);
+          }
+        }
+    });
+    std::vector<float> deep, diff, shell;
+    for (const Samples& p : per) {
+      deep.insert(deep.end(), p.deep.begin(), p.deep.end());
+      diff.insert(diff.end(), p.diff.begin(), p.diff.end());
+      shell.insert(shell.end(), p.shell.begin(), p.shell.end());
+    }
+    auto median = [](std::vector<float>& v) {
+      const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+      std::nth_element(v.begin(), mid, v.end());
+      return static_cast<double>(*mid);
+    };
+    if (deep.size() >= 32 && diff.size() >= 32 && shell.size() >= 32) {
+      const double contrast = median(deep) - median(shell);
+      const double centre = median(diff);
+      for (float& d : diff) d = std::abs(d - static_cast<float>(centre));
+      const double sigma = 1.4826 * median(diff) / std::sqrt(2.0);
+      if (contrast > 0) result.report.relative_noise = sigma / contrast;
+    }
+  }
+  const bool dense_rims = std::isfinite(result.report.relative_noise) &&
+                          result.report.relative_noise <= params.dense_rim_max_relative_noise;
+  result.report.dense_rim_gap_samples = dense_rims;
   auto keep_sparse = [&](int i, int j, double dist) { return dist <= 2.0 * stride * h || (i % stride == 0 && j % stride == 0); };
   auto sd_at = [&](int k, int i, int j) {
     const std::vector<double>& m = sd[static_cast<std::size_t>(k)];
@@ -433,7 +487,9 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
           }
           const double far = std::max(std::abs(s0), std::abs(s1));
           if (far <= h) continue;  // a wall: the slice contours sample it already
-          if (!keep_sparse(i, j, far)) continue;
+          // Near a rim (one slice's contour near, the other's far) all columns when the noise is
+          // low (dense_rim_max_relative_noise); else only those near both contours.
+          if (!keep_sparse(i, j, dense_rims ? std::min(std::abs(s0), std::abs(s1)) : far)) continue;
           double t;
           Eigen::Vector3d n;
           // Partial-volume height (grey source): with slice voxels spanning the midpoints

@@ -10,6 +10,7 @@
 #include <nlohmann/json_fwd.hpp>
 
 #include <cstddef>
+#include <limits>
 #include <vector>
 
 namespace ctmesh::pointcloud {
@@ -65,6 +66,16 @@ struct ContourParams {
   /// Gap and cap samples farther than 2 * stride pixels from the slice contours are kept
   /// only on every `sample_stride_px`-th column and row, >= 1 (1 keeps all). Default 2.
   int sample_stride_px = 2;
+  /// Gap samples under a top or over a bottom near its rim (within 2 * stride pixels of one of
+  /// the two slices' contours, far from the other's: the end of a process, a small bump) are all
+  /// kept when the grey values' relative noise (ContourReport::relative_noise) is at most this,
+  /// else thinned like those far from both contours. A gap sample's height comes from two voxel
+  /// values, so it carries about relative noise × slice step of error, far more than an
+  /// in-plane contour point. >= 0 (0: always thinned). Default 0.03. *Measured* (issue #3,
+  /// 1 mm slices): vertebra phantom at 20 HU (relative noise 0.017), normals 2.85–3.07° →
+  /// 2.75–2.96° and max distance 0.20–0.37 → 0.14–0.36 mm over six seeds; the realistic
+  /// phantoms at 60 HU (0.05) thinned, where all of them cost the sphere 0.4° and the torus 0.6°.
+  double dense_rim_max_relative_noise = 0.03;
 
   /// Throws InvalidParameter naming the bad field.
   void validate() const;
@@ -93,6 +104,11 @@ struct ContourReport {
   std::size_t cap_points = 0;
   std::size_t rim_points = 0;      ///< wall samples between the first / last slice and its cap
   std::size_t sign_disagreements = 0;  ///< voxels whose field sign was forced to agree with the mask
+  /// Grey values' noise over their contrast: 1.4826 MAD of neighbouring differences / √2 deep
+  /// inside the selection, over the median there minus the median of a shell 2–4 pixels
+  /// outside. NaN when not estimated (no gap samples, mask source, too few voxels).
+  double relative_noise = std::numeric_limits<double>::quiet_NaN();
+  bool dense_rim_gap_samples = false;  ///< all rim gap samples kept (see dense_rim_max_relative_noise)
   bool level_set_negated = false;      ///< level_set source: the level set was negative inside
   double seconds = 0.0;
 };
