@@ -295,6 +295,58 @@ class SliceContourDistance {
   KdTree tree_;
 };
 
+// Relative noise of the grey values (ContourReport::relative_noise): 1.4826 MAD of neighbouring
+// differences / √2 deep inside the selection (more than two pixels from the slice's contour,
+// inside in the neighbouring slices too), over the median there minus the median of a shell
+// 2–4 pixels outside; every second pixel. `f` > 0 inside, `sd` the per-slice signed distances
+// (mm, empty for slices without bone), `h` the larger pixel spacing. NaN with too few voxels.
+double relative_noise(const Volume& volume, const std::vector<float>& f, const std::vector<std::vector<double>>& sd,
+                      double h) {
+  const Grid& g = volume.grid;
+  const double none = std::numeric_limits<double>::quiet_NaN();
+  if (g.nz < 3) return none;
+  struct Samples {
+    std::vector<float> deep, diff, shell;
+  };
+  std::vector<Samples> per(static_cast<std::size_t>(g.nz));
+  const auto& vals = volume.values;
+  tbb::parallel_for(1, g.nz - 1, [&](int k) {
+    const std::vector<double>& m = sd[static_cast<std::size_t>(k)];
+    if (m.empty()) return;
+    Samples& out = per[static_cast<std::size_t>(k)];
+    auto deep_at = [&](int i, int j) {
+      return m[static_cast<std::size_t>(i + g.nx * j)] < -2.0 * h && f[g.index(i, j, k - 1)] > 0 && f[g.index(i, j, k + 1)] > 0;
+    };
+    for (int j = 0; j < g.ny; j += 2)
+      for (int i = 0; i + 1 < g.nx; i += 2) {
+        const double d = m[static_cast<std::size_t>(i + g.nx * j)];
+        if (d > 2.0 * h && d < 4.0 * h) {
+          out.shell.push_back(vals[g.index(i, j, k)]);
+        } else if (deep_at(i, j)) {
+          out.deep.push_back(vals[g.index(i, j, k)]);
+          if (deep_at(i + 1, j)) out.diff.push_back(vals[g.index(i + 1, j, k)] - vals[g.index(i, j, k)]);
+        }
+      }
+  });
+  std::vector<float> deep, diff, shell;
+  for (const Samples& p : per) {
+    deep.insert(deep.end(), p.deep.begin(), p.deep.end());
+    diff.insert(diff.end(), p.diff.begin(), p.diff.end());
+    shell.insert(shell.end(), p.shell.begin(), p.shell.end());
+  }
+  if (deep.size() < 32 || diff.size() < 32 || shell.size() < 32) return none;
+  auto median = [](std::vector<float>& v) {
+    const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+    std::nth_element(v.begin(), mid, v.end());
+    return static_cast<double>(*mid);
+  };
+  const double contrast = median(deep) - median(shell);
+  const double centre = median(diff);
+  for (float& d : diff) d = std::abs(d - static_cast<float>(centre));
+  const double sigma = 1.4826 * median(diff) / std::sqrt(2.0);
+  return contrast > 0 ? sigma / contrast : none;
+}
+
 }  // namespace
 
 void ContourParams::validate() const {
@@ -378,51 +430,8 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
   const double h = std::max(g.spacing_x_mm, g.spacing_y_mm);
   const int stride = params.sample_stride_px;
 
-  // Relative noise of the grey values (for the density of the rim gap samples): neighbouring
-  // differences deep inside the selection (more than two pixels from the slice's contour, inside
-  // in the neighbouring slices too) against the contrast to a shell 2–4 pixels outside; every
-  // second pixel.
-  if (params.gap_samples && params.source != Source::mask && g.nz >= 3) {
-    struct Samples { std::vector<float> deep, diff, shell; };
-    std::vector<Samples> per(static_cast<std::size_t>(g.nz));
-    const auto& vals = volume.values;
-    tbb::parallel_for(1, g.nz - 1, [&](int k) {
-      const std::vector<double>& m = sd[static_cast<std::size_t>(k)];
-      if (m.empty()) return;
-      Samples& out = per[static_cast<std::size_t>(k)];
-      auto deep_at = [&](int i, int j) {
-        return m[static_cast<std::size_t>(i + g.nx * j)] < -2.0 * h && f[g.index(i, j, k - 1)] > 0 && f[g.index(i, j, k + 1)] > 0;
-      };
-      for (int j = 0; j < g.ny; j += 2)
-        for (int i = 0; i + 1 < g.nx; i += 2) {
-          const double d = m[static_cast<std::size_t>(i + g.nx * j)];
-          if (d > 2.0 * h && d < 4.0 * h) {
-            out.shell.push_back(vals[g.index(i, j, k)]);
-          } else if (deep_at(i, j)) {
-            out.deep.push_back(vals[g.index(i, j, k)]);
-            if (deep_at(i + 1, j)) out.diff.push_back(vals[g.index(i + 1, j, k)] - vals[g.index(i, j, k)]);
-          }
-        }
-    });
-    std::vector<float> deep, diff, shell;
-    for (const Samples& p : per) {
-      deep.insert(deep.end(), p.deep.begin(), p.deep.end());
-      diff.insert(diff.end(), p.diff.begin(), p.diff.end());
-      shell.insert(shell.end(), p.shell.begin(), p.shell.end());
-    }
-    auto median = [](std::vector<float>& v) {
-      const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-      std::nth_element(v.begin(), mid, v.end());
-      return static_cast<double>(*mid);
-    };
-    if (deep.size() >= 32 && diff.size() >= 32 && shell.size() >= 32) {
-      const double contrast = median(deep) - median(shell);
-      const double centre = median(diff);
-      for (float& d : diff) d = std::abs(d - static_cast<float>(centre));
-      const double sigma = 1.4826 * median(diff) / std::sqrt(2.0);
-      if (contrast > 0) result.report.relative_noise = sigma / contrast;
-    }
-  }
+  if (params.gap_samples && params.source != Source::mask)
+    result.report.relative_noise = relative_noise(volume, f, sd, h);
   const bool dense_rims = std::isfinite(result.report.relative_noise) &&
                           result.report.relative_noise <= params.dense_rim_max_relative_noise;
   result.report.dense_rim_gap_samples = dense_rims;
@@ -587,9 +596,9 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
           if (std::isfinite(pv_z)) {
             t = (pv_z - z0) / dz;
             ++out.partial_volume_gaps;
-          }
-          else if (params.source == Source::grey && params.gap_height == ContourParams::GapHeight::partial_volume)
+          } else if (params.source == Source::grey && params.gap_height == ContourParams::GapHeight::partial_volume) {
             t = f0 / (f0 - f1);
+          }
           out.points.emplace_back(q.x(), q.y(), z0 + t * dz);
           out.normals.push_back(n);
           out.source.push_back(PointSource::gap);
