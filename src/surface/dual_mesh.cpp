@@ -381,9 +381,9 @@ class Partition {
     s.centre_index = -1;
     s.radius_mm = std::max(0.5 * k_.mean_edge[static_cast<std::size_t>(v)], 1e-6);
     // The carrier vertex lies within about a voxel of the data: a fit that would move it
-    // farther than two of its edges is a bad support (both sides of a thin rib), not the
-    // surface. *Measured* on LIDC2 with the old bound of 4 r_max (100 mm there): a seed 6 mm
-    // from every cloud point, a spike the optimisation could not pull back.
+    // farther than two of its edges comes from a bad support, not from the surface. *Measured*
+    // on LIDC2 with the old bound of 4 r_max (100 mm there): a seed 6 mm from every cloud
+    // point, a spike that the optimisation left where it was.
     const double limit = 2.0 * k_.mean_edge[static_cast<std::size_t>(v)];
     const detail::LocalFit f = solver_.fit_near(x, n, 40);
     if (f.valid && (f.project(x) - x).norm() <= limit) {
