@@ -19,20 +19,26 @@ std::uint64_t edge_key(int a, int b) {
   return (static_cast<std::uint64_t>(static_cast<std::uint32_t>(a)) << 32) | static_cast<std::uint32_t>(b);
 }
 
-// Jacobian of the 10-node tet at barycentric (l1, l2, l3) with l0 = 1 - l1 - l2 - l3.
-// Shape functions: corners N_i = l_i (2 l_i - 1), edges N_ij = 4 l_i l_j.
+// Jacobian of the 10-node tet at barycentric (l1, l2, l3) with l0 = 1 - l1 - l2 - l3, written as
+// the straight tet's plus the mid nodes' offsets from their edge midpoints: quadratic shape
+// functions reproduce the linear map, so x(ξ) = x_lin(ξ) + Σ_e N_e δ_e with N_ij = 4 l_i l_j.
+// The sum over all ten shape functions would cancel terms of the size of the element to leave
+// the volume; on a TetGen sliver (1e-15 mm³ beside 1 mm edges) that rounding alone gave a
+// straight element a ratio of −0.81 (*measured* on TotalSegmentator).
 double jacobian_det(const std::array<Eigen::Vector3d, 10>& x, double l1, double l2, double l3) {
   const double l0 = 1.0 - l1 - l2 - l3;
   const std::array<double, 4> l{l0, l1, l2, l3};
   // d l_i / d xi_k: l0 -> (-1,-1,-1), l1 -> e1, l2 -> e2, l3 -> e3.
   const std::array<Eigen::Vector3d, 4> dl{Eigen::Vector3d(-1, -1, -1), Eigen::Vector3d(1, 0, 0),
                                           Eigen::Vector3d(0, 1, 0), Eigen::Vector3d(0, 0, 1)};
-  Eigen::Matrix3d J = Eigen::Matrix3d::Zero();
-  for (int i = 0; i < 4; ++i) J += x[static_cast<std::size_t>(i)] * ((4.0 * l[static_cast<std::size_t>(i)] - 1.0) * dl[static_cast<std::size_t>(i)]).transpose();
+  Eigen::Matrix3d J;
+  J << x[1] - x[0], x[2] - x[0], x[3] - x[0];
   for (int e = 0; e < 6; ++e) {
     const int a = kEdges[static_cast<std::size_t>(e)][0], b = kEdges[static_cast<std::size_t>(e)][1];
+    const Eigen::Vector3d delta = x[4 + static_cast<std::size_t>(e)] - 0.5 * (x[static_cast<std::size_t>(a)] + x[static_cast<std::size_t>(b)]);
+    if (delta.squaredNorm() == 0) continue;
     const Eigen::Vector3d g = 4.0 * (l[static_cast<std::size_t>(a)] * dl[static_cast<std::size_t>(b)] + l[static_cast<std::size_t>(b)] * dl[static_cast<std::size_t>(a)]);
-    J += x[4 + static_cast<std::size_t>(e)] * g.transpose();
+    J += delta * g.transpose();
   }
   return J.determinant();
 }
@@ -43,7 +49,9 @@ double quadratic_jacobian_ratio(const TetMesh& mesh, std::size_t t) {
   std::array<Eigen::Vector3d, 10> x;
   for (int i = 0; i < 4; ++i) x[static_cast<std::size_t>(i)] = mesh.nodes[static_cast<std::size_t>(mesh.tets[t][static_cast<std::size_t>(i)])];
   for (int e = 0; e < 6; ++e) x[4 + static_cast<std::size_t>(e)] = mesh.nodes[static_cast<std::size_t>(mesh.tet_mid_nodes[t][static_cast<std::size_t>(e)])];
-  const double linear = (x[1] - x[0]).dot((x[2] - x[0]).cross(x[3] - x[0]));
+  Eigen::Matrix3d lin;
+  lin << x[1] - x[0], x[2] - x[0], x[3] - x[0];
+  const double linear = lin.determinant();  // as jacobian_det computes it, so a straight tet gives 1
   if (!(linear > 0)) return 0.0;
   // Samples: corners, edge midpoints and the 4-point Gauss rule (a = 0.1381966, b = 0.5854102).
   static const std::vector<std::array<double, 3>> samples = [] {
@@ -113,9 +121,12 @@ SecondOrderReport make_second_order(TetMesh& mesh, const SecondOrderParams& para
   report.edges = mesh.nodes.size() - corner_nodes;
 
   // Straighten curved nodes of any element whose Jacobian is no longer positive; repeat
-  // until stable (straightening a node only helps the elements that share it).
+  // until no element fails. Straightening a node can invert a neighbour that shares the edge
+  // and keeps its other nodes curved, so a fix may cascade; every round that changes anything
+  // straightens at least one of the finitely many curved nodes, so the loop ends, with every
+  // element's Jacobian positive at the samples (an all-straight element has ratio 1).
   if (params.curve_boundary) {
-    for (int round = 0; round < 10; ++round) {
+    for (;;) {
       std::size_t fixed = 0;
       for (std::size_t t = 0; t < mesh.tets.size(); ++t) {
         if (quadratic_jacobian_ratio(mesh, t) > 0.0) continue;
