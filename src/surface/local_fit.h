@@ -47,7 +47,7 @@ class CoverSolver {
   };
 
   /// MLS fit of the `k` nearest cloud points to x whose normals agree with `normal_hint`
-  /// (dot > gate); frame normal = weighted mean normal. Used for re-projection.
+  /// (dot > CoverParams::projection_gate_cos); frame normal = weighted mean normal. Used for re-projection.
   /// With `sphere`, also the algebraic sphere on the same points and weights (left invalid when
   /// the height fit is). With `nearest`, x's nearest cloud point.
   LocalFit fit_near(const Eigen::Vector3d& x, const Eigen::Vector3d& normal_hint, int k,

@@ -39,6 +39,7 @@ void CoverParams::validate() const {
           max_radius_crease_rel, "[0, inf)");
   require(cover_factor > 0 && cover_factor <= 1, "cover_factor", cover_factor, "(0, 1]");
   require(normal_gate_cos >= -1 && normal_gate_cos < 1, "normal_gate_cos", normal_gate_cos, "[-1, 1)");
+  require(projection_gate_cos >= -1 && projection_gate_cos < 1, "projection_gate_cos", projection_gate_cos, "[-1, 1)");
   require(weight_neighbours >= 1, "weight_neighbours", weight_neighbours, "[1, inf)");
   require(min_support >= 6, "min_support", min_support, "[6, inf)");
   require(eigen_cutoff_rel > 0 && eigen_cutoff_rel < 1, "eigen_cutoff_rel", eigen_cutoff_rel, "(0, 1)");
@@ -289,7 +290,7 @@ LocalFit CoverSolver::fit_near(const Eigen::Vector3d& x, const Eigen::Vector3d& 
   Eigen::Vector3d nm = Eigen::Vector3d::Zero();
   for (std::size_t j = 0; j < idx.size(); ++j) {
     const Eigen::Vector3d& nj = cloud_.normals[idx[j]];
-    if (nj.dot(hint) <= params_.normal_gate_cos) continue;
+    if (nj.dot(hint) <= params_.projection_gate_cos) continue;
     const double om = std::exp(-d2[j] * inv);
     sel.push_back(idx[j]);
     w.push_back(om);

@@ -58,6 +58,15 @@ struct CoverParams {
   double cover_factor = 1.0;
   /// Normal gate: support points need n_j·n_c > this, in [-1, 1). Default 0.5 (thin plates).
   double normal_gate_cos = 0.5;
+  /// Normal gate of the re-projection fits (CoverSolver::fit_near: the optimisation's local
+  /// fits, vertex seeds): points need n_j·n_hint > this, in [-1, 1). Default 0.2 (78°): the
+  /// other side of a thin plate (n_j·n ≈ −1) stays out, but at the end of a thin process, where
+  /// the vertex normal runs along the rod, its sides stay in. *Measured* (issue #3, vertebra
+  /// phantom at 1 mm slices, seeds 1–6) with the cover's 0.5: 23 of 40 neighbours refused at a
+  /// process tip and an algebraic sphere of radius 2.4 mm on the 0.95 mm tip, max distance
+  /// 0.14–0.36 mm; with 0.2: 0.10–0.15 mm, normals 2.75–2.96° → 2.77–2.91°; 0.0 / 0.3 / 0.4:
+  /// max 0.13–0.14 / 0.13–0.20 / 0.12–0.25 mm on seeds 1, 3, 5. Sphere and torus unchanged.
+  double projection_gate_cos = 0.2;
   /// k of the kNN that defines the point weights w_i (mean squared kNN distance), >= 1. Default 8.
   int weight_neighbours = 8;
   /// Minimum number of support points; r is enlarged until reached, >= 6. Default 10.

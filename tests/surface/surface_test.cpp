@@ -44,6 +44,8 @@ TEST(CoverParams, DocumentedDefaults) {
   EXPECT_EQ(p.aux_method, AuxPointMethod::mls_height_fit);
   EXPECT_EQ(p.normalisation, ErrorNormalisation::unit_diagonal);
   EXPECT_DOUBLE_EQ(p.max_radius_crease_rel, 1.0);
+  EXPECT_DOUBLE_EQ(p.normal_gate_cos, 0.5);
+  EXPECT_DOUBLE_EQ(p.projection_gate_cos, 0.2);
   EXPECT_NO_THROW(p.validate());
 }
 
@@ -65,6 +67,9 @@ TEST(CoverParams, ValidateNamesTheBadField) {
   CoverParams c;
   c.max_radius_crease_rel = -1;
   EXPECT_THROW(c.validate(), InvalidParameter);
+  CoverParams g;
+  g.projection_gate_cos = 1.0;
+  EXPECT_THROW(g.validate(), InvalidParameter);
 }
 
 TEST(SphericalCover, RejectsEmptyOrUnorientedCloud) {
