@@ -154,6 +154,30 @@ TEST(Tetrahedralize, EmptySurfaceIsRefused) {
 namespace ctmesh {
 namespace {
 
+TEST(SecondOrder, StraightSliverHasJacobianRatioOne) {
+  // A TetGen sliver against a preserved boundary: 1 mm edges, volume ~1e-15 mm³. With its mid
+  // nodes at the edge midpoints the quadratic element is the linear one, ratio 1 (a sum over all
+  // ten shape functions once rounded this to −0.81 on such an element).
+  TetMesh m;
+  const double h = 1e-14;
+  m.nodes = {{0, 0, 0}, {1, 0, 0}, {0.5, 1, 0}, {0.5, 0.5, h}};
+  m.tets = {{0, 1, 2, 3}};
+  const int e[6][2] = {{0, 1}, {1, 2}, {2, 0}, {0, 3}, {1, 3}, {2, 3}};
+  std::array<int, 6> mids{};
+  for (int k = 0; k < 6; ++k) {
+    mids[static_cast<std::size_t>(k)] = static_cast<int>(m.nodes.size());
+    m.nodes.push_back(0.5 * (m.nodes[static_cast<std::size_t>(e[k][0])] + m.nodes[static_cast<std::size_t>(e[k][1])]));
+  }
+  m.tet_mid_nodes = {mids};
+  ASSERT_GT(tet_signed_volume(m.nodes[0], m.nodes[1], m.nodes[2], m.nodes[3]), 0.0);
+  EXPECT_DOUBLE_EQ(tetmesh::quadratic_jacobian_ratio(m, 0), 1.0);
+  // A mid node pushed off its edge by a tenth of the height bends the element, still valid.
+  m.nodes[static_cast<std::size_t>(mids[3])].z() += 0.1 * h;
+  const double bent = tetmesh::quadratic_jacobian_ratio(m, 0);
+  EXPECT_GT(bent, 0.0);
+  EXPECT_LT(bent, 1.0 + 1e-6);
+}
+
 TEST(SecondOrder, CurvedBoundaryNodesLieOnTheSphereAndJacobiansStayPositive) {
   const TriangleMesh sphere = icosphere(10.0, 2);  // 320 triangles, chord sag visible
   auto r = tetmesh::tetrahedralize(sphere, {});
