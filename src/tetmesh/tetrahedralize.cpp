@@ -281,7 +281,8 @@ TetQuality tet_quality(const TetMesh& mesh) {
     q.radius_edge_min = std::min(q.radius_edge_min, ratio);
     q.radius_edge_max = std::max(q.radius_edge_max, ratio);
     ratio_sum += std::isfinite(ratio) ? ratio : 0.0;
-    const int bin = std::isfinite(ratio) ? std::clamp(static_cast<int>((ratio - 0.6) / 0.1), 0, 20) : 20;
+    // Clamped as a double first: a sliver's ratio (6e14 on TotalSegmentator) is beyond int.
+    const int bin = std::isfinite(ratio) ? static_cast<int>(std::clamp((ratio - 0.6) / 0.1, 0.0, 20.0)) : 20;
     ++q.radius_edge_histogram[static_cast<std::size_t>(bin)];
     // Dihedral angle at each edge = pi - angle between the outward normals of its two faces.
     const std::array<Eigen::Vector3d, 4> p{a, b, c, d};

@@ -46,6 +46,19 @@ TEST(TetQuality, RegularTetrahedron) {
   EXPECT_EQ(q.nonpositive_tets, 0u);
 }
 
+TEST(TetQuality, SliverBeyondIntGoesToTheLastBin) {
+  // A TetGen sliver: the apex 1e-14 mm above the circumcentre of the base, circumradius ~2.5e13
+  // edges, a ratio beyond int (its histogram bin once overflowed the conversion: UBSan on
+  // TotalSegmentator).
+  TetMesh m;
+  m.nodes = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0.5, 0.5, 1e-14}};
+  m.tets = {{0, 1, 2, 3}};
+  ASSERT_GT(tet_signed_volume(m.nodes[0], m.nodes[1], m.nodes[2], m.nodes[3]), 0.0);
+  const auto q = tetmesh::tet_quality(m);
+  EXPECT_GT(q.radius_edge_max, 1e12);
+  EXPECT_EQ(q.radius_edge_histogram.back(), 1u);
+}
+
 TEST(Tetrahedralize, CubePreservedBoundaryFillsExactVolume) {
   const TriangleMesh cube = box({0, 0, 0}, {10, 10, 10});
   const auto r = tetmesh::tetrahedralize(cube, {});
