@@ -1,6 +1,7 @@
 #include "pointcloud/bilateral.h"
 
 #include "core/errors.h"
+#include "core/stats.h"
 #include "core/timer.h"
 
 #include <nlohmann/json.hpp>
@@ -83,10 +84,7 @@ BilateralResult bilateral_filter(const PointCloud& input, const OrientationField
       std::vector<double> s2;
       for (std::size_t i = 0; i < n; ++i)
         if (cloud.source[i] == PointSource::contour) s2.push_back(spread2[i]);
-      if (s2.empty()) s2 = spread2;
-      const auto mid = s2.begin() + static_cast<std::ptrdiff_t>(s2.size() / 2);
-      std::nth_element(s2.begin(), mid, s2.end());
-      noise = std::sqrt(*mid);
+      noise = std::sqrt(median(s2.empty() ? spread2 : std::move(s2)));
       if (params.adaptive_strength && compensated) {
         const double r2 = params.noise_reference_mm * params.noise_reference_mm;
         lambda = noise * noise / (noise * noise + r2);

@@ -1,6 +1,7 @@
 #include "pointcloud/contours.h"
 
 #include "core/errors.h"
+#include "core/stats.h"
 #include "core/timer.h"
 #include "pointcloud/knn.h"
 
@@ -306,7 +307,7 @@ double relative_noise(const Volume& volume, const std::vector<float>& f, const s
   const double none = std::numeric_limits<double>::quiet_NaN();
   if (g.nz < 3) return none;
   struct Samples {
-    std::vector<float> deep, diff, shell;
+    std::vector<double> deep, diff, shell;
   };
   std::vector<Samples> per(static_cast<std::size_t>(g.nz));
   const auto& vals = volume.values;
@@ -328,22 +329,17 @@ double relative_noise(const Volume& volume, const std::vector<float>& f, const s
         }
       }
   });
-  std::vector<float> deep, diff, shell;
+  std::vector<double> deep, diff, shell;
   for (const Samples& p : per) {
     deep.insert(deep.end(), p.deep.begin(), p.deep.end());
     diff.insert(diff.end(), p.diff.begin(), p.diff.end());
     shell.insert(shell.end(), p.shell.begin(), p.shell.end());
   }
   if (deep.size() < 32 || diff.size() < 32 || shell.size() < 32) return none;
-  auto median = [](std::vector<float>& v) {
-    const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-    std::nth_element(v.begin(), mid, v.end());
-    return static_cast<double>(*mid);
-  };
-  const double contrast = median(deep) - median(shell);
+  const double contrast = median(std::move(deep)) - median(std::move(shell));
   const double centre = median(diff);
-  for (float& d : diff) d = std::abs(d - static_cast<float>(centre));
-  const double sigma = 1.4826 * median(diff) / std::sqrt(2.0);
+  for (double& d : diff) d = std::abs(d - centre);
+  const double sigma = 1.4826 * median(std::move(diff)) / std::sqrt(2.0);
   return contrast > 0 ? sigma / contrast : none;
 }
 
