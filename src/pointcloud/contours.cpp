@@ -348,9 +348,9 @@ double relative_noise(const Volume& volume, const std::vector<float>& f, const s
 void ContourParams::validate() const {
   if (!std::isfinite(iso_value))
     throw InvalidParameter("ContourParams.iso_value must be finite, got " + std::to_string(iso_value));
-  if (!(dense_rim_max_relative_noise >= 0) || !std::isfinite(dense_rim_max_relative_noise))
-    throw InvalidParameter("ContourParams.dense_rim_max_relative_noise must be >= 0 and finite, got " +
-                           std::to_string(dense_rim_max_relative_noise));
+  if (!(dense_gap_max_relative_noise >= 0) || !std::isfinite(dense_gap_max_relative_noise))
+    throw InvalidParameter("ContourParams.dense_gap_max_relative_noise must be >= 0 and finite, got " +
+                           std::to_string(dense_gap_max_relative_noise));
   if (sample_stride_px < 1)
     throw InvalidParameter("ContourParams.sample_stride_px must be >= 1, got " + std::to_string(sample_stride_px));
 }
@@ -361,7 +361,7 @@ nlohmann::json to_json(const ContourReport& r) {
           {"gap_points_partial_volume", r.gap_points_partial_volume},
           {"cap_points", r.cap_points}, {"rim_points", r.rim_points}, {"sign_disagreements", r.sign_disagreements},
           {"relative_noise", std::isfinite(r.relative_noise) ? nlohmann::json(r.relative_noise) : nlohmann::json(nullptr)},
-          {"dense_rim_gap_samples", r.dense_rim_gap_samples},
+          {"dense_gap_samples", r.dense_gap_samples},
           {"level_set_negated", r.level_set_negated}, {"seconds", r.seconds}};
 }
 
@@ -428,9 +428,9 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
 
   if (params.gap_samples && params.source != Source::mask)
     result.report.relative_noise = relative_noise(volume, f, sd, h);
-  const bool dense_rims = std::isfinite(result.report.relative_noise) &&
-                          result.report.relative_noise <= params.dense_rim_max_relative_noise;
-  result.report.dense_rim_gap_samples = dense_rims;
+  const bool dense = std::isfinite(result.report.relative_noise) &&
+                          result.report.relative_noise <= params.dense_gap_max_relative_noise;
+  result.report.dense_gap_samples = dense;
   auto keep_sparse = [&](int i, int j, double dist) { return dist <= 2.0 * stride * h || (i % stride == 0 && j % stride == 0); };
   auto sd_at = [&](int k, int i, int j) {
     const std::vector<double>& m = sd[static_cast<std::size_t>(k)];
@@ -491,10 +491,13 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
             g1 = gv[k + 1 - m_lo];
           }
           const double far = std::max(std::abs(s0), std::abs(s1));
-          if (far <= h) continue;  // a wall: the slice contours sample it already
-          // Near a rim (one slice's contour near, the other's far) all columns when the noise is
-          // low (dense_rim_max_relative_noise); else only those near both contours.
-          if (!keep_sparse(i, j, dense_rims ? std::min(std::abs(s0), std::abs(s1)) : far)) continue;
+          // A wall (both contours within a pixel) is sampled by the slice contours, but not its
+          // bulge between them: at a process's rounded end a 1 mm radius lies 0.12 mm outside
+          // the chord of two 1 mm slices. With low noise (dense_gap_max_relative_noise) every
+          // column is sampled, walls and rims included; else walls are left out and only the
+          // rim columns near both contours are kept densely.
+          if (!dense && far <= h) continue;
+          if (!keep_sparse(i, j, dense ? std::min(std::abs(s0), std::abs(s1)) : far)) continue;
           double t;
           Eigen::Vector3d n;
           // Partial-volume height (grey source): with slice voxels spanning the midpoints

@@ -66,16 +66,19 @@ struct ContourParams {
   /// Gap and cap samples farther than 2 * stride pixels from the slice contours are kept
   /// only on every `sample_stride_px`-th column and row, >= 1 (1 keeps all). Default 2.
   int sample_stride_px = 2;
-  /// Gap samples under a top or over a bottom near its rim (within 2 * stride pixels of one of
-  /// the two slices' contours, far from the other's: the end of a process, a small bump) are all
-  /// kept when the grey values' relative noise (ContourReport::relative_noise) is at most this,
-  /// else thinned like those far from both contours. A gap sample's height comes from two voxel
-  /// values, so it carries about relative noise × slice step of error, far more than an
-  /// in-plane contour point. >= 0 (0: always thinned). Default 0.03. *Measured* (issue #3,
-  /// 1 mm slices): vertebra phantom at 20 HU (relative noise 0.017), normals 2.85–3.07° →
-  /// 2.75–2.96° and max distance 0.20–0.37 → 0.14–0.36 mm over six seeds; the realistic
-  /// phantoms at 60 HU (0.05) thinned, where all of them cost the sphere 0.4° and the torus 0.6°.
-  double dense_rim_max_relative_noise = 0.03;
+  /// Dense gap samples when the grey values' relative noise (ContourReport::relative_noise) is
+  /// at most this: every column whose sign changes between two slices gets one, including the
+  /// walls (both contours within a pixel, whose bulge between the slices the contours miss: a
+  /// process's rounded end) and the rims (one contour near, the other far: the end of a process,
+  /// a small bump), which otherwise are left out and thinned like the columns far from both
+  /// contours. A gap sample's height comes from two voxel values, so it carries about relative
+  /// noise × slice step of error, far more than an in-plane contour point. >= 0 (0: never
+  /// dense). Default 0.03. *Measured* (issue #3, 1 mm slices, vertebra phantom at 20 HU,
+  /// relative noise 0.017, six seeds): dense rims took normals 2.85–3.07° → 2.75–2.96° and max
+  /// distance 0.20–0.37 → 0.14–0.36 mm; dense walls then max 0.102–0.148 → 0.100–0.104 mm and
+  /// normals 2.77–2.91° → 2.65–2.83°. The realistic phantoms at 60 HU (0.05) stay sparse: dense
+  /// rims cost the sphere 0.4° and the torus 0.6°, dense walls the sphere 0.26°.
+  double dense_gap_max_relative_noise = 0.03;
 
   /// Throws InvalidParameter naming the bad field.
   void validate() const;
@@ -108,7 +111,7 @@ struct ContourReport {
   /// inside the selection, over the median there minus the median of a shell 2–4 pixels
   /// outside. NaN when not estimated (no gap samples, mask source, too few voxels).
   double relative_noise = std::numeric_limits<double>::quiet_NaN();
-  bool dense_rim_gap_samples = false;  ///< all rim gap samples kept (see dense_rim_max_relative_noise)
+  bool dense_gap_samples = false;  ///< every sign-changing column sampled (see dense_gap_max_relative_noise)
   bool level_set_negated = false;      ///< level_set source: the level set was negative inside
   double seconds = 0.0;
 };

@@ -58,6 +58,51 @@ TEST(Reconstruct, SpherePhantomGivesAClosedAccurateMesh) {
   EXPECT_NEAR(r.report.check.volume_mm3, exact, 0.005 * exact);
 }
 
+// A thin rod lying across the slices (capsule r 2 mm, seed 2 tilts its axis to 13° from the
+// slice plane), 1 mm slices, 20 HU: between two slices its walls bulge out of the chord of the
+// two contours by up to r − √(r² − 0.25) = 0.064 mm. At this noise (relative noise 0.019) every
+// column that changes sign gets a gap sample, walls included (ContourParams::
+// dense_gap_max_relative_noise); forced sparse (0), the walls between the slices are left to
+// the fits of the contour points. *Measured* (seeds 2–6): sparse mean |d| 0.016–0.022 mm, max
+// 0.050–0.070 mm; dense 0.012–0.015 / 0.040–0.049 mm.
+TEST(Reconstruct, ThinRodAcrossTheSlicesKeepsItsBulgeBetweenThem) {
+  phantom::PhantomParams pp;
+  pp.shape = phantom::ShapeKind::capsule;
+  pp.dims.radius_mm = 2.0;
+  pp.dims.half_length_mm = 4.0;
+  pp.rotate_deg = 90.0;
+  pp.seed = 2;
+  pp.spacing_mm = {0.352, 0.352, 1.0};
+  pp.noise_hu = 20.0;
+  const phantom::PhantomResult ph = phantom::make_phantom(pp);
+  ReconstructParams p;
+  p.segment.threshold = 620.0;
+  p.segment.selection = segment::Selection::largest;
+  double mean[2], mx[2];
+  std::size_t gaps[2];
+  for (int dense = 0; dense < 2; ++dense) {
+    p.contours.dense_gap_max_relative_noise = dense ? ReconstructParams{}.contours.dense_gap_max_relative_noise : 0.0;
+    const ReconstructResult r = run_reconstruction(ph.volume, p);
+    ASSERT_TRUE(r.report.check_run);
+    EXPECT_TRUE(r.report.check.closed() && r.report.check.manifold() && r.report.check.outward());
+    EXPECT_EQ(r.report.contours.dense_gap_samples, dense == 1);
+    double sum = 0, m = 0;
+    for (const auto& v : r.mesh.vertices) {
+      const double d = std::abs(ph.truth.signed_distance_mm(v));
+      sum += d;
+      m = std::max(m, d);
+    }
+    mean[dense] = sum / static_cast<double>(r.mesh.vertices.size());
+    mx[dense] = m;
+    gaps[dense] = r.report.contours.gap_points;
+    std::printf("rod r 2 mm, %s gap samples (%zu, relative noise %.4f): mean |d| %.4f mm, max %.4f mm\n",
+                dense ? "dense" : "sparse", gaps[dense], r.report.contours.relative_noise, mean[dense], mx[dense]);
+  }
+  EXPECT_GT(gaps[1], gaps[0]);
+  EXPECT_LT(mx[1], 0.05);
+  EXPECT_LT(mean[1], 0.85 * mean[0]);
+}
+
 // A sphere imaged through the realistic-imaging PSF (Gaussian, σ 0.5 mm; 60 HU noise, 1 mm
 // slices): the mid-value threshold finds the blurred edge about σ²/R inside the true surface
 // (−3σ²/R of the volume, −0.94 % at R 8 mm). Stage F2 with the PSF's σ moves the points back

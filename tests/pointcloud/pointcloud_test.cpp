@@ -195,12 +195,12 @@ TEST(Contours, DefaultsAndValidation) {
   EXPECT_TRUE(p.cap_rim_samples);
   EXPECT_EQ(p.sample_stride_px, 2);
   EXPECT_EQ(p.gap_height, ContourParams::GapHeight::partial_volume);
-  EXPECT_EQ(p.dense_rim_max_relative_noise, 0.03);
+  EXPECT_EQ(p.dense_gap_max_relative_noise, 0.03);
   ContourParams bad;
   bad.sample_stride_px = 0;
   EXPECT_THROW(bad.validate(), InvalidParameter);
   bad = {};
-  bad.dense_rim_max_relative_noise = -0.1;
+  bad.dense_gap_max_relative_noise = -0.1;
   EXPECT_THROW(bad.validate(), InvalidParameter);
   bad = {};
   bad.iso_value = std::nan("");
@@ -318,21 +318,21 @@ TEST(Contours, RelativeNoiseIsMeasuredAndKeepsEveryRimGapSampleWhenLow) {
     const auto [vol, mask] = sphere_volume(noise);
     const ContourResult r = extract_points(vol, mask, nullptr, p);
     ContourParams thin = p;
-    thin.dense_rim_max_relative_noise = 0.0;
+    thin.dense_gap_max_relative_noise = 0.0;
     const ContourResult t = extract_points(vol, mask, nullptr, thin);
     const double truth = noise / kBoneHu;
     std::printf("noise %.0f HU: relative noise %.4f (truth %.4f), gap samples %zu (thinned %zu)\n", noise,
                 r.report.relative_noise, truth, r.report.gap_points, t.report.gap_points);
     ASSERT_TRUE(std::isfinite(r.report.relative_noise));
     EXPECT_NEAR(r.report.relative_noise, truth, 0.25 * truth);
-    EXPECT_FALSE(t.report.dense_rim_gap_samples);
-    if (truth <= p.dense_rim_max_relative_noise) {
-      EXPECT_TRUE(r.report.dense_rim_gap_samples);
+    EXPECT_FALSE(t.report.dense_gap_samples);
+    if (truth <= p.dense_gap_max_relative_noise) {
+      EXPECT_TRUE(r.report.dense_gap_samples);
       EXPECT_GT(r.report.gap_points, t.report.gap_points) << "the rims of the caps get every column";
       const Accuracy a = accuracy(r.cloud, kSphere, static_cast<int>(PointSource::gap));
       EXPECT_LT(a.mean_abs_mm, 0.05);
     } else {
-      EXPECT_FALSE(r.report.dense_rim_gap_samples);
+      EXPECT_FALSE(r.report.dense_gap_samples);
       EXPECT_EQ(r.report.gap_points, t.report.gap_points);
     }
   }
