@@ -116,6 +116,7 @@ struct SliceOutput {
   std::vector<Contour> contours;   // `first` relative to this slice output
   std::size_t holes = 0, open_chains = 0;
   std::size_t partial_volume_gaps = 0;  // gap samples placed by the partial-volume height
+  std::size_t thin_gaps = 0;            // gap samples of columns with bone in one slice
 };
 
 // Marching squares of one slice of the (sign-consistent) field `f` at level 0; f > 0 inside.
@@ -358,7 +359,7 @@ void ContourParams::validate() const {
 nlohmann::json to_json(const ContourReport& r) {
   return {{"slices_with_contours", r.slices_with_contours}, {"contours", r.contours}, {"holes", r.holes},
           {"open_chains", r.open_chains}, {"contour_points", r.contour_points}, {"gap_points", r.gap_points},
-          {"gap_points_partial_volume", r.gap_points_partial_volume},
+          {"gap_points_partial_volume", r.gap_points_partial_volume}, {"gap_points_thin", r.gap_points_thin},
           {"cap_points", r.cap_points}, {"rim_points", r.rim_points}, {"sign_disagreements", r.sign_disagreements},
           {"relative_noise", std::isfinite(r.relative_noise) ? nlohmann::json(r.relative_noise) : nlohmann::json(nullptr)},
           {"dense_gap_samples", r.dense_gap_samples},
@@ -491,13 +492,18 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
             g1 = gv[k + 1 - m_lo];
           }
           const double far = std::max(std::abs(s0), std::abs(s1));
+          // Bone in one slice of this column only (tissue in the slices on both sides): a plate
+          // or a process's end thinner than about two slice steps, whose few samples all count.
+          const int beyond = f0 > 0 ? k - 1 : k + 2;
+          const bool thin = params.dense_thin_columns && beyond >= 0 && beyond < g.nz && !(f[g.index(i, j, beyond)] > 0);
           // A wall (both contours within a pixel) is sampled by the slice contours, but not its
           // bulge between them: at a process's rounded end a 1 mm radius lies 0.12 mm outside
-          // the chord of two 1 mm slices. With low noise (dense_gap_max_relative_noise) every
-          // column is sampled, walls and rims included; else walls are left out and only the
-          // rim columns near both contours are kept densely.
-          if (!dense && far <= h) continue;
-          if (!keep_sparse(i, j, dense ? std::min(std::abs(s0), std::abs(s1)) : far)) continue;
+          // the chord of two 1 mm slices. With low noise (dense_gap_max_relative_noise) or in
+          // a thin column every column is sampled, walls and rims included; else walls are
+          // left out and only the rim columns near both contours are kept densely.
+          const bool all = dense || thin;
+          if (!all && far <= h) continue;
+          if (!keep_sparse(i, j, all ? std::min(std::abs(s0), std::abs(s1)) : far)) continue;
           double t;
           Eigen::Vector3d n;
           // Partial-volume height (grey source): with slice voxels spanning the midpoints
@@ -601,6 +607,7 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
           out.points.emplace_back(q.x(), q.y(), z0 + t * dz);
           out.normals.push_back(n);
           out.source.push_back(PointSource::gap);
+          if (thin) ++out.thin_gaps;
           out.slice.push_back(-1);
           out.local_contour.push_back(-1);
         }
@@ -672,6 +679,7 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
     append(s);
     append(gaps[static_cast<std::size_t>(k)]);
     result.report.gap_points_partial_volume += gaps[static_cast<std::size_t>(k)].partial_volume_gaps;
+    result.report.gap_points_thin += gaps[static_cast<std::size_t>(k)].thin_gaps;
   }
   append(caps[1]);
   for (PointSource s : cloud.source) {

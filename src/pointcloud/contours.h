@@ -79,6 +79,14 @@ struct ContourParams {
   /// normals 2.77–2.91° → 2.65–2.83°. The realistic phantoms at 60 HU (0.05) stay sparse: dense
   /// rims cost the sphere 0.4° and the torus 0.6°, dense walls the sphere 0.26°.
   double dense_gap_max_relative_noise = 0.03;
+  /// Columns with bone in one slice only (tissue in the slices on both sides: a plate or a
+  /// process's end thinner than about two slice steps) keep every gap sample, walls and rims
+  /// included, whatever the noise: the structure is smaller than the neighbourhoods of the
+  /// fits and each of its few samples counts. Default true. *Measured* (issue #3, realistic
+  /// vertebra, σ 0.5 mm, 60 HU, `--psf-sigma-mm auto`): max distance 0.83 → 0.35 mm (a
+  /// transverse process's end, where 5 of 40 neighbours had been left to the fit), normals
+  /// 5.19 → 4.87°, RMS 0.049 → 0.046 mm; sphere 3.12 → 3.18°, torus 3.64 → 3.67°.
+  bool dense_thin_columns = true;
 
   /// Throws InvalidParameter naming the bad field.
   void validate() const;
@@ -104,6 +112,10 @@ struct ContourReport {
   /// take the linear crossing of the column (a thin bone in one or two slices, a window cut
   /// by the first or last slice).
   std::size_t gap_points_partial_volume = 0;
+  /// Gap samples of columns with bone in one slice only (a plate or a process's end thinner
+  /// than about two slice steps), all kept whatever the noise (ContourParams::
+  /// dense_gap_max_relative_noise).
+  std::size_t gap_points_thin = 0;
   std::size_t cap_points = 0;
   std::size_t rim_points = 0;      ///< wall samples between the first / last slice and its cap
   std::size_t sign_disagreements = 0;  ///< voxels whose field sign was forced to agree with the mask

@@ -78,6 +78,7 @@ TEST(Reconstruct, ThinRodAcrossTheSlicesKeepsItsBulgeBetweenThem) {
   ReconstructParams p;
   p.segment.threshold = 620.0;
   p.segment.selection = segment::Selection::largest;
+  p.contours.dense_thin_columns = false;  // the rod's top and bottom rows: one slice of bone
   double mean[2], mx[2];
   std::size_t gaps[2];
   for (int dense = 0; dense < 2; ++dense) {
@@ -101,6 +102,49 @@ TEST(Reconstruct, ThinRodAcrossTheSlicesKeepsItsBulgeBetweenThem) {
   EXPECT_GT(gaps[1], gaps[0]);
   EXPECT_LT(mx[1], 0.05);
   EXPECT_LT(mean[1], 0.85 * mean[0]);
+}
+
+// A thin disc imaged like real CT (cylinder r 4 mm, 1.4 mm thick, σ 0.5 mm, 60 HU, 1 mm
+// slices): its columns have bone in one slice or two, where every gap sample is kept whatever
+// the noise (ContourParams::dense_thin_columns); off, they are thinned like those of a thick
+// bone's top.
+TEST(BlurredPhantom, ThinDiscKeepsEveryGapSampleOfItsThinColumns) {
+  phantom::PhantomParams pp = phantom::realistic_imaging();
+  pp.shape = phantom::ShapeKind::cylinder;
+  pp.dims.radius_mm = 4.0;
+  pp.dims.half_length_mm = 0.7;
+  pp.seed = 1;
+  const phantom::PhantomResult ph = phantom::make_phantom(pp);
+  ReconstructParams p;
+  p.segment.threshold = 620.0;
+  p.segment.selection = segment::Selection::largest;
+  p.estimate_psf = true;
+  double mean[2], mx[2];
+  std::size_t thin[2], gaps[2];
+  for (int on = 0; on < 2; ++on) {
+    p.contours.dense_thin_columns = on == 1;
+    const ReconstructResult r = run_reconstruction(ph.volume, p);
+    ASSERT_TRUE(r.report.check_run);
+    EXPECT_TRUE(r.report.check.closed() && r.report.check.manifold() && r.report.check.outward());
+    EXPECT_FALSE(r.report.contours.dense_gap_samples);  // 60 HU: relative noise 0.05
+    double sum = 0, m = 0;
+    for (const auto& v : r.mesh.vertices) {
+      const double d = std::abs(ph.truth.signed_distance_mm(v));
+      sum += d;
+      m = std::max(m, d);
+    }
+    mean[on] = sum / static_cast<double>(r.mesh.vertices.size());
+    mx[on] = m;
+    thin[on] = r.report.contours.gap_points_thin;
+    gaps[on] = r.report.contours.gap_points;
+    std::printf("disc 1.4 mm, thin columns %s: %zu gap samples (%zu thin), mean |d| %.4f mm, max %.4f mm, volume %+.2f %%\n",
+                on ? "dense" : "thinned", gaps[on], thin[on], mean[on], mx[on],
+                100 * (r.report.check.volume_mm3 - ph.truth.exact_volume_mm3()) / ph.truth.exact_volume_mm3());
+  }
+  EXPECT_EQ(thin[0], 0u);
+  EXPECT_GT(thin[1], 0u);
+  EXPECT_GT(gaps[1], gaps[0]);
+  EXPECT_LT(mean[1], mean[0]);
 }
 
 // A sphere imaged through the realistic-imaging PSF (Gaussian, σ 0.5 mm; 60 HU noise, 1 mm
