@@ -10,6 +10,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <string>
@@ -24,6 +25,21 @@ phantom::PhantomResult sphere_phantom() {
   pp.spacing_mm = {0.352, 0.352, 1.0};
   pp.noise_hu = 20.0;
   return phantom::make_phantom(pp);
+}
+
+// Mean and largest |signed distance| of a mesh's vertices (LPS) to the phantom's truth.
+struct VertexDistance {
+  double mean = 0, max = 0;
+};
+VertexDistance vertex_distance(const TriangleMesh& mesh, const phantom::Shape& truth) {
+  VertexDistance out;
+  for (const auto& v : mesh.vertices) {
+    const double d = std::abs(truth.signed_distance_mm(v));
+    out.mean += d;
+    out.max = std::max(out.max, d);
+  }
+  out.mean /= static_cast<double>(mesh.vertices.size());
+  return out;
 }
 
 TEST(Reconstruct, SpherePhantomGivesAClosedAccurateMesh) {
@@ -42,13 +58,8 @@ TEST(Reconstruct, SpherePhantomGivesAClosedAccurateMesh) {
   EXPECT_NEAR(r.report.sigma_c_mm, 3 * 0.352, 1e-12);
   EXPECT_EQ(r.report.t_a, 2.0);  // 1.0 mm slices
   // Vertices are in the LPS frame: compare with the posed analytic truth.
-  double sum = 0, mx = 0;
-  for (const auto& v : r.mesh.vertices) {
-    const double d = std::abs(ph.truth.signed_distance_mm(v));
-    sum += d;
-    mx = std::max(mx, d);
-  }
-  const double mean = sum / static_cast<double>(r.mesh.vertices.size());
+  const VertexDistance vd = vertex_distance(r.mesh, ph.truth);
+  const double mean = vd.mean, mx = vd.max;
   const double exact = ph.truth.exact_volume_mm3();
   std::printf("sphere R=8: %zu vertices, mean |d| %.4f mm, max %.4f mm, volume %.1f vs %.1f mm3 (%+.3f %%)\n",
               r.mesh.vertices.size(), mean, mx, r.report.check.volume_mm3, exact,
@@ -87,14 +98,9 @@ TEST(Reconstruct, ThinRodAcrossTheSlicesKeepsItsBulgeBetweenThem) {
     ASSERT_TRUE(r.report.check_run);
     EXPECT_TRUE(r.report.check.closed() && r.report.check.manifold() && r.report.check.outward());
     EXPECT_EQ(r.report.contours.dense_gap_samples, dense == 1);
-    double sum = 0, m = 0;
-    for (const auto& v : r.mesh.vertices) {
-      const double d = std::abs(ph.truth.signed_distance_mm(v));
-      sum += d;
-      m = std::max(m, d);
-    }
-    mean[dense] = sum / static_cast<double>(r.mesh.vertices.size());
-    mx[dense] = m;
+    const VertexDistance vd = vertex_distance(r.mesh, ph.truth);
+    mean[dense] = vd.mean;
+    mx[dense] = vd.max;
     gaps[dense] = r.report.contours.gap_points;
     std::printf("rod r 2 mm, %s gap samples (%zu, relative noise %.4f): mean |d| %.4f mm, max %.4f mm\n",
                 dense ? "dense" : "sparse", gaps[dense], r.report.contours.relative_noise, mean[dense], mx[dense]);
@@ -127,14 +133,9 @@ TEST(BlurredPhantom, ThinDiscKeepsEveryGapSampleOfItsThinColumns) {
     ASSERT_TRUE(r.report.check_run);
     EXPECT_TRUE(r.report.check.closed() && r.report.check.manifold() && r.report.check.outward());
     EXPECT_FALSE(r.report.contours.dense_gap_samples);  // 60 HU: relative noise 0.05
-    double sum = 0, m = 0;
-    for (const auto& v : r.mesh.vertices) {
-      const double d = std::abs(ph.truth.signed_distance_mm(v));
-      sum += d;
-      m = std::max(m, d);
-    }
-    mean[on] = sum / static_cast<double>(r.mesh.vertices.size());
-    mx[on] = m;
+    const VertexDistance vd = vertex_distance(r.mesh, ph.truth);
+    mean[on] = vd.mean;
+    mx[on] = vd.max;
     thin[on] = r.report.contours.gap_points_thin;
     gaps[on] = r.report.contours.gap_points;
     std::printf("disc 1.4 mm, thin columns %s: %zu gap samples (%zu thin), mean |d| %.4f mm, max %.4f mm, volume %+.2f %%\n",
