@@ -279,6 +279,13 @@ class Optimiser {
     }
     std::stable_sort(cand.begin(), cand.end(), [](const Cand& x, const Cand& y) { return x.pri > y.pri; });
     std::vector<char> face_used(m_.n_faces(), 0);
+    // Faces of the intersecting pairs the guard knows are not split: each half would intersect
+    // the same faces, which adds pairs without a new crossing (*measured* on vtk_headsq: 90
+    // pairs became 172 over the three split passes, more than the dual's 164; the untangling
+    // resolves them at the end).
+    for (const auto& pr : known_pairs_)
+      for (int f : {pr.first, pr.second})
+        if (f >= 0 && static_cast<std::size_t>(f) < face_used.size()) face_used[static_cast<std::size_t>(f)] = 1;
     std::vector<int> chosen;
     for (const auto& c : cand) {
       if (chosen.size() >= quota) break;
@@ -419,12 +426,19 @@ class Optimiser {
 
   /// Intersecting face pairs of the current mesh (sorted): a whole test.
   std::vector<std::pair<int, int>> intersecting_pairs() const {
-    check::SelfIntersectionParams sip;
+    check::SelfIntersectionParams sip = pair_params();
     sip.max_examples = std::numeric_limits<std::size_t>::max() / 2;
-    sip.near_fold_deg = 0;
     const check::SelfIntersectionReport si = check::find_self_intersections(to_triangle_mesh(m_), sip);
     std::vector<std::pair<int, int>> pairs;
-    for (const auto& loc : si.intersecting_pairs.examples) pairs.push_back({loc.faces[0], loc.faces[1]});
+    auto take = [&](const check::Finding& found) {
+      for (const auto& loc : found.examples)
+        pairs.push_back({std::min(loc.faces[0], loc.faces[1]), std::max(loc.faces[0], loc.faces[1])});
+    };
+    take(si.intersecting_pairs);
+    if (p_.untangle_near) {
+      take(si.near_folds);
+      take(si.near_contacts);
+    }
     std::sort(pairs.begin(), pairs.end());
     return pairs;
   }
@@ -438,9 +452,20 @@ class Optimiser {
     std::vector<std::pair<int, int>> pairs;
     for (const auto& pr : last)
       if (!changed[static_cast<std::size_t>(pr.first)] && !changed[static_cast<std::size_t>(pr.second)]) pairs.push_back(pr);
-    for (const auto& pr : check::intersecting_pairs_near(to_triangle_mesh(m_), changed)) pairs.push_back({pr[0], pr[1]});
+    for (const auto& pr : check::intersecting_pairs_near(to_triangle_mesh(m_), changed, pair_params())) pairs.push_back({pr[0], pr[1]});
     std::sort(pairs.begin(), pairs.end());
     return pairs;
+  }
+
+  /// What counts as an intersecting pair for the guard and the untangling: the crossings, and
+  /// with untangle_near the near folds and near contacts of check's defaults too.
+  check::SelfIntersectionParams pair_params() const {
+    check::SelfIntersectionParams sip;
+    if (!p_.untangle_near) {
+      sip.near_fold_deg = 0;
+      sip.near_contact_mm = sip.near_contact_rel = 0;
+    }
+    return sip;
   }
 
   /// Starts the guard from the current mesh's intersecting pairs.

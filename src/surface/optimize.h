@@ -63,6 +63,14 @@ struct OptimizeParams {
   /// Reject vertex moves that create new self-intersecting pairs (exact test after every
   /// relaxation, split pass and the sag offset). Default true.
   bool intersection_guard = true;
+  /// The guard and the untangling also take the near self-intersections as pairs: faces folded
+  /// onto each other below 0.1° and faces closer than 1e-6 of the bounding-box diagonal
+  /// (check::SelfIntersectionParams' defaults, TetGen's tolerance; the FEM gate rejects them),
+  /// which the repair otherwise removes and refills. Default true. *Measured* (genus against
+  /// the carrier's, with the split rule of the guard): vtk_headsq 103 / 103 either way,
+  /// TotalSegmentator 223 → 225 of 228 (the repair then has no pair left to cut out), LIDC2
+  /// 941 → 944 of 953; reconstruction 5–15 % slower.
+  bool untangle_near = true;
   /// Rounds of local Laplacian untangling of self-intersecting triangles at the end, >= 0.
   /// Default 100. *Measured* with a fixed number of rounds (pairs left, genus against the
   /// carrier's): headsq is clean after 12; TotalSegmentator 18 / 4 / 4 pairs after 30 / 70 / 300
@@ -98,10 +106,10 @@ struct OptimizeReport {
   std::size_t projection_failures = 0;  ///< vertex fits that failed (vertex kept in place)
   double mean_projection_mm = 0.0;      ///< mean move of the last re-projection
   double mean_sag_offset_mm = 0.0;      ///< mean |chord-sag offset| over the vertices
-  std::size_t self_intersections_found = 0;  ///< intersecting triangle pairs before untangling
+  std::size_t self_intersections_found = 0;  ///< intersecting triangle pairs before untangling (near ones too with untangle_near)
   std::size_t self_intersections_left = 0;   ///< after untangling (0 is the target)
   int untangle_rounds = 0;                   ///< untangling rounds run
-  std::size_t self_intersections_dual = 0;   ///< intersecting pairs of the input (dual) mesh
+  std::size_t self_intersections_dual = 0;   ///< intersecting pairs of the input (dual) mesh (near ones too with untangle_near)
   std::size_t guard_tests = 0, guard_reverts = 0;  ///< intersection-guard tests and vertex reverts
   /// Of the guard's and the untangling's intersection tests, those run only around the faces
   /// changed since the last one (check::intersecting_pairs_near(); same pairs as a whole test).

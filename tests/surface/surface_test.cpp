@@ -322,6 +322,7 @@ TEST(OptimizeParams, DefaultsAndValidate) {
   OptimizeParams cf;
   cf.cap_flip_radius_ratio = 1.0;
   EXPECT_THROW(cf.validate(), InvalidParameter);
+  EXPECT_TRUE(p.untangle_near);
   EXPECT_DOUBLE_EQ(p.off_data_spacings, 3.0);
   OptimizeParams od;
   od.off_data_spacings = -1;

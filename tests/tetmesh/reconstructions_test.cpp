@@ -217,9 +217,12 @@ TEST(TetgenOnRealVolumes, Headsq) {
     // Volume close to the carrier's (marching cubes of the same selection, a staircase).
     EXPECT_NEAR(r.report.check.volume_mm3 / r.report.carrier.volume_mm3, 1.0, 0.15);
     // *Measured* over cover seeds 0–9 (CoverParams::seed; the visiting order changes the whole
-    // cover): 100–103 handles of the carrier's 103, mean 101.6; the default seed gives 101. The
+    // cover): 100–103 handles of the carrier's 103, mean 101.6; the default seed gave 101. The
     // handles are lost in the repair (the optimised mesh has all 103): forced collapses on
     // handles thinner than three edges. Before the topology-keeping repair: 100 at one seed.
+    // Since the guard keeps intersecting faces from being split and counts near
+    // self-intersections (OptimizeParams::untangle_near): 101–103 over seeds 0–9, mean 102.0,
+    // 103 at the default seed.
     expect_genus_of_carrier(r, 3);
     expect_within_the_slab(r);
     expect_near_the_points(r, 3.0);
@@ -247,7 +250,7 @@ TEST(TetgenOnRealVolumes, TotalsegAbdomen) {
               EXPECT_GT(r.report.check.topology.components.count, 1);
               expect_within_the_slab(r);
               expect_near_the_points(r, 3.0);
-              expect_genus_of_carrier(r, 5);  // measured: 227 of 228; 223–227 at cover seeds 1–3
+              expect_genus_of_carrier(r, 5);  // measured: 225 of 228, 227 / 227 / 226 at cover seeds 1–3 (before the near pairs: 227; 223–227)
             });
 }
 
@@ -261,7 +264,7 @@ TEST(TetgenOnRealVolumes, Lidc2Chest) {
 #endif
   real_case("lidc2_chest/lidc2.nrrd", 120.0, "lidc2 chest at 120", [](const pipeline::ReconstructResult& r) {
     expect_near_the_points(r, 3.0);
-    expect_genus_of_carrier(r, 35);  // measured: 927 of 953; 928 and 929 at cover seeds 1 and 2 (892 before the topology-keeping repair)
+    expect_genus_of_carrier(r, 35);  // measured: 944 of 953 (927 before the dense walls and the near pairs; 892 before the topology-keeping repair)
   });
 }
 
