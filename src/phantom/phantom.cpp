@@ -108,7 +108,14 @@ Shape posed_shape(const PhantomParams& params) {
   std::normal_distribution<double> gauss(0.0, 1.0);
   Vec3 axis;
   do {
-    axis = Vec3(gauss(rng), gauss(rng), gauss(rng));
+    // One draw per statement: the three arguments of a constructor call are evaluated in an
+    // unspecified order (GCC right to left, Clang left to right), which gave the two compilers
+    // different phantoms. Drawn z, y, x: GCC's order, so every phantom (and every figure
+    // measured on one) stays as it was.
+    const double z = gauss(rng);
+    const double y = gauss(rng);
+    const double x = gauss(rng);
+    axis = Vec3(x, y, z);
   } while (axis.norm() < 1e-6);
   axis.normalize();
   const Eigen::Matrix3d rot = Eigen::AngleAxisd(params.rotate_deg * kPi / 180.0, axis).toRotationMatrix();

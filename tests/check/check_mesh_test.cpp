@@ -115,7 +115,7 @@ TEST(CheckMesh, LocatesTheDefects) {
 TriangleMesh crumpled_sphere(std::mt19937& rng) {
   TriangleMesh m = test::icosphere(10.0, 6);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
-  for (auto& p : m.vertices) p += 1.2 * Vector3d(u(rng), u(rng), u(rng));
+  for (auto& p : m.vertices) p += 1.2 * Vector3d{u(rng), u(rng), u(rng)};
   return m;
 }
 
@@ -195,7 +195,7 @@ static void local_retest_matches_whole_test(const SelfIntersectionParams* near) 
     std::vector<std::uint8_t> changed(m.triangles.size(), 0), moved(m.vertices.size(), 0);
     for (std::size_t v = 0; v < m.vertices.size(); ++v)
       if (std::uniform_int_distribution<int>(0, 99)(rng) < 3) {
-        m.vertices[v] += 1.5 * Vector3d(u(rng), u(rng), u(rng));
+        m.vertices[v] += 1.5 * Vector3d{u(rng), u(rng), u(rng)};
         moved[v] = 1;
       }
     for (std::size_t f = 0; f < m.triangles.size(); ++f)

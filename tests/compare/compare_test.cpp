@@ -87,7 +87,7 @@ TEST(SurfaceDistance, TreeEqualsBruteForce) {
   std::mt19937 rng(4);
   std::uniform_real_distribution<double> u(-20, 20);
   std::vector<Vec> pts;
-  for (int k = 0; k < 400; ++k) pts.emplace_back(u(rng), u(rng), u(rng) * 0.5);
+  for (int k = 0; k < 400; ++k) pts.push_back(Eigen::Vector3d{u(rng), u(rng), u(rng) * 0.5});
   const std::vector<double> fast = tree.distances_mm(pts);
   for (std::size_t k = 0; k < pts.size(); ++k) {
     double best = 1e300;

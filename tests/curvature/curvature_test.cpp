@@ -42,7 +42,7 @@ TriangleMesh jittered_plane(int n, double step_mm) {
   for (int j = 0; j <= n; ++j)
     for (int i = 0; i <= n; ++i) {
       const bool inner = i > 0 && j > 0 && i < n && j < n;
-      m.vertices.emplace_back(i * step_mm + (inner ? jitter(rng) : 0.0), j * step_mm + (inner ? jitter(rng) : 0.0), 0.0);
+      m.vertices.push_back(Eigen::Vector3d{i * step_mm + (inner ? jitter(rng) : 0.0), j * step_mm + (inner ? jitter(rng) : 0.0), 0.0});
     }
   auto id = [&](int i, int j) { return j * (n + 1) + i; };
   for (int j = 0; j < n; ++j)

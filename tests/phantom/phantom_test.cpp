@@ -46,7 +46,7 @@ std::vector<Vec3> near_surface_points(const Shape& s, int count, double max_in, 
   std::uniform_real_distribution<double> u(0.0, 1.0);
   std::vector<Vec3> out;
   while (static_cast<int>(out.size()) < count) {
-    const Vec3 p = box.min() + box.sizes().cwiseProduct(Vec3(u(rng), u(rng), u(rng)));
+    const Vec3 p = box.min() + box.sizes().cwiseProduct(Vec3{u(rng), u(rng), u(rng)});
     const Vec3 c = s.closest_point(p);
     const Vec3 n = s.normal(c);
     out.push_back(c + n * (-max_in + (max_in + max_out) * u(rng)));
@@ -147,7 +147,7 @@ TEST(Shape, ClosestPointIsOnTheSurfaceAndDistanceIsExact) {
     const Eigen::AlignedBox3d box = s.bounding_box_lps();
     std::uniform_real_distribution<double> u(-0.3, 1.3);
     for (int t = 0; t < 2000; ++t) {
-      const Vec3 p = box.min() + box.sizes().cwiseProduct(Vec3(u(rng), u(rng), u(rng)));
+      const Vec3 p = box.min() + box.sizes().cwiseProduct(Vec3{u(rng), u(rng), u(rng)});
       const Vec3 c = s.closest_point(p);
       const double d = s.signed_distance_mm(p);
       EXPECT_NEAR(std::abs(d), (p - c).norm(), 1e-9) << s.name();
@@ -175,7 +175,7 @@ TEST(Shape, EllipsoidDistanceIsTheGlobalMinimum) {
   std::mt19937_64 rng(3);
   std::uniform_real_distribution<double> u(-15.0, 15.0);
   for (int t = 0; t < 60; ++t) {
-    const Vec3 p(u(rng), u(rng) * 0.8, u(rng) * 0.6);
+    const Vec3 p{u(rng), u(rng) * 0.8, u(rng) * 0.6};
     const Vec3 c = e.closest_point(p);
     const Vec3 cn = c.cwiseQuotient(Vec3(12.0, 9.0, 6.0));
     EXPECT_NEAR(cn.squaredNorm(), 1.0, 1e-12);
@@ -267,7 +267,7 @@ TEST(Vertebra, ClosestPointIsAFootPointToHighAccuracy) {
   std::uniform_real_distribution<double> u(0.0, 1.0);
   int tested = 0;
   while (tested < 150) {
-    const Vec3 p0 = box.min() + box.sizes().cwiseProduct(Vec3(u(rng), u(rng), u(rng)));
+    const Vec3 p0 = box.min() + box.sizes().cwiseProduct(Vec3{u(rng), u(rng), u(rng)});
     const double f = v.distance_bound_mm(p0);
     if (std::abs(f) > 1.5) continue;  // near the surface, as mesh vertices are
     ++tested;

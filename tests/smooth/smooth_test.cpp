@@ -219,7 +219,7 @@ TriangleMesh jittered_plane(int n, unsigned seed) {
   std::uniform_real_distribution<double> u(-0.08, 0.08);
   const double h = std::sqrt(3.0) / 2.0;
   for (int j = 0; j <= n; ++j)
-    for (int i = 0; i <= n; ++i) m.vertices.emplace_back(i + 0.5 * (j % 2) + u(rng), j * h + u(rng), 0.0);
+    for (int i = 0; i <= n; ++i) m.vertices.push_back(Eigen::Vector3d{i + 0.5 * (j % 2) + u(rng), j * h + u(rng), 0.0});
   auto id = [n](int i, int j) { return j * (n + 1) + i; };
   for (int j = 0; j < n; ++j)
     for (int i = 0; i < n; ++i) {
@@ -260,7 +260,7 @@ TEST(Smooth, BilateralKeepsCubeEdgesBetterThanLaplacian) {
   TriangleMesh noisy = grid_cube(s, n);
   std::mt19937 rng(11);
   std::normal_distribution<double> g(0.0, 0.05);
-  for (auto& v : noisy.vertices) v += Eigen::Vector3d(g(rng), g(rng), g(rng));
+  for (auto& v : noisy.vertices) v += Eigen::Vector3d{g(rng), g(rng), g(rng)};
 
   SmoothParams bp = params(Method::bilateral, 2);
   bp.bilateral_sigma_c_mm = 0.5;  // the grid step, like σ_c = Δz on CT meshes

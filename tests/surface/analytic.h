@@ -26,7 +26,7 @@ inline void add_noise(PointCloud& pc, double sigma_mm, double sigma_deg, unsigne
   std::normal_distribution<double> g(0.0, 1.0);
   for (std::size_t i = 0; i < pc.size(); ++i) {
     pc.points[i] += sigma_mm * g(rng) * pc.normals[i];
-    const Eigen::Vector3d t(g(rng), g(rng), g(rng));
+    const Eigen::Vector3d t{g(rng), g(rng), g(rng)};
     pc.normals[i] = (pc.normals[i] + (sigma_deg * kPi / 180.0) * (t - t.dot(pc.normals[i]) * pc.normals[i])).normalized();
   }
 }
@@ -50,7 +50,7 @@ inline PointCloud ellipsoid_cloud(double a, double b, double c, double spacing_m
   const double smax = std::max({a * b, a * c, b * c});
   PointCloud pc;
   while (pc.size() < target) {
-    Eigen::Vector3d u(g(rng), g(rng), g(rng));
+    Eigen::Vector3d u{g(rng), g(rng), g(rng)};
     u.normalize();
     // Area scale of x = D u on the unit sphere: det(D) · ‖D⁻ᵀ u‖.
     const Eigen::Vector3d dinv(u.x() / a, u.y() / b, u.z() / c);
