@@ -429,8 +429,8 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
 
   if (params.gap_samples && params.source != Source::mask)
     result.report.relative_noise = relative_noise(volume, f, sd, h);
-  const bool dense = std::isfinite(result.report.relative_noise) &&
-                          result.report.relative_noise <= params.dense_gap_max_relative_noise;
+  const bool dense =
+      std::isfinite(result.report.relative_noise) && result.report.relative_noise <= params.dense_gap_max_relative_noise;
   result.report.dense_gap_samples = dense;
   auto keep_sparse = [&](int i, int j, double dist) { return dist <= 2.0 * stride * h || (i % stride == 0 && j % stride == 0); };
   auto sd_at = [&](int k, int i, int j) {
@@ -478,7 +478,7 @@ ContourResult extract_points(const Volume& volume, const Mask& selected, const s
             for (int m = m_lo; m <= m_hi; ++m) {
               // Sub-pixel signed distances to the grey contours (negative inside); the unit
               // gradient points from the closest contour point outward.
-              Eigen::Vector2d c;
+              Eigen::Vector2d c = Eigen::Vector2d::Zero();
               const double d = dist[static_cast<std::size_t>(m)]->distance(q, &c);
               const bool inside = f[g.index(i, j, m)] > 0;
               sv[m_count] = inside ? -d : d;

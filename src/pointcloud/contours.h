@@ -113,8 +113,7 @@ struct ContourReport {
   /// by the first or last slice).
   std::size_t gap_points_partial_volume = 0;
   /// Gap samples of columns with bone in one slice only (a plate or a process's end thinner
-  /// than about two slice steps), all kept whatever the noise (ContourParams::
-  /// dense_gap_max_relative_noise).
+  /// than about two slice steps), all kept whatever the noise (ContourParams::dense_thin_columns).
   std::size_t gap_points_thin = 0;
   std::size_t cap_points = 0;
   std::size_t rim_points = 0;      ///< wall samples between the first / last slice and its cap

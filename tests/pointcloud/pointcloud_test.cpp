@@ -196,6 +196,7 @@ TEST(Contours, DefaultsAndValidation) {
   EXPECT_EQ(p.sample_stride_px, 2);
   EXPECT_EQ(p.gap_height, ContourParams::GapHeight::partial_volume);
   EXPECT_EQ(p.dense_gap_max_relative_noise, 0.03);
+  EXPECT_TRUE(p.dense_thin_columns);
   ContourParams bad;
   bad.sample_stride_px = 0;
   EXPECT_THROW(bad.validate(), InvalidParameter);
