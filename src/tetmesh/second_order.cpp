@@ -19,6 +19,15 @@ std::uint64_t edge_key(int a, int b) {
   return (static_cast<std::uint64_t>(static_cast<std::uint32_t>(a)) << 32) | static_cast<std::uint32_t>(b);
 }
 
+// Jacobian of the straight tet on the corners x[0..3]: the linear part of jacobian_det(), and
+// (its determinant) the reference of quadratic_jacobian_ratio(), computed the same way so that
+// a straight element has ratio 1 exactly.
+Eigen::Matrix3d straight_jacobian(const std::array<Eigen::Vector3d, 10>& x) {
+  Eigen::Matrix3d J;
+  J << x[1] - x[0], x[2] - x[0], x[3] - x[0];
+  return J;
+}
+
 // Jacobian of the 10-node tet at barycentric (l1, l2, l3) with l0 = 1 - l1 - l2 - l3, written as
 // the straight tet's plus the mid nodes' offsets from their edge midpoints: quadratic shape
 // functions reproduce the linear map, so x(ξ) = x_lin(ξ) + Σ_e N_e δ_e with N_ij = 4 l_i l_j.
@@ -31,8 +40,7 @@ double jacobian_det(const std::array<Eigen::Vector3d, 10>& x, double l1, double 
   // d l_i / d xi_k: l0 -> (-1,-1,-1), l1 -> e1, l2 -> e2, l3 -> e3.
   const std::array<Eigen::Vector3d, 4> dl{Eigen::Vector3d(-1, -1, -1), Eigen::Vector3d(1, 0, 0),
                                           Eigen::Vector3d(0, 1, 0), Eigen::Vector3d(0, 0, 1)};
-  Eigen::Matrix3d J;
-  J << x[1] - x[0], x[2] - x[0], x[3] - x[0];
+  Eigen::Matrix3d J = straight_jacobian(x);
   for (int e = 0; e < 6; ++e) {
     const int a = kEdges[static_cast<std::size_t>(e)][0], b = kEdges[static_cast<std::size_t>(e)][1];
     const Eigen::Vector3d delta = x[4 + static_cast<std::size_t>(e)] - 0.5 * (x[static_cast<std::size_t>(a)] + x[static_cast<std::size_t>(b)]);
@@ -49,9 +57,7 @@ double quadratic_jacobian_ratio(const TetMesh& mesh, std::size_t t) {
   std::array<Eigen::Vector3d, 10> x;
   for (int i = 0; i < 4; ++i) x[static_cast<std::size_t>(i)] = mesh.nodes[static_cast<std::size_t>(mesh.tets[t][static_cast<std::size_t>(i)])];
   for (int e = 0; e < 6; ++e) x[4 + static_cast<std::size_t>(e)] = mesh.nodes[static_cast<std::size_t>(mesh.tet_mid_nodes[t][static_cast<std::size_t>(e)])];
-  Eigen::Matrix3d lin;
-  lin << x[1] - x[0], x[2] - x[0], x[3] - x[0];
-  const double linear = lin.determinant();  // as jacobian_det computes it, so a straight tet gives 1
+  const double linear = straight_jacobian(x).determinant();
   if (!(linear > 0)) return 0.0;
   // Samples: corners, edge midpoints and the 4-point Gauss rule (a = 0.1381966, b = 0.5854102).
   static const std::vector<std::array<double, 3>> samples = [] {
