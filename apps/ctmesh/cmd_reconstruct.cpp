@@ -112,10 +112,10 @@ void run_reconstruct(const ReconstructOptions& o) {
   if (rep.repair_run) {
     const auto& rr = rep.repair;
     std::snprintf(line, sizeof line,
-                  "  repair      %zu caps flipped, %zu edges collapsed, %zu vertices moved, %zu faces removed and %zu holes "
+                  "  repair      %zu caps flipped, %zu split, %zu edges collapsed, %zu vertices moved, %zu faces removed and %zu holes "
                   "re-filled, %zu shells removed: %zu -> %zu faces (%.2f s)\n",
-                  rr.degenerate_edges_flipped, rr.degenerate_edges_collapsed, rr.degenerate_vertices_moved,
-                  rr.degenerate_faces_removed + rr.self_intersecting_faces_removed, rr.holes_filled,
+                  rr.degenerate_edges_flipped, rr.degenerate_edges_split, rr.degenerate_edges_collapsed,
+                  rr.degenerate_vertices_moved, rr.degenerate_faces_removed + rr.self_intersecting_faces_removed, rr.holes_filled,
                   rr.components_removed, rr.input_faces, rr.output_faces, rep.seconds_repair);
     h << line;
   }

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <limits>
 #include <map>
+#include <numeric>
 #include <utility>
 
 namespace ctmesh::repair::detail {
@@ -136,6 +137,58 @@ class Patch {
   std::map<std::pair<int, int>, std::vector<int>> edges_;
 };
 
+// Refinement (Liepa §3.2): split a triangle at its centroid when it is larger than the edge
+// lengths around its corners (sigma, per vertex) suggest, then relax the edges it touched; then
+// membrane fairing of the new vertices (`added`, numbered from nv), the loop fixed.
+void refine_and_fair(Patch& patch, std::vector<Eigen::Vector3d>& added, std::map<int, double>& sigma, int nv,
+                     const FillParams& params) {
+  const double alpha = params.density_factor;
+  for (int pass = 0; pass < 30; ++pass) {
+    bool any = false;
+    const int count = static_cast<int>(patch.tris().size());
+    for (int t = 0; t < count; ++t) {
+      if (!patch.alive(t)) continue;
+      const auto tri = patch.tris()[t];
+      const Eigen::Vector3d c = (patch.p(tri[0]) + patch.p(tri[1]) + patch.p(tri[2])) / 3.0;
+      const double sc = (sigma[tri[0]] + sigma[tri[1]] + sigma[tri[2]]) / 3.0;
+      bool split = true;
+      for (int v : tri) {
+        const double d = alpha * (c - patch.p(v)).norm();
+        split = split && d > sc && d > sigma[v];
+      }
+      if (!split) continue;
+      added.push_back(c);
+      const int cv = nv + static_cast<int>(added.size()) - 1;
+      sigma[cv] = sc;
+      patch.kill(t);
+      patch.add(tri[0], tri[1], cv);
+      patch.add(tri[1], tri[2], cv);
+      patch.add(tri[2], tri[0], cv);
+      for (int k = 0; k < 3; ++k) patch.relax(tri[k], tri[(k + 1) % 3]);
+      any = true;
+    }
+    if (!any) break;
+    patch.relax_all();
+  }
+
+  if (!added.empty()) {
+    std::vector<std::vector<int>> nbr(added.size());
+    for (const auto& [k, ts] : patch.edges()) {
+      if (ts.empty()) continue;
+      if (k.first >= nv) nbr[k.first - nv].push_back(k.second);
+      if (k.second >= nv) nbr[k.second - nv].push_back(k.first);
+    }
+    for (int it = 0; it < params.fairing_iterations; ++it)
+      for (std::size_t i = 0; i < added.size(); ++i) {
+        if (nbr[i].empty()) continue;
+        Eigen::Vector3d s = Eigen::Vector3d::Zero();
+        for (int v : nbr[i]) s += patch.p(v);
+        added[i] = s / static_cast<double>(nbr[i].size());
+      }
+    patch.relax_all();
+  }
+}
+
 }  // namespace
 
 bool fill_hole(const TriangleMesh& mesh, const std::vector<int>& loop, const std::vector<int>& outer_apex,
@@ -226,54 +279,116 @@ bool fill_hole(const TriangleMesh& mesh, const std::vector<int>& loop, const std
   }
   patch.relax_all();
 
-  // Refinement (Liepa §3.2): split a triangle at its centroid when it is larger than the edge
-  // lengths around its corners suggest, then relax the edges it touched.
-  const double alpha = params.density_factor;
-  for (int pass = 0; pass < 30; ++pass) {
-    bool any = false;
-    const int count = static_cast<int>(patch.tris().size());
-    for (int t = 0; t < count; ++t) {
-      if (!patch.alive(t)) continue;
-      const auto tri = patch.tris()[t];
-      const Eigen::Vector3d c = (patch.p(tri[0]) + patch.p(tri[1]) + patch.p(tri[2])) / 3.0;
-      const double sc = (sigma[tri[0]] + sigma[tri[1]] + sigma[tri[2]]) / 3.0;
-      bool split = true;
-      for (int v : tri) {
-        const double d = alpha * (c - patch.p(v)).norm();
-        split = split && d > sc && d > sigma[v];
-      }
-      if (!split) continue;
-      added.push_back(c);
-      const int cv = nv + static_cast<int>(added.size()) - 1;
-      sigma[cv] = sc;
-      patch.kill(t);
-      patch.add(tri[0], tri[1], cv);
-      patch.add(tri[1], tri[2], cv);
-      patch.add(tri[2], tri[0], cv);
-      for (int k = 0; k < 3; ++k) patch.relax(tri[k], tri[(k + 1) % 3]);
-      any = true;
-    }
-    if (!any) break;
-    patch.relax_all();
-  }
+  refine_and_fair(patch, added, sigma, nv, params);
+  out.faces = patch.live();
+  out.new_vertices = std::move(added);
+  return true;
+}
 
-  // Membrane fairing of the new vertices, the loop fixed.
-  if (!added.empty()) {
-    std::vector<std::vector<int>> nbr(added.size());
-    for (const auto& [k, ts] : patch.edges()) {
-      if (ts.empty()) continue;
-      if (k.first >= nv) nbr[k.first - nv].push_back(k.second);
-      if (k.second >= nv) nbr[k.second - nv].push_back(k.first);
-    }
-    for (int it = 0; it < params.fairing_iterations; ++it)
-      for (std::size_t i = 0; i < added.size(); ++i) {
-        if (nbr[i].empty()) continue;
-        Eigen::Vector3d s = Eigen::Vector3d::Zero();
-        for (int v : nbr[i]) s += patch.p(v);
-        added[i] = s / static_cast<double>(nbr[i].size());
-      }
-    patch.relax_all();
+bool fill_tube(const TriangleMesh& mesh, const std::vector<int>& loop_a, const std::vector<int>& loop_b,
+               const std::vector<int>& outer_apex_a, const std::vector<int>& outer_apex_b,
+               const std::vector<double>& edge_length_a_mm, const std::vector<double>& edge_length_b_mm,
+               const std::function<bool(int, int)>& has_edge, const FillParams& params, HolePatch& out) {
+  out = HolePatch{};
+  const int n = static_cast<int>(loop_a.size()), m = static_cast<int>(loop_b.size());
+  if (n < 3 || m < 3) return false;
+  for (int a : loop_a)
+    if (std::find(loop_b.begin(), loop_b.end(), a) != loop_b.end()) return false;
+  const int nv = static_cast<int>(mesh.vertices.size());
+  auto P = [&](int v) -> const Eigen::Vector3d& { return mesh.vertices[v]; };
+  auto wrap = [](int i, int size) { return ((i % size) + size) % size; };
+  auto A = [&](int i) { return loop_a[wrap(i, n)]; };
+  auto B = [&](int j) { return loop_b[wrap(j, m)]; };
+  // Normal of the mesh face on loop edge x → y with apex z (zero when there is none).
+  auto outer_normal = [&](int x, int y, int z) {
+    return z < 0 ? Eigen::Vector3d(Eigen::Vector3d::Zero()) : normal(P(x), P(y), P(z));
+  };
+  // Cost of a tube face: the angle to the mesh face it continues plus 1 − its radius ratio (and
+  // a penalty below the floors).
+  auto cost = [&](int x, int y, int z, const Eigen::Vector3d& no) {
+    const Eigen::Vector3d &a = P(x), &b = P(y), &c = P(z);
+    const double rho = check::radius_ratio(a, b, c);
+    double w = (no.squaredNorm() > 0 ? normal_angle(normal(a, b, c), no) : 0.0) + (1.0 - rho);
+    if (rho < params.min_radius_ratio || (params.min_angle_deg > 0 && check::min_angle_deg(a, b, c) < params.min_angle_deg))
+      w += kBadTriangle;
+    return w;
+  };
+  // The face of a step along A from rung (a_i, b_j), and of a step along B.
+  auto cost_a = [&](int i, int j) {
+    return cost(A(i + 1), A(i), B(j), outer_normal(A(i), A(i + 1), outer_apex_a[wrap(i, n)]));
+  };
+  auto cost_b = [&](int i, int j) {
+    return cost(B(j), B(j - 1), A(i), outer_normal(B(j - 1), B(j), outer_apex_b[wrap(j - 1, m)]));
+  };
+  // A rung a_i – b_j is a new edge: it must not exist in the mesh already.
+  auto rung_ok = [&](int i, int j) { return !has_edge(A(i), B(j)); };
+  // Strip from the rung (a_0, b_s): a step along A adds (a_{i+1}, a_i, b_j), a step along B
+  // (backwards, as its loop runs the other way round the tube) adds (b_j, b_{j−1}, a_i); n + m
+  // faces back to the first rung. Dynamic programming over (i, steps along B), for every start s
+  // (on long loops, the 8 vertices of B nearest to a_0).
+  std::vector<int> starts(m);
+  std::iota(starts.begin(), starts.end(), 0);
+  if (static_cast<long>(n) * m * m > 4000000L) {
+    std::sort(starts.begin(), starts.end(),
+              [&](int x, int y) { return (P(B(x)) - P(A(0))).squaredNorm() < (P(B(y)) - P(A(0))).squaredNorm(); });
+    starts.resize(std::min(m, 8));
   }
+  double best_total = kInf;
+  std::vector<std::array<int, 3>> best_faces;
+  std::vector<double> C(static_cast<std::size_t>(n + 1) * (m + 1));
+  std::vector<std::uint8_t> from(C.size());  // 0: a step along A, 1: along B
+  auto at = [&](int i, int k) { return static_cast<std::size_t>(i) * (m + 1) + k; };
+  for (int s : starts) {
+    if (!rung_ok(0, s)) continue;
+    std::fill(C.begin(), C.end(), kInf);
+    C[at(0, 0)] = 0.0;
+    // The rung reached at (i, k) is (a_i, b_{s−k}); the last one, (n, m), is the first again.
+    auto reachable = [&](int i, int k) { return (i == n && k == m) || rung_ok(i, s - k); };
+    for (int i = 0; i <= n; ++i)
+      for (int k = 0; k <= m; ++k) {
+        const double c0 = C[at(i, k)];
+        if (c0 == kInf) continue;
+        const int j = s - k;
+        // Every rung once (the first is the last): the path leaves (0, 0) along A, never comes
+        // to (n, 0) (the first rung again), and ends with a step along B.
+        if (i < n && reachable(i + 1, k) && !(i + 1 == n && (k == 0 || k == m))) {
+          const double c = c0 + cost_a(i, j);
+          if (c < C[at(i + 1, k)]) {
+            C[at(i + 1, k)] = c;
+            from[at(i + 1, k)] = 0;
+          }
+        }
+        if (k < m && i > 0 && reachable(i, k + 1)) {
+          const double c = c0 + cost_b(i, j);
+          if (c < C[at(i, k + 1)]) {
+            C[at(i, k + 1)] = c;
+            from[at(i, k + 1)] = 1;
+          }
+        }
+      }
+    if (!(C[at(n, m)] < best_total)) continue;
+    best_total = C[at(n, m)];
+    best_faces.clear();
+    for (int i = n, k = m; i > 0 || k > 0;) {
+      const int j = s - k;
+      if (from[at(i, k)] == 0) {
+        best_faces.push_back({A(i), A(i - 1), B(j)});
+        --i;
+      } else {
+        best_faces.push_back({B(j + 1), B(j), A(i)});
+        --k;
+      }
+    }
+  }
+  if (best_total == kInf) return false;
+  std::vector<Eigen::Vector3d> added;
+  Patch patch(mesh, added, has_edge);
+  for (const auto& t : best_faces) patch.add(t[0], t[1], t[2]);
+  patch.relax_all();
+  std::map<int, double> sigma;
+  for (int i = 0; i < n; ++i) sigma[loop_a[i]] = edge_length_a_mm[i];
+  for (int j = 0; j < m; ++j) sigma[loop_b[j]] = edge_length_b_mm[j];
+  refine_and_fair(patch, added, sigma, nv, params);
   out.faces = patch.live();
   out.new_vertices = std::move(added);
   return true;

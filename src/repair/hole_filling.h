@@ -40,4 +40,16 @@ bool fill_hole(const TriangleMesh& mesh, const std::vector<int>& loop, const std
                const std::vector<double>& edge_length_mm, const std::function<bool(int, int)>& has_edge,
                const FillParams& params, HolePatch& out);
 
+/// Closes two loops that were the two rims of one annulus by a tube (a strip of triangles
+/// between them, then the same refinement and fairing), so that the genus stays what it was;
+/// filling each by a disc would cut a handle (or split a component). Each loop is given like
+/// fill_hole()'s, with its outer apexes and edge lengths. The strip is a dynamic-programming choice over the
+/// rungs (new edges between the loops) minimising, per face, the angle to the mesh face it
+/// continues plus 1 − radius ratio. Returns false when the loops share a vertex or every strip
+/// would duplicate an edge.
+bool fill_tube(const TriangleMesh& mesh, const std::vector<int>& loop_a, const std::vector<int>& loop_b,
+               const std::vector<int>& outer_apex_a, const std::vector<int>& outer_apex_b,
+               const std::vector<double>& edge_length_a_mm, const std::vector<double>& edge_length_b_mm,
+               const std::function<bool(int, int)>& has_edge, const FillParams& params, HolePatch& out);
+
 }  // namespace ctmesh::repair::detail

@@ -16,6 +16,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <numeric>
 #include <set>
 #include <sstream>
@@ -116,7 +117,7 @@ class Repairer {
 
   void run() {
     bool merged = false;
-    const std::size_t max_rounds = 200;
+    const std::size_t max_rounds = 600;
     std::set<std::pair<int, int>> input_rim;
     bool first = true;
     TriangleMesh snapshot;
@@ -140,6 +141,12 @@ class Repairer {
     for (; r_.rounds < max_rounds; ++r_.rounds) {
       if (!in_si && !first) {
         const CheckReport quick = check::check_mesh(m_, cheap);
+        // Holes that a removal of degenerate faces opened are closed first, while their rims
+        // are what the removal left (tubes_ knows them by their vertices).
+        if (fill_pending_) {
+          fill_pending_ = false;
+          if (fill_holes(quick, input_rim)) continue;
+        }
         const check::GateResult qg = check::apply_gate(quick, gate_);
         const bool fails_more = std::any_of(qg.violations.begin(), qg.violations.end(),
                                             [](const check::Violation& v) { return v.rule != "self_intersections"; });
@@ -178,6 +185,7 @@ class Repairer {
         r_.holes_filled = holes_before_si_;
         r_.hole_faces_added = hole_faces_before_si_;
         r_.hole_vertices_added = hole_vertices_before_si_;
+        r_.tubes_filled = tubes_before_si_;
         si_given_up_ = true;
         continue;
       }
@@ -416,16 +424,20 @@ class Repairer {
   // is short against the mesh (below the median edge length). A collapse is done only when it
   // keeps the topology (the link condition) and turns no face over (try_collapse). Otherwise one
   // of the face's vertices moves along the surface to where its faces have the best shapes
-  // (try_relocate). A collapse, flip or move that makes an intersection is undone at the end of
-  // the round (undo_intersecting_moves). Only when none of these applies is the short edge
-  // collapsed regardless of the topology, or, as the last resort, the face removed with its
-  // edge neighbours (the hole is refilled).
+  // (try_relocate). Otherwise a cap's longest side is split at a new vertex (split_cap). A
+  // collapse, flip, move or split that makes an intersection is undone at the end of the round
+  // (undo_intersecting_moves). Only when none of these applies is the face removed with every
+  // face around its vertices; the hole is refilled next round, as a tube where the removal
+  // wrapped round a handle (prepare_removal).
   // A collapse without the link condition pinches a handle that the smooth surface narrowed to
   // an edge's length: 6 of the first 7 collapses on headsq did, and a cascade of duplicate, fin
-  // and tiny-shell removals cost 3 of its 103 handles (*measured*). A removal of a cap whose rim
-  // is nearly straight is refilled by another cap, so removal alone loops on the caps that
-  // reconstructions leave (*measured* on LIDC2: 200 rounds, 1,744 faces removed and refilled,
-  // 104 caps still there).
+  // and tiny-shell removals cost 3 of its 103 handles (*measured*). Such forced collapses were
+  // the last resort here until the cap split and the tubes: they cost TotalSegmentator 3 of its
+  // 228 handles and headsq 0–2 of 103 over cover seeds 0–9 (*measured*; now 0 and 0). A removal
+  // of a cap whose rim is nearly straight is refilled by another cap, so removal alone can loop
+  // (*measured* on LIDC2 with edge neighbours only: 200 rounds, 1,744 faces removed and refilled,
+  // 104 caps still there): the vertex stars go, which leaves a rounder hole, and past a budget of
+  // removals the forced collapse comes back.
   // A fix locks the vertices it moved and their neighbours for the rest of the round, so that
   // each test sees the mesh that its fix changes.
   bool fix_degenerate(const CheckReport& rep) {
@@ -435,7 +447,9 @@ class Repairer {
     std::iota(map.begin(), map.end(), 0);
     std::vector<std::uint8_t> locked(m_.vertices.size(), 0), dead(m_.triangles.size(), 0);
     const double median_edge = median_edge_length();
-    std::size_t collapsed = 0, flipped = 0, relocated = 0;
+    std::size_t collapsed = 0, flipped = 0, relocated = 0, split = 0;
+    bool any_removed = false;
+    std::size_t removed_now = 0;  // faces marked for removal in this round
     for (int f : all_faces(rep.degenerate_faces)) {
       const auto t = m_.triangles[f];
       if (locked[t[0]] || locked[t[1]] || locked[t[2]] || dead[f]) continue;
@@ -458,11 +472,22 @@ class Repairer {
         relocated += moved;
         continue;
       }
-      // When none of the fixes above applies, the old ones: the short edge is collapsed even
-      // where that changes the topology, and as the last resort the face is removed with its
-      // edge neighbours (the hole is refilled). Without the forced collapse, removal and refill
-      // loop on LIDC2's needles (*measured*: 200 rounds, holes left).
-      if (short_side) {
+      bool deferred = false;
+      if (!needle && split_cap(f, l, vf, locked, map, dead, &deferred)) {
+        ++split;
+        continue;
+      }
+      if (deferred) continue;
+      // When none of the fixes above applies, the face goes with every face around its three
+      // vertices, and the hole is refilled next round (as a tube where the faces removed
+      // wrapped round a handle: prepare_removal()). Once such removals have taken 2 % of the
+      // input's faces, the old fixes instead, which always end: the short side is collapsed
+      // even where that changes the topology, else the face goes with its edge neighbours.
+      // (A refill can make bad faces again: on a torus whose tube has three vertices round it,
+      // removals and refills without a bound took every face.)
+      const bool fresh = static_cast<double>(r_.degenerate_faces_removed + removed_now) <
+                         kRemovalBudget * static_cast<double>(r_.input_faces);
+      if (!fresh && short_side) {
         const int a = t[s], b = t[(s + 1) % 3];
         if (a != b && !locked[a] && !locked[b]) {
           merge(a, b, m_.vertices[std::min(a, b)], vf, locked, map);
@@ -471,22 +496,25 @@ class Repairer {
         }
       }
       dead[f] = 1;
-      for (int k = 0; k < 3; ++k) {
-        const int a = t[k], b = t[(k + 1) % 3];
-        vf.each(a, [&](int g) {
-          if (has(m_.triangles[g], b)) dead[g] = 1;
+      for (int k = 0; k < 3; ++k)
+        vf.each(t[k], [&](int g) {
+          if (fresh || has(m_.triangles[g], t[(k + 1) % 3])) dead[g] = 1;
         });
-      }
       for (int k = 0; k < 3; ++k) lock_ring(t[k], vf, locked);
+      any_removed = true;
+      removed_now = static_cast<std::size_t>(std::count(dead.begin(), dead.end(), 1));
     }
-    const std::size_t undone = undo_intersecting_moves(vf, map, collapsed, flipped, relocated);
+    const std::size_t undone = undo_intersecting_moves(vf, map, collapsed, flipped, relocated, split);
+    r_.degenerate_edges_split += split;
     r_.degenerate_edges_collapsed += collapsed;
     r_.degenerate_edges_flipped += flipped;
     r_.degenerate_vertices_moved += relocated;
+    if (any_removed) prepare_removal(dead, vf);
     const std::size_t removed = remove_faces(m_, dead);
+    fill_pending_ = fill_pending_ || removed > 0;
     r_.degenerate_faces_removed += removed;
     // An undone fix is progress too: the next round tries a shorter move, or something else.
-    return collapsed + flipped + relocated + removed + undone > 0;
+    return collapsed + flipped + relocated + split + removed + undone > 0;
   }
 
   // The vertices that share a face with v (sorted, without v); *boundary: an edge of v has one face.
@@ -609,7 +637,7 @@ class Repairer {
   // to an edge's length, *measured* on headsq: 32 intersecting pairs, whose removal and
   // refilling cost two handles).
   std::size_t undo_intersecting_moves(const VertexFaces& vf, std::vector<int>& map, std::size_t& collapsed,
-                                      std::size_t& flipped, std::size_t& relocated) {
+                                      std::size_t& flipped, std::size_t& relocated, std::size_t& split) {
     std::vector<std::array<int, 3>> before = m_.triangles;
     const auto apply_map = [&] {
       m_.triangles = before;
@@ -623,6 +651,8 @@ class Repairer {
       if (mv.v >= 0) vf.each(mv.v, visit);
       if (mv.gone >= 0) vf.each(mv.gone, visit);
       for (int f : mv.faces)
+        if (f >= 0) visit(f);
+      for (int f : mv.added)
         if (f >= 0) visit(f);
     };
     for (const auto& mv : moves_) faces_of(mv, [&](int f) { changed[f] = 1; });
@@ -645,8 +675,10 @@ class Repairer {
     old_mesh.triangles = before;
     for (const auto& mv : moves_) {
       if (mv.v >= 0) old_mesh.vertices[mv.v] = mv.old_position;
-      for (int k = 0; k < 2; ++k)
+      for (int k = 0; k < 2; ++k) {
         if (mv.faces[k] >= 0) old_mesh.triangles[mv.faces[k]] = mv.old_faces[k];
+        if (mv.added[k] >= 0) old_mesh.triangles[mv.added[k]] = {mv.old_faces[0][0], mv.old_faces[0][0], mv.old_faces[0][0]};
+      }
     }
     const auto old_pairs = check::intersecting_pairs_near(old_mesh, changed, near);
     for (const auto& pr : new_pairs)
@@ -658,6 +690,16 @@ class Repairer {
       faces_of(mv, [&](int f) { bad = bad || hit[f]; });
       if (!bad) continue;
       ++undone;
+      if (mv.added[0] >= 0) {  // a split: the old pair back, the new faces invalid (removed next round)
+        for (int k = 0; k < 2; ++k) {
+          before[mv.faces[k]] = mv.old_faces[k];
+          before[mv.added[k]] = {mv.old_faces[0][0], mv.old_faces[0][0], mv.old_faces[0][0]};
+        }
+        banned_splits_.insert(mv.flipped_edge);
+        remap = true;
+        --split;
+        continue;
+      }
       if (mv.faces[0] >= 0) {
         for (int k = 0; k < 2; ++k) before[mv.faces[k]] = mv.old_faces[k];
         banned_flips_.insert(mv.flipped_edge);
@@ -703,6 +745,33 @@ class Repairer {
     return false;
   }
 
+  // Compass search in the plane through `at` normal to n for the point whose shapes (shapes_at:
+  // sorted, empty when a face turns over) are best by leximin_better(): steps from a quarter of
+  // `scale` down to a hundredth, at most `reach` from where it starts. Updates at and cur
+  // (cur: shapes_at(at) on entry).
+  template <class ShapesAt>
+  static void compass_search(const Eigen::Vector3d& n, double scale, double reach, Eigen::Vector3d& at,
+                             std::vector<double>& cur, ShapesAt&& shapes_at) {
+    const Eigen::Vector3d e1 = n.unitOrthogonal(), e2 = n.cross(e1), start = at;
+    for (double h = 0.25 * scale; h > 0.01 * scale; h *= 0.5) {
+      bool improved = true;
+      for (int iter = 0; improved && iter < 8; ++iter) {
+        improved = false;
+        for (int k = 0; k < 8; ++k) {
+          const double a = k * (M_PI / 4);
+          const Eigen::Vector3d p = at + h * (std::cos(a) * e1 + std::sin(a) * e2);
+          if ((p - start).norm() > reach) continue;
+          std::vector<double> q = shapes_at(p);
+          if (leximin_better(q, cur, 1e-4)) {
+            cur = std::move(q);
+            at = p;
+            improved = true;
+          }
+        }
+      }
+    }
+  }
+
   // Moves the vertices of face f along the surface, one after the other, each to where its faces
   // have the best shapes (leximin, see shape()): a compass search in the vertex's tangent plane
   // (the area-weighted normal of its faces), within half its mean edge length of where it was
@@ -730,29 +799,12 @@ class Repairer {
       double mean_edge = 0.0;
       for (int w : ring) mean_edge += (P[w] - P[v]).norm();
       mean_edge /= static_cast<double>(ring.size());
-      const Eigen::Vector3d e1 = n.unitOrthogonal(), e2 = n.cross(e1);
       const Eigen::Vector3d start = P[v];
       const std::vector<double> initial = ring_shapes(v, start, vf);
       Eigen::Vector3d at = start;
       std::vector<double> cur = initial;
-      const double reach = 0.5 * mean_edge / (1 << tries);
-      for (double h = 0.25 * mean_edge; h > 0.01 * mean_edge; h *= 0.5) {
-        bool improved = true;
-        for (int iter = 0; improved && iter < 8; ++iter) {
-          improved = false;
-          for (int k = 0; k < 8; ++k) {
-            const double a = k * (M_PI / 4);
-            const Eigen::Vector3d p = at + h * (std::cos(a) * e1 + std::sin(a) * e2);
-            if ((p - start).norm() > reach) continue;
-            std::vector<double> q = ring_shapes(v, p, vf);
-            if (leximin_better(q, cur, 1e-4)) {
-              cur = std::move(q);
-              at = p;
-              improved = true;
-            }
-          }
-        }
-      }
+      compass_search(n, mean_edge, 0.5 * mean_edge / (1 << tries), at, cur,
+                     [&](const Eigen::Vector3d& p) { return ring_shapes(v, p, vf); });
       if (!leximin_better(cur, initial, 0.01)) continue;
       Move mv;
       mv.v = v;
@@ -817,6 +869,104 @@ class Repairer {
     return true;
   }
 
+  // Side l (t[l] → t[l+1]) of face f = (a, b, c) with the one face across it, g = (b, a, d).
+  struct EdgePair {
+    int f = -1, g = -1, a = -1, b = -1, c = -1, d = -1;
+  };
+  // Finds it; false when the edge is not manifold (one face, or more than two) or c = d.
+  bool edge_pair(int f, int l, const VertexFaces& vf, EdgePair& e) const {
+    const auto& t = m_.triangles[f];
+    e.f = f;
+    e.a = t[l];
+    e.b = t[(l + 1) % 3];
+    e.c = t[(l + 2) % 3];
+    e.g = e.d = -1;
+    int count = 0;
+    vf.each(e.a, [&](int h) {
+      if (h != f && has(m_.triangles[h], e.b)) {
+        e.g = h;
+        ++count;
+      }
+    });
+    if (count != 1) return false;
+    const auto& u = m_.triangles[e.g];
+    for (int k = 0; k < 3; ++k)
+      if (u[k] == e.b && u[(k + 1) % 3] == e.a) e.d = u[(k + 2) % 3];
+    return e.d >= 0 && e.d != e.c;
+  }
+
+  // Splits the edge a–b of pair e at a new vertex v at p: (a, v, c), (v, b, c), (b, v, d),
+  // (v, a, d). The two new faces are appended (dead and map grow with them); the four vertices'
+  // rings are locked; the split is undone at the end of the round if it made an intersection.
+  void split_edge(const EdgePair& e, const Eigen::Vector3d& p, const VertexFaces& vf, std::vector<std::uint8_t>& locked,
+                  std::vector<int>& map, std::vector<std::uint8_t>& dead) {
+    const int v = static_cast<int>(m_.vertices.size());
+    m_.vertices.push_back(p);
+    map.push_back(v);
+    locked.push_back(1);
+    Move mv;
+    mv.faces[0] = e.f;
+    mv.faces[1] = e.g;
+    mv.old_faces[0] = m_.triangles[e.f];
+    mv.old_faces[1] = m_.triangles[e.g];
+    mv.flipped_edge = key(e.a, e.b);
+    mv.added[0] = static_cast<int>(m_.triangles.size());
+    mv.added[1] = mv.added[0] + 1;
+    moves_.push_back(mv);
+    m_.triangles[e.f] = {e.a, v, e.c};
+    m_.triangles[e.g] = {e.b, v, e.d};
+    m_.triangles.push_back({v, e.b, e.c});
+    m_.triangles.push_back({v, e.a, e.d});
+    dead.resize(m_.triangles.size(), 0);
+    for (int w : {e.a, e.b, e.c, e.d}) lock_ring(w, vf, locked);
+  }
+
+  // Splits side l of cap f (its longest) and the face across it at a new vertex placed where the
+  // four new faces have the best shapes (leximin; a compass search in the pair's mean plane
+  // within half the side's length of its midpoint).
+  // The fix for a cap where the flip would make an edge c–d that exists (a handle narrowed to an
+  // edge's width) and the collapse would break the link condition: it keeps the topology. Done
+  // only when the edge is manifold, c ≠ d, no vertex is locked, no new face turns against its
+  // old face, and the worst new face is better than the worse old one (or good). *deferred: only
+  // a lock (a fix of this round next to it) stopped it, so the next round may do it.
+  bool split_cap(int f, int l, const VertexFaces& vf, std::vector<std::uint8_t>& locked, std::vector<int>& map,
+                 std::vector<std::uint8_t>& dead, bool* deferred) {
+    *deferred = false;
+    EdgePair e;
+    if (!edge_pair(f, l, vf, e)) return false;
+    const int a = e.a, b = e.b, c = e.c, d = e.d;
+    if (banned_splits_.count(key(a, b))) return false;
+    if (locked[a] || locked[b] || locked[c] || locked[d]) {
+      *deferred = true;
+      return false;
+    }
+    const auto& P = m_.vertices;
+    const Eigen::Vector3d nf = (P[b] - P[a]).cross(P[c] - P[a]), ng = (P[a] - P[b]).cross(P[d] - P[b]);
+    const Eigen::Vector3d n = nf.normalized() + ng.normalized();
+    if (!(n.norm() > 0)) return false;
+    const std::array<std::array<int, 3>, 4> faces = {{{a, -1, c}, {-1, b, c}, {b, -1, d}, {-1, a, d}}};
+    const auto shapes_at = [&](const Eigen::Vector3d& p) {
+      std::vector<double> out;
+      for (int i = 0; i < 4; ++i) {
+        Eigen::Vector3d x[3];
+        for (int k = 0; k < 3; ++k) x[k] = faces[i][k] < 0 ? p : P[faces[i][k]];
+        if (!((x[1] - x[0]).cross(x[2] - x[0]).dot(i < 2 ? nf : ng) > 0)) return std::vector<double>{};
+        out.push_back(std::min(shape(x[0], x[1], x[2]), 1.0));
+      }
+      std::sort(out.begin(), out.end());
+      return out;
+    };
+    std::vector<double> old_shapes = {std::min(shape(P[a], P[b], P[c]), 1.0), std::min(shape(P[b], P[a], P[d]), 1.0)};
+    std::sort(old_shapes.begin(), old_shapes.end());
+    const double side = (P[b] - P[a]).norm();
+    Eigen::Vector3d at = 0.5 * (P[a] + P[b]);
+    std::vector<double> cur = shapes_at(at);
+    compass_search(n.normalized(), side, 0.5 * side, at, cur, shapes_at);
+    if (cur.empty() || !(cur[0] >= std::min(1.0, old_shapes[0] + 0.01))) return false;
+    split_edge(e, at, vf, locked, map, dead);
+    return true;
+  }
+
   // Faces of intersecting (and, if asked, nearly intersecting) pairs plus a vertex-ring
   // neighbourhood that grows with every round.
   void remove_self_intersections(const CheckReport& rep) {
@@ -824,6 +974,7 @@ class Repairer {
       holes_before_si_ = r_.holes_filled;
       hole_faces_before_si_ = r_.hole_faces_added;
       hole_vertices_before_si_ = r_.hole_vertices_added;
+      tubes_before_si_ = r_.tubes_filled;
     }
     std::vector<std::uint8_t> dead(m_.triangles.size(), 0);
     for (const auto& pair : local_pairs(rep)) dead[pair[0]] = dead[pair[1]] = 1;
@@ -837,8 +988,122 @@ class Repairer {
       for (std::size_t v = 0; v < m_.vertices.size(); ++v)
         if (ring_vertex[v]) vf.each(static_cast<int>(v), [&](int g) { dead[g] = 1; });
     }
+    prepare_removal(dead, vf);
     r_.self_intersecting_faces_removed += remove_faces(m_, dead);
     ++r_.self_intersection_rounds;
+  }
+
+  // Before faces `dead` are removed: grows them so that no rim touches itself, and records the
+  // rims of the annuli among them (tubes_) for fill_holes().
+  void prepare_removal(std::vector<std::uint8_t>& dead, const VertexFaces& vf) {
+    // A rim that touches itself (a vertex with more than two rim edges) would leave a pinched
+    // vertex, whose split makes two loops of one: the whole star of such a vertex goes too.
+    for (int pass = 0; pass < 5; ++pass) {
+      std::vector<int> rim_edges(m_.vertices.size(), 0);
+      for (std::size_t f = 0; f < m_.triangles.size(); ++f) {
+        if (!dead[f]) continue;
+        const auto& t = m_.triangles[f];
+        for (int k = 0; k < 3; ++k) {
+          const int a = t[k], b = t[(k + 1) % 3];
+          bool live_across = false;
+          vf.each(a, [&](int g) { live_across = live_across || (!dead[g] && has(m_.triangles[g], b)); });
+          if (live_across) ++rim_edges[a], ++rim_edges[b];
+        }
+      }
+      bool grown = false;
+      for (std::size_t v = 0; v < m_.vertices.size(); ++v)
+        if (rim_edges[v] > 2) {
+          vf.each(static_cast<int>(v), [&](int g) { dead[g] = 1; });
+          grown = true;
+        }
+      if (!grown) break;
+    }
+    for (auto& rims : annulus_rims(dead, vf)) tubes_.push_back(std::move(rims));
+  }
+
+  // The rims (sorted vertex sets) of each edge-connected patch of dead faces that is an annulus:
+  // two simple boundary loops, Euler characteristic 0, every edge with two faces. Removing such a
+  // patch and closing its loops by two discs would cut a handle (a thin one that the patch wraps
+  // round) or split the component; fill_holes() closes them by one tube instead.
+  std::vector<std::array<std::vector<int>, 2>> annulus_rims(const std::vector<std::uint8_t>& dead,
+                                                            const VertexFaces& vf) const {
+    const int nf = static_cast<int>(m_.triangles.size());
+    std::vector<int> index(nf, -1), faces;
+    for (int f = 0; f < nf; ++f)
+      if (dead[f]) {
+        index[f] = static_cast<int>(faces.size());
+        faces.push_back(f);
+      }
+    check::detail::UnionFind uf(static_cast<int>(faces.size()));
+    std::map<std::pair<int, int>, int> live_faces_on_rim;  // rim edge → its patch face
+    std::vector<int> off_manifold;  // dead faces with an edge that has not exactly two faces
+    for (int f : faces) {
+      const auto& t = m_.triangles[f];
+      for (int k = 0; k < 3; ++k) {
+        const int a = t[k], b = t[(k + 1) % 3];
+        int count = 0, other = -1;
+        vf.each(a, [&](int g) {
+          if (g != f && has(m_.triangles[g], b)) {
+            ++count;
+            other = g;
+          }
+        });
+        if (count != 1) off_manifold.push_back(f);
+        else if (dead[other]) uf.unite(index[f], index[other]);
+        else live_faces_on_rim[{a, b}] = f;
+      }
+    }
+    std::vector<int> label;
+    const int patches = uf.labels(label);
+    std::vector<std::uint8_t> eligible(patches, 1);
+    for (int f : off_manifold) eligible[label[index[f]]] = 0;
+    std::vector<std::set<int>> verts(patches);
+    std::vector<std::set<std::pair<int, int>>> edges(patches);
+    std::vector<int> face_count(patches, 0);
+    for (int f : faces) {
+      const int p = label[index[f]];
+      ++face_count[p];
+      const auto& t = m_.triangles[f];
+      for (int k = 0; k < 3; ++k) {
+        verts[p].insert(t[k]);
+        edges[p].insert(key(t[k], t[(k + 1) % 3]));
+      }
+    }
+    // Rim vertices of each patch, grouped into loops (each must have exactly two rim edges).
+    std::vector<std::map<int, std::vector<int>>> rim(patches);
+    for (const auto& [e, f] : live_faces_on_rim) {
+      auto& r = rim[label[index[f]]];
+      r[e.first].push_back(e.second);
+      r[e.second].push_back(e.first);
+    }
+    std::vector<std::array<std::vector<int>, 2>> out;
+    for (int p = 0; p < patches; ++p) {
+      if (!eligible[p]) continue;
+      const long chi = static_cast<long>(verts[p].size()) - static_cast<long>(edges[p].size()) + face_count[p];
+      if (chi != 0) continue;
+      bool simple = true;
+      for (const auto& [v, nb] : rim[p]) simple = simple && nb.size() == 2;
+      if (!simple) continue;
+      std::vector<std::vector<int>> loops;
+      std::set<int> seen;
+      for (const auto& [v0, nb0] : rim[p]) {
+        if (seen.count(v0)) continue;
+        std::vector<int> loop;
+        int prev = -1, v = v0;
+        while (!seen.count(v)) {
+          seen.insert(v);
+          loop.push_back(v);
+          const auto& nb = rim[p].at(v);
+          const int next = nb[0] != prev ? nb[0] : nb[1];
+          prev = v;
+          v = next;
+        }
+        std::sort(loop.begin(), loop.end());
+        loops.push_back(std::move(loop));
+      }
+      if (loops.size() == 2) out.push_back({loops[0], loops[1]});
+    }
+    return out;
   }
 
   // Fills the loops the repair opened, and the input's loops up to the perimeter limit.
@@ -860,19 +1125,11 @@ class Repairer {
     const std::size_t nv0 = m_.vertices.size();
     std::vector<Eigen::Vector3d> new_vertices;
     std::vector<std::array<int, 3>> new_faces;
-    for (const auto& h : rep.topology.holes) {
-      const std::vector<int>& loop = h.vertices;
+    // The apex of the mesh face on each loop edge, and the mean edge length around each vertex.
+    const auto around = [&](const std::vector<int>& loop, std::vector<int>& apex, std::vector<double>& len, double perimeter) {
       const int n = static_cast<int>(loop.size());
-      bool from_input = true;
-      for (int i = 0; i < n && from_input; ++i)
-        from_input = input_rim.count(key(origin_[loop[i]], origin_[loop[(i + 1) % n]])) > 0;
-      if (from_input && !(h.perimeter_mm <= p_.max_hole_perimeter_mm)) {
-        ++left;
-        largest_left = std::max(largest_left, h.perimeter_mm);
-        continue;
-      }
-      std::vector<int> apex(n, -1);
-      std::vector<double> len(n, 0.0);
+      apex.assign(n, -1);
+      len.assign(n, 0.0);
       for (int i = 0; i < n; ++i) {
         const int a = loop[i], b = loop[(i + 1) % n];
         auto it = edges.find(key(a, b));
@@ -889,22 +1146,11 @@ class Repairer {
               ++cnt;
             }
         });
-        len[i] = cnt > 0 ? sum / cnt : h.perimeter_mm / n;
+        len[i] = cnt > 0 ? sum / cnt : perimeter / n;
       }
-      if (n == 3) {  // a closing triangle must not duplicate an existing face
-        bool dup = false;
-        vf.each(loop[0], [&](int f) { dup = dup || (has(m_.triangles[f], loop[1]) && has(m_.triangles[f], loop[2])); });
-        if (dup) {
-          ++left;
-          continue;
-        }
-      }
+    };
+    const auto add_patch = [&](const detail::HolePatch& patch) {
       // The patch's new vertices are numbered after the ones added by earlier patches.
-      detail::HolePatch patch;
-      if (!detail::fill_hole(m_, loop, apex, len, has_edge, fp, patch)) {
-        ++left;
-        continue;
-      }
       const int base = static_cast<int>(nv0 + new_vertices.size());
       for (auto t : patch.faces) {
         for (int& v : t)
@@ -915,6 +1161,63 @@ class Repairer {
       for (const auto& p : patch.new_vertices) new_vertices.push_back(p);
       r_.hole_faces_added += patch.faces.size();
       r_.hole_vertices_added += patch.new_vertices.size();
+    };
+    // The two rims of an annulus that the last removal opened: one tube.
+    std::vector<std::uint8_t> done(rep.topology.holes.size(), 0);
+    for (const auto& rims : tubes_) {
+      int found[2] = {-1, -1};
+      for (std::size_t h = 0; h < rep.topology.holes.size(); ++h) {
+        std::vector<int> sorted = rep.topology.holes[h].vertices;
+        std::sort(sorted.begin(), sorted.end());
+        for (int k = 0; k < 2; ++k)
+          if (sorted == rims[k]) found[k] = static_cast<int>(h);
+      }
+      if (found[0] < 0 || found[1] < 0 || found[0] == found[1] || done[found[0]] || done[found[1]]) continue;
+      const auto& ha = rep.topology.holes[found[0]];
+      const auto& hb = rep.topology.holes[found[1]];
+      std::vector<int> apex_a, apex_b;
+      std::vector<double> len_a, len_b;
+      around(ha.vertices, apex_a, len_a, ha.perimeter_mm);
+      around(hb.vertices, apex_b, len_b, hb.perimeter_mm);
+      detail::HolePatch patch;
+      const bool tube_ok = detail::fill_tube(m_, ha.vertices, hb.vertices, apex_a, apex_b, len_a, len_b, has_edge, fp, patch);
+      if (!tube_ok) continue;
+      add_patch(patch);
+      done[found[0]] = done[found[1]] = 1;
+      filled += 2;
+      ++r_.tubes_filled;
+    }
+    tubes_.clear();
+    for (std::size_t hi = 0; hi < rep.topology.holes.size(); ++hi) {
+      if (done[hi]) continue;
+      const auto& h = rep.topology.holes[hi];
+      const std::vector<int>& loop = h.vertices;
+      const int n = static_cast<int>(loop.size());
+      bool from_input = true;
+      for (int i = 0; i < n && from_input; ++i)
+        from_input = input_rim.count(key(origin_[loop[i]], origin_[loop[(i + 1) % n]])) > 0;
+      if (from_input && !(h.perimeter_mm <= p_.max_hole_perimeter_mm)) {
+        ++left;
+        largest_left = std::max(largest_left, h.perimeter_mm);
+        continue;
+      }
+      std::vector<int> apex;
+      std::vector<double> len;
+      around(loop, apex, len, h.perimeter_mm);
+      if (n == 3) {  // a closing triangle must not duplicate an existing face
+        bool dup = false;
+        vf.each(loop[0], [&](int f) { dup = dup || (has(m_.triangles[f], loop[1]) && has(m_.triangles[f], loop[2])); });
+        if (dup) {
+          ++left;
+          continue;
+        }
+      }
+      detail::HolePatch patch;
+      if (!detail::fill_hole(m_, loop, apex, len, has_edge, fp, patch)) {
+        ++left;
+        continue;
+      }
+      add_patch(patch);
       ++filled;
     }
     for (const auto& p : new_vertices) {
@@ -1006,17 +1309,26 @@ class Repairer {
     int v = -1;                    // the vertex moved (of a collapse: the one kept)
     Eigen::Vector3d old_position = Eigen::Vector3d::Zero();  // where it was
     int gone = -1;                 // of a collapse: the vertex merged into v
-    int faces[2] = {-1, -1};       // of a flip: the two faces, what they were, and the edge flipped
+    int faces[2] = {-1, -1};       // of a flip or split: the two faces, what they were, and the edge
     std::array<int, 3> old_faces[2] = {};
     std::pair<int, int> flipped_edge;
+    int added[2] = {-1, -1};       // of a split: the two faces appended
   };
   std::vector<Move> moves_;        // this round's collapses and relocations
   std::set<std::pair<int, int>> banned_collapses_;  // collapses undone (they made an intersection)
   std::set<std::pair<int, int>> banned_flips_;      // edges whose flip was undone (likewise)
+  bool fill_pending_ = false;  // a removal of degenerate faces opened holes: fill them next round
+  std::vector<std::array<std::vector<int>, 2>> tubes_;  // rims of the annuli the last removal opened
+  // Edges whose split was undone (it made an intersection): not split again; a face that no
+  // other fix mends there is removed and refilled instead (*measured*: retrying with half the
+  // reach, as a move does, took headsq from 140 to 162 repair rounds with the same genus).
+  std::set<std::pair<int, int>> banned_splits_;
   std::vector<std::uint8_t> undone_moves_;  // vertex → its relocations undone (they made an intersection)
-  static constexpr int kMoveTries = 3;  // a vertex's reach halves with each undone move; none after this many
+  static constexpr int kMoveTries = 3;
+  static constexpr double kRemovalBudget = 0.02;  // of the input's faces, for removals around bad faces  // a vertex's reach halves with each undone move; none after this many
   bool si_given_up_ = false;
-  std::size_t si_removed_before_ = 0, holes_before_si_ = 0, hole_faces_before_si_ = 0, hole_vertices_before_si_ = 0;
+  std::size_t si_removed_before_ = 0, holes_before_si_ = 0, hole_faces_before_si_ = 0, hole_vertices_before_si_ = 0,
+              tubes_before_si_ = 0;
 };
 
 }  // namespace
@@ -1089,6 +1401,7 @@ nlohmann::json to_json(const RepairReport& r) {
           {"t_junctions_split", r.t_junctions_split},
           {"degenerate_edges_collapsed", r.degenerate_edges_collapsed},
           {"degenerate_edges_flipped", r.degenerate_edges_flipped},
+          {"degenerate_edges_split", r.degenerate_edges_split},
           {"degenerate_vertices_moved", r.degenerate_vertices_moved},
           {"degenerate_faces_removed", r.degenerate_faces_removed},
           {"shape_faces_left", r.shape_faces_left},
@@ -1097,6 +1410,7 @@ nlohmann::json to_json(const RepairReport& r) {
           {"self_intersections_unresolved", r.self_intersections_unresolved},
           {"shell_intersections_left", r.shell_intersections_left},
           {"holes_filled", r.holes_filled},
+          {"tubes_filled", r.tubes_filled},
           {"hole_faces_added", r.hole_faces_added},
           {"hole_vertices_added", r.hole_vertices_added},
           {"holes_left", r.holes_left},
@@ -1123,8 +1437,8 @@ std::string format_report(const RepairReport& r) {
   const nlohmann::json j = to_json(r);
   const char* counters[] = {"invalid_faces_removed", "vertices_merged", "duplicate_faces_removed", "fin_faces_removed",
                             "vertices_split", "t_junctions_split", "degenerate_edges_collapsed",
-                            "degenerate_edges_flipped", "degenerate_vertices_moved", "degenerate_faces_removed", "shape_faces_left", "self_intersection_rounds", "self_intersecting_faces_removed",
-                            "holes_filled", "hole_faces_added", "hole_vertices_added", "holes_left", "faces_flipped",
+                            "degenerate_edges_flipped", "degenerate_edges_split", "degenerate_vertices_moved", "degenerate_faces_removed", "shape_faces_left", "self_intersection_rounds", "self_intersecting_faces_removed",
+                            "holes_filled", "tubes_filled", "hole_faces_added", "hole_vertices_added", "holes_left", "faces_flipped",
                             "shells_flipped", "components_removed", "component_faces_removed",
                             "unreferenced_vertices_removed"};
   for (const char* c : counters)

@@ -10,12 +10,13 @@
 /// (dangling faces on non-manifold edges; all faces of an edge that stays non-manifold), split
 /// non-manifold vertices into one vertex per fan, split the edge at a T-junction, collapse
 /// needles, flip or collapse caps, where a collapse would change the topology move a vertex
-/// along the surface instead (removing the face only as the last resort), remove
-/// self-intersecting faces (pairs within one component: folds)
-/// with a growing neighbourhood, fill
-/// holes (Liepa 2003: minimum-weight triangulation by dihedral angle then area, centroid
-/// refinement with Delaunay edge flips, membrane fairing of the new vertices), orient components
-/// consistently (fewest flips) and outward, and remove tiny components.
+/// along the surface or split the cap's longest side instead (removing the face with its
+/// vertices' stars only as the last resort), remove self-intersecting faces (pairs within one
+/// component: folds) with a growing neighbourhood, fill holes (Liepa 2003: minimum-weight
+/// triangulation by dihedral angle then area, centroid refinement with Delaunay edge flips,
+/// membrane fairing of the new vertices; the two rims of an annulus that the repair removed —
+/// round a thin handle — are joined by one tube instead, so that the genus stays), orient
+/// components consistently (fewest flips) and outward, and remove tiny components.
 ///
 /// Not done: intersections between two components (overlapping shells need a boolean union)
 /// are reported in shell_intersections_left and left alone.
@@ -89,8 +90,11 @@ struct RepairReport {
   std::size_t t_junctions_split = 0;       ///< edges split at a T-junction vertex
   std::size_t degenerate_edges_collapsed = 0;  ///< short edges of needles (and of small caps) collapsed
   std::size_t degenerate_edges_flipped = 0;    ///< longest edges of caps flipped
+  /// Longest edges of caps split at a new vertex (where the flip would duplicate an edge and the
+  /// collapse would change the topology: a handle narrowed to an edge's width)
+  std::size_t degenerate_edges_split = 0;
   std::size_t degenerate_vertices_moved = 0;   ///< vertices of bad faces moved along the surface (no collapse kept the topology)
-  std::size_t degenerate_faces_removed = 0;    ///< caps removed with their edge neighbours (hole refilled)
+  std::size_t degenerate_faces_removed = 0;    ///< bad faces removed with their vertices' stars (hole refilled)
   /// Faces below min_radius_ratio or min_angle_deg left as they are (counted on the output): no
   /// flip, collapse or vertex move fixes them without changing the topology or making an
   /// intersection, and they are not degenerate by check.degenerate_*, so they are not cut out.
@@ -102,6 +106,9 @@ struct RepairReport {
   /// shells need a boolean union, which this repair does not do.
   std::size_t shell_intersections_left = 0;
   std::size_t holes_filled = 0;            ///< boundary loops closed
+  /// Of those, pairs closed by one tube: the two rims of an annulus that a removal opened
+  /// (round a thin handle), which two discs would have cut
+  std::size_t tubes_filled = 0;
   std::size_t hole_faces_added = 0;        ///< triangles added in them
   std::size_t hole_vertices_added = 0;     ///< vertices added in them by refinement
   std::size_t holes_left = 0;              ///< input holes above max_hole_perimeter_mm (or not fillable)

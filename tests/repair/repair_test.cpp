@@ -7,6 +7,7 @@
 #include "core/errors.h"
 #include "defects.h"
 #include "meshio/read_mesh.h"
+#include "repair/hole_filling.h"
 #include "repair/repair.h"
 #include "support/shapes.h"
 #include "support/test_paths.h"
@@ -18,6 +19,7 @@
 #include <fstream>
 #include <map>
 #include <regex>
+#include <set>
 
 using namespace ctmesh;
 using namespace ctmesh::repair;
@@ -401,6 +403,101 @@ TEST(Repair, NeedleOnAThinHandleKeepsTheGenus) {
   EXPECT_EQ(r.mesh.triangles.size(), m.triangles.size());
   EXPECT_GE(r.check.quality.radius_ratio_min, 0.1);
   EXPECT_FALSE(repair_mesh(r.mesh, p).report.changed);
+}
+
+TEST(HoleFilling, TwoRimsOfACutTubeCloseAsATube) {
+  // A torus with one band of faces round its tube removed: two loops, the rims of an annulus.
+  // fill_tube() must close them into a tube: closed, manifold, consistently oriented, genus 1,
+  // no intersection, the strip's faces fair.
+  const int nu = 24, nv = 8;
+  TriangleMesh m = test::torus(10.0, 2.0, nu, nv);
+  const TriangleMesh whole = m;
+  m.triangles.erase(m.triangles.begin() + 2 * 3 * nv, m.triangles.begin() + 2 * 4 * nv);  // segment 3
+  // The loops, as the repair gets them: each boundary half-edge u → v of the mesh, chained.
+  std::map<int, int> next;
+  std::set<std::pair<int, int>> half;
+  for (const auto& t : m.triangles)
+    for (int k = 0; k < 3; ++k) half.insert({t[k], t[(k + 1) % 3]});
+  for (const auto& [u, v] : half)
+    if (!half.count({v, u})) next[u] = v;
+  ASSERT_EQ(next.size(), 2u * nv);
+  std::vector<std::vector<int>> loops;
+  std::set<int> seen;
+  for (const auto& [start, unused] : next) {
+    if (seen.count(start)) continue;
+    std::vector<int> loop;
+    for (int v = start; !seen.count(v); v = next.at(v)) {
+      seen.insert(v);
+      loop.push_back(v);
+    }
+    loops.push_back(loop);
+  }
+  ASSERT_EQ(loops.size(), 2u);
+  std::vector<int> apex[2];
+  std::vector<double> len[2];
+  for (int l = 0; l < 2; ++l) {
+    const auto& loop = loops[l];
+    for (std::size_t i = 0; i < loop.size(); ++i) {
+      const int a = loop[i], b = loop[(i + 1) % loop.size()];
+      int c = -1;
+      for (const auto& t : m.triangles)
+        for (int k = 0; k < 3; ++k)
+          if (t[k] == a && t[(k + 1) % 3] == b) c = t[(k + 2) % 3];
+      apex[l].push_back(c);
+      len[l].push_back((m.vertices[b] - m.vertices[a]).norm());
+    }
+  }
+  const auto has_edge = [&](int a, int b) { return half.count({a, b}) > 0 || half.count({b, a}) > 0; };
+  repair::detail::HolePatch patch;
+  ASSERT_TRUE(repair::detail::fill_tube(m, loops[0], loops[1], apex[0], apex[1], len[0], len[1], has_edge,
+                                        repair::detail::FillParams{}, patch));
+  ASSERT_GE(patch.faces.size(), 2u * nv);
+  for (const auto& p : patch.new_vertices) m.vertices.push_back(p);
+  for (const auto& t : patch.faces) m.triangles.push_back(t);
+  const check::CheckReport c = check::check_mesh(m);
+  EXPECT_TRUE(c.closed());
+  EXPECT_TRUE(c.manifold());
+  EXPECT_TRUE(c.oriented());
+  EXPECT_TRUE(c.outward());
+  EXPECT_TRUE(c.self_intersection_free());
+  ASSERT_EQ(c.topology.component_info.size(), 1u);
+  EXPECT_EQ(c.topology.component_info[0].genus, std::optional<int>(1));
+  // Here the rings face each other, so the strip is the band that was removed up to its
+  // diagonals (the band's quads are not planar): the volume within 1 % (*measured* −0.32 %), and
+  // fair faces.
+  EXPECT_NEAR(check::signed_volume_mm3(m) / check::signed_volume_mm3(whole), 1.0, 0.01);
+  EXPECT_GT(c.quality.radius_ratio_min, 0.5);
+  // Loops that share a vertex are no tube.
+  std::vector<int> shared = loops[1];
+  shared[0] = loops[0][0];
+  EXPECT_FALSE(repair::detail::fill_tube(m, loops[0], shared, apex[0], apex[1], len[0], len[1], has_edge,
+                                         repair::detail::FillParams{}, patch));
+}
+
+TEST(Repair, FoldThroughAThinTubeIsRefilledAsATube) {
+  // A torus whose tube (radius 1 mm, six vertices round it) has one vertex pushed through to the
+  // far wall: its faces cross the opposite ones. The neighbourhood removed around the crossing
+  // pairs wraps round the tube, an annulus; closing its two rims by two discs (what the repair
+  // did before the tubes, *measured*: genus 0) cuts the handle. They are closed by one tube.
+  TriangleMesh m = test::torus(10.0, 1.0, 48, 6);
+  const Vector3d centre(10.0, 0.0, 0.0);  // the tube's axis at vertex 0
+  m.vertices[0] = centre + (m.vertices[0] - centre) * (1.0 - 2.5);
+  const check::CheckReport before = check::check_mesh(m);
+  ASSERT_GT(before.self_intersections.intersecting_pairs.count, 0u);
+  const RepairResult r = repair_mesh(m);
+  EXPECT_TRUE(r.report.output_gate.passed) << describe(r.report);
+  EXPECT_GT(r.report.self_intersecting_faces_removed, 0u);
+  EXPECT_GE(r.report.tubes_filled, 1u) << describe(r.report);
+  EXPECT_EQ(r.report.holes_filled, 2 * r.report.tubes_filled) << describe(r.report);
+  const auto& topo = r.check.topology;
+  ASSERT_EQ(topo.component_info.size(), 1u) << describe(r.report);
+  EXPECT_EQ(topo.component_info[0].genus, std::optional<int>(1)) << describe(r.report);
+  EXPECT_TRUE(r.check.self_intersection_free());
+  EXPECT_TRUE(r.check.outward());
+  // The tube is about where the torus was: the volume within 10 % of the torus mesh's (*measured*
+  // −5.7 %: 44 faces, three segments of the tube, came out, and the tube across them is straight).
+  EXPECT_NEAR(check::signed_volume_mm3(r.mesh) / check::signed_volume_mm3(test::torus(10.0, 1.0, 48, 6)), 1.0, 0.10);
+  EXPECT_FALSE(repair_mesh(r.mesh).report.changed);
 }
 
 TEST(RepairCli, RepairsWritesAndGates) {

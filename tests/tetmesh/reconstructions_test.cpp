@@ -222,8 +222,10 @@ TEST(TetgenOnRealVolumes, Headsq) {
     // handles thinner than three edges. Before the topology-keeping repair: 100 at one seed.
     // Since the guard keeps intersecting faces from being split and counts near
     // self-intersections (OptimizeParams::untangle_near): 101–103 over seeds 0–9, mean 102.0,
-    // 103 at the default seed.
-    expect_genus_of_carrier(r, 3);
+    // 103 at the default seed. Since the repair splits caps instead of collapsing them across a
+    // handle, and refills what it removes round a handle as a tube: 103 at the default seed and
+    // at every one of seeds 0–9 (one handle of slack for another compiler's rounding).
+    expect_genus_of_carrier(r, 1);
     expect_within_the_slab(r);
     expect_near_the_points(r, 3.0);
   });
@@ -250,7 +252,13 @@ TEST(TetgenOnRealVolumes, TotalsegAbdomen) {
               EXPECT_GT(r.report.check.topology.components.count, 1);
               expect_within_the_slab(r);
               expect_near_the_points(r, 3.0);
-              expect_genus_of_carrier(r, 5);  // measured: 225 of 228, 227 / 227 / 226 at cover seeds 1–3 (before the near pairs: 227; 223–227)
+              // The cap split (where a flip would duplicate an edge and a collapse would pinch a
+              // handle) is what keeps this slab's thin handles: *measured* 6 splits.
+              EXPECT_GT(rr.degenerate_edges_split, 0u);
+              // *Measured*: 228 of 228; 227 / 228 / 227 / 226 at cover seeds 0–3 (before the cap
+              // splits and the tubes: 225, and 227 / 227 / 226 at seeds 1–3; before the near
+              // pairs: 227, 223–227). One handle of slack for another compiler's rounding.
+              expect_genus_of_carrier(r, 1);
             });
 }
 
@@ -264,7 +272,9 @@ TEST(TetgenOnRealVolumes, Lidc2Chest) {
 #endif
   real_case("lidc2_chest/lidc2.nrrd", 120.0, "lidc2 chest at 120", [](const pipeline::ReconstructResult& r) {
     expect_near_the_points(r, 3.0);
-    expect_genus_of_carrier(r, 35);  // measured: 944 of 953 (927 before the dense walls and the near pairs; 892 before the topology-keeping repair)
+    // *Measured*: 947 of 953 (944 before the cap splits and the tubes; 927 before the dense walls
+    // and the near pairs; 892 before the topology-keeping repair).
+    expect_genus_of_carrier(r, 8);
   });
 }
 
