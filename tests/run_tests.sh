@@ -4,10 +4,11 @@
 # the fuzz targets a second time with clang, AddressSanitizer and UndefinedBehaviorSanitizer
 # (every report is fatal), runs the whole suite again under them and gives every fuzz target a
 # short run from its seeds and the checked-in regression inputs.
-# Time on the 2 cores here (2026-12-21, ccache warm, beside ../shared, fresh clone at 9ea63cd):
-# 10.2 min in all; Release suite 148 s, sanitizer suite 273 s (TetGen on the LIDC2
-# reconstruction runs in the Release pass only), fuzz 10 targets x 16-17 s. Without ccache add
-# ~8 min per build.
+# Time on the 2 cores here (2026-12-21, ccache warm, beside ../shared, fresh clone at a199159):
+# 15.3 min in all; Release suite 180 s, sanitizer suite 496 s (TetGen on the LIDC2
+# reconstruction runs in the Release pass only; the repair's rounds on headsq and
+# TotalSegmentator are most of the rest), fuzz 10 targets x 16-17 s. Without ccache (a clone
+# outside /work, ccache's base_dir) add ~8 min per build.
 # Environment: CTMESH_BUILD_DIR (default build/), CTMESH_SAN_BUILD_DIR (default build-san/),
 # CTMESH_SANITIZE_TESTS=0 skips the sanitizer half (a quick local run; CI runs both),
 # CTMESH_FUZZ_SECONDS (per target, default 15).

@@ -16,7 +16,6 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <map>
 #include <numeric>
 #include <set>
 #include <sstream>
@@ -448,7 +447,6 @@ class Repairer {
     std::vector<std::uint8_t> locked(m_.vertices.size(), 0), dead(m_.triangles.size(), 0);
     const double median_edge = median_edge_length();
     std::size_t collapsed = 0, flipped = 0, relocated = 0, split = 0;
-    bool any_removed = false;
     std::size_t removed_now = 0;  // faces marked for removal in this round
     for (int f : all_faces(rep.degenerate_faces)) {
       const auto t = m_.triangles[f];
@@ -495,21 +493,23 @@ class Repairer {
           continue;
         }
       }
-      dead[f] = 1;
+      const auto kill = [&](int g) {
+        removed_now += !dead[g];
+        dead[g] = 1;
+      };
+      kill(f);
       for (int k = 0; k < 3; ++k)
         vf.each(t[k], [&](int g) {
-          if (fresh || has(m_.triangles[g], t[(k + 1) % 3])) dead[g] = 1;
+          if (fresh || has(m_.triangles[g], t[(k + 1) % 3])) kill(g);
         });
       for (int k = 0; k < 3; ++k) lock_ring(t[k], vf, locked);
-      any_removed = true;
-      removed_now = static_cast<std::size_t>(std::count(dead.begin(), dead.end(), 1));
     }
     const std::size_t undone = undo_intersecting_moves(vf, map, collapsed, flipped, relocated, split);
     r_.degenerate_edges_split += split;
     r_.degenerate_edges_collapsed += collapsed;
     r_.degenerate_edges_flipped += flipped;
     r_.degenerate_vertices_moved += relocated;
-    if (any_removed) prepare_removal(dead, vf);
+    if (removed_now > 0) prepare_removal(dead, vf);
     const std::size_t removed = remove_faces(m_, dead);
     fill_pending_ = fill_pending_ || removed > 0;
     r_.degenerate_faces_removed += removed;
@@ -677,7 +677,7 @@ class Repairer {
       if (mv.v >= 0) old_mesh.vertices[mv.v] = mv.old_position;
       for (int k = 0; k < 2; ++k) {
         if (mv.faces[k] >= 0) old_mesh.triangles[mv.faces[k]] = mv.old_faces[k];
-        if (mv.added[k] >= 0) old_mesh.triangles[mv.added[k]] = {mv.old_faces[0][0], mv.old_faces[0][0], mv.old_faces[0][0]};
+        if (mv.added[k] >= 0) old_mesh.triangles[mv.added[k]] = mv.no_face();
       }
     }
     const auto old_pairs = check::intersecting_pairs_near(old_mesh, changed, near);
@@ -693,16 +693,16 @@ class Repairer {
       if (mv.added[0] >= 0) {  // a split: the old pair back, the new faces invalid (removed next round)
         for (int k = 0; k < 2; ++k) {
           before[mv.faces[k]] = mv.old_faces[k];
-          before[mv.added[k]] = {mv.old_faces[0][0], mv.old_faces[0][0], mv.old_faces[0][0]};
+          before[mv.added[k]] = mv.no_face();
         }
-        banned_splits_.insert(mv.flipped_edge);
+        banned_splits_.insert(mv.edge);
         remap = true;
         --split;
         continue;
       }
       if (mv.faces[0] >= 0) {
         for (int k = 0; k < 2; ++k) before[mv.faces[k]] = mv.old_faces[k];
-        banned_flips_.insert(mv.flipped_edge);
+        banned_flips_.insert(mv.edge);
         remap = true;
         --flipped;
         continue;
@@ -825,50 +825,6 @@ class Repairer {
     return median(std::move(e));
   }
 
-  // Flips side l (t[l] → t[l+1]) of face f with the one face across it: f = (a, b, c) and
-  // g = (b, a, d) become (a, d, c) and (d, b, c). Done only when the edge is manifold, c ≠ d,
-  // the edge c–d does not exist, neither new face turns against the old pair's normal, the
-  // worse new face is better than the worse old one, and no vertex is locked.
-  bool flip_cap(int f, int l, const VertexFaces& vf, std::vector<std::uint8_t>& locked) {
-    const auto t = m_.triangles[f];
-    const int a = t[l], b = t[(l + 1) % 3], c = t[(l + 2) % 3];
-    int g = -1, count = 0;
-    vf.each(a, [&](int h) {
-      if (h != f && has(m_.triangles[h], b)) {
-        g = h;
-        ++count;
-      }
-    });
-    if (count != 1) return false;
-    const auto& u = m_.triangles[g];
-    int d = -1;
-    for (int k = 0; k < 3; ++k)
-      if (u[k] == b && u[(k + 1) % 3] == a) d = u[(k + 2) % 3];
-    if (d < 0 || d == c || locked[d] || banned_flips_.count(key(a, b))) return false;
-    bool exists = false;
-    vf.each(c, [&](int h) { exists = exists || has(m_.triangles[h], d); });
-    if (exists) return false;
-    const auto& P = m_.vertices;
-    auto normal = [&](int x, int y, int z) { return (P[y] - P[x]).cross(P[z] - P[x]); };
-    auto rho = [&](int x, int y, int z) { return check::radius_ratio(P[x], P[y], P[z]); };
-    const Eigen::Vector3d n_old = normal(a, b, c) + normal(b, a, d);
-    if (!(normal(a, d, c).dot(n_old) > 0 && normal(d, b, c).dot(n_old) > 0)) return false;
-    const double before = std::min(rho(a, b, c), rho(b, a, d));
-    const double after = std::min(rho(a, d, c), rho(d, b, c));
-    if (!(after > before) || after < 1e-3) return false;
-    Move mv;
-    mv.faces[0] = f;
-    mv.faces[1] = g;
-    mv.old_faces[0] = m_.triangles[f];
-    mv.old_faces[1] = m_.triangles[g];
-    mv.flipped_edge = key(a, b);
-    moves_.push_back(mv);
-    m_.triangles[f] = {a, d, c};
-    m_.triangles[g] = {d, b, c};
-    locked[a] = locked[b] = locked[c] = locked[d] = 1;
-    return true;
-  }
-
   // Side l (t[l] → t[l+1]) of face f = (a, b, c) with the one face across it, g = (b, a, d).
   struct EdgePair {
     int f = -1, g = -1, a = -1, b = -1, c = -1, d = -1;
@@ -895,6 +851,39 @@ class Repairer {
     return e.d >= 0 && e.d != e.c;
   }
 
+  // Flips side l (t[l] → t[l+1]) of face f with the one face across it: f = (a, b, c) and
+  // g = (b, a, d) become (a, d, c) and (d, b, c). Done only when the edge is manifold, c ≠ d,
+  // the edge c–d does not exist, neither new face turns against the old pair's normal, the
+  // worse new face is better than the worse old one, and no vertex is locked.
+  bool flip_cap(int f, int l, const VertexFaces& vf, std::vector<std::uint8_t>& locked) {
+    EdgePair e;
+    if (!edge_pair(f, l, vf, e)) return false;
+    const int a = e.a, b = e.b, c = e.c, d = e.d, g = e.g;
+    if (locked[d] || banned_flips_.count(key(a, b))) return false;
+    bool exists = false;
+    vf.each(c, [&](int h) { exists = exists || has(m_.triangles[h], d); });
+    if (exists) return false;
+    const auto& P = m_.vertices;
+    auto normal = [&](int x, int y, int z) { return (P[y] - P[x]).cross(P[z] - P[x]); };
+    auto rho = [&](int x, int y, int z) { return check::radius_ratio(P[x], P[y], P[z]); };
+    const Eigen::Vector3d n_old = normal(a, b, c) + normal(b, a, d);
+    if (!(normal(a, d, c).dot(n_old) > 0 && normal(d, b, c).dot(n_old) > 0)) return false;
+    const double before = std::min(rho(a, b, c), rho(b, a, d));
+    const double after = std::min(rho(a, d, c), rho(d, b, c));
+    if (!(after > before) || after < 1e-3) return false;
+    Move mv;
+    mv.faces[0] = f;
+    mv.faces[1] = g;
+    mv.old_faces[0] = m_.triangles[f];
+    mv.old_faces[1] = m_.triangles[g];
+    mv.edge = key(a, b);
+    moves_.push_back(mv);
+    m_.triangles[f] = {a, d, c};
+    m_.triangles[g] = {d, b, c};
+    locked[a] = locked[b] = locked[c] = locked[d] = 1;
+    return true;
+  }
+
   // Splits the edge a–b of pair e at a new vertex v at p: (a, v, c), (v, b, c), (b, v, d),
   // (v, a, d). The two new faces are appended (dead and map grow with them); the four vertices'
   // rings are locked; the split is undone at the end of the round if it made an intersection.
@@ -909,7 +898,7 @@ class Repairer {
     mv.faces[1] = e.g;
     mv.old_faces[0] = m_.triangles[e.f];
     mv.old_faces[1] = m_.triangles[e.g];
-    mv.flipped_edge = key(e.a, e.b);
+    mv.edge = key(e.a, e.b);
     mv.added[0] = static_cast<int>(m_.triangles.size());
     mv.added[1] = mv.added[0] + 1;
     moves_.push_back(mv);
@@ -994,116 +983,55 @@ class Repairer {
   }
 
   // Before faces `dead` are removed: grows them so that no rim touches itself, and records the
-  // rims of the annuli among them (tubes_) for fill_holes().
+  // rims (sorted vertex sets) of each patch of them that is an annulus (tubes_), for
+  // fill_holes(). Both read check::topology() of the dead faces as a mesh of their own:
+  // - a rim that touches itself would leave a pinched vertex, whose split makes two loops of
+  //   one; such a vertex is a non-manifold vertex of the patch (two fans), and its whole star
+  //   goes too;
+  // - an annulus is a manifold component with χ = 0 and two boundary loops. Removing it and
+  //   closing its loops by two discs would cut a handle (a thin one that the patch wraps round)
+  //   or split the component; fill_holes() closes them by one tube instead.
   void prepare_removal(std::vector<std::uint8_t>& dead, const VertexFaces& vf) {
-    // A rim that touches itself (a vertex with more than two rim edges) would leave a pinched
-    // vertex, whose split makes two loops of one: the whole star of such a vertex goes too.
-    for (int pass = 0; pass < 5; ++pass) {
-      std::vector<int> rim_edges(m_.vertices.size(), 0);
+    check::TopologyParams tp;
+    tp.max_examples = std::numeric_limits<std::size_t>::max();
+    for (int pass = 0;; ++pass) {
+      TriangleMesh patch;
+      std::vector<int> local(m_.vertices.size(), -1), global;
       for (std::size_t f = 0; f < m_.triangles.size(); ++f) {
         if (!dead[f]) continue;
-        const auto& t = m_.triangles[f];
-        for (int k = 0; k < 3; ++k) {
-          const int a = t[k], b = t[(k + 1) % 3];
-          bool live_across = false;
-          vf.each(a, [&](int g) { live_across = live_across || (!dead[g] && has(m_.triangles[g], b)); });
-          if (live_across) ++rim_edges[a], ++rim_edges[b];
-        }
-      }
-      bool grown = false;
-      for (std::size_t v = 0; v < m_.vertices.size(); ++v)
-        if (rim_edges[v] > 2) {
-          vf.each(static_cast<int>(v), [&](int g) { dead[g] = 1; });
-          grown = true;
-        }
-      if (!grown) break;
-    }
-    for (auto& rims : annulus_rims(dead, vf)) tubes_.push_back(std::move(rims));
-  }
-
-  // The rims (sorted vertex sets) of each edge-connected patch of dead faces that is an annulus:
-  // two simple boundary loops, Euler characteristic 0, every edge with two faces. Removing such a
-  // patch and closing its loops by two discs would cut a handle (a thin one that the patch wraps
-  // round) or split the component; fill_holes() closes them by one tube instead.
-  std::vector<std::array<std::vector<int>, 2>> annulus_rims(const std::vector<std::uint8_t>& dead,
-                                                            const VertexFaces& vf) const {
-    const int nf = static_cast<int>(m_.triangles.size());
-    std::vector<int> index(nf, -1), faces;
-    for (int f = 0; f < nf; ++f)
-      if (dead[f]) {
-        index[f] = static_cast<int>(faces.size());
-        faces.push_back(f);
-      }
-    check::detail::UnionFind uf(static_cast<int>(faces.size()));
-    std::map<std::pair<int, int>, int> live_faces_on_rim;  // rim edge → its patch face
-    std::vector<int> off_manifold;  // dead faces with an edge that has not exactly two faces
-    for (int f : faces) {
-      const auto& t = m_.triangles[f];
-      for (int k = 0; k < 3; ++k) {
-        const int a = t[k], b = t[(k + 1) % 3];
-        int count = 0, other = -1;
-        vf.each(a, [&](int g) {
-          if (g != f && has(m_.triangles[g], b)) {
-            ++count;
-            other = g;
+        std::array<int, 3> t = m_.triangles[f];
+        for (int& v : t) {
+          if (local[v] < 0) {
+            local[v] = static_cast<int>(global.size());
+            global.push_back(v);
+            patch.vertices.push_back(m_.vertices[v]);
           }
-        });
-        if (count != 1) off_manifold.push_back(f);
-        else if (dead[other]) uf.unite(index[f], index[other]);
-        else live_faces_on_rim[{a, b}] = f;
-      }
-    }
-    std::vector<int> label;
-    const int patches = uf.labels(label);
-    std::vector<std::uint8_t> eligible(patches, 1);
-    for (int f : off_manifold) eligible[label[index[f]]] = 0;
-    std::vector<std::set<int>> verts(patches);
-    std::vector<std::set<std::pair<int, int>>> edges(patches);
-    std::vector<int> face_count(patches, 0);
-    for (int f : faces) {
-      const int p = label[index[f]];
-      ++face_count[p];
-      const auto& t = m_.triangles[f];
-      for (int k = 0; k < 3; ++k) {
-        verts[p].insert(t[k]);
-        edges[p].insert(key(t[k], t[(k + 1) % 3]));
-      }
-    }
-    // Rim vertices of each patch, grouped into loops (each must have exactly two rim edges).
-    std::vector<std::map<int, std::vector<int>>> rim(patches);
-    for (const auto& [e, f] : live_faces_on_rim) {
-      auto& r = rim[label[index[f]]];
-      r[e.first].push_back(e.second);
-      r[e.second].push_back(e.first);
-    }
-    std::vector<std::array<std::vector<int>, 2>> out;
-    for (int p = 0; p < patches; ++p) {
-      if (!eligible[p]) continue;
-      const long chi = static_cast<long>(verts[p].size()) - static_cast<long>(edges[p].size()) + face_count[p];
-      if (chi != 0) continue;
-      bool simple = true;
-      for (const auto& [v, nb] : rim[p]) simple = simple && nb.size() == 2;
-      if (!simple) continue;
-      std::vector<std::vector<int>> loops;
-      std::set<int> seen;
-      for (const auto& [v0, nb0] : rim[p]) {
-        if (seen.count(v0)) continue;
-        std::vector<int> loop;
-        int prev = -1, v = v0;
-        while (!seen.count(v)) {
-          seen.insert(v);
-          loop.push_back(v);
-          const auto& nb = rim[p].at(v);
-          const int next = nb[0] != prev ? nb[0] : nb[1];
-          prev = v;
-          v = next;
+          v = local[v];
         }
-        std::sort(loop.begin(), loop.end());
-        loops.push_back(std::move(loop));
+        patch.triangles.push_back(t);
       }
-      if (loops.size() == 2) out.push_back({loops[0], loops[1]});
+      const check::TopologyReport topo = check::topology(patch, tp);
+      if (topo.non_manifold_vertices.count > 0 && pass < 5) {
+        for (const auto& l : topo.non_manifold_vertices.examples) vf.each(global[l.vertices[0]], [&](int g) { dead[g] = 1; });
+        continue;
+      }
+      std::vector<int> component_of(patch.vertices.size(), -1);
+      for (std::size_t f = 0; f < patch.triangles.size(); ++f)
+        for (int v : patch.triangles[f]) component_of[v] = topo.components.face_component[f];
+      std::vector<std::vector<std::vector<int>>> rims(topo.component_info.size());
+      for (const auto& h : topo.holes) {
+        std::vector<int> loop;
+        for (int v : h.vertices) loop.push_back(global[v]);
+        std::sort(loop.begin(), loop.end());
+        rims[component_of[h.vertices[0]]].push_back(std::move(loop));
+      }
+      for (std::size_t c = 0; c < rims.size(); ++c) {
+        const auto& info = topo.component_info[c];
+        if (info.euler_characteristic == 0 && info.manifold() && rims[c].size() == 2)
+          tubes_.push_back({std::move(rims[c][0]), std::move(rims[c][1])});
+      }
+      return;
     }
-    return out;
   }
 
   // Fills the loops the repair opened, and the input's loops up to the perimeter limit.
@@ -1309,12 +1237,14 @@ class Repairer {
     int v = -1;                    // the vertex moved (of a collapse: the one kept)
     Eigen::Vector3d old_position = Eigen::Vector3d::Zero();  // where it was
     int gone = -1;                 // of a collapse: the vertex merged into v
-    int faces[2] = {-1, -1};       // of a flip or split: the two faces, what they were, and the edge
+    int faces[2] = {-1, -1};       // of a flip or split: the two faces, what they were, and its edge
     std::array<int, 3> old_faces[2] = {};
-    std::pair<int, int> flipped_edge;
+    std::pair<int, int> edge;      // the edge flipped or split
     int added[2] = {-1, -1};       // of a split: the two faces appended
+    // What an undone split's appended faces become: invalid (a repeated index), removed next round.
+    std::array<int, 3> no_face() const { return {old_faces[0][0], old_faces[0][0], old_faces[0][0]}; }
   };
-  std::vector<Move> moves_;        // this round's collapses and relocations
+  std::vector<Move> moves_;        // this round's collapses, flips, relocations and splits
   std::set<std::pair<int, int>> banned_collapses_;  // collapses undone (they made an intersection)
   std::set<std::pair<int, int>> banned_flips_;      // edges whose flip was undone (likewise)
   bool fill_pending_ = false;  // a removal of degenerate faces opened holes: fill them next round

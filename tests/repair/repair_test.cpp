@@ -413,26 +413,15 @@ TEST(HoleFilling, TwoRimsOfACutTubeCloseAsATube) {
   TriangleMesh m = test::torus(10.0, 2.0, nu, nv);
   const TriangleMesh whole = m;
   m.triangles.erase(m.triangles.begin() + 2 * 3 * nv, m.triangles.begin() + 2 * 4 * nv);  // segment 3
-  // The loops, as the repair gets them: each boundary half-edge u → v of the mesh, chained.
-  std::map<int, int> next;
+  // The loops, as the repair gets them (check::topology(): in the direction of their faces'
+  // half-edges).
+  const check::TopologyReport cut = check::topology(m);
+  ASSERT_EQ(cut.holes.size(), 2u);
+  const std::vector<std::vector<int>> loops = {cut.holes[0].vertices, cut.holes[1].vertices};
+  ASSERT_EQ(loops[0].size() + loops[1].size(), 2u * nv);
   std::set<std::pair<int, int>> half;
   for (const auto& t : m.triangles)
     for (int k = 0; k < 3; ++k) half.insert({t[k], t[(k + 1) % 3]});
-  for (const auto& [u, v] : half)
-    if (!half.count({v, u})) next[u] = v;
-  ASSERT_EQ(next.size(), 2u * nv);
-  std::vector<std::vector<int>> loops;
-  std::set<int> seen;
-  for (const auto& [start, unused] : next) {
-    if (seen.count(start)) continue;
-    std::vector<int> loop;
-    for (int v = start; !seen.count(v); v = next.at(v)) {
-      seen.insert(v);
-      loop.push_back(v);
-    }
-    loops.push_back(loop);
-  }
-  ASSERT_EQ(loops.size(), 2u);
   std::vector<int> apex[2];
   std::vector<double> len[2];
   for (int l = 0; l < 2; ++l) {
