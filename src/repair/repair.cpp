@@ -16,6 +16,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
+#include <memory>
 #include <numeric>
 #include <set>
 #include <sstream>
@@ -96,7 +98,8 @@ std::vector<int> all_faces(const Finding& f, int slot = 0) {
 
 class Repairer {
  public:
-  Repairer(const TriangleMesh& input, const RepairParams& p) : m_(input), p_(p) {
+  // keep_handles: the rules of keep_topology() apply (the first run; a second runs without them).
+  Repairer(const TriangleMesh& input, const RepairParams& p, bool keep_handles) : m_(input), p_(p), keep_handles_(keep_handles) {
     cp_ = p.check;
     cp_.tiny_shell_volume_mm3 = p.min_component_volume_mm3;
     cp_.tiny_shell_fraction = p.min_component_fraction;
@@ -112,6 +115,20 @@ class Repairer {
   }
 
   RepairReport& report() { return r_; }
+  bool passed() const { return passed_; }                   // run() ended on a mesh that passes the gate
+  // A rule of keep_topology() changed what was done, and either the gate still fails or the
+  // intersections needed the rounds past those rules and handles were lost all the same.
+  bool kept_handles_in_vain(int input_handles) const {
+    return kept_handles_ && (!passed_ || (past_rules_ && handles(m_) < input_handles));
+  }
+  // Σ over components of (2 − χ − boundary loops) / 2: the genus of a closed surface, and of
+  // one with holes.
+  static int handles(const TriangleMesh& m) {
+    const check::TopologyReport t = check::topology(m);
+    int twice = 2 * static_cast<int>(t.component_info.size()) - static_cast<int>(t.holes.size());
+    for (const auto& c : t.component_info) twice -= c.euler_characteristic;
+    return twice / 2;
+  }
   TriangleMesh& mesh() { return m_; }
 
   void run() {
@@ -158,7 +175,10 @@ class Repairer {
         first = false;
       }
       if (in_si && !has_self_intersections(rep)) in_si = false;
-      if (g.passed) return;
+      if (g.passed) {
+        passed_ = true;
+        return;
+      }
       if (fix_before_intersections(rep)) continue;
       if (has_self_intersections(rep) && p_.max_self_intersection_rounds > 0 && !si_given_up_) {
         if (!in_si && r_.self_intersection_rounds == 0) {
@@ -185,6 +205,9 @@ class Repairer {
         r_.hole_faces_added = hole_faces_before_si_;
         r_.hole_vertices_added = hole_vertices_before_si_;
         r_.tubes_filled = tubes_before_si_;
+        r_.branches_joined = branches_before_si_;
+        tubes_.clear();
+        branched_.clear();
         si_given_up_ = true;
         continue;
       }
@@ -246,6 +269,12 @@ class Repairer {
     return out;
   }
   bool has_self_intersections(const CheckReport& rep) const { return !local_pairs(rep).empty(); }
+  // In the first half of the self-intersection rounds a removal keeps the handles it can (its
+  // rings do not take in a whole handle; a branched patch is closed as one); in the second half
+  // the intersections are resolved at any cost.
+  bool keep_topology() const {
+    return keep_handles_ && static_cast<int>(r_.self_intersection_rounds) < p_.max_self_intersection_rounds / 2;
+  }
 
   // Out-of-range or repeated indices, and faces on non-finite vertices.
   bool fix_invalid(const CheckReport& rep) {
@@ -964,79 +993,207 @@ class Repairer {
       hole_faces_before_si_ = r_.hole_faces_added;
       hole_vertices_before_si_ = r_.hole_vertices_added;
       tubes_before_si_ = r_.tubes_filled;
+      branches_before_si_ = r_.branches_joined;
     }
+    if (keep_handles_ && kept_handles_ && !keep_topology()) past_rules_ = true;
     std::vector<std::uint8_t> dead(m_.triangles.size(), 0);
     for (const auto& pair : local_pairs(rep)) dead[pair[0]] = dead[pair[1]] = 1;
     const int rings = p_.neighbourhood_rings + static_cast<int>(r_.self_intersection_rounds);
     const VertexFaces vf(m_);
     for (int ring = 0; ring < rings; ++ring) {
-      std::vector<std::uint8_t> ring_vertex(m_.vertices.size(), 0);
+      std::vector<std::uint8_t> ring_vertex(m_.vertices.size(), 0), grown = dead;
       for (std::size_t f = 0; f < m_.triangles.size(); ++f)
         if (dead[f])
           for (int v : m_.triangles[f]) ring_vertex[v] = 1;
       for (std::size_t v = 0; v < m_.vertices.size(); ++v)
-        if (ring_vertex[v]) vf.each(static_cast<int>(v), [&](int g) { dead[g] = 1; });
+        if (ring_vertex[v]) vf.each(static_cast<int>(v), [&](int g) { grown[g] = 1; });
+      // A ring that would take in a whole handle (a thin tunnel next to the fold) is not added
+      // there in the first half of the rounds: the refill could not give it back. In the second
+      // half the rings grow regardless (where the fold is entangled with the tunnel, the small
+      // removal's refill crosses again, round after round: *measured* on LIDC2 at seed 2, where
+      // the rounds ran out and the gate failed when the rule held in every round).
+      if (!keep_topology()) {
+        dead = std::move(grown);
+        continue;
+      }
+      const Patch pt = patch_of(grown);
+      for (std::size_t i = 0; i < pt.faces.size(); ++i)
+        if (pt.handles[pt.topo.components.face_component[i]] > 0 && !dead[pt.faces[i]]) {
+          grown[pt.faces[i]] = 0;
+          kept_handles_ = true;
+        }
+      dead = std::move(grown);
     }
     prepare_removal(dead, vf);
     r_.self_intersecting_faces_removed += remove_faces(m_, dead);
     ++r_.self_intersection_rounds;
   }
 
+  // Faces `dead` as a mesh of their own: its topology, and per component its rims (sorted
+  // vertex sets, in the mesh's numbering) and handles ((2 − χ − rims) / 2; −1 where not manifold).
+  struct Patch {
+    check::TopologyReport topo;
+    std::vector<int> faces;                          // patch face → mesh face
+    std::vector<int> global;                         // patch vertex → mesh vertex
+    std::vector<std::vector<std::vector<int>>> rims;  // per component
+    std::vector<int> handles;                        // per component
+  };
+  Patch patch_of(const std::vector<std::uint8_t>& dead) const {
+    check::TopologyParams tp;
+    tp.max_examples = std::numeric_limits<std::size_t>::max();
+    Patch out;
+    TriangleMesh patch;
+    std::vector<int> local(m_.vertices.size(), -1);
+    for (std::size_t f = 0; f < m_.triangles.size(); ++f) {
+      if (!dead[f]) continue;
+      std::array<int, 3> t = m_.triangles[f];
+      for (int& v : t) {
+        if (local[v] < 0) {
+          local[v] = static_cast<int>(out.global.size());
+          out.global.push_back(v);
+          patch.vertices.push_back(m_.vertices[v]);
+        }
+        v = local[v];
+      }
+      patch.triangles.push_back(t);
+      out.faces.push_back(static_cast<int>(f));
+    }
+    out.topo = check::topology(patch, tp);
+    std::vector<int> component_of(patch.vertices.size(), -1);
+    for (std::size_t f = 0; f < patch.triangles.size(); ++f)
+      for (int v : patch.triangles[f]) component_of[v] = out.topo.components.face_component[f];
+    out.rims.resize(out.topo.component_info.size());
+    for (const auto& h : out.topo.holes) {
+      std::vector<int> loop;
+      for (int v : h.vertices) loop.push_back(out.global[v]);
+      std::sort(loop.begin(), loop.end());
+      out.rims[component_of[h.vertices[0]]].push_back(std::move(loop));
+    }
+    for (std::size_t c = 0; c < out.rims.size(); ++c) {
+      const auto& info = out.topo.component_info[c];
+      const int n = static_cast<int>(out.rims[c].size());
+      out.handles.push_back(info.manifold() ? (2 - info.euler_characteristic - n) / 2 : -1);
+    }
+    return out;
+  }
+
   // Before faces `dead` are removed: grows them so that no rim touches itself, and records the
-  // rims (sorted vertex sets) of each patch of them that is an annulus (tubes_), for
-  // fill_holes(). Both read check::topology() of the dead faces as a mesh of their own:
+  // rims (sorted vertex sets) of each patch of them that is an annulus (tubes_) or a sphere with
+  // more holes (branched_), for fill_holes(). Both read the topology of the dead faces as a mesh
+  // of their own (patch_of()):
   // - a rim that touches itself would leave a pinched vertex, whose split makes two loops of
   //   one; such a vertex is a non-manifold vertex of the patch (two fans), and its whole star
   //   goes too;
   // - an annulus is a manifold component with χ = 0 and two boundary loops. Removing it and
   //   closing its loops by two discs would cut a handle (a thin one that the patch wraps round)
-  //   or split the component; fill_holes() closes them by one tube instead.
+  //   or split the component; fill_holes() closes them by one tube instead;
+  // - likewise a sphere with n >= 3 holes (χ = 2 − n, a pair of pants where thin bone branches;
+  //   *measured* on LIDC2: three of the five handles it lost went in such removals):
+  //   fill_holes() closes it as one branched surface, while keep_topology() holds.
+  //   A patch that has a handle itself (a tiny tunnel whose faces are among the crossing ones)
+  //   is closed by discs: that handle is lost.
   void prepare_removal(std::vector<std::uint8_t>& dead, const VertexFaces& vf) {
-    check::TopologyParams tp;
-    tp.max_examples = std::numeric_limits<std::size_t>::max();
     for (int pass = 0;; ++pass) {
-      TriangleMesh patch;
-      std::vector<int> local(m_.vertices.size(), -1), global;
-      for (std::size_t f = 0; f < m_.triangles.size(); ++f) {
-        if (!dead[f]) continue;
-        std::array<int, 3> t = m_.triangles[f];
-        for (int& v : t) {
-          if (local[v] < 0) {
-            local[v] = static_cast<int>(global.size());
-            global.push_back(v);
-            patch.vertices.push_back(m_.vertices[v]);
-          }
-          v = local[v];
-        }
-        patch.triangles.push_back(t);
-      }
-      const check::TopologyReport topo = check::topology(patch, tp);
+      Patch pt = patch_of(dead);
+      const check::TopologyReport& topo = pt.topo;
       if (topo.non_manifold_vertices.count > 0 && pass < 5) {
-        for (const auto& l : topo.non_manifold_vertices.examples) vf.each(global[l.vertices[0]], [&](int g) { dead[g] = 1; });
+        for (const auto& l : topo.non_manifold_vertices.examples) vf.each(pt.global[l.vertices[0]], [&](int g) { dead[g] = 1; });
         continue;
       }
-      std::vector<int> component_of(patch.vertices.size(), -1);
-      for (std::size_t f = 0; f < patch.triangles.size(); ++f)
-        for (int v : patch.triangles[f]) component_of[v] = topo.components.face_component[f];
-      std::vector<std::vector<std::vector<int>>> rims(topo.component_info.size());
-      for (const auto& h : topo.holes) {
-        std::vector<int> loop;
-        for (int v : h.vertices) loop.push_back(global[v]);
-        std::sort(loop.begin(), loop.end());
-        rims[component_of[h.vertices[0]]].push_back(std::move(loop));
-      }
-      for (std::size_t c = 0; c < rims.size(); ++c) {
-        const auto& info = topo.component_info[c];
-        if (info.euler_characteristic == 0 && info.manifold() && rims[c].size() == 2)
-          tubes_.push_back({std::move(rims[c][0]), std::move(rims[c][1])});
+      for (std::size_t c = 0; c < pt.rims.size(); ++c) {
+        auto& rims = pt.rims[c];
+        const int n = static_cast<int>(rims.size());
+        if (pt.handles[c] != 0 || n < 2) continue;
+        if (n == 2) {
+          tubes_.push_back({{std::move(rims[0]), std::move(rims[1])}, -1});
+          continue;
+        }
+        if (keep_topology()) {
+          branched_.push_back({std::move(rims), {}, {}, false, false});
+          kept_handles_ = true;
+        }
       }
       return;
     }
   }
 
+  Eigen::Vector3d centroid(const std::vector<int>& vertices) const {
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    for (int v : vertices) c += m_.vertices[v];
+    return c / static_cast<double>(std::max<std::size_t>(1, vertices.size()));
+  }
+
+  // For each branched patch whose tubes so far are in the mesh: cuts a hole into them where they
+  // come nearest the next rim (the star of the nearest inner vertex they added, else their
+  // nearest face) and records the pair for a tube, which the next call to fill_holes() makes.
+  bool cut_branches() {
+    std::vector<std::uint8_t> dead(m_.triangles.size(), 0);
+    const VertexFaces vf(m_);
+    bool any = false;
+    for (std::size_t b = 0; b < branched_.size(); ++b) {
+      Branched& br = branched_[b];
+      if (!br.started || br.cut || br.rims.empty()) continue;
+      const std::vector<int> rim = br.rims.back();
+      const Eigen::Vector3d c = centroid(rim);
+      std::set<std::array<int, 3>> own;
+      for (auto t : br.faces) {
+        std::sort(t.begin(), t.end());
+        own.insert(t);
+      }
+      const auto is_own = [&](int f) {
+        std::array<int, 3> t = m_.triangles[f];
+        std::sort(t.begin(), t.end());
+        return !dead[f] && own.count(t) > 0;
+      };
+      std::vector<int> cut_faces, rim_cut;
+      double best = std::numeric_limits<double>::infinity();
+      for (int v : br.centres) {
+        if (v >= static_cast<int>(m_.vertices.size()) || !((m_.vertices[v] - c).norm() < best)) continue;
+        std::vector<int> star;
+        bool ok = true;
+        vf.each(v, [&](int f) {
+          star.push_back(f);
+          ok = ok && is_own(f);
+        });
+        if (!ok || star.size() < 3) continue;
+        best = (m_.vertices[v] - c).norm();
+        cut_faces = star;
+        rim_cut.clear();
+        for (int f : star)
+          for (int w : m_.triangles[f])
+            if (w != v) rim_cut.push_back(w);
+      }
+      if (cut_faces.empty())
+        for (std::size_t f = 0; f < m_.triangles.size(); ++f) {
+          const auto& t = m_.triangles[f];
+          const double d = (centroid({t[0], t[1], t[2]}) - c).norm();
+          if (!(d < best) || !is_own(static_cast<int>(f))) continue;
+          best = d;
+          cut_faces = {static_cast<int>(f)};
+          rim_cut = {t[0], t[1], t[2]};
+        }
+      if (cut_faces.empty()) {
+        br.rims.clear();  // its tubes are gone: the rest gets discs
+        continue;
+      }
+      std::sort(rim_cut.begin(), rim_cut.end());
+      rim_cut.erase(std::unique(rim_cut.begin(), rim_cut.end()), rim_cut.end());
+      for (int f : cut_faces) dead[f] = 1;
+      tubes_.push_back({{std::move(rim_cut), rim}, static_cast<int>(b)});
+      br.rims.pop_back();
+      br.cut = true;
+      any = true;
+    }
+    if (!any) return false;
+    remove_faces(m_, dead);
+    fill_pending_ = true;
+    return true;
+  }
+
   // Fills the loops the repair opened, and the input's loops up to the perimeter limit.
   bool fill_holes(const CheckReport& rep, const std::set<std::pair<int, int>>& input_rim) {
     if (rep.topology.holes.empty()) return false;
+    if (cut_branches()) return true;
     std::unordered_map<std::pair<int, int>, int, EdgeHash> edges;  // undirected edge → a face
     for (std::size_t f = 0; f < m_.triangles.size(); ++f) {
       const auto& t = m_.triangles[f];
@@ -1090,32 +1247,87 @@ class Repairer {
       r_.hole_faces_added += patch.faces.size();
       r_.hole_vertices_added += patch.new_vertices.size();
     };
-    // The two rims of an annulus that the last removal opened: one tube.
-    std::vector<std::uint8_t> done(rep.topology.holes.size(), 0);
-    for (const auto& rims : tubes_) {
-      int found[2] = {-1, -1};
-      for (std::size_t h = 0; h < rep.topology.holes.size(); ++h) {
-        std::vector<int> sorted = rep.topology.holes[h].vertices;
-        std::sort(sorted.begin(), sorted.end());
-        for (int k = 0; k < 2; ++k)
-          if (sorted == rims[k]) found[k] = static_cast<int>(h);
+    // The rims the repair opened, by their sorted vertex sets.
+    std::map<std::vector<int>, int> hole_of;
+    for (std::size_t h = 0; h < rep.topology.holes.size(); ++h) {
+      std::vector<int> sorted = rep.topology.holes[h].vertices;
+      std::sort(sorted.begin(), sorted.end());
+      hole_of.emplace(std::move(sorted), static_cast<int>(h));
+    }
+    const auto hole = [&hole_of](const std::vector<int>& rim) {
+      const auto it = hole_of.find(rim);
+      return it == hole_of.end() ? -1 : it->second;
+    };
+    // A branched patch starts with a tube between its two rims farthest apart.
+    for (std::size_t b = 0; b < branched_.size(); ++b) {
+      Branched& br = branched_[b];
+      if (br.started || br.rims.size() < 3) continue;
+      const bool all_open = std::all_of(br.rims.begin(), br.rims.end(), [&](const std::vector<int>& r) { return hole(r) >= 0; });
+      if (!all_open) {
+        br.rims.clear();  // no longer what the removal left: discs
+        continue;
       }
-      if (found[0] < 0 || found[1] < 0 || found[0] == found[1] || done[found[0]] || done[found[1]]) continue;
-      const auto& ha = rep.topology.holes[found[0]];
-      const auto& hb = rep.topology.holes[found[1]];
-      std::vector<int> apex_a, apex_b;
-      std::vector<double> len_a, len_b;
-      around(ha.vertices, apex_a, len_a, ha.perimeter_mm);
-      around(hb.vertices, apex_b, len_b, hb.perimeter_mm);
+      std::vector<Eigen::Vector3d> centre;
+      for (const auto& r : br.rims) centre.push_back(centroid(r));
+      std::size_t bi = 0, bj = 1;
+      for (std::size_t i = 0; i < centre.size(); ++i)
+        for (std::size_t j = i + 1; j < centre.size(); ++j)
+          if ((centre[i] - centre[j]).norm() > (centre[bi] - centre[bj]).norm()) bi = i, bj = j;
+      tubes_.push_back({{br.rims[bi], br.rims[bj]}, static_cast<int>(b)});
+      br.rims.erase(br.rims.begin() + static_cast<std::ptrdiff_t>(bj));
+      br.rims.erase(br.rims.begin() + static_cast<std::ptrdiff_t>(bi));
+    }
+    // The two rims of an annulus that the last removal opened, or of a branch: one tube.
+    std::vector<std::uint8_t> done(rep.topology.holes.size(), 0);
+    for (const Tube& tube : tubes_) {
+      const int found[2] = {hole(tube.rims[0]), hole(tube.rims[1])};
+      bool tube_ok = found[0] >= 0 && found[1] >= 0 && found[0] != found[1] && !done[found[0]] && !done[found[1]];
       detail::HolePatch patch;
-      const bool tube_ok = detail::fill_tube(m_, ha.vertices, hb.vertices, apex_a, apex_b, len_a, len_b, has_edge, fp, patch);
-      if (!tube_ok) continue;
+      if (tube_ok) {
+        const auto& ha = rep.topology.holes[found[0]];
+        const auto& hb = rep.topology.holes[found[1]];
+        std::vector<int> apex_a, apex_b;
+        std::vector<double> len_a, len_b;
+        around(ha.vertices, apex_a, len_a, ha.perimeter_mm);
+        around(hb.vertices, apex_b, len_b, hb.perimeter_mm);
+        tube_ok = detail::fill_tube(m_, ha.vertices, hb.vertices, apex_a, apex_b, len_a, len_b, has_edge, fp, patch);
+      }
+      if (!tube_ok) {
+        if (tube.branched >= 0) branched_[tube.branched].rims.clear();  // the rest of it: discs
+        continue;
+      }
+      const std::size_t first_face = new_faces.size();
+      const int first_vertex = static_cast<int>(nv0 + new_vertices.size());
       add_patch(patch);
       done[found[0]] = done[found[1]] = 1;
       filled += 2;
       ++r_.tubes_filled;
+      if (tube.branched >= 0) {
+        Branched& br = branched_[tube.branched];
+        if (br.started) ++r_.branches_joined;
+        br.started = true;
+        br.cut = false;
+        br.faces.insert(br.faces.end(), new_faces.begin() + static_cast<std::ptrdiff_t>(first_face), new_faces.end());
+
+        for (int v = first_vertex; v < static_cast<int>(nv0 + new_vertices.size()); ++v) br.centres.push_back(v);
+      }
     }
     tubes_.clear();
+    // The rims a branched patch still has to join stay open (a hole is cut for the next one
+    // first thing next call); a rim that is no longer there gives up the rest.
+    for (Branched& br : branched_) {
+      if (!br.started || br.rims.empty()) continue;
+      const bool all_open = std::all_of(br.rims.begin(), br.rims.end(), [&](const std::vector<int>& r) { return hole(r) >= 0; });
+      if (!all_open) {
+        br.rims.clear();
+        continue;
+      }
+      for (const auto& r : br.rims)
+        if (const int h = hole(r); h >= 0) done[h] = 1;
+      fill_pending_ = true;
+    }
+    branched_.erase(std::remove_if(branched_.begin(), branched_.end(), [](const Branched& br) { return br.rims.empty(); }),
+                    branched_.end());
     for (std::size_t hi = 0; hi < rep.topology.holes.size(); ++hi) {
       if (done[hi]) continue;
       const auto& h = rep.topology.holes[hi];
@@ -1231,6 +1443,10 @@ class Repairer {
 
   TriangleMesh m_;
   RepairParams p_;
+  bool keep_handles_ = true;
+  bool kept_handles_ = false;
+  bool passed_ = false;
+  bool past_rules_ = false;
   RepairReport r_;
   std::vector<int> origin_;  // vertex → the input vertex it came from (itself for added ones)
   struct Move {
@@ -1248,7 +1464,22 @@ class Repairer {
   std::set<std::pair<int, int>> banned_collapses_;  // collapses undone (they made an intersection)
   std::set<std::pair<int, int>> banned_flips_;      // edges whose flip was undone (likewise)
   bool fill_pending_ = false;  // a removal of degenerate faces opened holes: fill them next round
-  std::vector<std::array<std::vector<int>, 2>> tubes_;  // rims of the annuli the last removal opened
+  // Two rims to join by a tube (sorted vertex sets), and the branched patch it belongs to (or -1).
+  struct Tube {
+    std::array<std::vector<int>, 2> rims;
+    int branched = -1;
+  };
+  std::vector<Tube> tubes_;  // the annuli the last removal opened, and branches cut for joining
+  // A removal that was a sphere with n >= 3 holes (χ = 2 − n): its first two rims are joined by a
+  // tube, then each further rim by a tube to a hole cut into what is there, one per two rounds.
+  struct Branched {
+    std::vector<std::vector<int>> rims;      // sorted vertex sets: all before the first tube, then the ones left
+    std::vector<std::array<int, 3>> faces;   // the tubes' faces so far
+    std::vector<int> centres;                // their new vertices (inner ones), where a hole is cut
+    bool started = false;                    // the first tube is in the mesh
+    bool cut = false;                        // a hole for the next rim is cut, its tube pending
+  };
+  std::vector<Branched> branched_;
   // Edges whose split was undone (it made an intersection): not split again; a face that no
   // other fix mends there is removed and refilled instead (*measured*: retrying with half the
   // reach, as a move does, took headsq from 140 to 162 repair rounds with the same genus).
@@ -1258,7 +1489,7 @@ class Repairer {
   static constexpr double kRemovalBudget = 0.02;  // of the input's faces, for removals around bad faces  // a vertex's reach halves with each undone move; none after this many
   bool si_given_up_ = false;
   std::size_t si_removed_before_ = 0, holes_before_si_ = 0, hole_faces_before_si_ = 0, hole_vertices_before_si_ = 0,
-              tubes_before_si_ = 0;
+              tubes_before_si_ = 0, branches_before_si_ = 0;
 };
 
 }  // namespace
@@ -1266,24 +1497,52 @@ class Repairer {
 RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
   params.validate();
   Stopwatch watch;
-  Repairer rep(mesh, params);
+  const auto rep = std::make_unique<Repairer>(mesh, params, true);
   RepairResult out;
-  RepairReport& r = rep.report();
+  RepairReport& r = rep->report();
   r.input_vertices = mesh.vertices.size();
   r.input_faces = mesh.triangles.size();
-  check::CheckParams cp = rep.cp_;
+  check::CheckParams cp = rep->cp_;
   cp.max_examples = params.check.max_examples;
   const check::GateParams full_gate = check::GateParams::for_profile(params.profile);
   out.check = check::check_mesh(mesh, cp);
   r.input_gate = check::apply_gate(out.check, full_gate);
-  const bool structurally_ok = check::apply_gate(out.check, rep.gate_).passed;
+  const bool structurally_ok = check::apply_gate(out.check, rep->gate_).passed;
   if (structurally_ok) {
     r.input_passed_gate = true;
     out.mesh = mesh;
   } else {
-    rep.run();
-    rep.finish();
-    out.mesh = rep.mesh();
+    rep->run();
+    // The rules that keep handles (a removal's rings stop short of a whole handle, a branched
+    // patch is closed as one) can leave a fold that the later rounds do not resolve, or make
+    // them take most of a small mesh (*measured* on a theta of rods eight vertices round with
+    // 3-6 rings of neighbourhood: 83 % to all of its faces, against 15-30 % without the rules;
+    // on TotalSegmentator at cover seed 3, 223 handles of 228 kept against 226 without them):
+    // when the gate still fails, or the intersections needed the rounds past those rules and
+    // handles were lost all the same, the repair runs again from the input without them, and
+    // the output is the second run's where it passes the gate and keeps as many handles (or the
+    // first failed the gate too).
+    Repairer* used = rep.get();
+    std::unique_ptr<Repairer> again;
+    const int input_handles = Repairer::handles(mesh);
+    if (rep->kept_handles_in_vain(input_handles)) {
+      again = std::make_unique<Repairer>(mesh, params, false);
+      RepairReport& r2 = again->report();
+      r2.input_vertices = r.input_vertices;
+      r2.input_faces = r.input_faces;
+      r2.input_gate = r.input_gate;
+      again->run();
+      const bool better = again->passed() && (!rep->passed() || Repairer::handles(again->mesh()) >= Repairer::handles(rep->mesh()));
+      if (better || (!again->passed() && !rep->passed())) {
+        r2.handle_rules_dropped = true;
+        r2.rounds += r.rounds;
+        r = r2;
+        used = again.get();
+      }
+    }
+    used->finish();
+    r.unreferenced_vertices_removed = used->report().unreferenced_vertices_removed;
+    out.mesh = used->mesh();
     r.changed = out.mesh.vertices != mesh.vertices || out.mesh.triangles != mesh.triangles;
     if (!r.changed) {
       out.mesh = mesh;
@@ -1341,6 +1600,8 @@ nlohmann::json to_json(const RepairReport& r) {
           {"shell_intersections_left", r.shell_intersections_left},
           {"holes_filled", r.holes_filled},
           {"tubes_filled", r.tubes_filled},
+          {"branches_joined", r.branches_joined},
+          {"handle_rules_dropped", r.handle_rules_dropped},
           {"hole_faces_added", r.hole_faces_added},
           {"hole_vertices_added", r.hole_vertices_added},
           {"holes_left", r.holes_left},
@@ -1368,7 +1629,7 @@ std::string format_report(const RepairReport& r) {
   const char* counters[] = {"invalid_faces_removed", "vertices_merged", "duplicate_faces_removed", "fin_faces_removed",
                             "vertices_split", "t_junctions_split", "degenerate_edges_collapsed",
                             "degenerate_edges_flipped", "degenerate_edges_split", "degenerate_vertices_moved", "degenerate_faces_removed", "shape_faces_left", "self_intersection_rounds", "self_intersecting_faces_removed",
-                            "holes_filled", "tubes_filled", "hole_faces_added", "hole_vertices_added", "holes_left", "faces_flipped",
+                            "holes_filled", "tubes_filled", "branches_joined", "hole_faces_added", "hole_vertices_added", "holes_left", "faces_flipped",
                             "shells_flipped", "components_removed", "component_faces_removed",
                             "unreferenced_vertices_removed"};
   for (const char* c : counters)
@@ -1380,6 +1641,8 @@ std::string format_report(const RepairReport& r) {
   if (r.holes_left > 0) s << "  largest hole left                  " << r.largest_hole_left_mm << " mm\n";
   if (r.shell_intersections_left > 0)
     s << "  intersections between shells left  " << r.shell_intersections_left << " (a boolean union is not done)\n";
+  if (r.handle_rules_dropped)
+    s << "  ran again without the rules that keep handles (the first run did not pass the gate)\n";
   if (r.self_intersections_unresolved)
     s << "  self-intersections unresolved after " << r.self_intersection_rounds << " rounds (removals undone)\n";
   s << "  vertices " << r.input_vertices << " -> " << r.output_vertices << ", faces " << r.input_faces << " -> "

@@ -109,6 +109,17 @@ struct RepairReport {
   /// Of those, pairs closed by one tube: the two rims of an annulus that a removal opened
   /// (round a thin handle), which two discs would have cut
   std::size_t tubes_filled = 0;
+  /// Of those tubes, the ones that joined a further rim of a removal that was a sphere with three
+  /// or more holes (a pair of pants round a branching of thin bone) to the tube of its first two
+  /// rims, so that the patch is closed as one branched surface, not as a tube and discs
+  std::size_t branches_joined = 0;
+  /// The first run kept handles (the rings of a removal stopped short of a whole handle, or a
+  /// branched patch was closed as one) and then either did not end on a mesh that passes the
+  /// gate or needed the self-intersection rounds past those rules and lost handles all the same
+  /// (Σ (2 − χ − holes) / 2 below the input's); the repair ran again from the input without them
+  /// and its result, which passes the gate and keeps as many handles as the first's (or both
+  /// fail the gate), is the output. The counters are the second run's, `rounds` is both runs'
+  bool handle_rules_dropped = false;
   std::size_t hole_faces_added = 0;        ///< triangles added in them
   std::size_t hole_vertices_added = 0;     ///< vertices added in them by refinement
   std::size_t holes_left = 0;              ///< input holes above max_hole_perimeter_mm (or not fillable)

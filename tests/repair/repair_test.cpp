@@ -6,6 +6,7 @@
 #include "check/measures.h"
 #include "core/errors.h"
 #include "defects.h"
+#include "mc/marching_cubes.h"
 #include "meshio/read_mesh.h"
 #include "repair/hole_filling.h"
 #include "repair/repair.h"
@@ -15,6 +16,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <map>
@@ -487,6 +489,91 @@ TEST(Repair, FoldThroughAThinTubeIsRefilledAsATube) {
   // −5.7 %: 44 faces, three segments of the tube, came out, and the tube across them is straight).
   EXPECT_NEAR(check::signed_volume_mm3(r.mesh) / check::signed_volume_mm3(test::torus(10.0, 1.0, 48, 6)), 1.0, 0.10);
   EXPECT_FALSE(repair_mesh(r.mesh).report.changed);
+}
+
+// A theta of thin rods (a ring of radius 6 mm and its diameter, rod radius 0.9 mm, genus 2)
+// from marching cubes at 0.8 mm voxels: about eight vertices round each rod.
+TriangleMesh theta_of_rods() {
+  const double R = 6.0, r = 0.9, h = 0.8;
+  const int n = 22, nz = 6;
+  Volume vol;
+  vol.grid = Grid::uniform(n, n, nz, h, h, h);
+  vol.values.resize(vol.grid.voxel_count());
+  const Vector3d c((n - 1) * h / 2, (n - 1) * h / 2, (nz - 1) * h / 2);
+  for (int k = 0; k < nz; ++k)
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) {
+        const Vector3d p = vol.grid.grid_mm(i, j, k) - c;
+        const double ring = std::hypot(std::hypot(p.x(), p.y()) - R, p.z());
+        const double t = std::clamp(p.x(), -R, R);
+        const double diameter = (p - Vector3d(t, 0.0, 0.0)).norm();
+        vol.values[vol.grid.index(i, j, k)] = static_cast<float>(1000.0 * (r - std::min(ring, diameter)));
+      }
+  mc::McParams mp;
+  mp.threshold = 0.0;
+  TriangleMesh m = mc::marching_cubes(vol, mp).mesh;
+  for (auto& v : m.vertices) v -= c;
+  return m;
+}
+
+TEST(Repair, FoldAtABranchingIsRefilledAsABranchedSurface) {
+  // The vertex on top of the theta where the diameter meets the ring is pushed through the
+  // bottom: faces cross there. With two rings of neighbourhood the removal round the crossing
+  // pairs covers the junction, a sphere with three holes (one on each rod). Three discs (what the
+  // repair did before, *measured*: genus 0) or a tube and a disc cut both handles; the repair
+  // joins the first two rims by a tube and the third to a hole cut into it.
+  TriangleMesh m = theta_of_rods();
+  ASSERT_EQ(check::topology(m).component_info.at(0).genus, std::optional<int>(2));
+  const double volume = check::signed_volume_mm3(m);
+  const Vector3d top(6.0, 0.0, 0.9);
+  const auto nearest = std::min_element(m.vertices.begin(), m.vertices.end(), [&](const Vector3d& a, const Vector3d& b) {
+    return (a - top).norm() < (b - top).norm();
+  });
+  ASSERT_LT((*nearest - top).norm(), 0.5);
+  *nearest += 2.4 * (Vector3d(6.0, 0.0, 0.0) - *nearest);
+  ASSERT_GT(check::check_mesh(m).self_intersections.intersecting_pairs.count, 0u);
+  RepairParams p;
+  p.neighbourhood_rings = 2;
+  const RepairResult r = repair_mesh(m, p);
+  EXPECT_TRUE(r.report.output_gate.passed) << describe(r.report);
+  EXPECT_GE(r.report.branches_joined, 1u) << describe(r.report);
+  EXPECT_EQ(r.report.tubes_filled, r.report.branches_joined + 1) << describe(r.report);
+  const auto& topo = r.check.topology;
+  ASSERT_EQ(topo.component_info.size(), 1u) << describe(r.report);
+  EXPECT_EQ(topo.component_info[0].genus, std::optional<int>(2)) << describe(r.report);
+  EXPECT_TRUE(r.check.self_intersection_free());
+  EXPECT_TRUE(r.check.outward());
+  // About where the rods were: 98 of 996 faces came out round the junction, and the tubes across
+  // them are straight (*measured* −9.7 %).
+  EXPECT_NEAR(check::signed_volume_mm3(r.mesh) / volume, 1.0, 0.15);
+  EXPECT_FALSE(repair_mesh(r.mesh, p).report.changed);
+}
+
+TEST(Repair, RulesThatKeepHandlesAreDroppedWhenTheyDoNotPay) {
+  // The same fold with five rings of neighbourhood: on this small mesh the branched refills
+  // cross again and again, the later rounds' growing removals take every face (*measured*), and
+  // the gate fails. The repair then runs again without the rules that keep handles: one removal,
+  // three discs, genus 0, and the gate passes (as before those rules).
+  TriangleMesh m = theta_of_rods();
+  const double volume = check::signed_volume_mm3(m);
+  const Vector3d top(6.0, 0.0, 0.9);
+  const auto nearest = std::min_element(m.vertices.begin(), m.vertices.end(), [&](const Vector3d& a, const Vector3d& b) {
+    return (a - top).norm() < (b - top).norm();
+  });
+  *nearest += 2.4 * (Vector3d(6.0, 0.0, 0.0) - *nearest);
+  RepairParams p;
+  p.neighbourhood_rings = 5;
+  const RepairResult r = repair_mesh(m, p);
+  EXPECT_TRUE(r.report.handle_rules_dropped) << describe(r.report);
+  EXPECT_TRUE(r.report.output_gate.passed) << describe(r.report);
+  EXPECT_EQ(r.report.branches_joined, 0u);
+  EXPECT_EQ(r.report.self_intersection_rounds, 1u) << describe(r.report);
+  ASSERT_EQ(r.check.topology.component_info.size(), 1u);
+  EXPECT_TRUE(r.check.self_intersection_free());
+  EXPECT_GT(check::signed_volume_mm3(r.mesh) / volume, 0.6);  // *measured* 0.74
+  const nlohmann::json j = to_json(r.report);
+  EXPECT_TRUE(j.at("handle_rules_dropped").get<bool>());
+  EXPECT_NE(format_report(r.report).find("without the rules that keep handles"), std::string::npos);
 }
 
 TEST(RepairCli, RepairsWritesAndGates) {

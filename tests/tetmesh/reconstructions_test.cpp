@@ -272,9 +272,13 @@ TEST(TetgenOnRealVolumes, Lidc2Chest) {
 #endif
   real_case("lidc2_chest/lidc2.nrrd", 120.0, "lidc2 chest at 120", [](const pipeline::ReconstructResult& r) {
     expect_near_the_points(r, 3.0);
-    // *Measured*: 947 of 953 (944 before the cap splits and the tubes; 927 before the dense walls
-    // and the near pairs; 892 before the topology-keeping repair).
-    expect_genus_of_carrier(r, 8);
+    // *Measured*: 951 of 953 (948 before the branched refills and the rings that stop short of a
+    // handle; 944 before the cap splits and the tubes; 927 before the dense walls and the near
+    // pairs; 892 before the topology-keeping repair). The two still lost are tiny tunnels whose
+    // own faces cross (the removal has a handle itself). Slack for another compiler's rounding.
+    expect_genus_of_carrier(r, 4);
+    // Branchings of thin bone are refilled as branched surfaces: *measured* 4 branches joined.
+    EXPECT_GT(r.report.repair.branches_joined, 0u);
   });
 }
 
