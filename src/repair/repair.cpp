@@ -118,11 +118,11 @@ class Repairer {
   bool passed() const { return passed_; }                   // run() ended on a mesh that passes the gate
   // A rule of keep_topology() changed what was done, and either the gate still fails or the
   // intersections needed the rounds past those rules and handles were lost all the same.
-  bool kept_handles_in_vain(int input_handles) const {
-    return kept_handles_ && (!passed_ || (past_rules_ && handles(m_) < input_handles));
+  bool kept_handles_in_vain(const TriangleMesh& input) const {
+    return kept_handles_ && (!passed_ || (past_rules_ && handles(m_) < handles(input)));
   }
   // Σ over components of (2 − χ − boundary loops) / 2: the genus of a closed surface, and of
-  // one with holes.
+  // one with holes (check::genus_sum() counts closed components only, and the input may be open).
   static int handles(const TriangleMesh& m) {
     const check::TopologyReport t = check::topology(m);
     int twice = 2 * static_cast<int>(t.component_info.size()) - static_cast<int>(t.holes.size());
@@ -1164,13 +1164,16 @@ class Repairer {
             if (w != v) rim_cut.push_back(w);
       }
       if (cut_faces.empty())
-        for (std::size_t f = 0; f < m_.triangles.size(); ++f) {
-          const auto& t = m_.triangles[f];
+        for (const auto& t : br.faces) {  // no inner vertex: the nearest of the tubes' faces still there
           const double d = (centroid({t[0], t[1], t[2]}) - c).norm();
-          if (!(d < best) || !is_own(static_cast<int>(f))) continue;
-          best = d;
-          cut_faces = {static_cast<int>(f)};
-          rim_cut = {t[0], t[1], t[2]};
+          if (!(d < best)) continue;
+          vf.each(t[0], [&](int f) {
+            if (has(m_.triangles[f], t[1]) && has(m_.triangles[f], t[2]) && is_own(f)) {
+              best = d;
+              cut_faces = {f};
+              rim_cut = {t[0], t[1], t[2]};
+            }
+          });
         }
       if (cut_faces.empty()) {
         br.rims.clear();  // its tubes are gone: the rest gets discs
@@ -1258,12 +1261,14 @@ class Repairer {
       const auto it = hole_of.find(rim);
       return it == hole_of.end() ? -1 : it->second;
     };
+    const auto all_open = [&hole](const Branched& br) {
+      return std::all_of(br.rims.begin(), br.rims.end(), [&](const std::vector<int>& r) { return hole(r) >= 0; });
+    };
     // A branched patch starts with a tube between its two rims farthest apart.
     for (std::size_t b = 0; b < branched_.size(); ++b) {
       Branched& br = branched_[b];
       if (br.started || br.rims.size() < 3) continue;
-      const bool all_open = std::all_of(br.rims.begin(), br.rims.end(), [&](const std::vector<int>& r) { return hole(r) >= 0; });
-      if (!all_open) {
+      if (!all_open(br)) {
         br.rims.clear();  // no longer what the removal left: discs
         continue;
       }
@@ -1308,7 +1313,6 @@ class Repairer {
         br.started = true;
         br.cut = false;
         br.faces.insert(br.faces.end(), new_faces.begin() + static_cast<std::ptrdiff_t>(first_face), new_faces.end());
-
         for (int v = first_vertex; v < static_cast<int>(nv0 + new_vertices.size()); ++v) br.centres.push_back(v);
       }
     }
@@ -1317,8 +1321,7 @@ class Repairer {
     // first thing next call); a rim that is no longer there gives up the rest.
     for (Branched& br : branched_) {
       if (!br.started || br.rims.empty()) continue;
-      const bool all_open = std::all_of(br.rims.begin(), br.rims.end(), [&](const std::vector<int>& r) { return hole(r) >= 0; });
-      if (!all_open) {
+      if (!all_open(br)) {
         br.rims.clear();
         continue;
       }
@@ -1485,8 +1488,8 @@ class Repairer {
   // reach, as a move does, took headsq from 140 to 162 repair rounds with the same genus).
   std::set<std::pair<int, int>> banned_splits_;
   std::vector<std::uint8_t> undone_moves_;  // vertex → its relocations undone (they made an intersection)
-  static constexpr int kMoveTries = 3;
-  static constexpr double kRemovalBudget = 0.02;  // of the input's faces, for removals around bad faces  // a vertex's reach halves with each undone move; none after this many
+  static constexpr int kMoveTries = 3;  // a vertex's reach halves with each undone move; none after this many
+  static constexpr double kRemovalBudget = 0.02;  // of the input's faces, for removals around bad faces
   bool si_given_up_ = false;
   std::size_t si_removed_before_ = 0, holes_before_si_ = 0, hole_faces_before_si_ = 0, hole_vertices_before_si_ = 0,
               tubes_before_si_ = 0, branches_before_si_ = 0;
@@ -1524,8 +1527,7 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
     // first failed the gate too).
     Repairer* used = rep.get();
     std::unique_ptr<Repairer> again;
-    const int input_handles = Repairer::handles(mesh);
-    if (rep->kept_handles_in_vain(input_handles)) {
+    if (rep->kept_handles_in_vain(mesh)) {
       again = std::make_unique<Repairer>(mesh, params, false);
       RepairReport& r2 = again->report();
       r2.input_vertices = r.input_vertices;

@@ -516,6 +516,16 @@ TriangleMesh theta_of_rods() {
   return m;
 }
 
+// The vertex on top of the theta where the diameter meets the ring, pushed through the bottom.
+void fold_at_the_junction(TriangleMesh& m) {
+  const Vector3d top(6.0, 0.0, 0.9);
+  const auto nearest = std::min_element(m.vertices.begin(), m.vertices.end(), [&](const Vector3d& a, const Vector3d& b) {
+    return (a - top).norm() < (b - top).norm();
+  });
+  ASSERT_LT((*nearest - top).norm(), 0.5);
+  *nearest += 2.4 * (Vector3d(6.0, 0.0, 0.0) - *nearest);
+}
+
 TEST(Repair, FoldAtABranchingIsRefilledAsABranchedSurface) {
   // The vertex on top of the theta where the diameter meets the ring is pushed through the
   // bottom: faces cross there. With two rings of neighbourhood the removal round the crossing
@@ -525,12 +535,7 @@ TEST(Repair, FoldAtABranchingIsRefilledAsABranchedSurface) {
   TriangleMesh m = theta_of_rods();
   ASSERT_EQ(check::topology(m).component_info.at(0).genus, std::optional<int>(2));
   const double volume = check::signed_volume_mm3(m);
-  const Vector3d top(6.0, 0.0, 0.9);
-  const auto nearest = std::min_element(m.vertices.begin(), m.vertices.end(), [&](const Vector3d& a, const Vector3d& b) {
-    return (a - top).norm() < (b - top).norm();
-  });
-  ASSERT_LT((*nearest - top).norm(), 0.5);
-  *nearest += 2.4 * (Vector3d(6.0, 0.0, 0.0) - *nearest);
+  ASSERT_NO_FATAL_FAILURE(fold_at_the_junction(m));
   ASSERT_GT(check::check_mesh(m).self_intersections.intersecting_pairs.count, 0u);
   RepairParams p;
   p.neighbourhood_rings = 2;
@@ -556,11 +561,7 @@ TEST(Repair, RulesThatKeepHandlesAreDroppedWhenTheyDoNotPay) {
   // three discs, genus 0, and the gate passes (as before those rules).
   TriangleMesh m = theta_of_rods();
   const double volume = check::signed_volume_mm3(m);
-  const Vector3d top(6.0, 0.0, 0.9);
-  const auto nearest = std::min_element(m.vertices.begin(), m.vertices.end(), [&](const Vector3d& a, const Vector3d& b) {
-    return (a - top).norm() < (b - top).norm();
-  });
-  *nearest += 2.4 * (Vector3d(6.0, 0.0, 0.0) - *nearest);
+  ASSERT_NO_FATAL_FAILURE(fold_at_the_junction(m));
   RepairParams p;
   p.neighbourhood_rings = 5;
   const RepairResult r = repair_mesh(m, p);
