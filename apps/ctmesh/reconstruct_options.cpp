@@ -47,6 +47,9 @@ void add_reconstruct_options(CLI::App& cmd, ReconstructCliOptions& o) {
                  "Slice profile (a box along the slice axis) compensated with the blur: its thickness in mm, > 0, "
                  "or 0 = none (default: the mean slice step)")
       ->check(CLI::NonNegativeNumber);
+  cmd.add_flag("--no-image-fit", o.no_image_fit,
+               "Where the PSF is known (--psf-sigma-mm S or auto), skip the fit of the surface to the grey values "
+               "through the imaging model (the thin bone the blur shrinks stays shrunk)");
   cmd.add_flag("--no-gap-samples", o.no_gap_samples, "Contours only (the paper literally; 19 deg normal error measured)");
   cmd.add_flag("--no-optimize", o.no_optimize, "Skip the mesh optimisation of ALGORITHMS.md 9.5");
   cmd.add_flag("--no-repair", o.no_repair,
@@ -83,6 +86,7 @@ pipeline::ReconstructParams to_params(const ReconstructCliOptions& o) {
   }
   p.surface.use_optimize = !o.no_optimize;
   p.repair_defects = !o.no_repair;
+  p.image_fit = !o.no_image_fit;
   p.validate();
   return p;
 }

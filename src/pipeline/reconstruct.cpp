@@ -24,6 +24,7 @@ void ReconstructParams::validate() const {
   psf_estimate.validate();
   carrier.validate();
   surface.validate();
+  image_fit_params.validate();
   repair.validate();
   check.validate();
   if (!(sigma_c_px > 0) || !std::isfinite(sigma_c_px))
@@ -55,6 +56,7 @@ nlohmann::json to_json(const ReconstructReport& r) {
   j["genus"] = r.genus;
   j["surface"] = surface::to_json(r.surface);
   j["t_a"] = r.t_a;
+  j["image_fit"] = imagefit::to_json(r.image_fit);
   j["check"] = r.check_run ? check::to_json(r.check) : nlohmann::json(nullptr);
   j["points_raw"] = r.points_raw;
   j["points_filtered"] = r.points_filtered;
@@ -64,7 +66,7 @@ nlohmann::json to_json(const ReconstructReport& r) {
   j["tiny_shells_dropped"] = r.tiny_shells_dropped;
   j["repair"] = r.repair_run ? repair::to_json(r.repair) : nlohmann::json(nullptr);
   j["seconds"] = {{"segment", r.seconds_segment}, {"points", r.seconds_points}, {"normals", r.seconds_normals},
-                  {"bilateral", r.seconds_bilateral}, {"blur", r.seconds_blur}, {"carrier", r.seconds_carrier}, {"surface", r.seconds_surface}, {"repair", r.seconds_repair},
+                  {"bilateral", r.seconds_bilateral}, {"blur", r.seconds_blur}, {"carrier", r.seconds_carrier}, {"surface", r.seconds_surface}, {"image_fit", r.seconds_image_fit}, {"repair", r.seconds_repair},
                   {"check", r.seconds_check}, {"total", r.seconds_total}};
   return j;
 }
@@ -227,6 +229,33 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   surface::SurfaceResult surf = surface::reconstruct_surface(filtered, carrier.mesh, sp);
   rep.surface = surf.report;
   rep.seconds_surface = clock.seconds();
+
+  // H0: the surface fitted to the grey values through the imaging model, where the PSF is known.
+  if (params.image_fit) {
+    clock.restart();
+    imagefit::ImageFitParams fp = params.image_fit_params;
+    const double pixel = 0.5 * (g.spacing_x_mm + g.spacing_y_mm);
+    if (params.estimate_psf) {
+      fp.sigma_mm = rep.psf_estimate.ok ? rep.psf_estimate.sigma_mm : 0.0;
+      fp.sigma_axial_mm = rep.psf_estimate.sigma_axial_mm;
+    } else if (params.blur.psf_sigma_mm > 0) {
+      const double s = params.blur.psf_sigma_mm;
+      const double sa = params.blur.psf_sigma_axial_mm < 0 ? s : params.blur.psf_sigma_axial_mm;
+      fp.sigma_mm = std::sqrt(s * s + pixel * pixel / 12.0);
+      fp.sigma_axial_mm = std::sqrt(sa * sa + blur.slice_thickness_mm * blur.slice_thickness_mm / 12.0);
+    } else {
+      fp.sigma_mm = 0.0;
+    }
+    if (std::isnan(fp.foreign_above)) fp.foreign_above = params.segment.threshold;
+    if (fp.sigma_mm > 0) {
+      imagefit::ImageFitResult fitted = imagefit::fit_to_image(surf.mesh, volume, fp, &seg.mask);
+      rep.image_fit = fitted.report;
+      surf.mesh = std::move(fitted.mesh);
+    } else {
+      rep.image_fit.skipped_because = "the PSF is not known (--psf-sigma-mm S or auto)";
+    }
+    rep.seconds_image_fit = clock.seconds();
+  }
 
   // Shells that the print gate would call tiny (a rib fragment whose smooth surface encloses
   // much less than its voxels, *measured* on LIDC2) are dropped, with the gate's own thresholds.

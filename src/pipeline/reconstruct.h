@@ -2,7 +2,8 @@
 /// \file reconstruct.h
 /// The reconstruction pipeline of the seed paper, stages B–I of ALGORITHMS.md §1:
 /// segmentation → sub-pixel contours + gap / cap samples → normals → bilateral filter →
-/// marching-cubes carrier → spherical cover + connectivity (+ optimisation) → local repair of
+/// marching-cubes carrier → spherical cover + connectivity (+ optimisation) → (where the PSF is
+/// known) fit to the grey values through the imaging model → local repair of
 /// what the optimisation left (only when the mesh fails the gate) → validity check.
 /// One call chains the stages and gathers their reports; the mesh comes back in the LPS
 /// patient frame.
@@ -11,6 +12,7 @@
 #include "core/mesh.h"
 #include "core/point_cloud.h"
 #include "core/volume.h"
+#include "imagefit/image_fit.h"
 #include "mc/marching_cubes.h"
 #include "pointcloud/bilateral.h"
 #include "pointcloud/blur.h"
@@ -60,6 +62,15 @@ struct ReconstructParams {
   /// and mode are set by the pipeline (mask input: level 0.5).
   mc::McParams carrier;
   surface::SurfaceParams surface;  ///< stages G + H
+  /// Stage H0: fit the surface to the grey values through the imaging model
+  /// (imagefit/image_fit.h), where the PSF is known: estimated (estimate_psf, its σ as
+  /// measured) or given (blur.psf_sigma_mm, with the pixel's box in-plane and the slice
+  /// profile's along the slices). Without a PSF it does not run. Default true. *Measured*
+  /// (issue #3, realistic phantoms, σ 0.5 mm, 60 HU, 1 mm slices, `--psf-sigma-mm auto`,
+  /// seeds 1–3): see README, "Realistic imaging".
+  bool image_fit = true;
+  /// Parameters of stage H0; sigma_mm and sigma_axial_mm are set by the pipeline.
+  imagefit::ImageFitParams image_fit_params;
   /// true (default): T_a = 3 when the mean slice step <= 0.6 mm, else 2 (§14 [P]); false: as given.
   bool t_a_from_slice_step = true;
   /// Stage H2: when the mesh fails the fem gate's structural rules (or has faces below
@@ -97,6 +108,7 @@ struct ReconstructReport {
   int carrier_genus = -1;
   surface::SurfaceReport surface;
   double t_a = 0;                         ///< T_a used
+  imagefit::ImageFitReport image_fit;     ///< stage H0 (run = false when off)
   bool check_run = false;
   check::CheckReport check;               ///< of the final mesh (patient frame)
   int genus = -1;                         ///< genus summed over the final mesh's shells (check run; −1 when one has none)
@@ -108,7 +120,7 @@ struct ReconstructReport {
   repair::RepairReport repair;            ///< what stage H2 changed
   bool mirrored_grid = false;             ///< winding flipped when mapping to the patient frame
   double seconds_segment = 0, seconds_points = 0, seconds_normals = 0, seconds_bilateral = 0, seconds_blur = 0,
-         seconds_carrier = 0, seconds_surface = 0, seconds_repair = 0, seconds_check = 0, seconds_total = 0;
+         seconds_carrier = 0, seconds_surface = 0, seconds_image_fit = 0, seconds_repair = 0, seconds_check = 0, seconds_total = 0;
 };
 nlohmann::json to_json(const ReconstructReport& report);
 

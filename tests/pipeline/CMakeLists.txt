@@ -1,4 +1,4 @@
-ctmesh_add_test(pipeline SOURCES reconstruct_test.cpp LIBS ctmesh::pipeline ctmesh::phantom ctmesh::io)
+ctmesh_add_test(pipeline SOURCES reconstruct_test.cpp LIBS ctmesh::pipeline ctmesh::phantom ctmesh::io ctmesh::compare)
 
 # End-to-end speed figures (not a ctest): ctmesh_reconstruct_bench [phantom] [headsq] [totalseg] [lidc2].
 add_executable(ctmesh_reconstruct_bench reconstruct_bench.cpp)

@@ -3,6 +3,8 @@
 
 #include "pipeline/reconstruct.h"
 
+#include "compare/compare.h"
+
 #include "core/errors.h"
 #include "phantom/phantom.h"
 #include "io/read_volume.h"
@@ -125,6 +127,7 @@ TEST(BlurredPhantom, ThinDiscKeepsEveryGapSampleOfItsThinColumns) {
   p.segment.threshold = 620.0;
   p.segment.selection = segment::Selection::largest;
   p.estimate_psf = true;
+  p.image_fit = false;  // the contour stage's samples, not the fit to the grey values (stage H0)
   double mean[2], mx[2];
   std::size_t thin[2], gaps[2];
   for (int on = 0; on < 2; ++on) {
@@ -196,6 +199,47 @@ TEST(BlurredPhantom, PsfCompensationRecoversTheVolume) {
   EXPECT_LT(std::abs(mean_signed[1]), std::abs(mean_signed[0]));
   EXPECT_NEAR(volume_error[2], 0.0, 0.01);  // the realistic-imaging target
   EXPECT_LT(std::abs(volume_error[2]), std::abs(volume_error[0]));
+}
+
+// The realistic-imaging vertebra (PSF σ 0.5 mm, 60 HU, 1 mm slices, seed 1) with the PSF
+// measured from the grey values: with stage H0 (the fit to the grey values through the imaging
+// model) it must meet issue #3's realistic targets; without it, it must miss them where the
+// blur shrinks thin bone (else this test would not test the stage). *Measured*: mean / RMS /
+// max 0.021 / 0.028 / 0.193 mm, 4.02°, volume +0.06 %, area +0.20 %; without H0 0.034 / 0.046 /
+// 0.351 mm, 4.87°.
+TEST(BlurredPhantom, ImageFitMeetsTheRealisticTargetsOnTheVertebra) {
+  phantom::PhantomParams pp = phantom::realistic_imaging();
+  pp.shape = phantom::ShapeKind::vertebra;
+  pp.seed = 1;
+  const phantom::PhantomResult ph = phantom::make_phantom(pp);
+  ReconstructParams p;
+  p.segment.threshold = 620.0;
+  p.estimate_psf = true;
+  compare::TruthStats stats[2];
+  double volume[2], area[2];
+  for (int fit = 0; fit < 2; ++fit) {
+    p.image_fit = fit == 1;
+    const ReconstructResult r = run_reconstruction(ph.volume, p);
+    ASSERT_TRUE(r.report.check_run);
+    EXPECT_EQ(r.report.image_fit.run, fit == 1) << r.report.image_fit.skipped_because;
+    EXPECT_TRUE(r.report.check.closed() && r.report.check.manifold() && r.report.check.outward());
+    EXPECT_EQ(r.report.genus, ph.truth.genus());
+    stats[fit] = compare::distance_to_truth(r.mesh, ph.truth);
+    volume[fit] = r.report.check.volume_mm3;
+    area[fit] = r.report.check.area_mm2;
+    std::printf("image fit %s: mean %.4f RMS %.4f max %.4f mm, normals %.2f deg, volume %+.2f %%, area %+.2f %%, %.2f s\n",
+                fit ? "on" : "off", stats[fit].mean_mm, stats[fit].rms_mm, stats[fit].max_mm, stats[fit].normal_rms_deg,
+                100 * (volume[fit] / ph.truth.exact_volume_mm3() - 1), 100 * (area[fit] / ph.truth.exact_area_mm2() - 1),
+                r.report.seconds_image_fit);
+  }
+  EXPECT_GT(stats[0].max_mm, 0.30);
+  EXPECT_GT(stats[0].normal_rms_deg, 4.5);
+  EXPECT_LT(stats[1].mean_mm, 0.040);
+  EXPECT_LT(stats[1].rms_mm, 0.050);
+  EXPECT_LT(stats[1].max_mm, 0.20);
+  EXPECT_LT(stats[1].normal_rms_deg, 4.5);
+  EXPECT_LT(std::abs(volume[1] / ph.truth.exact_volume_mm3() - 1), 0.01);
+  EXPECT_LT(std::abs(area[1] / ph.truth.exact_area_mm2() - 1), 0.02);
 }
 
 TEST(Reconstruct, ParamsValidation) {

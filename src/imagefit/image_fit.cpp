@@ -1,0 +1,670 @@
+// fit_to_image(): the surface fitted to the grey values through the imaging model (stage H0).
+#include "imagefit/image_fit.h"
+
+#include "core/errors.h"
+#include "core/timer.h"
+
+#include <nlohmann/json.hpp>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <string>
+#include <unordered_map>
+#include <utility>
+#include <vector>
+
+namespace ctmesh::imagefit {
+
+void ImageFitParams::validate() const {
+  auto bad = [](const std::string& f, double v, const char* rule) {
+    throw InvalidParameter("ImageFitParams." + f + " = " + std::to_string(v) + ": must be " + rule);
+  };
+  if (!(std::isfinite(sigma_mm) && sigma_mm >= 0)) bad("sigma_mm", sigma_mm, "finite and >= 0");
+  if (!std::isfinite(sigma_axial_mm)) bad("sigma_axial_mm", sigma_axial_mm, "finite (< 0: as sigma_mm)");
+  if (iterations < 1) bad("iterations", iterations, ">= 1");
+  if (solver_iterations < 1) bad("solver_iterations", solver_iterations, ">= 1");
+  if (!(std::isfinite(smoothness) && smoothness >= 0)) bad("smoothness", smoothness, "finite and >= 0");
+  if (!(std::isfinite(damping) && damping >= 0)) bad("damping", damping, "finite and >= 0");
+  if (!(std::isfinite(irregular_weight) && irregular_weight > 0 && irregular_weight <= 1))
+    bad("irregular_weight", irregular_weight, "in (0, 1]");
+  if (!(std::isfinite(regular_edge_tolerance) && regular_edge_tolerance > 0))
+    bad("regular_edge_tolerance", regular_edge_tolerance, "finite and > 0");
+  if (roughness_passes < 0) bad("roughness_passes", roughness_passes, ">= 0");
+  if (!(std::isfinite(max_shift_mm) && max_shift_mm > 0)) bad("max_shift_mm", max_shift_mm, "finite and > 0");
+  if (!(std::isfinite(band_sigmas) && band_sigmas > 0)) bad("band_sigmas", band_sigmas, "finite and > 0");
+  if (!(std::isfinite(fine_step_mm) && fine_step_mm >= 0)) bad("fine_step_mm", fine_step_mm, "finite and >= 0");
+  if (max_fine_cells == 0) bad("max_fine_cells", 0, "> 0");
+  if (std::isinf(tissue_level)) bad("tissue_level", tissue_level, "finite or NaN (fitted)");
+  if (std::isinf(bone_level)) bad("bone_level", bone_level, "finite or NaN (fitted)");
+  if (std::isnan(tissue_level) != std::isnan(bone_level)) bad("bone_level", bone_level, "given together with tissue_level");
+  if (std::isinf(foreign_above)) bad("foreign_above", foreign_above, "finite or NaN (none)");
+}
+
+nlohmann::json to_json(const ImageFitReport& r) {
+  nlohmann::json j = {{"run", r.run},
+                      {"sigma_mm", r.sigma_mm},
+                      {"sigma_axial_mm", r.sigma_axial_mm},
+                      {"fine_step_mm", r.fine_step_mm},
+                      {"fine_cells", r.fine_cells},
+                      {"band_voxels", r.band_voxels},
+                      {"excluded_voxels", r.excluded_voxels},
+                      {"jacobian_entries", r.jacobian_entries},
+                      {"iterations", r.iterations},
+                      {"smoothness_used", r.smoothness_used},
+                      {"levels_fitted", r.levels_fitted},
+                      {"tissue_level", r.tissue_level},
+                      {"bone_contrast", r.bone_contrast},
+                      {"rms_residual_before", r.rms_residual_before},
+                      {"rms_residual_after", r.rms_residual_after},
+                      {"mean_shift_mm", r.mean_shift_mm},
+                      {"mean_abs_shift_mm", r.mean_abs_shift_mm},
+                      {"max_abs_shift_mm", r.max_abs_shift_mm},
+                      {"shifts_clamped", r.shifts_clamped},
+                      {"volume_change_mm3", r.volume_change_mm3},
+                      {"seconds", r.seconds}};
+  if (!r.skipped_because.empty()) j["skipped_because"] = r.skipped_because;
+  return j;
+}
+
+namespace {
+
+using Eigen::Vector3d;
+
+// The relative noise (noise / contrast) at which ImageFitParams::smoothness applies as given:
+// that of the realistic phantoms (60 HU over 1160 HU) it was tuned on.
+constexpr double kReferenceNoise = 0.05;
+
+// The solid's occupancy on a fine uniform grid; cell (i, j, k) spans origin + [i, i+1) h etc.
+struct FineGrid {
+  Vector3d origin = Vector3d::Zero();
+  double h = 1;
+  int n[3] = {0, 0, 0};
+  std::vector<float> v;
+  std::size_t index(int i, int j, int k) const {
+    return static_cast<std::size_t>(i) + static_cast<std::size_t>(n[0]) * (static_cast<std::size_t>(j) + static_cast<std::size_t>(n[1]) * static_cast<std::size_t>(k));
+  }
+  // Trilinear value at a point (cell centres at origin + (i + ½) h); 0 outside.
+  double sample(const Vector3d& q) const {
+    const Vector3d f = (q - origin) / h - Vector3d::Constant(0.5);
+    const int i0 = static_cast<int>(std::floor(f.x())), j0 = static_cast<int>(std::floor(f.y())),
+              k0 = static_cast<int>(std::floor(f.z()));
+    const double ti = f.x() - i0, tj = f.y() - j0, tk = f.z() - k0;
+    double s = 0;
+    for (int c = 0; c < 8; ++c) {
+      const int i = i0 + (c & 1), j = j0 + ((c >> 1) & 1), k = k0 + ((c >> 2) & 1);
+      if (i < 0 || j < 0 || k < 0 || i >= n[0] || j >= n[1] || k >= n[2]) continue;
+      const double w = ((c & 1) ? ti : 1 - ti) * (((c >> 1) & 1) ? tj : 1 - tj) * (((c >> 2) & 1) ? tk : 1 - tk);
+      s += w * v[index(i, j, k)];
+    }
+    return s;
+  }
+};
+
+// Occupancy of the solid bounded by the closed, outward mesh: along every z column through a
+// cell centre (i + ½, j + ½), the winding number from the signed crossings, integrated exactly
+// over each cell's z extent. A point on an edge shared by two triangles is claimed by exactly
+// one of them (the edge's sign is evaluated in its vertices' index order).
+void voxelise(const std::vector<Vector3d>& pos, const std::vector<std::array<int, 3>>& tris, FineGrid& fg) {
+  const int nx = fg.n[0], ny = fg.n[1], nz = fg.n[2];
+  std::fill(fg.v.begin(), fg.v.end(), 0.0f);
+  // Column positions carry a tiny irrational offset so that they meet vertices with probability 0.
+  const double ox = fg.origin.x() + 0.5 * fg.h + 1.3e-7 * fg.h, oy = fg.origin.y() + 0.5 * fg.h + 0.7e-7 * fg.h;
+  std::vector<std::vector<int>> rows(static_cast<std::size_t>(ny));
+  for (std::size_t t = 0; t < tris.size(); ++t) {
+    const auto& f = tris[t];
+    const double y0 = std::min({pos[f[0]].y(), pos[f[1]].y(), pos[f[2]].y()});
+    const double y1 = std::max({pos[f[0]].y(), pos[f[1]].y(), pos[f[2]].y()});
+    const int j0 = std::max(0, static_cast<int>(std::ceil((y0 - oy) / fg.h)));
+    const int j1 = std::min(ny - 1, static_cast<int>(std::floor((y1 - oy) / fg.h)));
+    for (int j = j0; j <= j1; ++j) rows[static_cast<std::size_t>(j)].push_back(static_cast<int>(t));
+  }
+  tbb::parallel_for(tbb::blocked_range<int>(0, ny, 4), [&](const tbb::blocked_range<int>& range) {
+    std::vector<std::vector<std::pair<double, int>>> cols(static_cast<std::size_t>(nx));
+    for (int j = range.begin(); j != range.end(); ++j) {
+      for (auto& c : cols) c.clear();
+      const double y = oy + j * fg.h;
+      for (int t : rows[static_cast<std::size_t>(j)]) {
+        const auto& f = tris[static_cast<std::size_t>(t)];
+        const Vector3d& a = pos[f[0]];
+        const Vector3d& b = pos[f[1]];
+        const Vector3d& c = pos[f[2]];
+        const double area2 = (b.x() - a.x()) * (c.y() - a.y()) - (b.y() - a.y()) * (c.x() - a.x());
+        if (area2 == 0) continue;
+        const int sign = area2 > 0 ? -1 : +1;  // outward normal up: leaving the solid going up
+        const double x0 = std::min({a.x(), b.x(), c.x()}), x1 = std::max({a.x(), b.x(), c.x()});
+        const int i0 = std::max(0, static_cast<int>(std::ceil((x0 - ox) / fg.h)));
+        const int i1 = std::min(nx - 1, static_cast<int>(std::floor((x1 - ox) / fg.h)));
+        for (int i = i0; i <= i1; ++i) {
+          const double x = ox + i * fg.h;
+          double w[3];
+          bool in = true;
+          for (int e = 0; e < 3 && in; ++e) {
+            const int u = f[e], v = f[(e + 1) % 3];
+            const int lo = std::min(u, v), hi = std::max(u, v);
+            const Vector3d& p = pos[lo];
+            const Vector3d& q = pos[hi];
+            const double s = (q.x() - p.x()) * (y - p.y()) - (q.y() - p.y()) * (x - p.x());
+            const bool forward = u == lo;
+            const double val = forward ? s : -s;
+            // Inside a counter-clockwise (in xy) triangle: every edge value > 0; clockwise: < 0.
+            const double oriented = area2 > 0 ? val : -val;
+            in = oriented > 0 || (oriented == 0 && forward == (area2 > 0));
+            w[(e + 2) % 3] = val;  // barycentric weight of the opposite vertex (unnormalised)
+          }
+          if (!in) continue;
+          const double z = (w[0] * a.z() + w[1] * b.z() + w[2] * c.z()) / (w[0] + w[1] + w[2]);
+          cols[static_cast<std::size_t>(i)].emplace_back(z, sign);
+        }
+      }
+      for (int i = 0; i < nx; ++i) {
+        auto& c = cols[static_cast<std::size_t>(i)];
+        if (c.empty()) continue;
+        std::sort(c.begin(), c.end());
+        int winding = 0;
+        for (std::size_t s = 0; s + 1 < c.size(); ++s) {
+          winding += c[s].second;
+          if (winding <= 0) continue;
+          // Inside between c[s] and c[s + 1]: add the overlap to every cell it touches.
+          const double za = (c[s].first - fg.origin.z()) / fg.h, zb = (c[s + 1].first - fg.origin.z()) / fg.h;
+          const int ka = std::max(0, static_cast<int>(std::floor(za))), kb = std::min(nz - 1, static_cast<int>(std::floor(zb)));
+          for (int k = ka; k <= kb; ++k) {
+            const double lo = std::max(za, static_cast<double>(k)), hi = std::min(zb, static_cast<double>(k + 1));
+            if (hi > lo) fg.v[fg.index(i, j, k)] += static_cast<float>(hi - lo);
+          }
+        }
+      }
+    }
+  });
+}
+
+// Separable Gaussian blur of the fine grid, per axis (zero outside: the solid lies inside).
+void blur(FineGrid& fg, const double sigma_cells[3]) {
+  std::vector<float> tmp(fg.v.size());
+  for (int axis = 0; axis < 3; ++axis) {
+    const int r = std::max(1, static_cast<int>(std::ceil(3.5 * sigma_cells[axis])));
+    std::vector<double> kern(static_cast<std::size_t>(2 * r + 1));
+    double sum = 0;
+    for (int d = -r; d <= r; ++d) sum += kern[static_cast<std::size_t>(d + r)] = std::exp(-0.5 * d * d / (sigma_cells[axis] * sigma_cells[axis]));
+    for (double& k : kern) k /= sum;
+    const int n = fg.n[axis];
+    const std::size_t stride = axis == 0 ? 1 : axis == 1 ? static_cast<std::size_t>(fg.n[0]) : static_cast<std::size_t>(fg.n[0]) * fg.n[1];
+    const int a1 = axis == 0 ? 1 : 0, a2 = axis == 2 ? 1 : 2;  // the two other axes
+    const int m1 = fg.n[a1], m2 = fg.n[a2];
+    tbb::parallel_for(tbb::blocked_range<int>(0, m2), [&](const tbb::blocked_range<int>& range) {
+      std::vector<double> line(static_cast<std::size_t>(n));
+      for (int q = range.begin(); q != range.end(); ++q)
+        for (int p = 0; p < m1; ++p) {
+          int c[3] = {0, 0, 0};
+          c[a1] = p;
+          c[a2] = q;
+          const std::size_t base = fg.index(c[0], c[1], c[2]);
+          bool any = false;
+          for (int t = 0; t < n; ++t) any |= (line[static_cast<std::size_t>(t)] = fg.v[base + t * stride]) != 0;
+          if (!any) {
+            for (int t = 0; t < n; ++t) tmp[base + t * stride] = 0;
+            continue;
+          }
+          for (int t = 0; t < n; ++t) {
+            double s = 0;
+            const int lo = std::max(0, t - r), hi = std::min(n - 1, t + r);
+            for (int u = lo; u <= hi; ++u) s += kern[static_cast<std::size_t>(u - t + r)] * line[static_cast<std::size_t>(u)];
+            tmp[base + t * stride] = static_cast<float>(s);
+          }
+        }
+    });
+    fg.v.swap(tmp);
+  }
+}
+
+struct Band {
+  std::vector<std::size_t> voxel;   // volume index
+  std::vector<Vector3d> centre;     // grid-frame mm
+  std::vector<double> value;        // grey value
+};
+
+// Vertex normals (area-weighted) and areas (a third of the incident faces').
+void normals_and_areas(const std::vector<Vector3d>& pos, const std::vector<std::array<int, 3>>& tris,
+                       std::vector<Vector3d>& normal, std::vector<double>& area) {
+  normal.assign(pos.size(), Vector3d::Zero());
+  area.assign(pos.size(), 0.0);
+  for (const auto& f : tris) {
+    const Vector3d c = (pos[f[1]] - pos[f[0]]).cross(pos[f[2]] - pos[f[0]]);
+    for (int v : f) {
+      normal[static_cast<std::size_t>(v)] += c;
+      area[static_cast<std::size_t>(v)] += c.norm() / 6.0;
+    }
+  }
+  for (auto& n : normal) {
+    const double l = n.norm();
+    n = l > 0 ? Vector3d(n / l) : Vector3d::Zero();
+  }
+}
+
+double enclosed_volume(const std::vector<Vector3d>& pos, const std::vector<std::array<int, 3>>& tris) {
+  double v = 0;
+  for (const auto& f : tris) v += pos[f[0]].dot(pos[f[1]].cross(pos[f[2]]));
+  return v / 6.0;
+}
+
+// Uniform hash of vertex positions for the Jacobian's neighbour queries.
+class VertexHash {
+ public:
+  VertexHash(const std::vector<Vector3d>& pos, double cell) : cell_(cell) {
+    for (std::size_t i = 0; i < pos.size(); ++i) cells_[key(cellof(pos[i]))].push_back(static_cast<int>(i));
+  }
+  template <class F>
+  void near(const Vector3d& q, F&& f) const {
+    const std::array<long, 3> c = cellof(q);
+    for (long dz = -1; dz <= 1; ++dz)
+      for (long dy = -1; dy <= 1; ++dy)
+        for (long dx = -1; dx <= 1; ++dx) {
+          const auto it = cells_.find(key({c[0] + dx, c[1] + dy, c[2] + dz}));
+          if (it == cells_.end()) continue;
+          for (int v : it->second) f(v);
+        }
+  }
+
+ private:
+  std::array<long, 3> cellof(const Vector3d& p) const {
+    return {static_cast<long>(std::floor(p.x() / cell_)), static_cast<long>(std::floor(p.y() / cell_)),
+            static_cast<long>(std::floor(p.z() / cell_))};
+  }
+  static std::uint64_t key(const std::array<long, 3>& c) {
+    return (static_cast<std::uint64_t>(c[0] + (1 << 20)) << 42) ^ (static_cast<std::uint64_t>(c[1] + (1 << 20)) << 21) ^
+           static_cast<std::uint64_t>(c[2] + (1 << 20));
+  }
+  double cell_;
+  std::unordered_map<std::uint64_t, std::vector<int>> cells_;
+};
+
+double dot(const std::vector<double>& a, const std::vector<double>& b) {
+  double s = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) s += a[i] * b[i];
+  return s;
+}
+
+}  // namespace
+
+ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, const ImageFitParams& params, const Mask* mask) {
+  params.validate();
+  Stopwatch clock;
+  ImageFitResult res;
+  res.mesh = mesh;
+  ImageFitReport& rep = res.report;
+  if (params.sigma_mm <= 0) return res;
+  const Grid& g = volume.grid;
+  const double sxy = params.sigma_mm, sz = params.sigma_axial_mm < 0 ? params.sigma_mm : params.sigma_axial_mm;
+  rep.sigma_mm = sxy;
+  rep.sigma_axial_mm = sz;
+  auto skip = [&](std::string why) {
+    rep.skipped_because = std::move(why);
+    rep.seconds = clock.seconds();
+    return res;
+  };
+  if (mesh.triangles.empty()) return skip("empty mesh");
+  if (g.nz < 2) return skip("a single slice");
+  if (sz <= 0) return skip("no axial blur");
+  {  // The winding number needs a closed mesh: every edge in exactly two triangles.
+    std::unordered_map<std::uint64_t, int> edges;
+    edges.reserve(mesh.triangles.size() * 2);
+    for (const auto& f : mesh.triangles)
+      for (int e = 0; e < 3; ++e) {
+        const auto u = static_cast<std::uint64_t>(std::min(f[e], f[(e + 1) % 3])), v = static_cast<std::uint64_t>(std::max(f[e], f[(e + 1) % 3]));
+        ++edges[(u << 32) | v];
+      }
+    for (const auto& [k, c] : edges)
+      if (c != 2) return skip("the mesh is not closed and manifold");
+  }
+
+  const std::vector<Vector3d> start = mesh.vertices;
+  const auto& tris = mesh.triangles;
+  const std::size_t nv = start.size();
+  std::vector<Vector3d> dir;
+  std::vector<double> area;
+  normals_and_areas(start, tris, dir, area);
+
+  // Fine grid: the mesh's box plus the band and the blur's reach, at most max_shift_mm beyond.
+  Vector3d lo = start[0], hi = start[0];
+  for (const Vector3d& p : start) {
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  const double smax = std::max(sxy, sz);
+  const double margin = params.max_shift_mm + (params.band_sigmas + 4.0) * smax;
+  lo -= Vector3d::Constant(margin);
+  hi += Vector3d::Constant(margin);
+  double h = params.fine_step_mm > 0 ? params.fine_step_mm : sxy / 3.0;
+  FineGrid fg;
+  for (;;) {
+    for (int a = 0; a < 3; ++a) fg.n[a] = std::max(2, static_cast<int>(std::ceil((hi[a] - lo[a]) / h)));
+    const std::size_t cells = static_cast<std::size_t>(fg.n[0]) * fg.n[1] * fg.n[2];
+    if (cells <= params.max_fine_cells) break;
+    h *= std::cbrt(static_cast<double>(cells) / static_cast<double>(params.max_fine_cells)) * 1.01;
+  }
+  fg.origin = lo;
+  fg.h = h;
+  fg.v.assign(static_cast<std::size_t>(fg.n[0]) * fg.n[1] * fg.n[2], 0.0f);
+  rep.fine_step_mm = h;
+  rep.fine_cells = fg.v.size();
+  const double sigma_cells[3] = {sxy / h, sxy / h, sz / h};
+
+  // Band: the voxels within band_sigmas (in σ units) of a vertex, with room for the shifts.
+  Band band;
+  {
+    const double reach = params.band_sigmas;
+    VoxelBox box;
+    box.lo[0] = std::max(0, static_cast<int>(std::floor((lo.x() + margin - reach * sxy) / g.spacing_x_mm)));
+    box.hi[0] = std::min(g.nx - 1, static_cast<int>(std::ceil((hi.x() - margin + reach * sxy) / g.spacing_x_mm)));
+    box.lo[1] = std::max(0, static_cast<int>(std::floor((lo.y() + margin - reach * sxy) / g.spacing_y_mm)));
+    box.hi[1] = std::min(g.ny - 1, static_cast<int>(std::ceil((hi.y() - margin + reach * sxy) / g.spacing_y_mm)));
+    box.lo[2] = std::max(0, static_cast<int>(std::floor(g.fractional_slice(lo.z() + margin - reach * sz))));
+    box.hi[2] = std::min(g.nz - 1, static_cast<int>(std::ceil(g.fractional_slice(hi.z() - margin + reach * sz))));
+    if (box.empty()) return skip("the mesh lies outside the volume");
+    std::vector<std::uint8_t> in(box.voxel_count(), 0);
+    for (const Vector3d& p : start) {
+      const int i0 = std::max(box.lo[0], static_cast<int>(std::floor((p.x() - reach * sxy) / g.spacing_x_mm)));
+      const int i1 = std::min(box.hi[0], static_cast<int>(std::ceil((p.x() + reach * sxy) / g.spacing_x_mm)));
+      const int j0 = std::max(box.lo[1], static_cast<int>(std::floor((p.y() - reach * sxy) / g.spacing_y_mm)));
+      const int j1 = std::min(box.hi[1], static_cast<int>(std::ceil((p.y() + reach * sxy) / g.spacing_y_mm)));
+      const int k0 = std::max(box.lo[2], static_cast<int>(std::floor(g.fractional_slice(p.z() - reach * sz))));
+      const int k1 = std::min(box.hi[2], static_cast<int>(std::ceil(g.fractional_slice(p.z() + reach * sz))));
+      for (int k = k0; k <= k1; ++k) {
+        const double dz = (g.slice_z_mm[static_cast<std::size_t>(k)] - p.z()) / sz;
+        for (int j = j0; j <= j1; ++j) {
+          const double dy = (j * g.spacing_y_mm - p.y()) / sxy;
+          for (int i = i0; i <= i1; ++i) {
+            const double dx = (i * g.spacing_x_mm - p.x()) / sxy;
+            if (dx * dx + dy * dy + dz * dz <= reach * reach) in[box.index(i, j, k)] = 1;
+          }
+        }
+      }
+    }
+    // Foreign bone: above foreign_above and not kept by the mask.
+    const bool foreign = !std::isnan(params.foreign_above) && mask != nullptr && mask->grid.voxel_count() == g.voxel_count();
+    std::vector<std::uint8_t> alien;
+    if (foreign) {
+      alien.assign(box.voxel_count(), 0);
+      for (int k = box.lo[2]; k <= box.hi[2]; ++k)
+        for (int j = box.lo[1]; j <= box.hi[1]; ++j)
+          for (int i = box.lo[0]; i <= box.hi[0]; ++i)
+            alien[box.index(i, j, k)] = volume.at(i, j, k) > params.foreign_above && mask->at(i, j, k) == 0;
+    }
+    const int ri = static_cast<int>(std::ceil(reach * sxy / g.spacing_x_mm)), rj = static_cast<int>(std::ceil(reach * sxy / g.spacing_y_mm));
+    const int rk = static_cast<int>(std::ceil(reach * sz / std::max(1e-9, g.mean_slice_step_mm())));
+    for (int k = box.lo[2]; k <= box.hi[2]; ++k)
+      for (int j = box.lo[1]; j <= box.hi[1]; ++j)
+        for (int i = box.lo[0]; i <= box.hi[0]; ++i) {
+          if (!in[box.index(i, j, k)]) continue;
+          bool near_alien = false;
+          if (foreign)
+            for (int kk = std::max(box.lo[2], k - rk); kk <= std::min(box.hi[2], k + rk) && !near_alien; ++kk)
+              for (int jj = std::max(box.lo[1], j - rj); jj <= std::min(box.hi[1], j + rj) && !near_alien; ++jj)
+                for (int ii = std::max(box.lo[0], i - ri); ii <= std::min(box.hi[0], i + ri); ++ii)
+                  if (alien[box.index(ii, jj, kk)]) {
+                    near_alien = true;
+                    break;
+                  }
+          if (near_alien) {
+            ++rep.excluded_voxels;
+            continue;
+          }
+          band.voxel.push_back(g.index(i, j, k));
+          band.centre.push_back(g.grid_mm(i, j, k));
+          band.value.push_back(volume.at(i, j, k));
+        }
+  }
+  const std::size_t nb = band.voxel.size();
+  rep.band_voxels = nb;
+  if (nb < 100) return skip("fewer than 100 voxels near the surface");
+
+  // Edges for the membrane penalty.
+  std::vector<std::vector<int>> nbr(nv);
+  for (const auto& f : tris)
+    for (int e = 0; e < 3; ++e) {
+      const int u = f[e], v = f[(e + 1) % 3];
+      if (u < v) {
+        nbr[static_cast<std::size_t>(u)].push_back(v);
+        nbr[static_cast<std::size_t>(v)].push_back(u);
+      }
+    }
+
+  const double norm_g = 1.0 / (std::pow(2.0 * M_PI, 1.5) * sxy * sxy * sz);
+  const double reach2 = params.band_sigmas * params.band_sigmas;
+  std::vector<double> d(nv, 0.0);  // total displacement along dir
+  std::vector<Vector3d> pos = start;
+  std::vector<double> pred(nb), resid(nb);
+  const bool fit_levels = std::isnan(params.tissue_level);
+  double a = fit_levels ? 0.0 : params.tissue_level, b = fit_levels ? 0.0 : params.bone_level - params.tissue_level;
+  rep.levels_fitted = fit_levels;
+
+  // The forward model at `p`: B at every band voxel (the fine grid keeps the blurred solid).
+  auto predict = [&](const std::vector<Vector3d>& p) {
+    voxelise(p, tris, fg);
+    blur(fg, sigma_cells);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nb, 1024), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t v = r.begin(); v != r.end(); ++v) pred[v] = fg.sample(band.centre[v]);
+    });
+  };
+  // The residuals image − (a + b B) and their RMS; `refit`: a and b by least squares first.
+  auto residuals = [&](bool refit) {
+    if (refit && fit_levels) {
+      double sb = 0, sbb = 0, si = 0, sbi = 0;
+      for (std::size_t v = 0; v < nb; ++v) {
+        sb += pred[v];
+        sbb += pred[v] * pred[v];
+        si += band.value[v];
+        sbi += pred[v] * band.value[v];
+      }
+      const double n = static_cast<double>(nb), det = n * sbb - sb * sb;
+      if (det > 0) {
+        b = (n * sbi - sb * si) / det;
+        a = (si - b * sb) / n;
+      }
+    }
+    double ss = 0;
+    for (std::size_t v = 0; v < nb; ++v) {
+      resid[v] = band.value[v] - a - b * pred[v];
+      ss += resid[v] * resid[v];
+    }
+    return std::sqrt(ss / static_cast<double>(nb));
+  };
+
+  predict(pos);
+  double rms = residuals(true);
+  rep.rms_residual_before = rms;
+  if (!(b > 0)) return skip("the grey values do not rise into the mesh (fitted contrast <= 0)");
+
+  // The penalty's operator: y += λ DᵀWD x + μ x, D = I − (mean over the 1-ring), W = diag(w).
+  std::vector<double> umb(nv), wgt(nv, 1.0);
+  auto add_penalty = [&](const std::vector<double>& x, std::vector<double>& y, double lambda, double mu) {
+    for (std::size_t i = 0; i < nv; ++i) {
+      double m = 0;
+      for (int j : nbr[i]) m += x[static_cast<std::size_t>(j)];
+      umb[i] = wgt[i] * (nbr[i].empty() ? 0.0 : x[i] - m / static_cast<double>(nbr[i].size()));
+    }
+    for (std::size_t i = 0; i < nv; ++i) {
+      double t = umb[i];
+      for (int j : nbr[i]) t -= umb[static_cast<std::size_t>(j)] / static_cast<double>(nbr[static_cast<std::size_t>(j)].size());
+      y[i] += lambda * t + mu * x[i];
+    }
+  };
+  std::vector<std::size_t> row_start(nb + 1);
+  std::vector<int> col;
+  std::vector<double> val;
+  for (int it = 0; it < params.iterations; ++it) {
+    std::vector<Vector3d> nrm;
+    std::vector<double> ar;
+    normals_and_areas(pos, tris, nrm, ar);
+    // Where the blurred solid at the surface is far from ½ the edge is not an isolated one (thin
+    // or strongly curved bone, a concave crease): the penalty's weight drops there from 1 to
+    // irregular_weight.
+    for (std::size_t i = 0; i < nv; ++i) {
+      const double dev = (fg.sample(pos[i]) - 0.5) / params.regular_edge_tolerance;
+      wgt[i] = params.irregular_weight + (1.0 - params.irregular_weight) * std::exp(-dev * dev);
+    }
+    // Jacobian rows: ∂(a + b B(v))/∂d_i ≈ b · area_i · G(v − p_i).
+    const VertexHash hash(pos, params.band_sigmas * smax);
+    std::vector<std::vector<std::pair<int, double>>> rows(nb);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nb, 256), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t v = r.begin(); v != r.end(); ++v) {
+        const Vector3d& q = band.centre[v];
+        auto& row = rows[v];
+        hash.near(q, [&](int i) {
+          const Vector3d dd = q - pos[static_cast<std::size_t>(i)];
+          const double e = (dd.x() * dd.x() + dd.y() * dd.y()) / (sxy * sxy) + dd.z() * dd.z() / (sz * sz);
+          if (e > reach2) return;
+          row.emplace_back(i, b * ar[static_cast<std::size_t>(i)] * norm_g * std::exp(-0.5 * e));
+        });
+        std::sort(row.begin(), row.end());
+      }
+    });
+    col.clear();
+    val.clear();
+    for (std::size_t v = 0; v < nb; ++v) {
+      row_start[v] = col.size();
+      for (const auto& [i, w] : rows[v]) {
+        col.push_back(i);
+        val.push_back(w);
+      }
+    }
+    row_start[nb] = col.size();
+    rows = {};
+    rep.jacobian_entries = col.size();
+
+    // Normal equations of ‖r − Jx‖² + λ Σ w_i (ũ_i + (Dx)_i)² + μ Σ (d_i + x_i)²:
+    // (JᵀJ + λDᵀWD + μI) x = Jᵀr − λDᵀWũ − μd, by Jacobi-preconditioned conjugate gradients.
+    // ũ_i is the surface's roughness at the current positions: the normal component of the
+    // umbrella u_i = (p_i − mean p_j)·n_i less its smoothed version (a surface of smoothly
+    // varying curvature costs nothing). λ is relative to the mean of diag(JᵀJ) and scales with
+    // the relative noise squared (the prior against the image's evidence).
+    std::vector<double> diag(nv, 0.0);
+    for (std::size_t e = 0; e < col.size(); ++e) diag[static_cast<std::size_t>(col[e])] += val[e] * val[e];
+    double mean_diag = 0;
+    std::size_t seen = 0;
+    for (double x : diag)
+      if (x > 0) {
+        mean_diag += x;
+        ++seen;
+      }
+    if (seen == 0) break;
+    mean_diag /= static_cast<double>(seen);
+    const double relative_noise = rms / b;
+    const double noise_factor = std::clamp(relative_noise * relative_noise / (kReferenceNoise * kReferenceNoise), 0.01, 100.0);
+    const double lambda = params.smoothness * noise_factor * mean_diag, mu = params.damping * mean_diag;
+    rep.smoothness_used = params.smoothness * noise_factor;
+    std::vector<double> tmp(nb);
+    auto apply = [&](const std::vector<double>& x, std::vector<double>& y) {
+      tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nb, 1024), [&](const tbb::blocked_range<std::size_t>& r) {
+        for (std::size_t v = r.begin(); v != r.end(); ++v) {
+          double s = 0;
+          for (std::size_t e = row_start[v]; e < row_start[v + 1]; ++e) s += val[e] * x[static_cast<std::size_t>(col[e])];
+          tmp[v] = s;
+        }
+      });
+      std::fill(y.begin(), y.end(), 0.0);
+      for (std::size_t v = 0; v < nb; ++v)
+        for (std::size_t e = row_start[v]; e < row_start[v + 1]; ++e) y[static_cast<std::size_t>(col[e])] += val[e] * tmp[v];
+      add_penalty(x, y, lambda, mu);
+    };
+    std::vector<double> rhs(nv, 0.0);
+    for (std::size_t v = 0; v < nb; ++v)
+      for (std::size_t e = row_start[v]; e < row_start[v + 1]; ++e) rhs[static_cast<std::size_t>(col[e])] += val[e] * resid[v];
+    {
+      std::vector<double> u(nv, 0.0), su(nv), tmpu(nv);
+      for (std::size_t i = 0; i < nv; ++i) {
+        if (nbr[i].empty()) continue;
+        Vector3d m = Vector3d::Zero();
+        for (int j : nbr[i]) m += pos[static_cast<std::size_t>(j)];
+        u[i] = (pos[i] - m / static_cast<double>(nbr[i].size())).dot(nrm[i]);
+      }
+      su = u;
+      for (int pass = 0; pass < params.roughness_passes; ++pass) {
+        for (std::size_t i = 0; i < nv; ++i) {
+          double m = su[i];
+          for (int j : nbr[i]) m += su[static_cast<std::size_t>(j)];
+          tmpu[i] = m / static_cast<double>(nbr[i].size() + 1);
+        }
+        su.swap(tmpu);
+      }
+      for (std::size_t i = 0; i < nv; ++i) umb[i] = wgt[i] * (u[i] - su[i]);
+      for (std::size_t i = 0; i < nv; ++i) {
+        double t = umb[i];
+        for (int j : nbr[i]) t -= umb[static_cast<std::size_t>(j)] / static_cast<double>(nbr[static_cast<std::size_t>(j)].size());
+        rhs[i] -= lambda * t + mu * d[i];
+      }
+    }
+    std::vector<double> pre(nv);
+    for (std::size_t i = 0; i < nv; ++i) {
+      double pd = wgt[i];  // diagonal of DᵀWD
+      for (int j : nbr[i]) {
+        const double dj = static_cast<double>(nbr[static_cast<std::size_t>(j)].size());
+        pd += wgt[static_cast<std::size_t>(j)] / (dj * dj);
+      }
+      pre[i] = 1.0 / (diag[i] + lambda * pd + mu + 1e-300);
+    }
+    std::vector<double> x(nv, 0.0), r = rhs, z(nv), p(nv), ap(nv);
+    for (std::size_t i = 0; i < nv; ++i) z[i] = pre[i] * r[i];
+    p = z;
+    double rz = dot(r, z);
+    const double rz0 = rz;
+    for (int cg = 0; cg < params.solver_iterations && rz > 1e-20 * rz0; ++cg) {
+      apply(p, ap);
+      const double pap = dot(p, ap);
+      if (!(pap > 0)) break;
+      const double alpha = rz / pap;
+      for (std::size_t i = 0; i < nv; ++i) {
+        x[i] += alpha * p[i];
+        r[i] -= alpha * ap[i];
+        z[i] = pre[i] * r[i];
+      }
+      const double rz1 = dot(r, z);
+      const double beta = rz1 / rz;
+      rz = rz1;
+      for (std::size_t i = 0; i < nv; ++i) p[i] = z[i] + beta * p[i];
+    }
+
+    // Take the step; halve it while the residual grows.
+    std::vector<double> dn(nv);
+    std::vector<Vector3d> pn(nv);
+    double step = 1.0, rms_new = rms;
+    bool taken = false;
+    for (int tries = 0; tries < 3 && !taken; ++tries, step *= 0.5) {
+      for (std::size_t i = 0; i < nv; ++i) {
+        dn[i] = std::clamp(d[i] + step * x[i], -params.max_shift_mm, params.max_shift_mm);
+        pn[i] = start[i] + dn[i] * dir[i];
+      }
+      predict(pn);
+      rms_new = residuals(false);
+      taken = rms_new < rms;
+    }
+    if (!taken) break;
+    d.swap(dn);
+    pos.swap(pn);
+    rms = residuals(true);  // a and b re-fitted at the new surface
+    ++rep.iterations;
+  }
+  rep.rms_residual_after = rms;
+  rep.tissue_level = a;
+  rep.bone_contrast = b;
+  double sum = 0, sum_abs = 0;
+  for (std::size_t i = 0; i < nv; ++i) {
+    sum += d[i];
+    sum_abs += std::abs(d[i]);
+    rep.max_abs_shift_mm = std::max(rep.max_abs_shift_mm, std::abs(d[i]));
+    if (std::abs(d[i]) >= params.max_shift_mm) ++rep.shifts_clamped;
+  }
+  rep.mean_shift_mm = sum / static_cast<double>(nv);
+  rep.mean_abs_shift_mm = sum_abs / static_cast<double>(nv);
+  rep.volume_change_mm3 = enclosed_volume(pos, tris) - enclosed_volume(start, tris);
+  rep.run = true;
+  res.mesh.vertices = std::move(pos);
+  rep.seconds = clock.seconds();
+  return res;
+}
+
+}  // namespace ctmesh::imagefit

@@ -1,0 +1,143 @@
+#pragma once
+/// \file image_fit.h
+/// Stage H0: the surface fitted to the grey values through a model of the scanner. A threshold
+/// finds where the blurred image crosses the mid-value, and where bone is thin (a rod or a
+/// plate narrower than a few σ of the point spread function) or strongly curved that crossing
+/// lies far inside the true surface: the blurred profile of a 1 mm process never reaches the
+/// bone level, so its mid-value contour is narrow or missing. The first-order shift of stage
+/// F2 (pointcloud/blur.h, σ²H) assumes an isolated edge and cannot restore it.
+///
+/// This stage inverts the imaging model instead (analysis by synthesis). The solid bounded by
+/// the mesh is voxelised on a fine grid, blurred by the edge's Gaussian (the PSF with the
+/// pixel's and the slice's box) and sampled at the voxel centres: the predicted image
+/// a + b·B(v), with the tissue level a and the bone contrast b fitted by least squares over the
+/// voxels near the surface. The vertices then move along their normals by the displacement
+/// that best explains the residual image − prediction (Gauss–Newton, the Jacobian of B(v) with
+/// respect to a vertex's normal shift being its area times the Gaussian at v), against a
+/// penalty on the surface's roughness that is weaker where the edge is not an isolated one
+/// (thin bone, creases); a few such linearisations. The model
+/// assumes a homogeneous bone level near the surface, which holds for cortical bone imaged at
+/// a resolved blur; it runs only when the PSF is known (`--psf-sigma-mm S` or `auto`).
+
+#include "core/mesh.h"
+#include "core/volume.h"
+
+#include <nlohmann/json_fwd.hpp>
+
+#include <cstddef>
+#include <limits>
+#include <string>
+
+namespace ctmesh::imagefit {
+
+/// Parameters of fit_to_image(). Lengths in mm, grey values in the volume's units (HU).
+struct ImageFitParams {
+  /// Standard deviation (mm) of the edge's in-plane Gaussian blur: the PSF together with the
+  /// pixel's box (pointcloud::PsfEstimate::sigma_mm measures exactly this). > 0 to run; 0
+  /// (default) returns the input.
+  double sigma_mm = 0.0;
+  /// Standard deviation along the slice axis (mm), the PSF with the slice profile's box
+  /// (PsfEstimate::sigma_axial_mm); < 0 (default) = sigma_mm.
+  double sigma_axial_mm = -1.0;
+  /// Grey value of tissue a and of bone a + b near the surface (volume units). NaN (default):
+  /// fitted by least squares over the band with the surface, at every linearisation. Where all
+  /// the bone is thinner than the blur the image cannot tell a thin bright structure from a
+  /// thicker dimmer one, so give the levels when they are known. *Measured* (realistic
+  /// phantoms, seeds 1–3): fitted levels against the medians of the blurred-step fits of
+  /// pointcloud::estimate_psf(): vertebra volume +0.01…+0.06 % (+0.05…+0.13 %), max distance
+  /// 0.193–0.196 mm (0.194–0.199); on a disc 1.4 mm thick every step fit sees the blurred peak
+  /// (bone 999 HU of 1200) and the disc came out +14 % (−17 % fitted, −19 % without the stage).
+  double tissue_level = std::numeric_limits<double>::quiet_NaN();
+  double bone_level = std::numeric_limits<double>::quiet_NaN();
+  /// Linearisations (outer Gauss–Newton iterations), >= 1. Default 4.
+  int iterations = 4;
+  /// Conjugate-gradient iterations per linearisation, >= 1. Default 40.
+  int solver_iterations = 40;
+  /// Weight λ of the roughness penalty Σ w_i ũ_i², relative to the mean diagonal of the data
+  /// term and scaled by (relative noise / 0.05)², >= 0. ũ_i is the surface's roughness at vertex
+  /// i: the normal component of its umbrella vector (position minus the mean of its
+  /// neighbours) less that umbrella smoothed over roughness_passes rings, so a surface whose
+  /// curvature varies smoothly costs nothing. The penalty acts on the surface, not on the
+  /// displacement: it also removes the noise the earlier stages left. Default 300. *Measured*
+  /// (issue #3, realistic phantoms σ 0.5 mm, 60 HU, 1 mm slices, `--psf-sigma-mm auto`, seed 2):
+  /// a membrane penalty on the displacement instead gave the vertebra 4.52–4.70° and the sphere
+  /// 3.1–3.9° for any weight (the displacement's noise or the thin parts' correction is lost);
+  /// this penalty at 30 / 100 / 300 / 1000 / 3000: sphere 3.62 / 2.45 / 1.94 / 1.79 / 1.88°,
+  /// vertebra 4.91 / 4.30 / 4.19 / 4.28 / 4.44°.
+  double smoothness = 300.0;
+  /// Smoothing passes (1-ring means) of the umbrella that the roughness is measured against,
+  /// >= 0. Default 3.
+  int roughness_passes = 3;
+  /// Where the edge is not an isolated one — the blurred solid B at the vertex differs from ½
+  /// by more than regular_edge_tolerance, as on thin bone (B < ½) and in concave creases (B > ½)
+  /// — the roughness weight w_i falls from 1 towards this, in (0, 1]:
+  /// w = irregular + (1 − irregular) exp(−((B − ½)/tolerance)²). Defaults 0.1 and 0.02.
+  /// *Measured* (vertebra, seeds 1–3): tolerance 0.05 → 0.03 → 0.02 took the largest distance
+  /// from 0.204–0.219 to 0.201–0.208 and 0.194–0.199 mm (a concave crease and a small knob of
+  /// the phantom), normals 4.01–4.18 → 3.99–4.16°; the sphere 1.94–2.1 → 2.3–2.4°, the torus
+  /// 2.9–3.0 → 3.1–3.2°. An irregular weight of 0.05 cost the vertebra 0.1°.
+  double irregular_weight = 0.1;
+  double regular_edge_tolerance = 0.02;
+  /// Weight of the penalty Σ d_i² that keeps vertices the image does not determine in place,
+  /// relative to the mean diagonal of the data term, >= 0. Default 0.01.
+  double damping = 0.01;
+  /// Bound of a vertex's total displacement along its normal (mm), > 0. Default 0.6 mm.
+  double max_shift_mm = 0.6;
+  /// Voxels within this many σ of a vertex enter the fit, > 0. Default 3.
+  double band_sigmas = 3.0;
+  /// Step of the fine grid the solid is voxelised on (mm): 0 (default) = σ/3; else > 0.
+  /// *Measured* (vertebra, seeds 1–3): σ/2 takes the stage from 2.8 to 1.3 s and costs
+  /// 0.002–0.006 mm of the largest distance; σ/1.5 cost 0.03 mm and 0.13°.
+  double fine_step_mm = 0.0;
+  /// Refuse fine grids above this many cells (the step is widened instead), > 0.
+  std::size_t max_fine_cells = 120'000'000;
+  /// Voxels above this grey value that the mesh does not enclose (neighbouring bone the
+  /// selection left out) exclude the voxels within the band of them from the fit; NaN (default)
+  /// = none excluded.
+  double foreign_above = std::numeric_limits<double>::quiet_NaN();
+  /// \throws InvalidParameter naming the bad field.
+  void validate() const;
+};
+
+/// What fit_to_image() did.
+struct ImageFitReport {
+  bool run = false;                   ///< sigma_mm > 0 and the fit could be set up
+  std::string skipped_because;        ///< why not, when sigma_mm > 0 and run is false
+  double sigma_mm = 0;
+  double sigma_axial_mm = 0;
+  double fine_step_mm = 0;
+  std::size_t fine_cells = 0;
+  std::size_t band_voxels = 0;        ///< voxels in the fit
+  std::size_t excluded_voxels = 0;    ///< near foreign bone (foreign_above)
+  std::size_t jacobian_entries = 0;
+  int iterations = 0;                 ///< linearisations whose step was taken
+  double smoothness_used = 0;         ///< smoothness × the noise factor (last linearisation)
+  bool levels_fitted = false;         ///< tissue and bone levels fitted (not given)
+  double tissue_level = 0;            ///< a (last linearisation)
+  double bone_contrast = 0;           ///< b
+  double rms_residual_before = 0;     ///< image − prediction over the band, first linearisation
+  double rms_residual_after = 0;      ///< the same for the final mesh
+  double mean_shift_mm = 0;           ///< mean signed displacement (positive = outward)
+  double mean_abs_shift_mm = 0;
+  double max_abs_shift_mm = 0;
+  std::size_t shifts_clamped = 0;     ///< vertices at max_shift_mm
+  double volume_change_mm3 = 0;       ///< enclosed volume after − before
+  double seconds = 0;
+};
+nlohmann::json to_json(const ImageFitReport& report);
+
+struct ImageFitResult {
+  TriangleMesh mesh;  ///< same connectivity, vertices moved along their normals
+  ImageFitReport report;
+};
+
+/// Moves the vertices of `mesh` (closed, outward, in the grid frame of `volume`, mm) along
+/// their area-weighted normals so that the solid it bounds, imaged by the model above,
+/// reproduces the grey values of `volume` near the surface. Deterministic (the result does not
+/// depend on the number of threads). `mask`, when given with foreign_above, marks the voxels
+/// the selection kept (nonzero): voxels above foreign_above outside it are foreign bone.
+/// \throws InvalidParameter for bad params.
+ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, const ImageFitParams& params,
+                            const Mask* mask = nullptr);
+
+}  // namespace ctmesh::imagefit

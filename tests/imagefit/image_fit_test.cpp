@@ -1,0 +1,182 @@
+// Stage H0 (imagefit/image_fit.h): the surface fitted to the grey values through the imaging
+// model. Phantoms imaged through a Gaussian PSF, meshed by marching cubes at the mid-value (the
+// blurred edge, inside the true surface where it is curved or thin): the fit must bring the
+// surface back onto the analytic truth, leave what it cannot judge alone, and give the same
+// bytes at any thread count.
+
+#include "imagefit/image_fit.h"
+
+#include "core/errors.h"
+#include "mc/marching_cubes.h"
+#include "phantom/phantom.h"
+#include "support/params_check.h"
+
+#include <gtest/gtest.h>
+#include <tbb/global_control.h>
+
+#include <cmath>
+
+namespace ctmesh::imagefit {
+namespace {
+
+struct Imaged {
+  phantom::PhantomResult ph;
+  TriangleMesh mesh;  // marching cubes at the mid-value, grid frame
+  double sigma_mm, sigma_axial_mm;
+};
+
+// The phantom imaged like CT (PSF σ 0.5 mm, 1 mm slices), its mid-value MC mesh, and the
+// edge's blur as the model sees it: the PSF with the pixel's box in-plane and the slice's along z.
+Imaged image(phantom::Shape shape, double noise_hu, std::uint64_t seed) {
+  phantom::PhantomParams p = phantom::realistic_imaging();
+  p.shape = shape.kind();
+  p.dims = shape.dims();
+  p.noise_hu = noise_hu;
+  p.seed = seed;
+  Imaged im{phantom::make_phantom(p), {}, 0, 0};
+  mc::McParams mp;
+  mp.threshold = 0.5 * (p.bone_hu + p.tissue_hu);
+  im.mesh = mc::marching_cubes(im.ph.volume, mp).mesh;
+  const double px = p.spacing_mm[0], w = p.spacing_mm[2];
+  im.sigma_mm = std::sqrt(p.psf_sigma_mm * p.psf_sigma_mm + px * px / 12);
+  im.sigma_axial_mm = std::sqrt(p.psf_sigma_mm * p.psf_sigma_mm + w * w / 12);
+  return im;
+}
+
+struct Distances {
+  double mean_signed = 0, mean_abs = 0, max_abs = 0;
+  double normal_rms_deg = 0;  // area-weighted angle between face normals and the truth's
+};
+// Signed distance to the truth over the mesh's faces, by area: at the edge midpoints of each
+// face (exact for a distance that varies quadratically over the face).
+Distances to_truth(const TriangleMesh& m, const phantom::PhantomResult& ph) {
+  Distances d;
+  double total = 0;
+  for (const auto& f : m.triangles) {
+    const Eigen::Vector3d& a = m.vertices[static_cast<std::size_t>(f[0])];
+    const Eigen::Vector3d& b = m.vertices[static_cast<std::size_t>(f[1])];
+    const Eigen::Vector3d& c = m.vertices[static_cast<std::size_t>(f[2])];
+    const double area = 0.5 * (b - a).cross(c - a).norm();
+    for (const Eigen::Vector3d& q : {Eigen::Vector3d(0.5 * (a + b)), Eigen::Vector3d(0.5 * (b + c)), Eigen::Vector3d(0.5 * (c + a))}) {
+      const double s = ph.truth.signed_distance_mm(ph.volume.grid.to_lps(q));
+      d.mean_signed += area * s / 3;
+      d.mean_abs += area * std::abs(s) / 3;
+      d.max_abs = std::max(d.max_abs, std::abs(s));
+    }
+    const Eigen::Vector3d n = ph.volume.grid.axes * (b - a).cross(c - a).normalized();
+    const Eigen::Vector3d centroid = ph.volume.grid.to_lps((a + b + c) / 3);
+    const double angle = std::acos(std::clamp(n.dot(ph.truth.normal(ph.truth.closest_point(centroid))), -1.0, 1.0));
+    d.normal_rms_deg += area * angle * angle;
+    total += area;
+  }
+  d.mean_signed /= total;
+  d.mean_abs /= total;
+  d.normal_rms_deg = std::sqrt(d.normal_rms_deg / total) * 180 / M_PI;
+  return d;
+}
+
+ImageFitParams params_for(const Imaged& im) {
+  ImageFitParams p;
+  p.sigma_mm = im.sigma_mm;
+  p.sigma_axial_mm = im.sigma_axial_mm;
+  return p;
+}
+
+TEST(ImageFit, DefaultsAndValidation) {
+  ImageFitParams p;
+  EXPECT_EQ(p.sigma_mm, 0.0);
+  EXPECT_NO_THROW(p.validate());
+  const auto bad = [](void (*set)(ImageFitParams&)) {
+    ImageFitParams q;
+    set(q);
+    return q;
+  };
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.sigma_mm = -1; }), "sigma_mm");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.sigma_axial_mm = NAN; }), "sigma_axial_mm");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.iterations = 0; }), "iterations");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.solver_iterations = 0; }), "solver_iterations");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.smoothness = -1; }), "smoothness");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.damping = -1; }), "damping");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.max_shift_mm = 0; }), "max_shift_mm");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.band_sigmas = 0; }), "band_sigmas");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.fine_step_mm = -1; }), "fine_step_mm");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.max_fine_cells = 0; }), "max_fine_cells");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.foreign_above = INFINITY; }), "foreign_above");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.tissue_level = 40; }), "bone_level");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.bone_level = -INFINITY; }), "bone_level");
+}
+
+// A rod of radius 0.75 mm: the blurred profile across it peaks below the bone level, so the
+// mid-value surface comes out far inside; the fit, given the levels, must put it back.
+TEST(ImageFit, ThinRodComesBackToItsRadius) {
+  const Imaged im = image(phantom::Shape::capsule(0.75, 5.0), 0.0, 1);
+  const Distances before = to_truth(im.mesh, im.ph);
+  ImageFitParams p = params_for(im);
+  p.tissue_level = 40;
+  p.bone_level = 1200;
+  const ImageFitResult fit = fit_to_image(im.mesh, im.ph.volume, p);
+  ASSERT_TRUE(fit.report.run) << fit.report.skipped_because;
+  const Distances after = to_truth(fit.mesh, im.ph);
+  EXPECT_LT(before.mean_signed, -0.10) << "the premise: MC at the mid-value is inside";
+  EXPECT_LT(std::abs(after.mean_signed), 0.03) << "before " << before.mean_signed;
+  EXPECT_LT(after.mean_abs, 0.5 * before.mean_abs);
+  EXPECT_LT(fit.report.rms_residual_after, 0.5 * fit.report.rms_residual_before);
+  EXPECT_FALSE(fit.report.levels_fitted);
+  EXPECT_EQ(fit.mesh.triangles, im.mesh.triangles);
+}
+
+// A sphere of radius 5 mm under 60 HU noise: the blur puts the mid-value σ²/R = 0.05 mm inside.
+TEST(ImageFit, NoisySphereMovesOutByTheBlurShift) {
+  const Imaged im = image(phantom::Shape::sphere(5.0), 60.0, 2);
+  const Distances before = to_truth(im.mesh, im.ph);
+  const ImageFitResult fit = fit_to_image(im.mesh, im.ph.volume, params_for(im));
+  ASSERT_TRUE(fit.report.run) << fit.report.skipped_because;
+  const Distances after = to_truth(fit.mesh, im.ph);
+  EXPECT_LT(before.mean_signed, -0.03);
+  EXPECT_LT(std::abs(after.mean_signed), 0.015) << "before " << before.mean_signed;
+  EXPECT_LT(after.mean_abs, 0.6 * before.mean_abs);
+  // The roughness penalty acts on the surface: the marching-cubes noise goes as well.
+  EXPECT_LT(after.normal_rms_deg, 0.7 * before.normal_rms_deg);  // 16.0 -> 10.3 deg measured
+  EXPECT_TRUE(fit.report.levels_fitted);
+  EXPECT_NEAR(fit.report.bone_contrast, 1160.0, 60.0);
+  EXPECT_NEAR(fit.report.tissue_level, 40.0, 20.0);
+}
+
+TEST(ImageFit, SameBytesAtAnyThreadCount) {
+  const Imaged im = image(phantom::Shape::sphere(4.0), 60.0, 3);
+  ImageFitResult one, two;
+  {
+    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
+    one = fit_to_image(im.mesh, im.ph.volume, params_for(im));
+  }
+  {
+    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 2);
+    two = fit_to_image(im.mesh, im.ph.volume, params_for(im));
+  }
+  ASSERT_TRUE(one.report.run);
+  EXPECT_EQ(one.mesh.vertices, two.mesh.vertices);
+}
+
+TEST(ImageFit, WhatItCannotJudgeIsLeftAlone) {
+  const Imaged im = image(phantom::Shape::sphere(4.0), 0.0, 4);
+  // No PSF given: off.
+  const ImageFitResult off = fit_to_image(im.mesh, im.ph.volume, ImageFitParams{});
+  EXPECT_FALSE(off.report.run);
+  EXPECT_EQ(off.mesh.vertices, im.mesh.vertices);
+  // An open mesh has no inside to image.
+  TriangleMesh open = im.mesh;
+  open.triangles.pop_back();
+  const ImageFitResult holed = fit_to_image(open, im.ph.volume, params_for(im));
+  EXPECT_FALSE(holed.report.run);
+  EXPECT_NE(holed.report.skipped_because.find("closed"), std::string::npos);
+  EXPECT_EQ(holed.mesh.vertices, open.vertices);
+  // Inverted grey values (a dark object): no positive contrast to fit.
+  Volume negative = im.ph.volume;
+  for (float& v : negative.values) v = -v;
+  const ImageFitResult dark = fit_to_image(im.mesh, negative, params_for(im));
+  EXPECT_FALSE(dark.report.run);
+  EXPECT_EQ(dark.mesh.vertices, im.mesh.vertices);
+}
+
+}  // namespace
+}  // namespace ctmesh::imagefit
