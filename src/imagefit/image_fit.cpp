@@ -1,6 +1,7 @@
 // fit_to_image(): the surface fitted to the grey values through the imaging model (stage H0).
 #include "imagefit/image_fit.h"
 
+#include "check/measures.h"
 #include "core/errors.h"
 #include "core/timer.h"
 
@@ -243,12 +244,6 @@ void normals_and_areas(const std::vector<Vector3d>& pos, const std::vector<std::
     const double l = n.norm();
     n = l > 0 ? Vector3d(n / l) : Vector3d::Zero();
   }
-}
-
-double enclosed_volume(const std::vector<Vector3d>& pos, const std::vector<std::array<int, 3>>& tris) {
-  double v = 0;
-  for (const auto& f : tris) v += pos[f[0]].dot(pos[f[1]].cross(pos[f[2]]));
-  return v / 6.0;
 }
 
 // Uniform hash of vertex positions for the Jacobian's neighbour queries.
@@ -660,9 +655,9 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
   }
   rep.mean_shift_mm = sum / static_cast<double>(nv);
   rep.mean_abs_shift_mm = sum_abs / static_cast<double>(nv);
-  rep.volume_change_mm3 = enclosed_volume(pos, tris) - enclosed_volume(start, tris);
-  rep.run = true;
   res.mesh.vertices = std::move(pos);
+  rep.volume_change_mm3 = check::signed_volume_mm3(res.mesh) - check::signed_volume_mm3(mesh);
+  rep.run = true;
   rep.seconds = clock.seconds();
   return res;
 }
