@@ -37,6 +37,7 @@ void ImageFitParams::validate() const {
     bad("regular_edge_tolerance", regular_edge_tolerance, "finite and > 0");
   if (roughness_passes < 0) bad("roughness_passes", roughness_passes, ">= 0");
   if (!(std::isfinite(max_shift_mm) && max_shift_mm > 0)) bad("max_shift_mm", max_shift_mm, "finite and > 0");
+  if (!(min_radius_ratio >= 0 && min_radius_ratio < 1)) bad("min_radius_ratio", min_radius_ratio, "in [0, 1)");
   if (!(std::isfinite(band_sigmas) && band_sigmas > 0)) bad("band_sigmas", band_sigmas, "finite and > 0");
   if (!(std::isfinite(fine_step_mm) && fine_step_mm >= 0)) bad("fine_step_mm", fine_step_mm, "finite and >= 0");
   if (max_fine_cells == 0) bad("max_fine_cells", 0, "> 0");
@@ -66,6 +67,7 @@ nlohmann::json to_json(const ImageFitReport& r) {
                       {"mean_abs_shift_mm", r.mean_abs_shift_mm},
                       {"max_abs_shift_mm", r.max_abs_shift_mm},
                       {"shifts_clamped", r.shifts_clamped},
+                      {"vertices_held", r.vertices_held},
                       {"volume_change_mm3", r.volume_change_mm3},
                       {"seconds", r.seconds}};
   if (!r.skipped_because.empty()) j["skipped_because"] = r.skipped_because;
@@ -488,6 +490,33 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
       y[i] += lambda * t + mu * x[i];
     }
   };
+  // A step must not spoil a triangle: the vertices of a face it would take below
+  // min_radius_ratio (and below what the face had) take half their step, repeatedly, and at
+  // last none (a vertex held back can spoil a neighbour's face in turn).
+  auto hold_shape = [&](std::vector<Vector3d>& pn, std::vector<double>& dn) {
+    std::size_t held = 0;
+    constexpr int kHalvings = 6;
+    for (int round = 0; round <= kHalvings + 2; ++round) {
+      std::vector<char> hold(nv, 0);
+      bool any = false;
+      for (const auto& f : tris) {
+        const auto i0 = static_cast<std::size_t>(f[0]), i1 = static_cast<std::size_t>(f[1]), i2 = static_cast<std::size_t>(f[2]);
+        const double after = check::radius_ratio(pn[i0], pn[i1], pn[i2]);
+        if (after >= params.min_radius_ratio) continue;
+        if (after >= check::radius_ratio(pos[i0], pos[i1], pos[i2])) continue;
+        for (std::size_t v : {i0, i1, i2})
+          if (pn[v] != pos[v]) hold[v] = 1, any = true;
+      }
+      if (!any) break;
+      for (std::size_t i = 0; i < nv; ++i)
+        if (hold[i]) {
+          dn[i] = round < kHalvings ? 0.5 * (d[i] + dn[i]) : d[i];
+          pn[i] = round < kHalvings ? Vector3d(start[i] + dn[i] * dir[i]) : pos[i];
+          ++held;
+        }
+    }
+    return held;
+  };
   std::vector<std::size_t> row_start(nb + 1);
   std::vector<int> col;
   std::vector<double> val;
@@ -633,6 +662,7 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
         dn[i] = std::clamp(d[i] + step * x[i], -params.max_shift_mm, params.max_shift_mm);
         pn[i] = start[i] + dn[i] * dir[i];
       }
+      rep.vertices_held += hold_shape(pn, dn);
       predict(pn);
       rms_new = residuals(false);
       taken = rms_new < rms;

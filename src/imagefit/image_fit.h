@@ -83,6 +83,11 @@ struct ImageFitParams {
   double damping = 0.01;
   /// Bound of a vertex's total displacement along its normal (mm), > 0. Default 0.6 mm.
   double max_shift_mm = 0.6;
+  /// A step never takes a triangle below this radius ratio (2 r_in / r_circ) unless it was
+  /// below it before: the vertices of such a face take half their step, again while it is
+  /// still below, at last none; in [0, 1). Default 0.3, issue #3's minimum. *Measured* (realistic vertebra, seed 6): without it
+  /// the fit left a face of 0.17 on a thin plate (0.38 before the stage).
+  double min_radius_ratio = 0.3;
   /// Voxels within this many σ of a vertex enter the fit, > 0. Default 3.
   double band_sigmas = 3.0;
   /// Step of the fine grid the solid is voxelised on (mm): 0 (default) = σ/3; else > 0.
@@ -121,6 +126,7 @@ struct ImageFitReport {
   double mean_abs_shift_mm = 0;
   double max_abs_shift_mm = 0;
   std::size_t shifts_clamped = 0;     ///< vertices at max_shift_mm
+  std::size_t vertices_held = 0;      ///< vertex moves held back by min_radius_ratio (summed over the steps)
   double volume_change_mm3 = 0;       ///< enclosed volume after − before
   double seconds = 0;
 };

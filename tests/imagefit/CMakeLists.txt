@@ -1,2 +1,2 @@
 ctmesh_add_test(imagefit SOURCES image_fit_test.cpp
-  LIBS ctmesh::imagefit ctmesh::mc ctmesh::phantom TBB::tbb)
+  LIBS ctmesh::imagefit ctmesh::check ctmesh::mc ctmesh::phantom TBB::tbb)

@@ -6,6 +6,7 @@
 
 #include "imagefit/image_fit.h"
 
+#include "check/measures.h"
 #include "core/errors.h"
 #include "mc/marching_cubes.h"
 #include "phantom/phantom.h"
@@ -75,10 +76,14 @@ Distances to_truth(const TriangleMesh& m, const phantom::PhantomResult& ph) {
   return d;
 }
 
+// The stage's parameters for the phantom's blur. Marching cubes leaves slivers everywhere (ρ
+// far below 0.3), which the shape guard would hold in place: off here (the pipeline's meshes
+// start above it).
 ImageFitParams params_for(const Imaged& im) {
   ImageFitParams p;
   p.sigma_mm = im.sigma_mm;
   p.sigma_axial_mm = im.sigma_axial_mm;
+  p.min_radius_ratio = 0;
   return p;
 }
 
@@ -100,6 +105,10 @@ TEST(ImageFit, DefaultsAndValidation) {
   test::expect_invalid_field(bad([](ImageFitParams& q) { q.max_shift_mm = 0; }), "max_shift_mm");
   test::expect_invalid_field(bad([](ImageFitParams& q) { q.band_sigmas = 0; }), "band_sigmas");
   test::expect_invalid_field(bad([](ImageFitParams& q) { q.fine_step_mm = -1; }), "fine_step_mm");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.min_radius_ratio = 1; }), "min_radius_ratio");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.irregular_weight = 0; }), "irregular_weight");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.regular_edge_tolerance = 0; }), "regular_edge_tolerance");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.roughness_passes = -1; }), "roughness_passes");
   test::expect_invalid_field(bad([](ImageFitParams& q) { q.max_fine_cells = 0; }), "max_fine_cells");
   test::expect_invalid_field(bad([](ImageFitParams& q) { q.foreign_above = INFINITY; }), "foreign_above");
   test::expect_invalid_field(bad([](ImageFitParams& q) { q.tissue_level = 40; }), "bone_level");
@@ -140,6 +149,28 @@ TEST(ImageFit, NoisySphereMovesOutByTheBlurShift) {
   EXPECT_TRUE(fit.report.levels_fitted);
   EXPECT_NEAR(fit.report.bone_contrast, 1160.0, 60.0);
   EXPECT_NEAR(fit.report.tissue_level, 40.0, 20.0);
+}
+
+// The shape guard: no step takes a face below min_radius_ratio unless it was below before (and
+// then not below what it had). Without the guard the same fit spoils faces.
+TEST(ImageFit, NoFaceIsSpoiledBelowTheRadiusRatioBound) {
+  const Imaged im = image(phantom::Shape::sphere(5.0), 60.0, 2);
+  ImageFitParams p = params_for(im);
+  std::size_t spoiled[2] = {0, 0};
+  for (int guard = 0; guard < 2; ++guard) {
+    p.min_radius_ratio = guard ? 0.3 : 0.0;
+    const ImageFitResult fit = fit_to_image(im.mesh, im.ph.volume, p);
+    ASSERT_TRUE(fit.report.run);
+    for (const auto& f : im.mesh.triangles) {
+      const auto at = [&](const TriangleMesh& m, int k) { return m.vertices[static_cast<std::size_t>(f[static_cast<std::size_t>(k)])]; };
+      const double before = check::radius_ratio(at(im.mesh, 0), at(im.mesh, 1), at(im.mesh, 2));
+      const double after = check::radius_ratio(at(fit.mesh, 0), at(fit.mesh, 1), at(fit.mesh, 2));
+      if (after < std::min(0.3, before) - 1e-12) ++spoiled[guard];
+    }
+    if (guard) EXPECT_GT(fit.report.vertices_held, 0u);
+  }
+  EXPECT_GT(spoiled[0], 0u) << "the premise: the unguarded fit spoils faces";
+  EXPECT_EQ(spoiled[1], 0u);
 }
 
 TEST(ImageFit, SameBytesAtAnyThreadCount) {

@@ -225,6 +225,8 @@ TEST(BlurredPhantom, ImageFitMeetsTheRealisticTargetsOnTheVertebra) {
     EXPECT_TRUE(r.report.check.closed() && r.report.check.manifold() && r.report.check.outward());
     EXPECT_EQ(r.report.genus, ph.truth.genus());
     stats[fit] = compare::distance_to_truth(r.mesh, ph.truth);
+    EXPECT_GE(r.report.check.quality.radius_ratio_min, 0.30);
+    EXPECT_GE(r.report.check.quality.radius_ratio_mean, 0.90);
     volume[fit] = r.report.check.volume_mm3;
     area[fit] = r.report.check.area_mm2;
     std::printf("image fit %s: mean %.4f RMS %.4f max %.4f mm, normals %.2f deg, volume %+.2f %%, area %+.2f %%, %.2f s\n",
