@@ -167,7 +167,9 @@ TEST(ImageFit, NoFaceIsSpoiledBelowTheRadiusRatioBound) {
       const double after = check::radius_ratio(at(fit.mesh, 0), at(fit.mesh, 1), at(fit.mesh, 2));
       if (after < std::min(0.3, before) - 1e-12) ++spoiled[guard];
     }
-    if (guard) EXPECT_GT(fit.report.vertices_held, 0u);
+    if (guard) {
+      EXPECT_GT(fit.report.vertices_held, 0u);
+    }
   }
   EXPECT_GT(spoiled[0], 0u) << "the premise: the unguarded fit spoils faces";
   EXPECT_EQ(spoiled[1], 0u);
