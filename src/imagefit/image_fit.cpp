@@ -53,6 +53,7 @@ nlohmann::json to_json(const ImageFitReport& r) {
                       {"sigma_axial_mm", r.sigma_axial_mm},
                       {"fine_step_mm", r.fine_step_mm},
                       {"fine_cells", r.fine_cells},
+                      {"shells", r.shells},
                       {"band_voxels", r.band_voxels},
                       {"excluded_voxels", r.excluded_voxels},
                       {"jacobian_entries", r.jacobian_entries},
@@ -94,6 +95,7 @@ struct FineGrid {
   // Trilinear value at a point (cell centres at origin + (i + ½) h); 0 outside.
   double sample(const Vector3d& q) const {
     const Vector3d f = (q - origin) / h - Vector3d::Constant(0.5);
+    if (f.x() <= -1 || f.y() <= -1 || f.z() <= -1 || f.x() >= n[0] || f.y() >= n[1] || f.z() >= n[2]) return 0;
     const int i0 = static_cast<int>(std::floor(f.x())), j0 = static_cast<int>(std::floor(f.y())),
               k0 = static_cast<int>(std::floor(f.z()));
     const double ti = f.x() - i0, tj = f.y() - j0, tk = f.z() - k0;
@@ -108,7 +110,7 @@ struct FineGrid {
   }
 };
 
-// Occupancy of the solid bounded by the closed, outward mesh: along every z column through a
+// Occupancy of the solid bounded by closed, outward triangles: along every z column through a
 // cell centre (i + ½, j + ½), the winding number from the signed crossings, integrated exactly
 // over each cell's z extent. A point on an edge shared by two triangles is claimed by exactly
 // one of them (the edge's sign is evaluated in its vertices' index order).
@@ -171,13 +173,16 @@ void voxelise(const std::vector<Vector3d>& pos, const std::vector<std::array<int
         int winding = 0;
         for (std::size_t s = 0; s + 1 < c.size(); ++s) {
           winding += c[s].second;
-          if (winding <= 0) continue;
+          if (winding == 0) continue;
+          // Inside where the winding is positive; a shell around a cavity (wound inwards)
+          // counts −1 there, so that the shells' occupancies add up.
+          const float sign = winding > 0 ? 1.0f : -1.0f;
           // Inside between c[s] and c[s + 1]: add the overlap to every cell it touches.
           const double za = (c[s].first - fg.origin.z()) / fg.h, zb = (c[s + 1].first - fg.origin.z()) / fg.h;
           const int ka = std::max(0, static_cast<int>(std::floor(za))), kb = std::min(nz - 1, static_cast<int>(std::floor(zb)));
           for (int k = ka; k <= kb; ++k) {
             const double lo = std::max(za, static_cast<double>(k)), hi = std::min(zb, static_cast<double>(k + 1));
-            if (hi > lo) fg.v[fg.index(i, j, k)] += static_cast<float>(hi - lo);
+            if (hi > lo) fg.v[fg.index(i, j, k)] += sign * static_cast<float>(hi - lo);
           }
         }
       }
@@ -335,19 +340,55 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
   const double margin = params.max_shift_mm + (params.band_sigmas + 4.0) * smax;
   lo -= Vector3d::Constant(margin);
   hi += Vector3d::Constant(margin);
+  // One fine grid per shell: the blur is linear and the shells' solids are disjoint (or
+  // cavities, counted negative), so the blurred solid is the sum of the shells'. On a scan of
+  // many bones that is a fraction of one grid over their common box.
+  struct Shell {
+    std::vector<std::array<int, 3>> tris;
+    Vector3d lo, hi;
+    FineGrid grid;
+  };
+  std::vector<Shell> shells;
+  {
+    const check::Components comp = check::face_components(mesh);
+    shells.resize(static_cast<std::size_t>(comp.count));
+    for (auto& sh : shells) {
+      sh.lo = Vector3d::Constant(std::numeric_limits<double>::infinity());
+      sh.hi = -sh.lo;
+    }
+    for (std::size_t f = 0; f < tris.size(); ++f) {
+      Shell& sh = shells[static_cast<std::size_t>(comp.face_component[f])];
+      sh.tris.push_back(tris[f]);
+      for (int v : tris[f]) {
+        sh.lo = sh.lo.cwiseMin(start[static_cast<std::size_t>(v)]);
+        sh.hi = sh.hi.cwiseMax(start[static_cast<std::size_t>(v)]);
+      }
+    }
+  }
   double h = params.fine_step_mm > 0 ? params.fine_step_mm : sxy / 3.0;
-  FineGrid fg;
   for (;;) {
-    for (int a = 0; a < 3; ++a) fg.n[a] = std::max(2, static_cast<int>(std::ceil((hi[a] - lo[a]) / h)));
-    const std::size_t cells = static_cast<std::size_t>(fg.n[0]) * fg.n[1] * fg.n[2];
+    std::size_t cells = 0;
+    for (Shell& sh : shells) {
+      for (int a = 0; a < 3; ++a)
+        sh.grid.n[a] = std::max(2, static_cast<int>(std::ceil((sh.hi[a] - sh.lo[a] + 2 * margin) / h)));
+      cells += static_cast<std::size_t>(sh.grid.n[0]) * sh.grid.n[1] * sh.grid.n[2];
+    }
     if (cells <= params.max_fine_cells) break;
     h *= std::cbrt(static_cast<double>(cells) / static_cast<double>(params.max_fine_cells)) * 1.01;
   }
-  fg.origin = lo;
-  fg.h = h;
-  fg.v.assign(static_cast<std::size_t>(fg.n[0]) * fg.n[1] * fg.n[2], 0.0f);
+  for (Shell& sh : shells) {
+    sh.grid.origin = sh.lo - Vector3d::Constant(margin);
+    sh.grid.h = h;
+    sh.grid.v.assign(static_cast<std::size_t>(sh.grid.n[0]) * sh.grid.n[1] * sh.grid.n[2], 0.0f);
+    rep.fine_cells += sh.grid.v.size();
+  }
   rep.fine_step_mm = h;
-  rep.fine_cells = fg.v.size();
+  rep.shells = shells.size();
+  auto blurred_solid = [&](const Vector3d& q) {
+    double b = 0;
+    for (const Shell& sh : shells) b += sh.grid.sample(q);
+    return b;
+  };
   const double sigma_cells[3] = {sxy / h, sxy / h, sz / h};
 
   // Band: the voxels within band_sigmas (in σ units) of a vertex, with room for the shifts.
@@ -441,10 +482,12 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
 
   // The forward model at `p`: B at every band voxel (the fine grid keeps the blurred solid).
   auto predict = [&](const std::vector<Vector3d>& p) {
-    voxelise(p, tris, fg);
-    blur(fg, sigma_cells);
+    for (Shell& sh : shells) {
+      voxelise(p, sh.tris, sh.grid);
+      blur(sh.grid, sigma_cells);
+    }
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nb, 1024), [&](const tbb::blocked_range<std::size_t>& r) {
-      for (std::size_t v = r.begin(); v != r.end(); ++v) pred[v] = fg.sample(band.centre[v]);
+      for (std::size_t v = r.begin(); v != r.end(); ++v) pred[v] = blurred_solid(band.centre[v]);
     });
   };
   // The residuals image − (a + b B) and their RMS; `refit`: a and b by least squares first.
@@ -528,7 +571,7 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
     // or strongly curved bone, a concave crease): the penalty's weight drops there from 1 to
     // irregular_weight.
     for (std::size_t i = 0; i < nv; ++i) {
-      const double dev = (fg.sample(pos[i]) - 0.5) / params.regular_edge_tolerance;
+      const double dev = (blurred_solid(pos[i]) - 0.5) / params.regular_edge_tolerance;
       wgt[i] = params.irregular_weight + (1.0 - params.irregular_weight) * std::exp(-dev * dev);
     }
     // Jacobian rows: ∂(a + b B(v))/∂d_i ≈ b · area_i · G(v − p_i).

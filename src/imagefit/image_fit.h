@@ -94,7 +94,7 @@ struct ImageFitParams {
   /// *Measured* (vertebra, seeds 1–3): σ/2 takes the stage from 2.8 to 1.3 s and costs
   /// 0.002–0.006 mm of the largest distance; σ/1.5 cost 0.03 mm and 0.13°.
   double fine_step_mm = 0.0;
-  /// Refuse fine grids above this many cells (the step is widened instead), > 0.
+  /// At most this many fine cells over all the shells' grids (the step is widened instead), > 0.
   std::size_t max_fine_cells = 120'000'000;
   /// Voxels above this grey value that the mesh does not enclose (neighbouring bone the
   /// selection left out) exclude the voxels within the band of them from the fit; NaN (default)
@@ -111,7 +111,8 @@ struct ImageFitReport {
   double sigma_mm = 0;
   double sigma_axial_mm = 0;
   double fine_step_mm = 0;
-  std::size_t fine_cells = 0;
+  std::size_t fine_cells = 0;         ///< summed over the shells' grids
+  std::size_t shells = 0;             ///< edge-connected shells, one fine grid each
   std::size_t band_voxels = 0;        ///< voxels in the fit
   std::size_t excluded_voxels = 0;    ///< near foreign bone (foreign_above)
   std::size_t jacobian_entries = 0;

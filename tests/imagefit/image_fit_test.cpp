@@ -175,6 +175,49 @@ TEST(ImageFit, NoFaceIsSpoiledBelowTheRadiusRatioBound) {
   EXPECT_EQ(spoiled[1], 0u);
 }
 
+// Two shells, each on its own fine grid: next to the blurred sphere, a small ball where the
+// image holds tissue only. The sphere must come out as alone; the ball must shrink (the image
+// has no bone for it).
+TEST(ImageFit, EveryShellIsImagedOnItsOwnGrid) {
+  const Imaged im = image(phantom::Shape::sphere(5.0), 0.0, 5);
+  phantom::PhantomParams bp;
+  bp.shape = phantom::ShapeKind::sphere;
+  bp.dims.radius_mm = 1.5;
+  bp.noise_hu = 0;
+  const phantom::PhantomResult ball = phantom::make_phantom(bp);
+  mc::McParams mp;
+  mp.threshold = 620;
+  const TriangleMesh small = mc::marching_cubes(ball.volume, mp).mesh;
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  for (const auto& v : small.vertices) centre += v;
+  centre /= static_cast<double>(small.vertices.size());
+  // In a corner of the sphere's grid, 4 mm of tissue from the sphere's surface.
+  const Grid& g = im.ph.volume.grid;
+  const Eigen::Vector3d corner(2.5, 2.5, 0.5 * (g.slice_z_mm.front() + g.slice_z_mm.back()));
+  TriangleMesh both = im.mesh;
+  const int offset = static_cast<int>(both.vertices.size());
+  for (const auto& v : small.vertices) both.vertices.push_back(v - centre + corner);
+  for (const auto& t : small.triangles) both.triangles.push_back({t[0] + offset, t[1] + offset, t[2] + offset});
+  ImageFitParams p = params_for(im);
+  p.tissue_level = 40;
+  p.bone_level = 1200;
+  const ImageFitResult alone = fit_to_image(im.mesh, im.ph.volume, p);
+  const ImageFitResult fit = fit_to_image(both, im.ph.volume, p);
+  ASSERT_TRUE(fit.report.run) << fit.report.skipped_because;
+  EXPECT_EQ(fit.report.shells, 2u);
+  EXPECT_EQ(alone.report.shells, 1u);
+  TriangleMesh sphere = im.mesh;
+  sphere.vertices.assign(fit.mesh.vertices.begin(), fit.mesh.vertices.begin() + offset);
+  const Distances d_alone = to_truth(alone.mesh, im.ph), d_both = to_truth(sphere, im.ph);
+  EXPECT_LT(std::abs(d_both.mean_signed), 0.015);
+  EXPECT_NEAR(d_both.mean_signed, d_alone.mean_signed, 0.005);
+  double shrink = 0;
+  for (std::size_t i = static_cast<std::size_t>(offset); i < both.vertices.size(); ++i)
+    shrink += (fit.mesh.vertices[i] - corner).norm() - (both.vertices[i] - corner).norm();
+  shrink /= static_cast<double>(both.vertices.size() - static_cast<std::size_t>(offset));
+  EXPECT_LT(shrink, -0.3) << "the ball's radius change (mm)";  // measured: sphere +0.0027 (alone +0.0028), ball -0.59 mm
+}
+
 TEST(ImageFit, SameBytesAtAnyThreadCount) {
   const Imaged im = image(phantom::Shape::sphere(4.0), 60.0, 3);
   ImageFitResult one, two;
