@@ -2,8 +2,10 @@
 #include "imagefit/image_fit.h"
 
 #include "check/measures.h"
+#include "check/topology.h"
 #include "core/errors.h"
 #include "core/timer.h"
+#include "pointcloud/knn.h"
 
 #include <nlohmann/json.hpp>
 #include <tbb/blocked_range.h>
@@ -15,7 +17,6 @@
 #include <cstdint>
 #include <limits>
 #include <string>
-#include <unordered_map>
 #include <utility>
 #include <vector>
 
@@ -230,7 +231,6 @@ void blur(FineGrid& fg, const double sigma_cells[3]) {
 }
 
 struct Band {
-  std::vector<std::size_t> voxel;   // volume index
   std::vector<Vector3d> centre;     // grid-frame mm
   std::vector<double> value;        // grey value
 };
@@ -252,37 +252,6 @@ void normals_and_areas(const std::vector<Vector3d>& pos, const std::vector<std::
     n = l > 0 ? Vector3d(n / l) : Vector3d::Zero();
   }
 }
-
-// Uniform hash of vertex positions for the Jacobian's neighbour queries.
-class VertexHash {
- public:
-  VertexHash(const std::vector<Vector3d>& pos, double cell) : cell_(cell) {
-    for (std::size_t i = 0; i < pos.size(); ++i) cells_[key(cellof(pos[i]))].push_back(static_cast<int>(i));
-  }
-  template <class F>
-  void near(const Vector3d& q, F&& f) const {
-    const std::array<long, 3> c = cellof(q);
-    for (long dz = -1; dz <= 1; ++dz)
-      for (long dy = -1; dy <= 1; ++dy)
-        for (long dx = -1; dx <= 1; ++dx) {
-          const auto it = cells_.find(key({c[0] + dx, c[1] + dy, c[2] + dz}));
-          if (it == cells_.end()) continue;
-          for (int v : it->second) f(v);
-        }
-  }
-
- private:
-  std::array<long, 3> cellof(const Vector3d& p) const {
-    return {static_cast<long>(std::floor(p.x() / cell_)), static_cast<long>(std::floor(p.y() / cell_)),
-            static_cast<long>(std::floor(p.z() / cell_))};
-  }
-  static std::uint64_t key(const std::array<long, 3>& c) {
-    return (static_cast<std::uint64_t>(c[0] + (1 << 20)) << 42) ^ (static_cast<std::uint64_t>(c[1] + (1 << 20)) << 21) ^
-           static_cast<std::uint64_t>(c[2] + (1 << 20));
-  }
-  double cell_;
-  std::unordered_map<std::uint64_t, std::vector<int>> cells_;
-};
 
 double dot(const std::vector<double>& a, const std::vector<double>& b) {
   double s = 0;
@@ -312,15 +281,8 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
   if (g.nz < 2) return skip("a single slice");
   if (sz <= 0) return skip("no axial blur");
   {  // The winding number needs a closed mesh: every edge in exactly two triangles.
-    std::unordered_map<std::uint64_t, int> edges;
-    edges.reserve(mesh.triangles.size() * 2);
-    for (const auto& f : mesh.triangles)
-      for (int e = 0; e < 3; ++e) {
-        const auto u = static_cast<std::uint64_t>(std::min(f[e], f[(e + 1) % 3])), v = static_cast<std::uint64_t>(std::max(f[e], f[(e + 1) % 3]));
-        ++edges[(u << 32) | v];
-      }
-    for (const auto& [k, c] : edges)
-      if (c != 2) return skip("the mesh is not closed and manifold");
+    const check::TopologyReport topo = check::topology(mesh);
+    if (!topo.closed() || topo.non_manifold_edges.count != 0) return skip("the mesh is not closed and manifold");
   }
 
   const std::vector<Vector3d> start = mesh.vertices;
@@ -330,7 +292,8 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
   std::vector<double> area;
   normals_and_areas(start, tris, dir, area);
 
-  // Fine grid: the mesh's box plus the band and the blur's reach, at most max_shift_mm beyond.
+  // The mesh's box (for the band), and the fine grids' margin around each shell: the band and
+  // the blur's reach, with max_shift_mm of room.
   Vector3d lo = start[0], hi = start[0];
   for (const Vector3d& p : start) {
     lo = lo.cwiseMin(p);
@@ -338,8 +301,6 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
   }
   const double smax = std::max(sxy, sz);
   const double margin = params.max_shift_mm + (params.band_sigmas + 4.0) * smax;
-  lo -= Vector3d::Constant(margin);
-  hi += Vector3d::Constant(margin);
   // One fine grid per shell: the blur is linear and the shells' solids are disjoint (or
   // cavities, counted negative), so the blurred solid is the sum of the shells'. On a scan of
   // many bones that is a fraction of one grid over their common box.
@@ -396,12 +357,12 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
   {
     const double reach = params.band_sigmas;
     VoxelBox box;
-    box.lo[0] = std::max(0, static_cast<int>(std::floor((lo.x() + margin - reach * sxy) / g.spacing_x_mm)));
-    box.hi[0] = std::min(g.nx - 1, static_cast<int>(std::ceil((hi.x() - margin + reach * sxy) / g.spacing_x_mm)));
-    box.lo[1] = std::max(0, static_cast<int>(std::floor((lo.y() + margin - reach * sxy) / g.spacing_y_mm)));
-    box.hi[1] = std::min(g.ny - 1, static_cast<int>(std::ceil((hi.y() - margin + reach * sxy) / g.spacing_y_mm)));
-    box.lo[2] = std::max(0, static_cast<int>(std::floor(g.fractional_slice(lo.z() + margin - reach * sz))));
-    box.hi[2] = std::min(g.nz - 1, static_cast<int>(std::ceil(g.fractional_slice(hi.z() - margin + reach * sz))));
+    box.lo[0] = std::max(0, static_cast<int>(std::floor((lo.x() - reach * sxy) / g.spacing_x_mm)));
+    box.hi[0] = std::min(g.nx - 1, static_cast<int>(std::ceil((hi.x() + reach * sxy) / g.spacing_x_mm)));
+    box.lo[1] = std::max(0, static_cast<int>(std::floor((lo.y() - reach * sxy) / g.spacing_y_mm)));
+    box.hi[1] = std::min(g.ny - 1, static_cast<int>(std::ceil((hi.y() + reach * sxy) / g.spacing_y_mm)));
+    box.lo[2] = std::max(0, static_cast<int>(std::floor(g.fractional_slice(lo.z() - reach * sz))));
+    box.hi[2] = std::min(g.nz - 1, static_cast<int>(std::ceil(g.fractional_slice(hi.z() + reach * sz))));
     if (box.empty()) return skip("the mesh lies outside the volume");
     std::vector<std::uint8_t> in(box.voxel_count(), 0);
     for (const Vector3d& p : start) {
@@ -434,33 +395,31 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
     }
     const int ri = static_cast<int>(std::ceil(reach * sxy / g.spacing_x_mm)), rj = static_cast<int>(std::ceil(reach * sxy / g.spacing_y_mm));
     const int rk = static_cast<int>(std::ceil(reach * sz / std::max(1e-9, g.mean_slice_step_mm())));
+    // Whether foreign bone lies within the band's reach of voxel (i, j, k).
+    auto near_foreign = [&](int i, int j, int k) {
+      for (int kk = std::max(box.lo[2], k - rk); kk <= std::min(box.hi[2], k + rk); ++kk)
+        for (int jj = std::max(box.lo[1], j - rj); jj <= std::min(box.hi[1], j + rj); ++jj)
+          for (int ii = std::max(box.lo[0], i - ri); ii <= std::min(box.hi[0], i + ri); ++ii)
+            if (alien[box.index(ii, jj, kk)]) return true;
+      return false;
+    };
     for (int k = box.lo[2]; k <= box.hi[2]; ++k)
       for (int j = box.lo[1]; j <= box.hi[1]; ++j)
         for (int i = box.lo[0]; i <= box.hi[0]; ++i) {
           if (!in[box.index(i, j, k)]) continue;
-          bool near_alien = false;
-          if (foreign)
-            for (int kk = std::max(box.lo[2], k - rk); kk <= std::min(box.hi[2], k + rk) && !near_alien; ++kk)
-              for (int jj = std::max(box.lo[1], j - rj); jj <= std::min(box.hi[1], j + rj) && !near_alien; ++jj)
-                for (int ii = std::max(box.lo[0], i - ri); ii <= std::min(box.hi[0], i + ri); ++ii)
-                  if (alien[box.index(ii, jj, kk)]) {
-                    near_alien = true;
-                    break;
-                  }
-          if (near_alien) {
+          if (foreign && near_foreign(i, j, k)) {
             ++rep.excluded_voxels;
             continue;
           }
-          band.voxel.push_back(g.index(i, j, k));
           band.centre.push_back(g.grid_mm(i, j, k));
           band.value.push_back(volume.at(i, j, k));
         }
   }
-  const std::size_t nb = band.voxel.size();
+  const std::size_t nb = band.centre.size();
   rep.band_voxels = nb;
   if (nb < 100) return skip("fewer than 100 voxels near the surface");
 
-  // Edges for the membrane penalty.
+  // 1-rings for the roughness penalty.
   std::vector<std::vector<int>> nbr(nv);
   for (const auto& f : tris)
     for (int e = 0; e < 3; ++e) {
@@ -575,18 +534,18 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
       wgt[i] = params.irregular_weight + (1.0 - params.irregular_weight) * std::exp(-dev * dev);
     }
     // Jacobian rows: ∂(a + b B(v))/∂d_i ≈ b · area_i · G(v − p_i).
-    const VertexHash hash(pos, params.band_sigmas * smax);
+    const pointcloud::KdTree tree(pos);
     std::vector<std::vector<std::pair<int, double>>> rows(nb);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nb, 256), [&](const tbb::blocked_range<std::size_t>& r) {
       for (std::size_t v = r.begin(); v != r.end(); ++v) {
         const Vector3d& q = band.centre[v];
         auto& row = rows[v];
-        hash.near(q, [&](int i) {
-          const Vector3d dd = q - pos[static_cast<std::size_t>(i)];
+        for (const pointcloud::Neighbour& nb_i : tree.radius(q, params.band_sigmas * smax)) {
+          const auto i = static_cast<std::size_t>(nb_i.index);
+          const Vector3d dd = q - pos[i];
           const double e = (dd.x() * dd.x() + dd.y() * dd.y()) / (sxy * sxy) + dd.z() * dd.z() / (sz * sz);
-          if (e > reach2) return;
-          row.emplace_back(i, b * ar[static_cast<std::size_t>(i)] * norm_g * std::exp(-0.5 * e));
-        });
+          if (e <= reach2) row.emplace_back(nb_i.index, b * ar[i] * norm_g * std::exp(-0.5 * e));
+        }
         std::sort(row.begin(), row.end());
       }
     });

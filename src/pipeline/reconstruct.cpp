@@ -234,17 +234,15 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   if (params.image_fit) {
     clock.restart();
     imagefit::ImageFitParams fp = params.image_fit_params;
-    const double pixel = 0.5 * (g.spacing_x_mm + g.spacing_y_mm);
-    if (params.estimate_psf) {
-      fp.sigma_mm = rep.psf_estimate.ok ? rep.psf_estimate.sigma_mm : 0.0;
+    fp.sigma_mm = 0.0;
+    if (params.estimate_psf && rep.psf_estimate.ok) {
+      fp.sigma_mm = rep.psf_estimate.sigma_mm;  // the edge's: the PSF with the pixel's box
       fp.sigma_axial_mm = rep.psf_estimate.sigma_axial_mm;
-    } else if (params.blur.psf_sigma_mm > 0) {
-      const double s = params.blur.psf_sigma_mm;
-      const double sa = params.blur.psf_sigma_axial_mm < 0 ? s : params.blur.psf_sigma_axial_mm;
+    } else if (!params.estimate_psf && params.blur.psf_sigma_mm > 0) {
+      // The given PSF with the pixel's box in-plane; along the slices what F2 compensated.
+      const double s = params.blur.psf_sigma_mm, pixel = 0.5 * (g.spacing_x_mm + g.spacing_y_mm);
       fp.sigma_mm = std::sqrt(s * s + pixel * pixel / 12.0);
-      fp.sigma_axial_mm = std::sqrt(sa * sa + blur.slice_thickness_mm * blur.slice_thickness_mm / 12.0);
-    } else {
-      fp.sigma_mm = 0.0;
+      fp.sigma_axial_mm = rep.blur.sigma_axial_total_mm;
     }
     if (std::isnan(fp.foreign_above)) fp.foreign_above = params.segment.threshold;
     if (fp.sigma_mm > 0) {
@@ -252,7 +250,8 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
       rep.image_fit = fitted.report;
       surf.mesh = std::move(fitted.mesh);
     } else {
-      rep.image_fit.skipped_because = "the PSF is not known (--psf-sigma-mm S or auto)";
+      rep.image_fit.skipped_because = params.estimate_psf ? "the PSF estimate failed or the blur is below the pixel"
+                                                          : "the PSF is not known (--psf-sigma-mm S or auto)";
     }
     rep.seconds_image_fit = clock.seconds();
   }
