@@ -35,37 +35,166 @@ std::uint64_t mix(std::uint64_t x) {
   return x ^ (x >> 31);
 }
 
-// One-dimensional separable Gaussian blur along `axis` with clamped (replicated) borders.
-void blur_axis(std::vector<float>& v, const Grid& g, int axis, double sigma_vox) {
-  const int radius = static_cast<int>(std::ceil(3.0 * sigma_vox));
-  if (radius < 1) return;
-  std::vector<double> w(static_cast<std::size_t>(2 * radius + 1));
-  double sum = 0.0;
-  for (int t = -radius; t <= radius; ++t) {
-    w[static_cast<std::size_t>(t + radius)] = std::exp(-0.5 * (t / sigma_vox) * (t / sigma_vox));
-    sum += w[static_cast<std::size_t>(t + radius)];
-  }
-  for (double& x : w) x /= sum;
-  const int n[3] = {g.nx, g.ny, g.nz};
-  const std::size_t stride[3] = {1, static_cast<std::size_t>(g.nx), static_cast<std::size_t>(g.nx) * g.ny};
-  const int len = n[axis];
-  // Lines along `axis` are indexed by the other two coordinates.
-  const int a1 = axis == 0 ? 1 : 0, a2 = axis == 2 ? 1 : 2;
-  const std::vector<float> src = v;
-  tbb::parallel_for(tbb::blocked_range<int>(0, n[a2]), [&](const tbb::blocked_range<int>& r) {
-    for (int c2 = r.begin(); c2 < r.end(); ++c2)
-      for (int c1 = 0; c1 < n[a1]; ++c1) {
-        const std::size_t base = c1 * stride[a1] + static_cast<std::size_t>(c2) * stride[a2];
-        for (int t = 0; t < len; ++t) {
-          double acc = 0.0;
-          for (int o = -radius; o <= radius; ++o) {
-            const int s = std::clamp(t + o, 0, len - 1);
-            acc += w[static_cast<std::size_t>(o + radius)] * src[base + static_cast<std::size_t>(s) * stride[axis]];
-          }
-          v[base + static_cast<std::size_t>(t) * stride[axis]] = static_cast<float>(acc);
+// What the voxelisation of one slice found.
+struct SliceOccupancy {
+  std::size_t inside = 0;   // cells entirely in the solid
+  std::size_t partial = 0;  // cells subsampled (the surface crosses their footprint)
+  double occupied = 0.0;    // sum of the fractions
+};
+
+// Occupancy fractions of slice k of `grid` into out[0 .. nx * ny): each cell's footprint is the
+// box of sizes `footprint` (mm, x y z) around its centre; where the surface may cross it, the
+// midpoint rule on an ss[0] x ss[1] x ss[2] lattice of the footprint. The field is 1-Lipschitz
+// with |field| <= distance, so |field(centre)| >= half-diagonal means the footprint is entirely
+// inside or outside. Tiles of kTile x kTile cells are decided at once the same way, which keeps
+// large grids fast.
+SliceOccupancy occupancy_slice(const Shape& shape, const Grid& grid, int k, const Vec3& footprint,
+                               const std::array<int, 3>& ss, float* out) {
+  const double sx = grid.spacing_x_mm, sy = grid.spacing_y_mm;
+  const double fx = footprint.x(), fy = footprint.y(), fz = footprint.z();
+  const double half_diag = 0.5 * footprint.norm();
+  constexpr int kTile = 8;
+  SliceOccupancy r;
+  for (int tj = 0; tj < grid.ny; tj += kTile)
+    for (int ti = 0; ti < grid.nx; ti += kTile) {
+      const int i1 = std::min(ti + kTile, grid.nx), j1 = std::min(tj + kTile, grid.ny);
+      const Vec3 tile_centre = grid.to_lps(Vec3(0.5 * (ti + i1 - 1) * sx, 0.5 * (tj + j1 - 1) * sy, grid.slice_z_mm[static_cast<std::size_t>(k)]));
+      const double tile_half_diag = 0.5 * std::sqrt(std::pow((i1 - ti - 1) * sx + fx, 2) + std::pow((j1 - tj - 1) * sy + fy, 2) + fz * fz);
+      const double tf = shape.distance_bound_mm(tile_centre);
+      if (std::abs(tf) > tile_half_diag * (1.0 + 1e-9)) {
+        const float value = tf < 0.0 ? 1.0f : 0.0f;
+        for (int j = tj; j < j1; ++j)
+          for (int i = ti; i < i1; ++i) out[static_cast<std::size_t>(j) * grid.nx + i] = value;
+        if (tf < 0.0) {
+          const std::size_t cnt = static_cast<std::size_t>(i1 - ti) * static_cast<std::size_t>(j1 - tj);
+          r.inside += cnt;
+          r.occupied += static_cast<double>(cnt);
         }
+        continue;
       }
+      for (int j = tj; j < j1; ++j)
+        for (int i = ti; i < i1; ++i) {
+          const Vec3 c = grid.to_lps(grid.grid_mm(i, j, k));
+          const double f = shape.distance_bound_mm(c);
+          double frac;
+          if (std::abs(f) > half_diag * (1.0 + 1e-9)) {
+            frac = f < 0.0 ? 1.0 : 0.0;
+            if (f < 0.0) ++r.inside;
+          } else {
+            int hits = 0;
+            for (int c3 = 0; c3 < ss[2]; ++c3) {
+              const double dz = ((c3 + 0.5) / ss[2] - 0.5) * fz;
+              for (int c2 = 0; c2 < ss[1]; ++c2) {
+                const double dy = ((c2 + 0.5) / ss[1] - 0.5) * fy;
+                for (int c1 = 0; c1 < ss[0]; ++c1) {
+                  const double dx = ((c1 + 0.5) / ss[0] - 0.5) * fx;
+                  if (shape.inside(c + Vec3(dx, dy, dz))) ++hits;
+                }
+              }
+            }
+            frac = static_cast<double>(hits) / (static_cast<double>(ss[0]) * ss[1] * ss[2]);
+            ++r.partial;
+          }
+          r.occupied += frac;
+          out[static_cast<std::size_t>(j) * grid.nx + i] = static_cast<float>(frac);
+        }
+    }
+  return r;
+}
+
+// Antiderivative of the standard normal CDF: Psi(x) = x Phi(x) + phi(x).
+double normal_cdf_integral(double x) {
+  return x * 0.5 * std::erfc(-x / std::sqrt(2.0)) + std::exp(-0.5 * x * x) / std::sqrt(2.0 * kPi);
+}
+
+// Weights of one axis's imaging kernel K = box(width) * Gaussian(sigma) (unit integral) over sub-
+// cells of size h, m of them per voxel: weight[o] = the integral of K over the sub-cell o - R
+// places from the voxel's first one, for o in [0, 2R + m). Exact (closed form of the integral).
+std::vector<double> subcell_weights(double width_mm, double sigma_mm, double h_mm, int m, int& reach) {
+  reach = static_cast<int>(std::ceil((0.5 * width_mm + 5.0 * sigma_mm) / h_mm)) + 1;
+  // Integral of K from -inf to t: (sigma / width) [Psi((t + w/2) / sigma) - Psi((t - w/2) / sigma)].
+  const auto cumulative = [&](double t) {
+    return sigma_mm / width_mm *
+           (normal_cdf_integral((t + 0.5 * width_mm) / sigma_mm) - normal_cdf_integral((t - 0.5 * width_mm) / sigma_mm));
+  };
+  std::vector<double> w(static_cast<std::size_t>(2 * reach + m));
+  double sum = 0.0;
+  for (int o = -reach; o < reach + m; ++o) {
+    const double t = (o - 0.5 * (m - 1)) * h_mm;  // sub-cell centre relative to the voxel centre
+    w[static_cast<std::size_t>(o + reach)] = cumulative(t + 0.5 * h_mm) - cumulative(t - 0.5 * h_mm);
+    sum += w[static_cast<std::size_t>(o + reach)];
+  }
+  for (double& x : w) x /= sum;  // the tails beyond 5 sigma: ~1e-7
+  return w;
+}
+
+// The voxel values of an imaging with a Gaussian PSF, as fractions: each voxel is the solid's
+// indicator integrated against its footprint's box convolved with the PSF, per axis
+// K_a = box(w_a) * G(sigma), w = (pixel, pixel, slice thickness). The indicator is voxelised on
+// sub-cells of at most sigma / 3 (m_a per voxel along axis a) and every sub-cell weighted by the
+// integral of K over it. (A discrete Gaussian on the voxels instead, as before, is a poor PSF
+// where sigma is below the spacing: at 1 mm slices and sigma 0.5 mm a 3-tap filter of variance
+// 0.21 mm^2 and a staircase profile.) One fine z layer at a time is voxelised and reduced in x
+// and y at once, so memory is m_z times the volume's. Returns m.
+std::array<int, 3> blurred_occupancy(const Shape& shape, const Grid& grid, double thick_mm, double sigma_mm,
+                                     const std::array<int, 3>& ss, std::vector<float>& values, SliceOccupancy& total,
+                                     std::size_t max_voxels) {
+  const Vec3 s(grid.spacing_x_mm, grid.spacing_y_mm, grid.slice_z_mm.size() > 1 ? grid.slice_z_mm[1] - grid.slice_z_mm[0] : thick_mm);
+  const int n[3] = {grid.nx, grid.ny, grid.nz};
+  std::array<int, 3> m{}, fine_ss{}, reach{};
+  Vec3 h;
+  std::vector<double> w[3];
+  const double width[3] = {s.x(), s.y(), thick_mm};
+  for (int a = 0; a < 3; ++a) {
+    m[static_cast<std::size_t>(a)] = std::max(1, static_cast<int>(std::ceil(s[a] / (sigma_mm / 3.0) - 1e-9)));
+    h[a] = s[a] / m[static_cast<std::size_t>(a)];
+    fine_ss[static_cast<std::size_t>(a)] = std::max(1, (ss[static_cast<std::size_t>(a)] + m[static_cast<std::size_t>(a)] - 1) / m[static_cast<std::size_t>(a)]);
+    w[a] = subcell_weights(width[a], sigma_mm, h[a], m[static_cast<std::size_t>(a)], reach[static_cast<std::size_t>(a)]);
+  }
+  const int N[3] = {n[0] * m[0], n[1] * m[1], n[2] * m[2]};
+  const double layered = static_cast<double>(n[0]) * n[1] * N[2];
+  if (layered > static_cast<double>(max_voxels))
+    bad("max_voxels", "exceeded: the PSF's sub-cell layers would hold " + num(layered) + " values (limit " +
+                          std::to_string(max_voxels) + ")");
+  Grid fine = Grid::uniform(N[0], N[1], N[2], h.x(), h.y(), h.z());
+  fine.origin_lps_mm = grid.origin_lps_mm - 0.5 * s + 0.5 * h;
+  // Reduces a line of fine values (stride fs, length N) to n coarse ones (stride cs).
+  const auto reduce = [](const float* in, std::size_t fs, int len_fine, float* out, std::size_t cs, int len, int mm,
+                         const std::vector<double>& wt, int r) {
+    for (int i = 0; i < len; ++i) {
+      double acc = 0.0;
+      for (int o = -r; o < r + mm; ++o) {
+        const int f = std::clamp(i * mm + o, 0, len_fine - 1);
+        acc += wt[static_cast<std::size_t>(o + r)] * in[static_cast<std::size_t>(f) * fs];
+      }
+      out[static_cast<std::size_t>(i) * cs] = static_cast<float>(acc);
+    }
+  };
+  const std::size_t coarse_slice = static_cast<std::size_t>(n[0]) * n[1];
+  std::vector<float> layers(coarse_slice * N[2]);
+  std::vector<SliceOccupancy> per_layer(static_cast<std::size_t>(N[2]));
+  tbb::parallel_for(tbb::blocked_range<int>(0, N[2]), [&](const tbb::blocked_range<int>& range) {
+    std::vector<float> sub(static_cast<std::size_t>(N[0]) * N[1]), half(static_cast<std::size_t>(n[0]) * N[1]);
+    for (int kf = range.begin(); kf < range.end(); ++kf) {
+      per_layer[static_cast<std::size_t>(kf)] = occupancy_slice(shape, fine, kf, h, fine_ss, sub.data());
+      for (int j = 0; j < N[1]; ++j)
+        reduce(sub.data() + static_cast<std::size_t>(j) * N[0], 1, N[0], half.data() + static_cast<std::size_t>(j) * n[0], 1, n[0], m[0], w[0], reach[0]);
+      float* layer = layers.data() + static_cast<std::size_t>(kf) * coarse_slice;
+      for (int i = 0; i < n[0]; ++i)
+        reduce(half.data() + i, static_cast<std::size_t>(n[0]), N[1], layer + i, static_cast<std::size_t>(n[0]), n[1], m[1], w[1], reach[1]);
+    }
   });
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, coarse_slice), [&](const tbb::blocked_range<std::size_t>& range) {
+    for (std::size_t c = range.begin(); c < range.end(); ++c)
+      reduce(layers.data() + c, coarse_slice, N[2], values.data() + c, coarse_slice, n[2], m[2], w[2], reach[2]);
+  });
+  const double cell = h.x() * h.y() * h.z();
+  for (const SliceOccupancy& l : per_layer) {
+    total.inside += l.inside;
+    total.partial += l.partial;
+    total.occupied += l.occupied * cell;
+  }
+  return m;
 }
 
 }  // namespace
@@ -184,82 +313,30 @@ PhantomResult make_phantom(const PhantomParams& params) {
   vol.values.assign(grid.voxel_count(), 0.0f);
 
   // Occupancy fractions first (double per voxel would double the memory; float is ample).
-  // A voxel's footprint is the box of half sizes (sx/2, sy/2, thick/2) around its centre.
-  // The field is 1-Lipschitz with |field| <= distance, so |field(centre)| >= half-diagonal
-  // means the footprint is entirely inside or outside. Tiles of kTile x kTile voxels in one
-  // slice are decided at once the same way, which keeps large grids fast.
-  const double half_diag = 0.5 * std::sqrt(sx * sx + sy * sy + thick * thick);
-  constexpr int kTile = 8;
-  std::vector<std::size_t> inside_count(static_cast<std::size_t>(n[2]), 0), partial_count(static_cast<std::size_t>(n[2]), 0);
-  std::vector<double> occupied(static_cast<std::size_t>(n[2]), 0.0);
-  tbb::parallel_for(tbb::blocked_range<int>(0, n[2]), [&](const tbb::blocked_range<int>& range) {
-    for (int k = range.begin(); k < range.end(); ++k) {
-      std::size_t n_in = 0, n_part = 0;
-      double occ = 0.0;
-      for (int tj = 0; tj < n[1]; tj += kTile)
-        for (int ti = 0; ti < n[0]; ti += kTile) {
-          const int i1 = std::min(ti + kTile, n[0]), j1 = std::min(tj + kTile, n[1]);
-          const Vec3 tile_centre = grid.to_lps(Vec3(0.5 * (ti + i1 - 1) * sx, 0.5 * (tj + j1 - 1) * sy, grid.slice_z_mm[static_cast<std::size_t>(k)]));
-          const double tile_half_diag = 0.5 * std::sqrt(std::pow((i1 - ti) * sx, 2) + std::pow((j1 - tj) * sy, 2) + thick * thick);
-          const double tf = shape.distance_bound_mm(tile_centre);
-          if (std::abs(tf) > tile_half_diag * (1.0 + 1e-9)) {
-            if (tf < 0.0) {
-              for (int j = tj; j < j1; ++j)
-                for (int i = ti; i < i1; ++i) vol.values[grid.index(i, j, k)] = 1.0f;
-              const std::size_t cnt = static_cast<std::size_t>(i1 - ti) * static_cast<std::size_t>(j1 - tj);
-              n_in += cnt;
-              occ += static_cast<double>(cnt);
-            }
-            continue;
-          }
-          for (int j = tj; j < j1; ++j)
-            for (int i = ti; i < i1; ++i) {
-              const Vec3 c = grid.to_lps(grid.grid_mm(i, j, k));
-              const double f = shape.distance_bound_mm(c);
-              double frac;
-              if (std::abs(f) > half_diag * (1.0 + 1e-9)) {
-                frac = f < 0.0 ? 1.0 : 0.0;
-                if (f < 0.0) ++n_in;
-              } else {
-                // Midpoint rule on a ssx x ssy x ssz lattice of the footprint.
-                int hits = 0;
-                for (int c3 = 0; c3 < ssz; ++c3) {
-                  const double dz = ((c3 + 0.5) / ssz - 0.5) * thick;
-                  for (int c2 = 0; c2 < ssy; ++c2) {
-                    const double dy = ((c2 + 0.5) / ssy - 0.5) * sy;
-                    for (int c1 = 0; c1 < ssx; ++c1) {
-                      const double dx = ((c1 + 0.5) / ssx - 0.5) * sx;
-                      if (shape.inside(c + Vec3(dx, dy, dz))) ++hits;
-                    }
-                  }
-                }
-                frac = static_cast<double>(hits) / (static_cast<double>(ssx) * ssy * ssz);
-                ++n_part;
-              }
-              occ += frac;
-              vol.values[grid.index(i, j, k)] = static_cast<float>(frac);
-            }
-        }
-      inside_count[static_cast<std::size_t>(k)] = n_in;
-      partial_count[static_cast<std::size_t>(k)] = n_part;
-      occupied[static_cast<std::size_t>(k)] = occ;
-    }
-  });
-  double occ_total = 0.0;
-  for (int k = 0; k < n[2]; ++k) {
-    rep.voxels_inside += inside_count[static_cast<std::size_t>(k)];
-    rep.voxels_partial += partial_count[static_cast<std::size_t>(k)];
-    occ_total += occupied[static_cast<std::size_t>(k)];
-  }
-  // Each slice integrates over `thick`, but slices are `sz` apart: the occupied volume is
-  // the fraction sum times sx * sy * sz (exact when thick == sz; a slab average otherwise).
-  rep.occupied_volume_mm3 = occ_total * sx * sy * sz;
-  rep.exact_volume_mm3 = shape.exact_volume_mm3();
-
-  // Optional Gaussian PSF, per axis in voxel units of that axis.
+  SliceOccupancy total;
   if (params.psf_sigma_mm > 0.0) {
-    for (int a = 0; a < 3; ++a) blur_axis(vol.values, grid, a, params.psf_sigma_mm / spacing[a]);
+    rep.psf_subcells = blurred_occupancy(shape, grid, thick, params.psf_sigma_mm, {ssx, ssy, ssz}, vol.values, total,
+                                         params.max_voxels);
+    rep.occupied_volume_mm3 = total.occupied;
+  } else {
+    std::vector<SliceOccupancy> per_slice(static_cast<std::size_t>(n[2]));
+    tbb::parallel_for(tbb::blocked_range<int>(0, n[2]), [&](const tbb::blocked_range<int>& range) {
+      for (int k = range.begin(); k < range.end(); ++k)
+        per_slice[static_cast<std::size_t>(k)] =
+            occupancy_slice(shape, grid, k, Vec3(sx, sy, thick), {ssx, ssy, ssz}, vol.values.data() + grid.index(0, 0, k));
+    });
+    for (const SliceOccupancy& l : per_slice) {
+      total.inside += l.inside;
+      total.partial += l.partial;
+      total.occupied += l.occupied;
+    }
+    // Each slice integrates over `thick`, but slices are `sz` apart: the occupied volume is
+    // the fraction sum times sx * sy * sz (exact when thick == sz; a slab average otherwise).
+    rep.occupied_volume_mm3 = total.occupied * sx * sy * sz;
   }
+  rep.voxels_inside = total.inside;
+  rep.voxels_partial = total.partial;
+  rep.exact_volume_mm3 = shape.exact_volume_mm3();
 
   // Fractions -> HU, then seeded noise.
   const double bone = params.bone_hu, tissue = params.tissue_hu;
@@ -322,6 +399,7 @@ nlohmann::json to_json(const PhantomReport& r) {
           {"voxels_partial", r.voxels_partial},
           {"slice_thickness_mm", r.slice_thickness_mm},
           {"subsamples", r.subsamples},
+          {"psf_subcells", r.psf_subcells},
           {"occupied_volume_mm3", r.occupied_volume_mm3},
           {"exact_volume_mm3", r.exact_volume_mm3},
           {"rotation_angle_deg", r.rotation_angle_deg},

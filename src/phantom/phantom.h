@@ -155,7 +155,11 @@ struct PhantomParams {
   /// Slice thickness (mm) over which each slice integrates in z; 0 = slice step. >= 0.
   double slice_thickness_mm = 0.0;
   double noise_hu = 20.0;       ///< std. dev. of additive Gaussian noise (HU), >= 0
-  double psf_sigma_mm = 0.0;    ///< std. dev. of the isotropic Gaussian PSF (mm); 0 = none; >= 0
+  /// Std. dev. of the isotropic Gaussian PSF (mm); 0 = none; >= 0. Applied in the continuous
+  /// domain: each voxel is the solid's indicator integrated against its footprint's box
+  /// convolved with the Gaussian, per axis (the solid voxelised on sub-cells of at most
+  /// sigma / 3), not a discrete Gaussian on the voxels (a 3-tap filter at 1 mm slices).
+  double psf_sigma_mm = 0.0;
   double rotate_deg = 10.0;     ///< rotation angle about a random (seeded) axis, degrees, in [0, 180]
   std::uint64_t seed = 1;       ///< seeds the rotation axis and the noise (std::mt19937_64)
   double bone_hu = 1200.0;      ///< value of fully occupied voxels (HU), != tissue_hu
@@ -183,8 +187,11 @@ PhantomParams realistic_imaging(PhantomParams base = {});
 struct PhantomReport {
   std::array<int, 3> dims_vox{0, 0, 0};
   std::size_t voxels = 0;
-  std::size_t voxels_inside = 0;      ///< fully bone (before PSF / noise)
-  std::size_t voxels_partial = 0;     ///< subsampled (mixed occupancy)
+  std::size_t voxels_inside = 0;      ///< fully bone (before PSF / noise); with a PSF, sub-cells
+  std::size_t voxels_partial = 0;     ///< subsampled (mixed occupancy); with a PSF, sub-cells
+  /// With a PSF, sub-cells per voxel along x, y, z on which the solid is voxelised before the
+  /// imaging kernel (box * Gaussian) integrates it (each at most sigma / 3); {1, 1, 1} without.
+  std::array<int, 3> psf_subcells{1, 1, 1};
   double slice_thickness_mm = 0.0;    ///< effective thickness used
   std::array<int, 3> subsamples{1, 1, 1};  ///< per partial voxel along x, y, z
   /// Sum of occupancy fractions x voxel volume before PSF and noise (mm^3); compare

@@ -473,11 +473,63 @@ TEST(MakePhantom, NoiseAndPsf) {
   const PhantomResult blurred = make_phantom(q);
   q.psf_sigma_mm = 0.0;
   const PhantomResult sharp = make_phantom(q);
-  EXPECT_NEAR(occupied_volume(blurred, q), occupied_volume(sharp, q), 1e-4 * sharp.truth.exact_volume_mm3());
+  // The PSF keeps the sub-cells' total (the kernel's integral is 1 and its periodisation over a
+  // voxel's step is flat); each voxelisation is within its partial-volume error of the truth.
+  EXPECT_NEAR(occupied_volume(blurred, q), blurred.report.occupied_volume_mm3, 1e-6 * sharp.truth.exact_volume_mm3());
+  EXPECT_NEAR(occupied_volume(blurred, q), sharp.truth.exact_volume_mm3(), 5e-4 * sharp.truth.exact_volume_mm3());
+  EXPECT_NEAR(occupied_volume(sharp, q), sharp.truth.exact_volume_mm3(), 5e-4 * sharp.truth.exact_volume_mm3());
   double diff = 0.0;
   for (std::size_t i = 0; i < sharp.volume.values.size(); ++i)
     diff = std::max(diff, std::abs(double(blurred.volume.values[i]) - sharp.volume.values[i]));
   EXPECT_GT(diff, 100.0);
+}
+
+// The PSF is imaged in the continuous domain: across a flat cap (a cylinder's, unrotated, so the
+// cap is a slice plane) the slices' values follow the closed form of a half-space seen through a
+// slice box of 1 mm convolved with a Gaussian of 0.5 mm, C(u) = (s/w) [Psi((u + w/2)/s) -
+// Psi((u - w/2)/s)], Psi(x) = x Phi(x) + phi(x), u the cap's height above the slice's centre. A
+// discrete Gaussian on the 1 mm slices (what the phantom did before, a 3-tap filter) is off by up to
+// 0.019 of the contrast there. The cap lies on a boundary of the sub-cells' sample lattice (slices
+// at half millimetres, sub-cells of 1/6 mm), where the partial-volume midpoint rule is exact, so
+// that the comparison sees the kernel alone.
+TEST(MakePhantom, PsfAcrossSlicesIsTheContinuousKernel) {
+  PhantomParams p;
+  p.shape = ShapeKind::cylinder;
+  p.dims.radius_mm = 8.0;
+  const double cap_mm = 6.5 - 1.0 / 6.0;
+  p.dims.half_length_mm = cap_mm;
+  p.rotate_deg = 0.0;
+  p.noise_hu = 0.0;
+  p.psf_sigma_mm = 0.5;
+  p.spacing_mm = {0.352, 0.352, 1.0};
+  const PhantomResult r = make_phantom(p);
+  const Grid& g = r.volume.grid;
+  const double s = 0.5, w = 1.0;
+  const auto psi = [](double x) { return x * 0.5 * std::erfc(-x / std::sqrt(2.0)) + std::exp(-0.5 * x * x) / std::sqrt(2.0 * M_PI); };
+  const auto closed_form = [&](double u) { return s / w * (psi((u + 0.5 * w) / s) - psi((u - 0.5 * w) / s)); };
+  // The column nearest the axis (8 mm from the rim: the in-plane kernel sees a flat cap).
+  const Eigen::Vector3d axis_grid = g.to_grid(Eigen::Vector3d::Zero());
+  const int i = static_cast<int>(std::lround(axis_grid.x() / g.spacing_x_mm));
+  const int j = static_cast<int>(std::lround(axis_grid.y() / g.spacing_y_mm));
+  double worst = 0.0, worst_discrete = 0.0;
+  int checked = 0;
+  for (int k = 0; k < g.nz; ++k) {
+    const double z = g.to_lps(g.grid_mm(i, j, k)).z();
+    const double u = cap_mm - std::abs(z);  // the nearer cap
+    if (std::abs(u) > 2.0) continue;
+    const double fraction = (r.volume.at(i, j, k) - p.tissue_hu) / (p.bone_hu - p.tissue_hu);
+    worst = std::max(worst, std::abs(fraction - closed_form(u)));
+    // The 3-tap discrete Gaussian on the box-integrated slices, for the premise.
+    const auto box = [&](double uu) { return std::clamp(uu + 0.5, 0.0, 1.0); };
+    const double e1 = std::exp(-2.0), e2 = std::exp(-8.0), norm = 1.0 + 2.0 * e1 + 2.0 * e2;
+    const double discrete = (box(u) + e1 * (box(u - 1.0) + box(u + 1.0)) + e2 * (box(u - 2.0) + box(u + 2.0))) / norm;
+    worst_discrete = std::max(worst_discrete, std::abs(discrete - closed_form(u)));
+    ++checked;
+  }
+  EXPECT_GE(checked, 6);
+  EXPECT_LT(worst, 2e-3);
+  EXPECT_GT(worst_discrete, 0.015);
+  EXPECT_EQ(r.report.psf_subcells, (std::array<int, 3>{3, 3, 6}));
 }
 
 TEST(MakePhantom, FixedDimsCentreTheShapeAndRefuseTooSmallGrids) {
