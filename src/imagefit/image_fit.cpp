@@ -39,6 +39,7 @@ void ImageFitParams::validate() const {
   if (roughness_passes < 0) bad("roughness_passes", roughness_passes, ">= 0");
   if (!(std::isfinite(max_shift_mm) && max_shift_mm > 0)) bad("max_shift_mm", max_shift_mm, "finite and > 0");
   if (!(min_radius_ratio >= 0 && min_radius_ratio < 1)) bad("min_radius_ratio", min_radius_ratio, "in [0, 1)");
+  if (!(relax_passes >= 0 && relax_passes <= 100)) bad("relax_passes", relax_passes, "in [0, 100]");
   if (!(std::isfinite(band_sigmas) && band_sigmas > 0)) bad("band_sigmas", band_sigmas, "finite and > 0");
   if (!(std::isfinite(fine_step_mm) && fine_step_mm >= 0)) bad("fine_step_mm", fine_step_mm, "finite and >= 0");
   if (max_fine_cells == 0) bad("max_fine_cells", 0, "> 0");
@@ -70,6 +71,7 @@ nlohmann::json to_json(const ImageFitReport& r) {
                       {"max_abs_shift_mm", r.max_abs_shift_mm},
                       {"shifts_clamped", r.shifts_clamped},
                       {"vertices_held", r.vertices_held},
+                      {"vertices_relaxed", r.vertices_relaxed},
                       {"volume_change_mm3", r.volume_change_mm3},
                       {"seconds", r.seconds}};
   if (!r.skipped_because.empty()) j["skipped_because"] = r.skipped_because;
@@ -285,7 +287,7 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
     if (!topo.closed() || topo.non_manifold_edges.count != 0) return skip("the mesh is not closed and manifold");
   }
 
-  const std::vector<Vector3d> start = mesh.vertices;
+  std::vector<Vector3d> start = mesh.vertices;  // moved only tangentially (relax_shape)
   const auto& tris = mesh.triangles;
   const std::size_t nv = start.size();
   std::vector<Vector3d> dir;
@@ -495,7 +497,7 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
   // A step must not spoil a triangle: the vertices of a face it would take below
   // min_radius_ratio (and below what the face had) take half their step, repeatedly, and at
   // last none (a vertex held back can spoil a neighbour's face in turn).
-  auto hold_shape = [&](std::vector<Vector3d>& pn, std::vector<double>& dn) {
+  auto hold_shape = [&](std::vector<Vector3d>& pn, std::vector<double>& dn, std::vector<Vector3d>& glide) {
     std::size_t held = 0;
     constexpr int kHalvings = 6;
     for (int round = 0; round <= kHalvings + 2; ++round) {
@@ -513,11 +515,48 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
       for (std::size_t i = 0; i < nv; ++i)
         if (hold[i]) {
           dn[i] = round < kHalvings ? 0.5 * (d[i] + dn[i]) : d[i];
-          pn[i] = round < kHalvings ? Vector3d(start[i] + dn[i] * dir[i]) : pos[i];
+          if (round >= kHalvings) glide[i] = Vector3d::Zero();
+          pn[i] = round < kHalvings ? Vector3d(start[i] + glide[i] + dn[i] * dir[i]) : pos[i];
           ++held;
         }
     }
     return held;
+  };
+  // Before holding a step back, the vertices of the faces it would spoil glide in their tangent
+  // planes toward their 1-ring's centroid (a few Jacobi passes, half a step each): a thin tip the
+  // fit moves out stretches its triangles, and this evens them out while it changes the surface
+  // only to second order. What glides is kept in `glide` (the start moves with it if the step is
+  // taken).
+  auto relax_shape = [&](std::vector<Vector3d>& pn, std::vector<Vector3d>& glide) {
+    std::size_t moved = 0;
+    std::vector<Vector3d> vn;
+    std::vector<double> va;
+    for (int pass = 0; pass < params.relax_passes; ++pass) {
+      std::vector<char> mark(nv, 0);
+      bool any = false;
+      for (const auto& f : tris) {
+        const auto i0 = static_cast<std::size_t>(f[0]), i1 = static_cast<std::size_t>(f[1]), i2 = static_cast<std::size_t>(f[2]);
+        const double after = check::radius_ratio(pn[i0], pn[i1], pn[i2]);
+        if (after >= params.min_radius_ratio || after >= check::radius_ratio(pos[i0], pos[i1], pos[i2])) continue;
+        mark[i0] = mark[i1] = mark[i2] = 1;
+        any = true;
+      }
+      if (!any) break;
+      normals_and_areas(pn, tris, vn, va);
+      std::vector<Vector3d> next = pn;
+      for (std::size_t i = 0; i < nv; ++i) {
+        if (!mark[i] || nbr[i].empty()) continue;
+        Vector3d c = Vector3d::Zero();
+        for (int j : nbr[i]) c += pn[static_cast<std::size_t>(j)];
+        Vector3d t = c / static_cast<double>(nbr[i].size()) - pn[i];
+        t -= t.dot(vn[i]) * vn[i];
+        next[i] = pn[i] + 0.5 * t;
+        glide[i] += 0.5 * t;
+        ++moved;
+      }
+      pn.swap(next);
+    }
+    return moved;
   };
   std::vector<std::size_t> row_start(nb + 1);
   std::vector<int> col;
@@ -656,15 +695,17 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
 
     // Take the step; halve it while the residual grows.
     std::vector<double> dn(nv);
-    std::vector<Vector3d> pn(nv);
+    std::vector<Vector3d> pn(nv), glide(nv);
     double step = 1.0, rms_new = rms;
     bool taken = false;
     for (int tries = 0; tries < 3 && !taken; ++tries, step *= 0.5) {
       for (std::size_t i = 0; i < nv; ++i) {
         dn[i] = std::clamp(d[i] + step * x[i], -params.max_shift_mm, params.max_shift_mm);
         pn[i] = start[i] + dn[i] * dir[i];
+        glide[i] = Vector3d::Zero();
       }
-      rep.vertices_held += hold_shape(pn, dn);
+      rep.vertices_relaxed += relax_shape(pn, glide);
+      rep.vertices_held += hold_shape(pn, dn, glide);
       predict(pn);
       rms_new = residuals(false);
       taken = rms_new < rms;
@@ -672,6 +713,7 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
     if (!taken) break;
     d.swap(dn);
     pos.swap(pn);
+    for (std::size_t i = 0; i < nv; ++i) start[i] += glide[i];
     rms = residuals(true);  // a and b re-fitted at the new surface
     ++rep.iterations;
   }

@@ -88,6 +88,10 @@ struct ImageFitParams {
   /// still below, at last none; in [0, 1). Default 0.3, issue #3's minimum. *Measured* (realistic vertebra, seed 6): without it
   /// the fit left a face of 0.17 on a thin plate (0.38 before the stage).
   double min_radius_ratio = 0.3;
+  /// Before a step is held back, the vertices of the faces it would take below
+  /// min_radius_ratio glide in their tangent planes toward their 1-ring's centroid, half a step
+  /// per pass, for at most this many passes (0 = never), >= 0. Default 5.
+  int relax_passes = 5;
   /// Voxels within this many σ of a vertex enter the fit, > 0. Default 3.
   double band_sigmas = 3.0;
   /// Step of the fine grid the solid is voxelised on (mm): 0 (default) = σ/3; else > 0.
@@ -128,6 +132,7 @@ struct ImageFitReport {
   double max_abs_shift_mm = 0;
   std::size_t shifts_clamped = 0;     ///< vertices at max_shift_mm
   std::size_t vertices_held = 0;      ///< vertex moves held back by min_radius_ratio (summed over the steps)
+  std::size_t vertices_relaxed = 0;   ///< tangential glides of relax_passes (summed over the passes and steps)
   double volume_change_mm3 = 0;       ///< enclosed volume after − before
   double seconds = 0;
 };

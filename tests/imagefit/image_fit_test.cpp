@@ -90,6 +90,7 @@ ImageFitParams params_for(const Imaged& im) {
 TEST(ImageFit, DefaultsAndValidation) {
   ImageFitParams p;
   EXPECT_EQ(p.sigma_mm, 0.0);
+  EXPECT_EQ(p.relax_passes, 5);
   EXPECT_NO_THROW(p.validate());
   const auto bad = [](void (*set)(ImageFitParams&)) {
     ImageFitParams q;
@@ -106,6 +107,7 @@ TEST(ImageFit, DefaultsAndValidation) {
   test::expect_invalid_field(bad([](ImageFitParams& q) { q.band_sigmas = 0; }), "band_sigmas");
   test::expect_invalid_field(bad([](ImageFitParams& q) { q.fine_step_mm = -1; }), "fine_step_mm");
   test::expect_invalid_field(bad([](ImageFitParams& q) { q.min_radius_ratio = 1; }), "min_radius_ratio");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.relax_passes = -1; }), "relax_passes");
   test::expect_invalid_field(bad([](ImageFitParams& q) { q.irregular_weight = 0; }), "irregular_weight");
   test::expect_invalid_field(bad([](ImageFitParams& q) { q.regular_edge_tolerance = 0; }), "regular_edge_tolerance");
   test::expect_invalid_field(bad([](ImageFitParams& q) { q.roughness_passes = -1; }), "roughness_passes");
@@ -168,10 +170,44 @@ TEST(ImageFit, NoFaceIsSpoiledBelowTheRadiusRatioBound) {
       if (after < std::min(0.3, before) - 1e-12) ++spoiled[guard];
     }
     if (guard) {
-      EXPECT_GT(fit.report.vertices_held, 0u);
+      EXPECT_GT(fit.report.vertices_held + fit.report.vertices_relaxed, 0u);
     }
   }
   EXPECT_GT(spoiled[0], 0u) << "the premise: the unguarded fit spoils faces";
+  EXPECT_EQ(spoiled[1], 0u);
+}
+
+// The glide: where the fit moves a thin rod's tip out, the tip's triangles stretch; held back
+// (the shape guard), the tip stays short, while gliding in their tangent planes the vertices even
+// them out and the tip comes out. Measured: deepest vertex −0.205 mm with 113 vertex moves held,
+// −0.085 mm with none held (13 glides); no face spoiled either way.
+TEST(ImageFit, ThinTipsGlideInsteadOfBeingHeldBack) {
+  const Imaged im = image(phantom::Shape::capsule(0.75, 5.0), 0.0, 1);
+  ImageFitParams p = params_for(im);
+  p.tissue_level = 40;
+  p.bone_level = 1200;
+  p.min_radius_ratio = 0.3;  // on the MC mesh's faces above it
+  double deepest[2] = {0, 0};
+  std::size_t held[2] = {0, 0}, spoiled[2] = {0, 0};
+  for (int glide = 0; glide < 2; ++glide) {
+    p.relax_passes = glide ? 5 : 0;
+    const ImageFitResult fit = fit_to_image(im.mesh, im.ph.volume, p);
+    ASSERT_TRUE(fit.report.run);
+    for (const auto& v : fit.mesh.vertices)
+      deepest[glide] = std::min(deepest[glide], im.ph.truth.signed_distance_mm(im.ph.volume.grid.to_lps(v)));
+    for (const auto& f : im.mesh.triangles) {
+      const auto at = [&](const TriangleMesh& m, int k) { return m.vertices[static_cast<std::size_t>(f[static_cast<std::size_t>(k)])]; };
+      if (check::radius_ratio(at(fit.mesh, 0), at(fit.mesh, 1), at(fit.mesh, 2)) <
+          std::min(0.3, check::radius_ratio(at(im.mesh, 0), at(im.mesh, 1), at(im.mesh, 2))) - 1e-12)
+        ++spoiled[glide];
+    }
+    held[glide] = fit.report.vertices_held;
+    EXPECT_EQ(fit.report.vertices_relaxed > 0, glide == 1);
+  }
+  EXPECT_GT(held[0], 50u) << "the premise: the guard holds the tip back";
+  EXPECT_LT(held[1], held[0] / 4);
+  EXPECT_GT(deepest[1], deepest[0] + 0.08) << "held " << deepest[0] << ", gliding " << deepest[1];
+  EXPECT_EQ(spoiled[0], 0u);
   EXPECT_EQ(spoiled[1], 0u);
 }
 
