@@ -537,7 +537,7 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
       for (const auto& f : tris) {
         const auto i0 = static_cast<std::size_t>(f[0]), i1 = static_cast<std::size_t>(f[1]), i2 = static_cast<std::size_t>(f[2]);
         const double after = check::radius_ratio(pn[i0], pn[i1], pn[i2]);
-        if (after >= params.min_radius_ratio || after >= check::radius_ratio(pos[i0], pos[i1], pos[i2])) continue;
+        if (after >= params.min_radius_ratio) continue;
         mark[i0] = mark[i1] = mark[i2] = 1;
         any = true;
       }
