@@ -38,6 +38,7 @@ repair::RepairParams ReconstructParams::default_repair_params() {
   p.profile = check::Profile::kFem;
   p.min_radius_ratio = 0.1;
   p.min_angle_deg = 5.0;
+  p.shape_radius_ratio = 0.3;
   return p;
 }
 

@@ -81,7 +81,11 @@ struct ReconstructParams {
   bool repair_defects = true;
   /// Parameters of stage H2. Defaults of the pipeline: the fem profile (near self-intersections
   /// too, so that the mesh can go to TetGen), min_radius_ratio = 0.1 and min_angle_deg = 5, the
-  /// fem gate's shape bounds.
+  /// fem gate's shape bounds, and shape_radius_ratio = 0.3 (issue #3's minimum): faces below it
+  /// get the fixes that keep the topology, never a removal. *Measured*: with min_radius_ratio =
+  /// 0.3 instead (such faces cut out where nothing else fixes them) LIDC2 kept 947 of its 953
+  /// handles (951 with the shape pass); on the realistic phantoms the fit's output had faces of
+  /// ρ 0.13–0.28 (sphere seed 2, vertebra seed 5), 0.33–0.57 after the pass.
   repair::RepairParams repair = default_repair_params();
   bool run_check = true;          ///< stage I: check::check_mesh() on the final mesh (default true)
   check::CheckParams check;       ///< stage I parameters

@@ -42,6 +42,7 @@ void RepairParams::validate() const {
   if (neighbourhood_rings < 0 || neighbourhood_rings > 10) bad("neighbourhood_rings", neighbourhood_rings, "in [0, 10]");
   if (!(min_radius_ratio >= 0 && min_radius_ratio <= 0.5)) bad("min_radius_ratio", min_radius_ratio, "in [0, 0.5]");
   if (!(min_angle_deg >= 0 && min_angle_deg <= 30)) bad("min_angle_deg", min_angle_deg, "in [0, 30]");
+  if (!(shape_radius_ratio >= 0 && shape_radius_ratio <= 0.5)) bad("shape_radius_ratio", shape_radius_ratio, "in [0, 0.5]");
   if (fairing_iterations < 0 || fairing_iterations > 1000) bad("fairing_iterations", fairing_iterations, "in [0, 1000]");
   check.validate();
 }
@@ -176,6 +177,10 @@ class Repairer {
       }
       if (in_si && !has_self_intersections(rep)) in_si = false;
       if (g.passed) {
+        if (p_.shape_radius_ratio > 0 && shape_rounds_ < kShapeRounds) {
+          ++shape_rounds_;
+          if (improve_shapes()) continue;
+        }
         passed_ = true;
         return;
       }
@@ -240,6 +245,8 @@ class Repairer {
 
   check::GateParams gate_;
   check::CheckParams cp_;
+  static constexpr int kShapeRounds = 6;  // rounds of improve_shapes() at most
+  int shape_rounds_ = 0;
   double degenerate_rho_ = 1e-3;  // ρ below which the repair treats a face as degenerate (>= 1e-3)
 
  private:
@@ -470,6 +477,24 @@ class Repairer {
   // each test sees the mesh that its fix changes.
   bool fix_degenerate(const CheckReport& rep) {
     if (rep.degenerate_faces.count == 0) return false;
+    return fix_bad_faces(all_faces(rep.degenerate_faces), true);
+  }
+
+  // The shape pass (RepairParams::shape_radius_ratio): the faces below it get the fixes of
+  // fix_bad_faces() that keep the topology, never a removal.
+  bool improve_shapes() {
+    std::vector<int> faces;
+    for (std::size_t f = 0; f < m_.triangles.size(); ++f) {
+      const auto& t = m_.triangles[f];
+      if (check::radius_ratio(m_.vertices[t[0]], m_.vertices[t[1]], m_.vertices[t[2]]) < p_.shape_radius_ratio)
+        faces.push_back(static_cast<int>(f));
+    }
+    return !faces.empty() && fix_bad_faces(faces, false);
+  }
+
+  // may_remove: where no flip, collapse, move or split applies, the face goes (with its vertices'
+  // stars, refilled next round); else it is left.
+  bool fix_bad_faces(const std::vector<int>& faces, bool may_remove) {
     const VertexFaces vf(m_);
     std::vector<int> map(m_.vertices.size());
     std::iota(map.begin(), map.end(), 0);
@@ -477,7 +502,7 @@ class Repairer {
     const double median_edge = median_edge_length();
     std::size_t collapsed = 0, flipped = 0, relocated = 0, split = 0;
     std::size_t removed_now = 0;  // faces marked for removal in this round
-    for (int f : all_faces(rep.degenerate_faces)) {
+    for (int f : faces) {
       const auto t = m_.triangles[f];
       if (locked[t[0]] || locked[t[1]] || locked[t[2]] || dead[f]) continue;
       double len[3];
@@ -500,11 +525,11 @@ class Repairer {
         continue;
       }
       bool deferred = false;
-      if (!needle && split_cap(f, l, vf, locked, map, dead, &deferred)) {
+      if (may_remove && !needle && split_cap(f, l, vf, locked, map, dead, &deferred)) {
         ++split;
         continue;
       }
-      if (deferred) continue;
+      if (deferred || !may_remove) continue;
       // When none of the fixes above applies, the face goes with every face around its three
       // vertices, and the hole is refilled next round (as a tube where the faces removed
       // wrapped round a handle: prepare_removal()). Once such removals have taken 2 % of the
@@ -1511,7 +1536,11 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
   out.check = check::check_mesh(mesh, cp);
   r.input_gate = check::apply_gate(out.check, full_gate);
   const bool structurally_ok = check::apply_gate(out.check, rep->gate_).passed;
-  if (structurally_ok) {
+  const bool shapes_to_improve =  // (indices are valid on a mesh that passes)
+      structurally_ok && params.shape_radius_ratio > 0 && std::any_of(mesh.triangles.begin(), mesh.triangles.end(), [&](const auto& t) {
+        return check::radius_ratio(mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]]) < params.shape_radius_ratio;
+      });
+  if (structurally_ok && !shapes_to_improve) {
     r.input_passed_gate = true;
     out.mesh = mesh;
   } else {

@@ -67,6 +67,11 @@ struct RepairParams {
   double min_radius_ratio = 0.0;
   /// Likewise for faces whose smallest angle is below this (degrees), [0, 30]; 0 (default): off.
   double min_angle_deg = 0.0;
+  /// Once the mesh passes, faces whose radius ratio is below this get the local fixes that keep
+  /// the topology — cap flip, collapse of a short side (link condition), vertex move along the
+  /// surface — a few rounds, each undone where it makes an intersection; they are never cut out
+  /// (unlike the faces below min_radius_ratio). [0, 0.5]; 0 (default): off.
+  double shape_radius_ratio = 0.0;
   /// The profile whose structural rules the repair aims at (its shape thresholds — radius
   /// ratio, minimum angle — are reported but not repaired). Default print.
   check::Profile profile = check::Profile::kPrint;

@@ -75,6 +75,7 @@ TEST(Repair, ParamsDefaultsAndValidation) {
   EXPECT_EQ(p.neighbourhood_rings, 1);
   EXPECT_TRUE(p.resolve_near_self_intersections);
   EXPECT_EQ(p.fairing_iterations, 100);
+  EXPECT_EQ(p.shape_radius_ratio, 0.0);
   EXPECT_EQ(p.profile, check::Profile::kPrint);
   EXPECT_NO_THROW(p.validate());
   auto bad = [](auto mutate) {
@@ -88,6 +89,7 @@ TEST(Repair, ParamsDefaultsAndValidation) {
   EXPECT_THROW(bad([](RepairParams& r) { r.min_component_fraction = 1.0; }).validate(), InvalidParameter);
   EXPECT_THROW(bad([](RepairParams& r) { r.max_self_intersection_rounds = 21; }).validate(), InvalidParameter);
   EXPECT_THROW(bad([](RepairParams& r) { r.neighbourhood_rings = -1; }).validate(), InvalidParameter);
+  EXPECT_THROW(bad([](RepairParams& r) { r.shape_radius_ratio = 0.6; }).validate(), InvalidParameter);
   EXPECT_THROW(bad([](RepairParams& r) { r.check.degenerate_radius_ratio = 2; }).validate(), InvalidParameter);
   try {
     bad([](RepairParams& r) { r.merge_tolerance_mm = -1; }).validate();
@@ -376,6 +378,42 @@ TEST(Repair, DegenerateCapsAreFlipped) {
   // A flip moves no vertex: the volume changes only by the thin wedge between the two planes.
   EXPECT_NEAR(check::signed_volume_mm3(r.mesh), volume_before, 1e-3);
   EXPECT_FALSE(repair_mesh(r.mesh).report.changed);
+}
+
+// The shape pass: on a mesh that passes every rule, faces below shape_radius_ratio (here slivers of
+// ρ 0.1–0.3 made by sliding vertices of an icosphere toward a neighbour) get the fixes that keep
+// the topology, never a removal; without it the mesh passes and comes back unchanged.
+TEST(Repair, ShapePassLiftsSliversWithoutRemovals) {
+  TriangleMesh m = test::icosphere(10.0, 4);
+  const auto rho_min = [](const TriangleMesh& x) {
+    double r = 1;
+    for (const auto& t : x.triangles) r = std::min(r, check::radius_ratio(x.vertices[t[0]], x.vertices[t[1]], x.vertices[t[2]]));
+    return r;
+  };
+  const double fair = rho_min(m);
+  std::vector<int> neighbour(m.vertices.size(), -1);
+  for (const auto& t : m.triangles)
+    for (int k = 0; k < 3; ++k) neighbour[t[k]] = t[(k + 1) % 3];
+  for (std::size_t v = 0; v < m.vertices.size(); v += 37) {  // far apart
+    const Eigen::Vector3d target = m.vertices[neighbour[v]];
+    m.vertices[v] = (m.vertices[v] + 0.85 * (target - m.vertices[v])).normalized() * 10.0;
+  }
+  const double spoiled = rho_min(m);
+  ASSERT_LT(spoiled, 0.3);
+  ASSERT_GT(spoiled, 0.1);
+  RepairParams p;
+  EXPECT_FALSE(repair_mesh(m, p).report.changed) << "the premise: the mesh passes";
+  p.shape_radius_ratio = 0.3;
+  const RepairResult r = repair_mesh(m, p);
+  EXPECT_TRUE(r.report.changed);
+  EXPECT_TRUE(r.report.output_gate.passed) << describe(r.report);
+  EXPECT_EQ(r.report.degenerate_faces_removed, 0u);
+  EXPECT_EQ(r.report.holes_filled, 0u);
+  EXPECT_GE(rho_min(r.mesh), 0.3) << "fair " << fair << ", spoiled " << spoiled;
+  const check::CheckReport c = check::check_mesh(r.mesh);
+  EXPECT_EQ(c.topology.components.count, 1u);
+  EXPECT_EQ(c.topology.euler_characteristic, 2);
+  EXPECT_NEAR(check::signed_volume_mm3(r.mesh), check::signed_volume_mm3(m), 0.01 * check::signed_volume_mm3(m));
 }
 
 TEST(Repair, NeedleOnAThinHandleKeepsTheGenus) {
