@@ -522,10 +522,10 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
     }
     return held;
   };
-  // Before holding a step back, the vertices of the faces it would spoil glide in their tangent
-  // planes toward their 1-ring's centroid (a few Jacobi passes, half a step each): a thin tip the
-  // fit moves out stretches its triangles, and this evens them out while it changes the surface
-  // only to second order. What glides is kept in `glide` (the start moves with it if the step is
+  // Before holding a step back, the vertices of the faces it leaves below min_radius_ratio (spoiled
+  // by it, or below before) glide in their tangent planes toward their 1-ring's centroid (a few
+  // Jacobi passes, half a step each): a thin tip the fit moves out stretches its triangles, and
+  // this evens them out while it changes the surface only to second order. What glides is kept in `glide` (the start moves with it if the step is
   // taken).
   auto relax_shape = [&](std::vector<Vector3d>& pn, std::vector<Vector3d>& glide) {
     std::size_t moved = 0;

@@ -88,9 +88,11 @@ struct ImageFitParams {
   /// still below, at last none; in [0, 1). Default 0.3, issue #3's minimum. *Measured* (realistic vertebra, seed 6): without it
   /// the fit left a face of 0.17 on a thin plate (0.38 before the stage).
   double min_radius_ratio = 0.3;
-  /// Before a step is held back, the vertices of the faces it would take below
-  /// min_radius_ratio glide in their tangent planes toward their 1-ring's centroid, half a step
-  /// per pass, for at most this many passes (0 = never), >= 0. Default 5.
+  /// Before a step is held back, the vertices of the faces it leaves below min_radius_ratio
+  /// glide in their tangent planes toward their 1-ring's centroid, half a step per pass, for at
+  /// most this many passes (0 = never), in [0, 100]. Default 5. *Measured* (realistic vertebra,
+  /// seed 4): without it the guard held a transverse process's tip 0.39 mm short (0.21 mm with
+  /// it); 20 passes instead of 5 changed no seed for the better.
   int relax_passes = 5;
   /// Voxels within this many σ of a vertex enter the fit, > 0. Default 3.
   double band_sigmas = 3.0;

@@ -205,8 +205,9 @@ TEST(BlurredPhantom, PsfCompensationRecoversTheVolume) {
 // measured from the grey values: with stage H0 (the fit to the grey values through the imaging
 // model) it must meet issue #3's realistic targets; without it, it must miss them where the
 // blur shrinks thin bone (else this test would not test the stage). *Measured*: mean / RMS /
-// max 0.021 / 0.028 / 0.193 mm, 4.02°, volume +0.06 %, area +0.20 %; without H0 0.034 / 0.046 /
-// 0.351 mm, 4.87°.
+// max 0.018 / 0.025 / 0.194 mm, 4.01°, volume +0.06 %, area +0.11 %; without H0 0.032 / 0.044 /
+// 0.368 mm, 4.88° (the phantom's PSF in the continuous domain; seeds 2, 4 and 6 miss the max
+// by 0.01–0.04 mm at the processes' tips, see README).
 TEST(BlurredPhantom, ImageFitMeetsTheRealisticTargetsOnTheVertebra) {
   phantom::PhantomParams pp = phantom::realistic_imaging();
   pp.shape = phantom::ShapeKind::vertebra;
