@@ -494,6 +494,20 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
       y[i] += lambda * t + mu * x[i];
     }
   };
+  // Calls on_face(i0, i1, i2) for every face that `pn` leaves below min_radius_ratio — with
+  // spare_unspoiled, not those at least as good as at `pos` — and returns whether one of the calls
+  // returned true.
+  auto faces_below_bound = [&](const std::vector<Vector3d>& pn, bool spare_unspoiled, const auto& on_face) {
+    bool any = false;
+    for (const auto& f : tris) {
+      const auto i0 = static_cast<std::size_t>(f[0]), i1 = static_cast<std::size_t>(f[1]), i2 = static_cast<std::size_t>(f[2]);
+      const double after = check::radius_ratio(pn[i0], pn[i1], pn[i2]);
+      if (after >= params.min_radius_ratio) continue;
+      if (spare_unspoiled && after >= check::radius_ratio(pos[i0], pos[i1], pos[i2])) continue;
+      if (on_face(i0, i1, i2)) any = true;
+    }
+    return any;
+  };
   // A step must not spoil a triangle: the vertices of a face it would take below
   // min_radius_ratio (and below what the face had) take half their step, repeatedly, and at
   // last none (a vertex held back can spoil a neighbour's face in turn).
@@ -502,15 +516,12 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
     constexpr int kHalvings = 6;
     for (int round = 0; round <= kHalvings + 2; ++round) {
       std::vector<char> hold(nv, 0);
-      bool any = false;
-      for (const auto& f : tris) {
-        const auto i0 = static_cast<std::size_t>(f[0]), i1 = static_cast<std::size_t>(f[1]), i2 = static_cast<std::size_t>(f[2]);
-        const double after = check::radius_ratio(pn[i0], pn[i1], pn[i2]);
-        if (after >= params.min_radius_ratio) continue;
-        if (after >= check::radius_ratio(pos[i0], pos[i1], pos[i2])) continue;
+      const bool any = faces_below_bound(pn, true, [&](std::size_t i0, std::size_t i1, std::size_t i2) {
+        bool moved = false;
         for (std::size_t v : {i0, i1, i2})
-          if (pn[v] != pos[v]) hold[v] = 1, any = true;
-      }
+          if (pn[v] != pos[v]) hold[v] = 1, moved = true;
+        return moved;
+      });
       if (!any) break;
       for (std::size_t i = 0; i < nv; ++i)
         if (hold[i]) {
@@ -522,26 +533,22 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
     }
     return held;
   };
-  // Before holding a step back, the vertices of the faces it leaves below min_radius_ratio (spoiled
-  // by it, or below before) glide in their tangent planes toward their 1-ring's centroid (a few
-  // Jacobi passes, half a step each): a thin tip the fit moves out stretches its triangles, and
-  // this evens them out while it changes the surface only to second order. What glides is kept in `glide` (the start moves with it if the step is
-  // taken).
+  // Before holding a step back, the vertices of the faces it leaves below min_radius_ratio
+  // (spoiled by it, or below before) glide in their tangent planes toward their 1-ring's centroid
+  // (a few Jacobi passes, half a step each): a thin tip the fit moves out stretches its
+  // triangles, and this evens them out while it changes the surface only to second order. What
+  // glides is kept in `glide` (the start moves with it if the step is taken).
   auto relax_shape = [&](std::vector<Vector3d>& pn, std::vector<Vector3d>& glide) {
     std::size_t moved = 0;
     std::vector<Vector3d> vn;
     std::vector<double> va;
     for (int pass = 0; pass < params.relax_passes; ++pass) {
       std::vector<char> mark(nv, 0);
-      bool any = false;
-      for (const auto& f : tris) {
-        const auto i0 = static_cast<std::size_t>(f[0]), i1 = static_cast<std::size_t>(f[1]), i2 = static_cast<std::size_t>(f[2]);
-        const double after = check::radius_ratio(pn[i0], pn[i1], pn[i2]);
-        if (after >= params.min_radius_ratio) continue;
-        mark[i0] = mark[i1] = mark[i2] = 1;
-        any = true;
-      }
-      if (!any) break;
+      if (!faces_below_bound(pn, false, [&](std::size_t i0, std::size_t i1, std::size_t i2) {
+            mark[i0] = mark[i1] = mark[i2] = 1;
+            return true;
+          }))
+        break;
       normals_and_areas(pn, tris, vn, va);
       std::vector<Vector3d> next = pn;
       for (std::size_t i = 0; i < nv; ++i) {
