@@ -128,10 +128,15 @@ std::vector<double> subcell_weights(double width_mm, double sigma_mm, double h_m
   return w;
 }
 
+// Sub-cells per voxel and axis at most: a PSF far below the spacing needs no finer sub-cells than
+// the partial volume's own subsamples (each sub-cell's weight is the kernel's exact integral over
+// it), and a fine slice stays at most 64 slices' size.
+constexpr int kMaxSubcells = 8;
+
 // The voxel values of an imaging with a Gaussian PSF, as fractions: each voxel is the solid's
 // indicator integrated against its footprint's box convolved with the PSF, per axis
 // K_a = box(w_a) * G(sigma), w = (pixel, pixel, slice thickness). The indicator is voxelised on
-// sub-cells of at most sigma / 3 (m_a per voxel along axis a) and every sub-cell weighted by the
+// sub-cells of at most sigma / 3 (m_a per voxel along axis a, at most kMaxSubcells) and every sub-cell weighted by the
 // integral of K over it. (A discrete Gaussian on the voxels instead, as before, is a poor PSF
 // where sigma is below the spacing: at 1 mm slices and sigma 0.5 mm a 3-tap filter of variance
 // 0.21 mm^2 and a staircase profile.) One fine z layer at a time is voxelised and reduced in x
@@ -146,7 +151,7 @@ std::array<int, 3> blurred_occupancy(const Shape& shape, const Grid& grid, doubl
   std::vector<double> w[3];
   const double width[3] = {s.x(), s.y(), thick_mm};
   for (int a = 0; a < 3; ++a) {
-    m[static_cast<std::size_t>(a)] = std::max(1, static_cast<int>(std::ceil(s[a] / (sigma_mm / 3.0) - 1e-9)));
+    m[static_cast<std::size_t>(a)] = std::clamp(static_cast<int>(std::ceil(s[a] / (sigma_mm / 3.0) - 1e-9)), 1, kMaxSubcells);
     h[a] = s[a] / m[static_cast<std::size_t>(a)];
     fine_ss[static_cast<std::size_t>(a)] = std::max(1, (ss[static_cast<std::size_t>(a)] + m[static_cast<std::size_t>(a)] - 1) / m[static_cast<std::size_t>(a)]);
     w[a] = subcell_weights(width[a], sigma_mm, h[a], m[static_cast<std::size_t>(a)], reach[static_cast<std::size_t>(a)]);

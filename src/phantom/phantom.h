@@ -190,7 +190,8 @@ struct PhantomReport {
   std::size_t voxels_inside = 0;      ///< fully bone (before PSF / noise); with a PSF, sub-cells
   std::size_t voxels_partial = 0;     ///< subsampled (mixed occupancy); with a PSF, sub-cells
   /// With a PSF, sub-cells per voxel along x, y, z on which the solid is voxelised before the
-  /// imaging kernel (box * Gaussian) integrates it (each at most sigma / 3); {1, 1, 1} without.
+  /// imaging kernel (box * Gaussian) integrates it (each at most sigma / 3, at most 8 per axis);
+  /// {1, 1, 1} without.
   std::array<int, 3> psf_subcells{1, 1, 1};
   double slice_thickness_mm = 0.0;    ///< effective thickness used
   std::array<int, 3> subsamples{1, 1, 1};  ///< per partial voxel along x, y, z

@@ -70,7 +70,8 @@ struct RepairParams {
   /// Once the mesh passes, faces whose radius ratio is below this get the local fixes that keep
   /// the topology — cap flip, collapse of a short side (link condition), vertex move along the
   /// surface — a few rounds, each undone where it makes an intersection; they are never cut out
-  /// (unlike the faces below min_radius_ratio). [0, 0.5]; 0 (default): off.
+  /// (unlike the faces below min_radius_ratio); counted with the degenerate faces' flips,
+  /// collapses and moves. [0, 0.5]; 0 (default): off.
   double shape_radius_ratio = 0.0;
   /// The profile whose structural rules the repair aims at (its shape thresholds — radius
   /// ratio, minimum angle — are reported but not repaired). Default print.
@@ -84,7 +85,8 @@ struct RepairParams {
 
 /// What repair_mesh() changed, one counter per operation.
 struct RepairReport {
-  bool input_passed_gate = false;          ///< the input already passed: returned unchanged
+  /// The input already passed (and had no face below shape_radius_ratio): returned unchanged
+  bool input_passed_gate = false;
   bool changed = false;                    ///< the output differs from the input
   std::size_t rounds = 0;                  ///< check-and-fix rounds run
   std::size_t invalid_faces_removed = 0;   ///< out-of-range or repeated indices, or a non-finite vertex
