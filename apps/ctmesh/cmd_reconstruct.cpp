@@ -85,6 +85,7 @@ void run_reconstruct(const ReconstructOptions& o) {
                   rep.bilateral.mean_displacement_mm, rep.bilateral.max_displacement_mm, rep.seconds_bilateral);
     h << line;
   }
+  if (!rep.psf_hint.empty()) h << "  hint        " << rep.psf_hint << "\n";
   if (rep.psf_estimated) {
     const auto& e = rep.psf_estimate;
     if (e.ok)

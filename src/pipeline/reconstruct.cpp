@@ -11,6 +11,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <string>
 
 namespace ctmesh::pipeline {
@@ -52,6 +53,7 @@ nlohmann::json to_json(const ReconstructReport& r) {
   j["bilateral_sigma_s_mm"] = r.sigma_s_mm;
   j["blur"] = pointcloud::to_json(r.blur);
   j["psf_estimate"] = r.psf_estimated ? pointcloud::to_json(r.psf_estimate) : nlohmann::json(nullptr);
+  j["psf_hint"] = r.psf_hint.empty() ? nlohmann::json(nullptr) : nlohmann::json(r.psf_hint);
   j["carrier"] = mc::to_json(r.carrier);
   j["carrier_genus"] = r.carrier_genus;
   j["genus"] = r.genus;
@@ -194,6 +196,22 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
 
   // F2: compensation of the slice profile and of the scanner's PSF (when given or estimated).
   pointcloud::BlurParams blur = pointcloud::blur_params_for_grid(params.blur, g, params.slice_profile);
+  if (!params.estimate_psf && !(params.blur.psf_sigma_mm > 0)) {
+    // No PSF given: a probe of the edges' blur, for the hint only (nothing is compensated). Only
+    // a blur wider than the pixel is worth a hint (TotalSegmentator's edges measure σ 0.49 mm, half
+    // its pixel, where `auto` moves the volume off MC's by +0.70 % and costs two handles).
+    const pointcloud::PsfEstimate probe = pointcloud::estimate_psf(volume, filtered, params.psf_estimate);
+    const double pixel = 0.5 * (g.spacing_x_mm + g.spacing_y_mm);
+    if (probe.ok && probe.sigma_mm >= pixel) {
+      char text[320];
+      std::snprintf(text, sizeof text,
+                    "the edges are blurred (sigma %.2f mm in-plane, %.1f pixels, measured): a threshold shrinks thin and "
+                    "curved bone under it; --psf-sigma-mm auto (or the scanner's sigma) compensates it and fits the surface "
+                    "to the grey values",
+                    probe.sigma_mm, probe.sigma_mm / pixel);
+      rep.psf_hint = text;
+    }
+  }
   if (params.estimate_psf) {
     rep.psf_estimate = pointcloud::estimate_psf(volume, filtered, params.psf_estimate);
     rep.psf_estimated = true;

@@ -106,6 +106,13 @@ struct ReconstructReport {
   pointcloud::BlurReport blur;            ///< stage F2 (run = false when off)
   bool psf_estimated = false;             ///< estimate_psf was asked for
   pointcloud::PsfEstimate psf_estimate;   ///< what it measured
+  /// Where no PSF was given (neither blur.psf_sigma_mm nor estimate_psf) and the grey values'
+  /// edges are blurred over more than a pixel (pointcloud::estimate_psf() run as a probe, a few
+  /// ms, resolves a σ of at least one pixel), one sentence on it and what compensates it; else
+  /// empty.
+  /// *Measured*: on the realistic phantoms (σ 0.5 mm) a threshold alone takes 1.1 % of the
+  /// vertebra's volume and 2.7 % of its area; the 20 HU phantoms (no PSF) give no hint.
+  std::string psf_hint;
   mc::McReport carrier;
   /// Genus summed over the carrier's shells: what the output's genus should be (§9); −1 when a
   /// carrier shell has none (not closed, manifold and oriented).

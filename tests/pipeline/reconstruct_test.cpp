@@ -51,6 +51,7 @@ TEST(Reconstruct, SpherePhantomGivesAClosedAccurateMesh) {
   p.segment.selection = segment::Selection::largest;
   const ReconstructResult r = run_reconstruction(ph.volume, p);
   ASSERT_TRUE(r.report.check_run);
+  EXPECT_TRUE(r.report.psf_hint.empty()) << r.report.psf_hint;  // 20 HU, no PSF: the probe finds no blur
   EXPECT_TRUE(r.report.check.closed());
   EXPECT_TRUE(r.report.check.manifold());
   EXPECT_TRUE(r.report.check.oriented());
@@ -174,6 +175,11 @@ TEST(BlurredPhantom, PsfCompensationRecoversTheVolume) {
     p.estimate_psf = mode == 2;
     const ReconstructResult r = run_reconstruction(ph.volume, p);
     EXPECT_EQ(r.report.blur.run, mode > 0);
+    // Without a PSF the report says that the edges are blurred and what compensates it.
+    EXPECT_EQ(r.report.psf_hint.empty(), mode > 0) << r.report.psf_hint;
+    if (mode == 0) {
+      EXPECT_NE(r.report.psf_hint.find("--psf-sigma-mm auto"), std::string::npos);
+    }
     double sum = 0;
     for (const auto& v : r.mesh.vertices) sum += ph.truth.signed_distance_mm(v);
     mean_signed[mode] = sum / static_cast<double>(r.mesh.vertices.size());
