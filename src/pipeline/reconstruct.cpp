@@ -196,22 +196,7 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
 
   // F2: compensation of the slice profile and of the scanner's PSF (when given or estimated).
   pointcloud::BlurParams blur = pointcloud::blur_params_for_grid(params.blur, g, params.slice_profile);
-  if (!params.estimate_psf && !(params.blur.psf_sigma_mm > 0)) {
-    // No PSF given: a probe of the edges' blur, for the hint only (nothing is compensated). Only
-    // a blur wider than the pixel is worth a hint (TotalSegmentator's edges measure σ 0.49 mm, half
-    // its pixel, where `auto` moves the volume off MC's by +0.70 % and costs two handles).
-    const pointcloud::PsfEstimate probe = pointcloud::estimate_psf(volume, filtered, params.psf_estimate);
-    const double pixel = 0.5 * (g.spacing_x_mm + g.spacing_y_mm);
-    if (probe.ok && probe.sigma_mm >= pixel) {
-      char text[320];
-      std::snprintf(text, sizeof text,
-                    "the edges are blurred (sigma %.2f mm in-plane, %.1f pixels, measured): a threshold shrinks thin and "
-                    "curved bone under it; --psf-sigma-mm auto (or the scanner's sigma) compensates it and fits the surface "
-                    "to the grey values",
-                    probe.sigma_mm, probe.sigma_mm / pixel);
-      rep.psf_hint = text;
-    }
-  }
+  const double pixel = 0.5 * (g.spacing_x_mm + g.spacing_y_mm);
   if (params.estimate_psf) {
     rep.psf_estimate = pointcloud::estimate_psf(volume, filtered, params.psf_estimate);
     rep.psf_estimated = true;
@@ -222,6 +207,21 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
     } else {
       blur.psf_sigma_mm = 0.0;
       blur.psf_sigma_axial_mm = -1.0;
+    }
+  } else if (!(params.blur.psf_sigma_mm > 0)) {
+    // No PSF given: the same measurement as a probe, for the hint only (nothing is compensated).
+    // Only a blur wider than the pixel is worth a hint (TotalSegmentator's edges measure σ
+    // 0.49 mm, half its pixel, where `auto` moves the volume off MC's by +0.70 % and costs two
+    // handles).
+    const pointcloud::PsfEstimate probe = pointcloud::estimate_psf(volume, filtered, params.psf_estimate);
+    if (probe.ok && probe.sigma_mm >= pixel) {
+      char text[320];
+      std::snprintf(text, sizeof text,
+                    "the edges are blurred (sigma %.2f mm in-plane, %.1f pixels, measured): a threshold shrinks thin and "
+                    "curved bone under it; --psf-sigma-mm auto (or the scanner's sigma) compensates it and fits the surface "
+                    "to the grey values",
+                    probe.sigma_mm, probe.sigma_mm / pixel);
+      rep.psf_hint = text;
     }
   }
   if (blur.psf_sigma_mm > 0 || blur.slice_thickness_mm > 0) {
@@ -259,7 +259,7 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
       fp.sigma_axial_mm = rep.psf_estimate.sigma_axial_mm;
     } else if (!params.estimate_psf && params.blur.psf_sigma_mm > 0) {
       // The given PSF with the pixel's box in-plane; along the slices what F2 compensated.
-      const double s = params.blur.psf_sigma_mm, pixel = 0.5 * (g.spacing_x_mm + g.spacing_y_mm);
+      const double s = params.blur.psf_sigma_mm;
       fp.sigma_mm = std::sqrt(s * s + pixel * pixel / 12.0);
       fp.sigma_axial_mm = rep.blur.sigma_axial_total_mm;
     }

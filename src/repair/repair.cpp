@@ -54,6 +54,16 @@ using check::Finding;
 
 std::pair<int, int> key(int a, int b) { return a < b ? std::make_pair(a, b) : std::make_pair(b, a); }
 
+// The faces of a mesh with valid indices whose radius ratio is below `bound`.
+std::vector<int> faces_below_radius_ratio(const TriangleMesh& m, double bound) {
+  std::vector<int> faces;
+  for (std::size_t f = 0; f < m.triangles.size(); ++f) {
+    const auto& t = m.triangles[f];
+    if (check::radius_ratio(m.vertices[t[0]], m.vertices[t[1]], m.vertices[t[2]]) < bound) faces.push_back(static_cast<int>(f));
+  }
+  return faces;
+}
+
 struct EdgeHash {
   std::size_t operator()(const std::pair<int, int>& e) const {
     return std::hash<long long>()((static_cast<long long>(e.first) << 32) ^ static_cast<unsigned>(e.second));
@@ -483,12 +493,7 @@ class Repairer {
   // The shape pass (RepairParams::shape_radius_ratio): the faces below it get the fixes of
   // fix_bad_faces() that keep the topology, never a removal.
   bool improve_shapes() {
-    std::vector<int> faces;
-    for (std::size_t f = 0; f < m_.triangles.size(); ++f) {
-      const auto& t = m_.triangles[f];
-      if (check::radius_ratio(m_.vertices[t[0]], m_.vertices[t[1]], m_.vertices[t[2]]) < p_.shape_radius_ratio)
-        faces.push_back(static_cast<int>(f));
-    }
+    const std::vector<int> faces = faces_below_radius_ratio(m_, p_.shape_radius_ratio);
     return !faces.empty() && fix_bad_faces(faces, false);
   }
 
@@ -1537,9 +1542,7 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
   r.input_gate = check::apply_gate(out.check, full_gate);
   const bool structurally_ok = check::apply_gate(out.check, rep->gate_).passed;
   const bool shapes_to_improve =  // (indices are valid on a mesh that passes)
-      structurally_ok && params.shape_radius_ratio > 0 && std::any_of(mesh.triangles.begin(), mesh.triangles.end(), [&](const auto& t) {
-        return check::radius_ratio(mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]]) < params.shape_radius_ratio;
-      });
+      structurally_ok && params.shape_radius_ratio > 0 && !faces_below_radius_ratio(mesh, params.shape_radius_ratio).empty();
   if (structurally_ok && !shapes_to_improve) {
     r.input_passed_gate = true;
     out.mesh = mesh;
