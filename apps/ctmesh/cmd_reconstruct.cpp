@@ -85,12 +85,12 @@ void run_reconstruct(const ReconstructOptions& o) {
                   rep.bilateral.mean_displacement_mm, rep.bilateral.max_displacement_mm, rep.seconds_bilateral);
     h << line;
   }
-  if (!rep.psf_hint.empty()) h << "  hint        " << rep.psf_hint << "\n";
   if (rep.psf_estimated) {
     const auto& e = rep.psf_estimate;
     if (e.ok)
-      std::snprintf(line, sizeof line, "  psf         measured sigma %.3f mm in-plane (MAD %.3f, %zu of %zu profiles), %.3f mm axial (%.2f s)\n",
-                    e.sigma_mm, e.sigma_mad_mm, e.fitted, e.profiles, e.sigma_axial_mm, e.seconds);
+      std::snprintf(line, sizeof line, "  psf         measured sigma %.3f mm in-plane (MAD %.3f, %zu of %zu profiles), %.3f mm axial: %s%s (%.2f s)\n",
+                    e.sigma_mm, e.sigma_mad_mm, e.fitted, e.profiles, e.sigma_axial_mm,
+                    rep.psf_compensated ? "compensated" : "not compensated, ", rep.psf_not_compensated_because.c_str(), e.seconds);
     else if (e.sigma_mm > 0)  // measured, but not resolved
       std::snprintf(line, sizeof line, "  psf         not resolved: measured sigma %.3f mm is below 0.4 pixel; no blur compensation\n",
                     e.sigma_mm);

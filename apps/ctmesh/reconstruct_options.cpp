@@ -28,11 +28,13 @@ void add_reconstruct_options(CLI::App& cmd, ReconstructCliOptions& o) {
   cmd.add_option("--passes", o.passes, "Bilateral passes, >= 0 (default 1; the paper uses 3, which moves the volume ~0.3 %)");
   cmd.add_option("--psf-sigma-mm", o.psf_sigma_mm,
                  "Scanner blur (Gaussian PSF standard deviation, mm) to compensate: points move out by sigma^2 x mean "
-                 "curvature; a number >= 0 (default 0 = off) or 'auto' (measured from the grey values along the normals)")
+                 "curvature and the surface is fitted to the grey values; 'when-blurred' (default: measured from the "
+                 "grey values along the normals, compensated where it is at least a pixel), 'auto' (measured, always "
+                 "compensated) or a number >= 0 (0 = off)")
       ->check(CLI::Validator(
           [](std::string& v) -> std::string {
-            if (v == "auto") return {};
-            const std::string bad = "must be 'auto' or a number >= 0 (got '" + v + "')";
+            if (v == "auto" || v == "when-blurred") return {};
+            const std::string bad = "must be 'when-blurred', 'auto' or a number >= 0 (got '" + v + "')";
             try {
               std::size_t used = 0;
               const double x = std::stod(v, &used);
@@ -42,13 +44,13 @@ void add_reconstruct_options(CLI::App& cmd, ReconstructCliOptions& o) {
             }
             return {};
           },
-          "auto|SIGMA"));
+          "when-blurred|auto|SIGMA"));
   cmd.add_option("--slice-thickness-mm", o.slice_thickness_mm,
                  "Slice profile (a box along the slice axis) compensated with the blur: its thickness in mm, > 0, "
                  "or 0 = none (default: the mean slice step)")
       ->check(CLI::NonNegativeNumber);
   cmd.add_flag("--no-image-fit", o.no_image_fit,
-               "Where the PSF is known (--psf-sigma-mm S or auto), skip the fit of the surface to the grey values "
+               "Where the PSF is known (given, or measured and compensated), skip the fit of the surface to the grey values "
                "through the imaging model (the thin bone the blur shrinks stays shrunk)");
   cmd.add_flag("--no-gap-samples", o.no_gap_samples, "Contours only (the paper literally; 19 deg normal error measured)");
   cmd.add_flag("--no-optimize", o.no_optimize, "Skip the mesh optimisation of ALGORITHMS.md 9.5");
@@ -73,10 +75,14 @@ pipeline::ReconstructParams to_params(const ReconstructCliOptions& o) {
                                               : pointcloud::BilateralParams::Mode::compensated;
   p.bilateral.passes = o.passes;
   p.bilateral.adaptive_strength = o.bilateral_strength == "auto";
-  if (o.psf_sigma_mm == "auto")
-    p.estimate_psf = true;
-  else
-    p.blur.psf_sigma_mm = std::stod(o.psf_sigma_mm);  // checked by the option's validator
+  if (o.psf_sigma_mm == "auto") {
+    p.psf_mode = pipeline::ReconstructParams::PsfMode::always;
+  } else if (o.psf_sigma_mm == "when-blurred") {
+    p.psf_mode = pipeline::ReconstructParams::PsfMode::when_blurred;
+  } else {
+    p.psf_mode = pipeline::ReconstructParams::PsfMode::off;  // a number: given, or 0 = none
+    p.blur.psf_sigma_mm = std::stod(o.psf_sigma_mm);         // checked by the option's validator
+  }
   if (o.slice_thickness_mm == 0.0) p.slice_profile = false;
   else if (o.slice_thickness_mm > 0) p.blur.slice_thickness_mm = o.slice_thickness_mm;
   p.surface.cover.t_err = o.t_err;

@@ -22,7 +22,7 @@ struct ReconstructCliOptions {
   std::string bilateral_strength = "auto";
   int passes = pointcloud::BilateralParams{}.passes;  // the library default (1; see bilateral.h)
   double slice_thickness_mm = -1.0;  // < 0: the mean slice step; 0: no slice-profile compensation
-  std::string psf_sigma_mm = "0";  // "0": no blur compensation; "auto": measured
+  std::string psf_sigma_mm = "when-blurred";  // "when-blurred", "auto" (measured) or a sigma ("0": none)
   bool no_gap_samples = false;
   bool no_optimize = false;
   bool no_repair = false;

@@ -32,6 +32,10 @@ void ReconstructParams::validate() const {
     throw InvalidParameter("ReconstructParams.sigma_c_px must be > 0, got " + std::to_string(sigma_c_px));
   if (!(sigma_s_px > 0) || !std::isfinite(sigma_s_px))
     throw InvalidParameter("ReconstructParams.sigma_s_px must be > 0, got " + std::to_string(sigma_s_px));
+  if (psf_mode != PsfMode::off && psf_mode != PsfMode::when_blurred && psf_mode != PsfMode::always)
+    throw InvalidParameter("ReconstructParams.psf_mode must be off, when_blurred or always");
+  if (!(psf_min_blur_px > 0) || !std::isfinite(psf_min_blur_px))
+    throw InvalidParameter("ReconstructParams.psf_min_blur_px must be > 0, got " + std::to_string(psf_min_blur_px));
 }
 
 repair::RepairParams ReconstructParams::default_repair_params() {
@@ -53,7 +57,9 @@ nlohmann::json to_json(const ReconstructReport& r) {
   j["bilateral_sigma_s_mm"] = r.sigma_s_mm;
   j["blur"] = pointcloud::to_json(r.blur);
   j["psf_estimate"] = r.psf_estimated ? pointcloud::to_json(r.psf_estimate) : nlohmann::json(nullptr);
-  j["psf_hint"] = r.psf_hint.empty() ? nlohmann::json(nullptr) : nlohmann::json(r.psf_hint);
+  j["psf_compensated"] = r.psf_compensated;
+  j["psf_not_compensated_because"] =
+      r.psf_not_compensated_because.empty() ? nlohmann::json(nullptr) : nlohmann::json(r.psf_not_compensated_because);
   j["carrier"] = mc::to_json(r.carrier);
   j["carrier_genus"] = r.carrier_genus;
   j["genus"] = r.genus;
@@ -197,31 +203,23 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   // F2: compensation of the slice profile and of the scanner's PSF (when given or estimated).
   pointcloud::BlurParams blur = pointcloud::blur_params_for_grid(params.blur, g, params.slice_profile);
   const double pixel = 0.5 * (g.spacing_x_mm + g.spacing_y_mm);
-  if (params.estimate_psf) {
+  if (!(params.blur.psf_sigma_mm > 0) && params.psf_mode != ReconstructParams::PsfMode::off) {
     rep.psf_estimate = pointcloud::estimate_psf(volume, filtered, params.psf_estimate);
     rep.psf_estimated = true;
-    if (rep.psf_estimate.ok) {
+    if (!rep.psf_estimate.ok) {
+      rep.psf_not_compensated_because = rep.psf_estimate.sigma_mm > 0 ? "not resolved (sigma below 0.4 pixel)"
+                                                                      : "too few edge profiles fitted";
+    } else if (params.psf_mode == ReconstructParams::PsfMode::when_blurred &&
+               rep.psf_estimate.sigma_mm < params.psf_min_blur_px * pixel) {
+      char text[160];
+      std::snprintf(text, sizeof text, "sigma %.2f mm is %.2f pixels, below %.2f", rep.psf_estimate.sigma_mm,
+                    rep.psf_estimate.sigma_mm / pixel, params.psf_min_blur_px);
+      rep.psf_not_compensated_because = text;
+    } else {
+      rep.psf_compensated = true;
       blur.psf_sigma_mm = rep.psf_estimate.sigma_mm;
       blur.psf_sigma_axial_mm = rep.psf_estimate.sigma_axial_mm;
       blur.slice_thickness_mm = 0.0;  // the estimate's axial σ includes the slice profile
-    } else {
-      blur.psf_sigma_mm = 0.0;
-      blur.psf_sigma_axial_mm = -1.0;
-    }
-  } else if (!(params.blur.psf_sigma_mm > 0)) {
-    // No PSF given: the same measurement as a probe, for the hint only (nothing is compensated).
-    // Only a blur wider than the pixel is worth a hint (TotalSegmentator's edges measure σ
-    // 0.49 mm, half its pixel, where `auto` moves the volume off MC's by +0.70 % and costs two
-    // handles).
-    const pointcloud::PsfEstimate probe = pointcloud::estimate_psf(volume, filtered, params.psf_estimate);
-    if (probe.ok && probe.sigma_mm >= pixel) {
-      char text[320];
-      std::snprintf(text, sizeof text,
-                    "the edges are blurred (sigma %.2f mm in-plane, %.1f pixels, measured): a threshold shrinks thin and "
-                    "curved bone under it; --psf-sigma-mm auto (or the scanner's sigma) compensates it and fits the surface "
-                    "to the grey values",
-                    probe.sigma_mm, probe.sigma_mm / pixel);
-      rep.psf_hint = text;
     }
   }
   if (blur.psf_sigma_mm > 0 || blur.slice_thickness_mm > 0) {
@@ -254,10 +252,10 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
     clock.restart();
     imagefit::ImageFitParams fp = params.image_fit_params;
     fp.sigma_mm = 0.0;
-    if (params.estimate_psf && rep.psf_estimate.ok) {
+    if (rep.psf_compensated) {
       fp.sigma_mm = rep.psf_estimate.sigma_mm;  // the edge's: the PSF with the pixel's box
       fp.sigma_axial_mm = rep.psf_estimate.sigma_axial_mm;
-    } else if (!params.estimate_psf && params.blur.psf_sigma_mm > 0) {
+    } else if (params.blur.psf_sigma_mm > 0) {
       // The given PSF with the pixel's box in-plane; along the slices what F2 compensated.
       const double s = params.blur.psf_sigma_mm;
       fp.sigma_mm = std::sqrt(s * s + pixel * pixel / 12.0);
@@ -269,8 +267,8 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
       rep.image_fit = fitted.report;
       surf.mesh = std::move(fitted.mesh);
     } else {
-      rep.image_fit.skipped_because = params.estimate_psf ? "the PSF estimate failed or the blur is below the pixel"
-                                                          : "the PSF is not known (--psf-sigma-mm S or auto)";
+      rep.image_fit.skipped_because = rep.psf_estimated ? "the PSF is not compensated: " + rep.psf_not_compensated_because
+                                                        : std::string("the PSF is not known (--psf-sigma-mm S or auto)");
     }
     rep.seconds_image_fit = clock.seconds();
   }

@@ -43,28 +43,45 @@ struct ReconstructParams {
   double sigma_c_px = 3.0;  ///< > 0, used when bilateral_sigmas_from_pixels
   double sigma_s_px = 2.0;  ///< > 0, used when bilateral_sigmas_from_pixels
   /// Stage F2: outward shift of the points by σ² H for a scanner PSF of standard deviation
-  /// blur.psf_sigma_mm (pointcloud/blur.h); off by default (σ = 0).
+  /// blur.psf_sigma_mm (pointcloud/blur.h): given (> 0), or 0 (default) = as psf_mode decides.
   pointcloud::BlurParams blur;
   /// true (default): stage F2 also compensates the slice profile, a box of the slice thickness
   /// along the slice axis; blur.slice_thickness_mm is the volume's mean slice step unless it is
   /// given (> 0). Like the PSF, it moves a threshold's edge inward where the surface is curved
   /// across the slices (by w²κ/24 on a cylinder lying in the slice plane: 0.044 mm for the
   /// vertebra phantom's 0.95 mm processes at 1 mm slices). false: only the PSF. Not applied with
-  /// estimate_psf, whose axial σ includes the slice profile. *Measured* (vertebra phantom,
+  /// a compensated PSF estimate, whose axial σ includes the slice profile. *Measured* (vertebra phantom,
   /// 1 mm slices, 20 HU): distance to the truth mean 0.026 → 0.024 mm, RMS 0.036 → 0.033 mm,
   /// area −0.35 → −0.00 %.
   bool slice_profile = true;
-  /// Measure the PSF from the grey values (pointcloud::estimate_psf()) and compensate it: the
-  /// estimate replaces blur.psf_sigma_mm and blur.psf_sigma_axial_mm (none when it fails).
-  bool estimate_psf = false;
+  /// Where blur.psf_sigma_mm is 0, whether the PSF is measured from the grey values
+  /// (pointcloud::estimate_psf()) and compensated (stage F2 and the fit H0): the estimate then
+  /// replaces blur.psf_sigma_mm and blur.psf_sigma_axial_mm. A σ > 0 in blur.psf_sigma_mm is
+  /// used as given, whatever the mode.
+  enum class PsfMode {
+    off,           ///< no estimate, no compensation of the PSF (the slice profile still, see slice_profile)
+    when_blurred,  ///< (default) estimated; compensated where the in-plane σ is at least psf_min_blur_px pixels
+    always,        ///< estimated and compensated wherever the estimate succeeds (`--psf-sigma-mm auto`)
+  };
+  /// Default when_blurred. *Measured* (issue #3): the realistic phantoms (PSF 0.5 mm at 0.352 mm
+  /// pixels) measure σ 0.50–0.51 mm = 1.4 pixels, and without the compensation a threshold
+  /// takes 1.1 % of the vertebra's volume and 2.7 % of its area, its largest distance 0.54–0.61 mm
+  /// and 5.2–5.35° of normal error (all outside the realistic targets; with it, within them but
+  /// the largest distance at 5 of 9 seeds); the 20 HU phantoms (no PSF: the pixel's box alone,
+  /// 0.29 pixel), vtk_headsq, TotalSegmentator (0.49 mm = 0.5 pixel) and LIDC2 measure less than
+  /// a pixel and are not compensated. Compensating TotalSegmentator anyway (`always`) moves its
+  /// volume +0.70 % off MC's and costs two handles.
+  PsfMode psf_mode = PsfMode::when_blurred;
+  /// The in-plane σ, in pixels, from which when_blurred compensates, > 0. Default 1.
+  double psf_min_blur_px = 1.0;
   pointcloud::PsfEstimateParams psf_estimate;
   /// Carrier for the connectivity (§9): marching cubes of the selected mask. Its threshold
   /// and mode are set by the pipeline (mask input: level 0.5).
   mc::McParams carrier;
   surface::SurfaceParams surface;  ///< stages G + H
   /// Stage H0: fit the surface to the grey values through the imaging model
-  /// (imagefit/image_fit.h), where the PSF is known: estimated (estimate_psf, its σ as
-  /// measured) or given (blur.psf_sigma_mm, with the pixel's box in-plane and the slice
+  /// (imagefit/image_fit.h), where the PSF is known: estimated and compensated (psf_mode, its σ
+  /// as measured) or given (blur.psf_sigma_mm, with the pixel's box in-plane and the slice
   /// profile's along the slices). Without a PSF it does not run. Default true. *Measured*
   /// (issue #3, realistic phantoms, σ 0.5 mm, 60 HU, 1 mm slices, `--psf-sigma-mm auto`,
   /// seeds 1–3): see README, "Realistic imaging".
@@ -104,15 +121,13 @@ struct ReconstructReport {
   bool bilateral_run = false;
   double sigma_c_mm = 0, sigma_s_mm = 0;  ///< bilateral widths used
   pointcloud::BlurReport blur;            ///< stage F2 (run = false when off)
-  bool psf_estimated = false;             ///< estimate_psf was asked for
+  bool psf_estimated = false;             ///< the PSF was measured (psf_mode, no σ given)
   pointcloud::PsfEstimate psf_estimate;   ///< what it measured
-  /// Where no PSF was given (neither blur.psf_sigma_mm nor estimate_psf) and the grey values'
-  /// edges are blurred over more than a pixel (pointcloud::estimate_psf() run as a probe, a few
-  /// ms, resolves a σ of at least one pixel), one sentence on it and what compensates it; else
-  /// empty.
-  /// *Measured*: on the realistic phantoms (σ 0.5 mm) a threshold alone takes 1.1 % of the
-  /// vertebra's volume and 2.7 % of its area; the 20 HU phantoms (no PSF) give no hint.
-  std::string psf_hint;
+  /// The measured PSF is compensated (stages F2 and H0); false where it was not measured, the
+  /// estimate failed, or (when_blurred) its σ is below psf_min_blur_px pixels.
+  bool psf_compensated = false;
+  /// Why a measured PSF is not compensated (empty when it is, or was not measured).
+  std::string psf_not_compensated_because;
   mc::McReport carrier;
   /// Genus summed over the carrier's shells: what the output's genus should be (§9); −1 when a
   /// carrier shell has none (not closed, manifold and oriented).

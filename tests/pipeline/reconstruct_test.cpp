@@ -51,7 +51,12 @@ TEST(Reconstruct, SpherePhantomGivesAClosedAccurateMesh) {
   p.segment.selection = segment::Selection::largest;
   const ReconstructResult r = run_reconstruction(ph.volume, p);
   ASSERT_TRUE(r.report.check_run);
-  EXPECT_TRUE(r.report.psf_hint.empty()) << r.report.psf_hint;  // 20 HU, no PSF: the probe finds no blur
+  // 20 HU, no PSF: the default psf_mode measures the edges (the pixel's box, 0.29 pixel) and
+  // compensates nothing.
+  EXPECT_TRUE(r.report.psf_estimated);
+  EXPECT_FALSE(r.report.psf_compensated);
+  EXPECT_FALSE(r.report.psf_not_compensated_because.empty());
+  EXPECT_FALSE(r.report.image_fit.run);
   EXPECT_TRUE(r.report.check.closed());
   EXPECT_TRUE(r.report.check.manifold());
   EXPECT_TRUE(r.report.check.oriented());
@@ -127,7 +132,7 @@ TEST(BlurredPhantom, ThinDiscKeepsEveryGapSampleOfItsThinColumns) {
   ReconstructParams p;
   p.segment.threshold = 620.0;
   p.segment.selection = segment::Selection::largest;
-  p.estimate_psf = true;
+  p.psf_mode = ReconstructParams::PsfMode::always;
   p.image_fit = false;  // the contour stage's samples, not the fit to the grey values (stage H0)
   double mean[2], mx[2];
   std::size_t thin[2], gaps[2];
@@ -167,19 +172,17 @@ TEST(BlurredPhantom, PsfCompensationRecoversTheVolume) {
   p.segment.threshold = 620.0;
   p.segment.selection = segment::Selection::largest;
   // 0: no compensation (neither the PSF nor the slice profile), 1: the phantom's σ given (with
-  // the slice profile, the default), 2: σ measured from the grey values.
+  // the slice profile, the default), 2: σ measured from the grey values (the default psf_mode,
+  // which compensates it here: σ 0.51 mm is 1.4 pixels).
   double volume_error[3], mean_signed[3];
   for (int mode = 0; mode < 3; ++mode) {
     p.slice_profile = mode > 0;
     p.blur.psf_sigma_mm = mode == 1 ? pp.psf_sigma_mm : 0.0;
-    p.estimate_psf = mode == 2;
+    p.psf_mode = mode == 2 ? ReconstructParams::PsfMode::when_blurred : ReconstructParams::PsfMode::off;
     const ReconstructResult r = run_reconstruction(ph.volume, p);
     EXPECT_EQ(r.report.blur.run, mode > 0);
-    // Without a PSF the report says that the edges are blurred and what compensates it.
-    EXPECT_EQ(r.report.psf_hint.empty(), mode > 0) << r.report.psf_hint;
-    if (mode == 0) {
-      EXPECT_NE(r.report.psf_hint.find("--psf-sigma-mm auto"), std::string::npos);
-    }
+    EXPECT_EQ(r.report.psf_estimated, mode == 2);
+    EXPECT_EQ(r.report.psf_compensated, mode == 2) << r.report.psf_not_compensated_because;
     double sum = 0;
     for (const auto& v : r.mesh.vertices) sum += ph.truth.signed_distance_mm(v);
     mean_signed[mode] = sum / static_cast<double>(r.mesh.vertices.size());
@@ -207,6 +210,35 @@ TEST(BlurredPhantom, PsfCompensationRecoversTheVolume) {
   EXPECT_LT(std::abs(volume_error[2]), std::abs(volume_error[0]));
 }
 
+// The same PSF imaged at TotalSegmentator's pixel (0.977 mm): the edge's σ, the PSF with the
+// pixel's box, is 0.57 mm = 0.58 pixel, below the default psf_min_blur_px, so the default
+// psf_mode measures it and compensates nothing (where a threshold's shift is a fraction of a
+// pixel; *measured* on TotalSegmentator, compensating costs two handles), while `always` does.
+TEST(BlurredPhantom, BlurBelowAPixelIsMeasuredButNotCompensatedByDefault) {
+  phantom::PhantomParams pp = phantom::realistic_imaging();
+  pp.shape = phantom::ShapeKind::sphere;
+  pp.dims.radius_mm = 8.0;
+  pp.spacing_mm = {0.977, 0.977, 2.0};
+  const phantom::PhantomResult ph = phantom::make_phantom(pp);
+  ReconstructParams p;
+  p.segment.threshold = 620.0;
+  p.segment.selection = segment::Selection::largest;
+  const ReconstructResult by_default = run_reconstruction(ph.volume, p);
+  ASSERT_TRUE(by_default.report.psf_estimated);
+  ASSERT_TRUE(by_default.report.psf_estimate.ok);
+  const double in_plane = std::sqrt(0.25 + 0.977 * 0.977 / 12);
+  EXPECT_NEAR(by_default.report.psf_estimate.sigma_mm, in_plane, 0.1 * in_plane);
+  EXPECT_FALSE(by_default.report.psf_compensated);
+  EXPECT_NE(by_default.report.psf_not_compensated_because.find("below 1.00"), std::string::npos)
+      << by_default.report.psf_not_compensated_because;
+  EXPECT_FALSE(by_default.report.image_fit.run);
+  p.psf_mode = ReconstructParams::PsfMode::always;
+  const ReconstructResult always = run_reconstruction(ph.volume, p);
+  EXPECT_TRUE(always.report.psf_compensated);
+  EXPECT_TRUE(always.report.image_fit.run) << always.report.image_fit.skipped_because;
+  EXPECT_GT(always.report.check.volume_mm3, by_default.report.check.volume_mm3);  // the blur's shrinkage undone
+}
+
 // The realistic-imaging vertebra (PSF σ 0.5 mm, 60 HU, 1 mm slices, seed 1) with the PSF
 // measured from the grey values: with stage H0 (the fit to the grey values through the imaging
 // model) it must meet issue #3's realistic targets; without it, it must miss them where the
@@ -220,8 +252,7 @@ TEST(BlurredPhantom, ImageFitMeetsTheRealisticTargetsOnTheVertebra) {
   pp.seed = 1;
   const phantom::PhantomResult ph = phantom::make_phantom(pp);
   ReconstructParams p;
-  p.segment.threshold = 620.0;
-  p.estimate_psf = true;
+  p.segment.threshold = 620.0;  // the default psf_mode measures σ 0.51 mm = 1.4 pixels and compensates it
   compare::TruthStats stats[2];
   double volume[2], area[2];
   for (int fit = 0; fit < 2; ++fit) {
@@ -283,10 +314,10 @@ TEST(ReconstructCli, ExitCodes) {
   EXPECT_FALSE(std::filesystem::exists(dir / "e.stl"));
   for (const char* bad : {"-0.5", "fast", "0.5mm"}) {
     EXPECT_EQ(test::run_command(exe + " reconstruct " + in + " --psf-sigma-mm " + bad + " -o " + (dir / "b.stl").string(), &out), 2) << bad;
-    EXPECT_NE(out.find("must be 'auto' or a number >= 0"), std::string::npos) << out;
+    EXPECT_NE(out.find("must be 'when-blurred', 'auto' or a number >= 0"), std::string::npos) << out;
   }
   // --psf-sigma-mm auto on this phantom (no PSF: the edge is the pixel's box) measures a blur
-  // below the pixel and leaves the points alone; the report says so.
+  // below the estimate's bound and leaves the points alone; the report says so.
   ASSERT_EQ(test::run_command(exe + " reconstruct " + in + " --threshold 620 --selection largest --psf-sigma-mm auto -o " +
                                   (dir / "a.stl").string() + " --report " + (dir / "a.json").string(),
                               &out),
