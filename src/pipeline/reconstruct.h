@@ -66,8 +66,8 @@ struct ReconstructParams {
   /// Default when_blurred. *Measured* (issue #3): the realistic phantoms (PSF 0.5 mm at 0.352 mm
   /// pixels) measure σ 0.50–0.51 mm = 1.4 pixels, and without the compensation a threshold
   /// takes 1.1 % of the vertebra's volume and 2.7 % of its area, its largest distance 0.54–0.61 mm
-  /// and 5.2–5.35° of normal error (all outside the realistic targets; with it, within them but
-  /// the largest distance at 5 of 9 seeds); the 20 HU phantoms (no PSF: the pixel's box alone,
+  /// and 5.2–5.35° of normal error (all outside the realistic targets; with it every target
+  /// holds, except the largest distance at 5 of 9 vertebra seeds); the 20 HU phantoms (no PSF: the pixel's box alone,
   /// 0.29 pixel), vtk_headsq, TotalSegmentator (0.49 mm = 0.5 pixel) and LIDC2 measure less than
   /// a pixel and are not compensated. Compensating TotalSegmentator anyway (`always`) moves its
   /// volume +0.70 % off MC's and costs two handles.
