@@ -91,12 +91,8 @@ void run_reconstruct(const ReconstructOptions& o) {
       std::snprintf(line, sizeof line, "  psf         measured sigma %.3f mm in-plane (MAD %.3f, %zu of %zu profiles), %.3f mm axial: %s%s (%.2f s)\n",
                     e.sigma_mm, e.sigma_mad_mm, e.fitted, e.profiles, e.sigma_axial_mm,
                     rep.psf_compensated ? "compensated" : "not compensated, ", rep.psf_not_compensated_because.c_str(), e.seconds);
-    else if (e.sigma_mm > 0)  // measured, but not resolved
-      std::snprintf(line, sizeof line, "  psf         not resolved: measured sigma %.3f mm is below 0.4 pixel; no blur compensation\n",
-                    e.sigma_mm);
     else
-      std::snprintf(line, sizeof line, "  psf         not measured: %zu of %zu profiles fitted (%zu needed); no blur compensation\n",
-                    e.fitted, e.profiles, pointcloud::kMinPsfProfiles);
+      std::snprintf(line, sizeof line, "  psf         %s; no blur compensation\n", rep.psf_not_compensated_because.c_str());
     h << line;
   }
   if (rep.blur.run) {

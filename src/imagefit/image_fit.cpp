@@ -431,6 +431,12 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
         nbr[static_cast<std::size_t>(v)].push_back(u);
       }
     }
+  // Mean of vertex i's 1-ring neighbours in `p` (i must have neighbours).
+  auto ring_mean = [&](const std::vector<Vector3d>& p, std::size_t i) {
+    Vector3d m = Vector3d::Zero();
+    for (int j : nbr[i]) m += p[static_cast<std::size_t>(j)];
+    return Vector3d(m / static_cast<double>(nbr[i].size()));
+  };
 
   const double norm_g = 1.0 / (std::pow(2.0 * M_PI, 1.5) * sxy * sxy * sz);
   const double reach2 = params.band_sigmas * params.band_sigmas;
@@ -553,9 +559,7 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
       std::vector<Vector3d> next = pn;
       for (std::size_t i = 0; i < nv; ++i) {
         if (!mark[i] || nbr[i].empty()) continue;
-        Vector3d c = Vector3d::Zero();
-        for (int j : nbr[i]) c += pn[static_cast<std::size_t>(j)];
-        Vector3d t = c / static_cast<double>(nbr[i].size()) - pn[i];
+        Vector3d t = ring_mean(pn, i) - pn[i];
         t -= t.dot(vn[i]) * vn[i];
         next[i] = pn[i] + 0.5 * t;
         glide[i] += 0.5 * t;
@@ -650,9 +654,7 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
       std::vector<double> u(nv, 0.0), su(nv), tmpu(nv);
       for (std::size_t i = 0; i < nv; ++i) {
         if (nbr[i].empty()) continue;
-        Vector3d m = Vector3d::Zero();
-        for (int j : nbr[i]) m += pos[static_cast<std::size_t>(j)];
-        u[i] = (pos[i] - m / static_cast<double>(nbr[i].size())).dot(nrm[i]);
+        u[i] = (pos[i] - ring_mean(pos, i)).dot(nrm[i]);
       }
       su = u;
       for (int pass = 0; pass < params.roughness_passes; ++pass) {

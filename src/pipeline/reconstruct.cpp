@@ -206,16 +206,18 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   if (!(params.blur.psf_sigma_mm > 0) && params.psf_mode != ReconstructParams::PsfMode::off) {
     rep.psf_estimate = pointcloud::estimate_psf(volume, filtered, params.psf_estimate);
     rep.psf_estimated = true;
-    if (!rep.psf_estimate.ok) {
-      rep.psf_not_compensated_because = rep.psf_estimate.sigma_mm > 0 ? "not resolved (sigma below 0.4 pixel)"
-                                                                      : "too few edge profiles fitted";
-    } else if (params.psf_mode == ReconstructParams::PsfMode::when_blurred &&
-               rep.psf_estimate.sigma_mm < params.psf_min_blur_px * pixel) {
-      char text[160];
-      std::snprintf(text, sizeof text, "sigma %.2f mm is %.2f pixels, below %.2f", rep.psf_estimate.sigma_mm,
-                    rep.psf_estimate.sigma_mm / pixel, params.psf_min_blur_px);
-      rep.psf_not_compensated_because = text;
-    } else {
+    const pointcloud::PsfEstimate& e = rep.psf_estimate;
+    char text[160] = "";
+    if (!e.ok && e.sigma_mm > 0)
+      std::snprintf(text, sizeof text, "not resolved: measured sigma %.3f mm is below 0.4 pixel", e.sigma_mm);
+    else if (!e.ok)
+      std::snprintf(text, sizeof text, "not measured: %zu of %zu profiles fitted (%zu needed)", e.fitted, e.profiles,
+                    pointcloud::kMinPsfProfiles);
+    else if (params.psf_mode == ReconstructParams::PsfMode::when_blurred && e.sigma_mm < params.psf_min_blur_px * pixel)
+      std::snprintf(text, sizeof text, "sigma %.2f mm is %.2f pixels, below %.2f", e.sigma_mm, e.sigma_mm / pixel,
+                    params.psf_min_blur_px);
+    rep.psf_not_compensated_because = text;
+    if (rep.psf_not_compensated_because.empty()) {
       rep.psf_compensated = true;
       blur.psf_sigma_mm = rep.psf_estimate.sigma_mm;
       blur.psf_sigma_axial_mm = rep.psf_estimate.sigma_axial_mm;
