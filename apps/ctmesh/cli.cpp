@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <iostream>
@@ -50,6 +51,11 @@ void emit_report(const CommonOptions& options, const nlohmann::json& report, con
     std::cout << report.dump(2) << std::endl;
   else if (!options.quiet && !human.empty())
     std::cout << human << std::flush;
+}
+
+void print_warnings(const CommonOptions& options, const std::string& command, const std::vector<std::string>& warnings) {
+  if (options.quiet || options.json) return;
+  for (const std::string& w : warnings) std::fprintf(stderr, "ctmesh %s: warning: %s\n", command.c_str(), w.c_str());
 }
 
 int exit_code_of_current_exception(std::string& message) {

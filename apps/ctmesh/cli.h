@@ -12,6 +12,7 @@
 #include <array>
 #include <filesystem>
 #include <string>
+#include <vector>
 
 namespace ctmesh::cli {
 
@@ -48,6 +49,11 @@ void apply_common_options(const CommonOptions& options);
 /// Prints `report` as JSON on stdout when --json, writes it to --report atomically.
 /// `human` is printed on stdout otherwise unless --quiet.
 void emit_report(const CommonOptions& options, const nlohmann::json& report, const std::string& human);
+
+/// Prints each warning on stderr as "ctmesh COMMAND: warning: TEXT" (one line each), unless
+/// --quiet or --json: what a user must know (not HU, tilt, metal, a large volume change) is
+/// not left in the JSON report alone.
+void print_warnings(const CommonOptions& options, const std::string& command, const std::vector<std::string>& warnings);
 
 /// Refuses a mesh output before any work: an extension exporters::write_mesh() has no writer
 /// for (InvalidParameter listing the supported ones) or a folder that does not exist (IoError).

@@ -102,6 +102,11 @@ void run_reconstruct(const ReconstructOptions& o) {
                   rep.blur.fits_failed, rep.seconds_blur);
     h << line;
   }
+  if (rep.image_fit.run || !rep.image_fit.skipped_because.empty()) {
+    h << "  image fit   " << (rep.image_fit.run ? rep.image_fit.why : "not run: " + rep.image_fit.skipped_because);
+    std::snprintf(line, sizeof line, " (%.2f s)\n", rep.seconds_image_fit);
+    h << line;
+  }
   std::snprintf(line, sizeof line, "  surface     %zu spheres (T_err %g, T_a %g), %zu vertices, %zu triangles (carrier %.2f s, cover+mesh %.2f s)\n",
                 rep.surface.cover.spheres, p.surface.cover.t_err, rep.t_a, rep.vertices, rep.triangles,
                 rep.seconds_carrier, rep.seconds_surface);
@@ -128,6 +133,9 @@ void run_reconstruct(const ReconstructOptions& o) {
   std::snprintf(line, sizeof line, "  total       %.2f s\n", rep.seconds_total);
   h << line;
   h << "  export      (gated, exporters::export_mesh) " << exporters::format_report(written);
+  std::vector<std::string> warnings = in.report.warnings;
+  warnings.insert(warnings.end(), rep.warnings.begin(), rep.warnings.end());
+  print_warnings(o.common, "reconstruct", warnings);
   emit_report(o.common, j, h.str());
   if (refused) {
     std::fprintf(stderr, "ctmesh reconstruct: %s: not written: %s\n", o.output.c_str(), written.refusal.c_str());

@@ -141,6 +141,12 @@ CaseResult run_case(const RunOptions& o, const std::string& input, const fs::pat
     const pipeline::ReconstructResult r = pipeline::run_reconstruction(in.volume, p);
     j["reconstruct"] = pipeline::to_json(r.report);
     c.triangles = r.mesh.triangles.size();
+    {
+      std::vector<std::string> warnings;
+      for (const auto* list : {&in.report.warnings, &r.report.warnings})
+        for (const std::string& w : *list) warnings.push_back(input + ": " + w);
+      print_warnings(o.common, "run", warnings);
+    }
 
     begin_step("gate");
     const check::GateResult print_gate =

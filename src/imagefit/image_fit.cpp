@@ -15,6 +15,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <limits>
 #include <string>
 #include <utility>
@@ -47,6 +48,12 @@ void ImageFitParams::validate() const {
   if (std::isinf(bone_level)) bad("bone_level", bone_level, "finite or NaN (fitted)");
   if (std::isnan(tissue_level) != std::isnan(bone_level)) bad("bone_level", bone_level, "given together with tissue_level");
   if (std::isinf(foreign_above)) bad("foreign_above", foreign_above, "finite or NaN (none)");
+  if (!(std::isfinite(region_mm) && region_mm > 0)) bad("region_mm", region_mm, "finite and > 0");
+  if (min_region_voxels < 1) bad("min_region_voxels", 0, ">= 1");
+  if (!(max_level_spread > 0 && max_level_spread <= 1)) bad("max_level_spread", max_level_spread, "in (0, 1]");
+  if (!(std::isfinite(max_noise_ratio) && max_noise_ratio >= 1)) bad("max_noise_ratio", max_noise_ratio, "finite and >= 1");
+  if (!(max_level_offset > 0 && max_level_offset <= 1)) bad("max_level_offset", max_level_offset, "in (0, 1]");
+  if (!(std::isfinite(max_volume_change) && max_volume_change > 0)) bad("max_volume_change", max_volume_change, "finite and > 0");
 }
 
 nlohmann::json to_json(const ImageFitReport& r) {
@@ -73,8 +80,30 @@ nlohmann::json to_json(const ImageFitReport& r) {
                       {"vertices_held", r.vertices_held},
                       {"vertices_relaxed", r.vertices_relaxed},
                       {"volume_change_mm3", r.volume_change_mm3},
+                      {"regions_judged", r.regions.size()},
+                      {"regions_fitted", r.regions_fitted},
+                      {"vertices_free", r.vertices_free},
+                      {"refused", r.refused},
+                      {"why", r.why},
                       {"seconds", r.seconds}};
   if (!r.skipped_because.empty()) j["skipped_because"] = r.skipped_because;
+  nlohmann::json regions = nlohmann::json::array();
+  for (const ImageFitRegion& g : r.regions) {
+    nlohmann::json e = {{"centre_mm", {g.centre_mm[0], g.centre_mm[1], g.centre_mm[2]}},
+                        {"voxels", g.voxels},
+                        {"tissue_level", g.tissue_level},
+                        {"bone_contrast", g.bone_contrast},
+                        {"tissue_spread", g.tissue_spread},
+                        {"bone_spread", g.bone_spread},
+                        {"residual", g.residual},
+                        {"noise", g.noise},
+                        {"fitted", g.fitted},
+                        {"vertices", g.vertices},
+                        {"mean_shift_mm", g.mean_shift_mm}};
+    if (!g.fitted) e["refused_because"] = g.refused_because;
+    regions.push_back(std::move(e));
+  }
+  j["regions"] = std::move(regions);
   return j;
 }
 
@@ -233,8 +262,9 @@ void blur(FineGrid& fg, const double sigma_cells[3]) {
 }
 
 struct Band {
-  std::vector<Vector3d> centre;     // grid-frame mm
-  std::vector<double> value;        // grey value
+  std::vector<Vector3d> centre;          // grid-frame mm
+  std::vector<double> value;             // grey value
+  std::vector<std::array<int, 3>> voxel;  // (i, j, k)
 };
 
 // Vertex normals (area-weighted) and areas (a third of the incident faces').
@@ -415,9 +445,10 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
           }
           band.centre.push_back(g.grid_mm(i, j, k));
           band.value.push_back(volume.at(i, j, k));
+          band.voxel.push_back({i, j, k});
         }
   }
-  const std::size_t nb = band.centre.size();
+  std::size_t nb = band.centre.size();
   rep.band_voxels = nb;
   if (nb < 100) return skip("fewer than 100 voxels near the surface");
 
@@ -483,6 +514,246 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
 
   predict(pos);
   double rms = residuals(true);
+  if (!(b > 0)) return skip("the grey values do not rise into the mesh (fitted contrast <= 0)");
+
+  // The model's check, region by region: with a tissue level and a contrast fitted in the
+  // region alone, the grey values on each side of the edge must lie about their level within
+  // max_level_spread of the contrast, and the contrast near the one the fit uses. Only the
+  // vertices of regions that pass move; the others stay where they are, and the voxels of the
+  // regions that fail do not enter the fit. Regions are cubes of region_mm in the grid frame.
+  std::vector<char> free_vertex(nv, 0);
+  std::vector<std::int64_t> keys;      // the judged regions' keys, sorted
+  std::vector<char> region_ok;         // per key
+  auto key_of = [&](const Vector3d& q) {
+    auto c = [&](double x) { return static_cast<std::int64_t>(std::floor(x / params.region_mm)) + (std::int64_t{1} << 20); };
+    return (c(q.x()) << 42) | (c(q.y()) << 21) | c(q.z());
+  };
+  {
+    std::vector<std::int64_t> vkey(nb);
+    for (std::size_t v = 0; v < nb; ++v) vkey[v] = key_of(band.centre[v]);
+    keys = vkey;
+    std::sort(keys.begin(), keys.end());
+    keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+    const std::size_t nr = keys.size();
+    std::vector<std::size_t> rid(nb);
+    for (std::size_t v = 0; v < nb; ++v)
+      rid[v] = static_cast<std::size_t>(std::lower_bound(keys.begin(), keys.end(), vkey[v]) - keys.begin());
+    struct Sums {
+      double n = 0, sb = 0, sbb = 0, si = 0, sbi = 0;  // least squares of value on B
+      double tissue_ss = 0, bone_ss = 0, all_ss = 0;
+      std::size_t tissue_n = 0, bone_n = 0;
+    };
+    std::vector<Sums> acc(nr);
+    for (std::size_t v = 0; v < nb; ++v) {
+      Sums& q = acc[rid[v]];
+      q.n += 1;
+      q.sb += pred[v];
+      q.sbb += pred[v] * pred[v];
+      q.si += band.value[v];
+      q.sbi += pred[v] * band.value[v];
+    }
+    rep.regions.resize(nr);
+    for (std::size_t r = 0; r < nr; ++r) {
+      ImageFitRegion& reg = rep.regions[r];
+      const std::int64_t k = keys[r], mask21 = (std::int64_t{1} << 21) - 1;
+      const std::int64_t cell[3] = {(k >> 42) - (std::int64_t{1} << 20), ((k >> 21) & mask21) - (std::int64_t{1} << 20),
+                                    (k & mask21) - (std::int64_t{1} << 20)};
+      for (int a = 0; a < 3; ++a) reg.centre_mm[a] = (static_cast<double>(cell[a]) + 0.5) * params.region_mm;
+      const Sums& q = acc[r];
+      reg.voxels = static_cast<std::size_t>(q.n);
+      const double det = q.n * q.sbb - q.sb * q.sb;
+      if (det > 0) {
+        reg.bone_contrast = (q.n * q.sbi - q.sb * q.si) / det;
+        reg.tissue_level = (q.si - reg.bone_contrast * q.sb) / q.n;
+      }
+    }
+    // The noise: differences of a side's voxel and its +i neighbour on the same side.
+    std::vector<std::vector<float>> diffs(nr);
+    for (std::size_t v = 0; v < nb; ++v) {
+      const bool tissue_side = pred[v] < 0.05, bone_side = pred[v] > 0.95;
+      const auto [i, j, k] = band.voxel[v];
+      if (!(tissue_side || bone_side) || i + 1 >= g.nx) continue;
+      const double bq = blurred_solid(g.grid_mm(i + 1, j, k));
+      if (tissue_side ? bq < 0.05 : bq > 0.95) diffs[rid[v]].push_back(std::abs(volume.at(i + 1, j, k) - static_cast<float>(band.value[v])));
+    }
+    // Tissue side (B < 0.05) and bone side (B > 0.95) about the region's levels.
+    for (std::size_t v = 0; v < nb; ++v) {
+      Sums& q = acc[rid[v]];
+      const ImageFitRegion& reg = rep.regions[rid[v]];
+      const double e_all = band.value[v] - reg.tissue_level - reg.bone_contrast * pred[v];
+      q.all_ss += e_all * e_all;
+      if (pred[v] < 0.05) {
+        const double e = band.value[v] - reg.tissue_level;
+        q.tissue_ss += e * e;
+        ++q.tissue_n;
+      } else if (pred[v] > 0.95) {
+        const double e = band.value[v] - reg.tissue_level - reg.bone_contrast;
+        q.bone_ss += e * e;
+        ++q.bone_n;
+      }
+    }
+    // A side with fewer voxels than this is not judged (bone thinner than the blur has no
+    // voxel at B > 0.95: there the levels come from the regions that show them).
+    constexpr std::size_t kSideVoxels = 20;
+    std::vector<char> spread_ok(nr, 0), keep_voxels(nr, 0);
+    for (std::size_t r = 0; r < nr; ++r) {
+      ImageFitRegion& reg = rep.regions[r];
+      const Sums& q = acc[r];
+      char text[160];
+      if (reg.voxels < params.min_region_voxels) {
+        // Not evidence against the model: its voxels still inform the free vertices nearby
+        // (the band of a region's vertices reaches into its neighbours), its own vertices stay.
+        std::snprintf(text, sizeof text, "too few voxels to judge (%zu < %zu)", reg.voxels, params.min_region_voxels);
+        reg.refused_because = text;
+        keep_voxels[r] = 1;
+        continue;
+      }
+      if (!(reg.bone_contrast > 0)) {
+        reg.refused_because = "no contrast: the grey values do not rise into the mesh here";
+        continue;
+      }
+      reg.tissue_spread = q.tissue_n ? std::sqrt(q.tissue_ss / static_cast<double>(q.tissue_n)) / reg.bone_contrast : 0.0;
+      reg.bone_spread = q.bone_n ? std::sqrt(q.bone_ss / static_cast<double>(q.bone_n)) / reg.bone_contrast : 0.0;
+      std::vector<float>& dr = diffs[r];
+      if (dr.size() >= kSideVoxels) {  // 1.4826 MAD of the differences, over √2 for one voxel's noise
+        std::nth_element(dr.begin(), dr.begin() + static_cast<std::ptrdiff_t>(dr.size() / 2), dr.end());
+        reg.noise = 1.4826 * dr[dr.size() / 2] / std::sqrt(2.0) / reg.bone_contrast;
+      }
+      // What a side's spread and the residual may be: max_level_spread, and where the noise is
+      // measured, max_noise_ratio times it — or times the model's own error where the image is
+      // (nearly) noiseless: 3 % of the contrast, what the fine grid and the Gaussian standing
+      // in for the slice's box leave on a noiseless phantom.
+      constexpr double kModelError = 0.03;
+      const double bound = reg.noise > 0 || dr.size() >= kSideVoxels
+                               ? std::min(params.max_level_spread, params.max_noise_ratio * std::max(reg.noise, kModelError))
+                               : params.max_level_spread;
+      if (q.tissue_n >= kSideVoxels && reg.tissue_spread > bound) {
+        std::snprintf(text, sizeof text, "tissue side not one level (spread %.2f of the contrast, noise %.2f)", reg.tissue_spread,
+                      reg.noise);
+        reg.refused_because = text;
+        continue;
+      }
+      if (q.bone_n >= kSideVoxels && reg.bone_spread > bound) {
+        std::snprintf(text, sizeof text, "bone side not one level (spread %.2f of the contrast, noise %.2f)", reg.bone_spread,
+                      reg.noise);
+        reg.refused_because = text;
+        continue;
+      }
+      // The edge: the residual over all the voxels (own levels) against the same bounds.
+      reg.residual = std::sqrt(q.all_ss / q.n) / reg.bone_contrast;
+      if (reg.residual > bound) {
+        std::snprintf(text, sizeof text,
+                      "the blurred step does not explain the edge (residual %.2f of the contrast, noise %.2f)",
+                      reg.residual, reg.noise);
+        reg.refused_because = text;
+        continue;
+      }
+      spread_ok[r] = 1;
+    }
+    // The reference levels: voxel-weighted medians over the regions that passed, of the tissue
+    // level where a region shows its tissue side and of the bone level where it shows its bone
+    // side (a pooled fit would sit between two populations, e.g. air and brain around a skull,
+    // and pass both). Each such region is judged against them.
+    auto weighted_median = [](std::vector<std::pair<double, double>> values) {
+      std::sort(values.begin(), values.end());
+      double total = 0, run = 0;
+      for (const auto& v : values) total += v.second;
+      for (const auto& v : values)
+        if ((run += v.second) >= 0.5 * total) return v.first;
+      return std::numeric_limits<double>::quiet_NaN();
+    };
+    std::vector<std::pair<double, double>> tissue_levels, bone_levels;  // (level, voxels)
+    for (std::size_t r = 0; r < nr; ++r) {
+      if (!spread_ok[r]) continue;
+      const ImageFitRegion& reg = rep.regions[r];
+      if (acc[r].tissue_n >= kSideVoxels) tissue_levels.emplace_back(reg.tissue_level, acc[r].n);
+      if (acc[r].bone_n >= kSideVoxels) bone_levels.emplace_back(reg.tissue_level + reg.bone_contrast, acc[r].n);
+    }
+    // Given levels are the reference.
+    const double tissue_ref = fit_levels ? weighted_median(tissue_levels) : params.tissue_level;
+    const double bone_ref = fit_levels ? weighted_median(bone_levels) : params.bone_level;
+    const double tolerance = params.max_level_offset * (bone_ref - tissue_ref);
+    region_ok.assign(nr, 0);
+    for (std::size_t r = 0; r < nr; ++r) {
+      if (!spread_ok[r]) continue;
+      ImageFitRegion& reg = rep.regions[r];
+      char text[160];
+      if (!(tolerance > 0)) {
+        reg.refused_because =
+            "levels off the fit's: none known (no region shows a tissue and a bone side of one level: bone thinner than "
+            "the blur everywhere, give the levels)";
+        continue;
+      }
+      if (acc[r].tissue_n >= kSideVoxels && std::abs(reg.tissue_level - tissue_ref) > tolerance) {
+        std::snprintf(text, sizeof text, "levels off the fit's: tissue %.0f against the regions' median %.0f", reg.tissue_level,
+                      tissue_ref);
+        reg.refused_because = text;
+        continue;
+      }
+      const double bone_level = reg.tissue_level + reg.bone_contrast;
+      if (acc[r].bone_n >= kSideVoxels && std::abs(bone_level - bone_ref) > tolerance) {
+        std::snprintf(text, sizeof text, "levels off the fit's: bone %.0f against the regions' median %.0f", bone_level,
+                      bone_ref);
+        reg.refused_because = text;
+        continue;
+      }
+      reg.fitted = true;
+      region_ok[r] = 1;
+      keep_voxels[r] = 1;
+      ++rep.regions_fitted;
+    }
+    // The voxels of the regions where the model fails leave the band.
+    std::size_t kept = 0;
+    for (std::size_t v = 0; v < nb; ++v)
+      if (keep_voxels[rid[v]]) {
+        band.centre[kept] = band.centre[v];
+        band.value[kept] = band.value[v];
+        pred[kept] = pred[v];
+        ++kept;
+      }
+    nb = kept;
+    band.centre.resize(nb);
+    band.value.resize(nb);
+    pred.resize(nb);
+    resid.resize(nb);
+    for (std::size_t i = 0; i < nv; ++i) {
+      const auto it = std::lower_bound(keys.begin(), keys.end(), key_of(start[i]));
+      if (it != keys.end() && *it == key_of(start[i])) {
+        const std::size_t r = static_cast<std::size_t>(it - keys.begin());
+        ++rep.regions[r].vertices;
+        free_vertex[i] = region_ok[r];
+      }
+      rep.vertices_free += free_vertex[i] ? 1 : 0;
+    }
+  }
+  // Counts of the reasons, for the one-line summary.
+  auto refusals = [&]() {
+    std::size_t few = 0, tissue = 0, bone = 0, edge = 0, other = 0;
+    for (const ImageFitRegion& reg : rep.regions) {
+      if (reg.fitted) continue;
+      const std::string& w = reg.refused_because;
+      if (w.rfind("too few", 0) == 0) ++few;
+      else if (w.rfind("tissue", 0) == 0) ++tissue;
+      else if (w.rfind("bone", 0) == 0) ++bone;
+      else if (w.rfind("the blurred step", 0) == 0) ++edge;
+      else ++other;
+    }
+    std::string text;
+    auto add = [&](std::size_t c, const char* what) {
+      if (c == 0) return;
+      if (!text.empty()) text += ", ";
+      text += std::to_string(c) + " " + what;
+    };
+    add(tissue, "with two tissue levels or an inhomogeneous tissue side");
+    add(bone, "with an inhomogeneous bone side (cancellous bone, partial volume)");
+    add(edge, "whose edge the blurred step does not explain");
+    add(other, "with levels off the fit's");
+    add(few, "too small to judge");
+    return text;
+  };
+  if (rep.regions_fitted == 0 || rep.vertices_free == 0)
+    return skip("the imaging model fits none of the " + std::to_string(rep.regions.size()) + " regions: " + refusals());
+  rms = residuals(true);  // levels over the fitted regions only
   rep.rms_residual_before = rms;
   if (!(b > 0)) return skip("the grey values do not rise into the mesh (fitted contrast <= 0)");
 
@@ -558,7 +829,7 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
       normals_and_areas(pn, tris, vn, va);
       std::vector<Vector3d> next = pn;
       for (std::size_t i = 0; i < nv; ++i) {
-        if (!mark[i] || nbr[i].empty()) continue;
+        if (!mark[i] || !free_vertex[i] || nbr[i].empty()) continue;
         Vector3d t = ring_mean(pn, i) - pn[i];
         t -= t.dot(vn[i]) * vn[i];
         next[i] = pn[i] + 0.5 * t;
@@ -681,13 +952,20 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
       }
       pre[i] = 1.0 / (diag[i] + lambda * pd + mu + 1e-300);
     }
+    // Conjugate gradients on the free vertices only (the others' rows and columns are cut out:
+    // their residual and search direction stay 0, so x stays 0 there).
     std::vector<double> x(nv, 0.0), r = rhs, z(nv), p(nv), ap(nv);
-    for (std::size_t i = 0; i < nv; ++i) z[i] = pre[i] * r[i];
+    for (std::size_t i = 0; i < nv; ++i) {
+      if (!free_vertex[i]) r[i] = 0;
+      z[i] = pre[i] * r[i];
+    }
     p = z;
     double rz = dot(r, z);
     const double rz0 = rz;
     for (int cg = 0; cg < params.solver_iterations && rz > 1e-20 * rz0; ++cg) {
       apply(p, ap);
+      for (std::size_t i = 0; i < nv; ++i)
+        if (!free_vertex[i]) ap[i] = 0;
       const double pap = dot(p, ap);
       if (!(pap > 0)) break;
       const double alpha = rz / pap;
@@ -738,9 +1016,35 @@ ImageFitResult fit_to_image(const TriangleMesh& mesh, const Volume& volume, cons
   }
   rep.mean_shift_mm = sum / static_cast<double>(nv);
   rep.mean_abs_shift_mm = sum_abs / static_cast<double>(nv);
+  for (std::size_t i = 0; i < nv; ++i) {
+    const auto it = std::lower_bound(keys.begin(), keys.end(), key_of(mesh.vertices[i]));
+    if (it != keys.end() && *it == key_of(mesh.vertices[i]) && free_vertex[i])
+      rep.regions[static_cast<std::size_t>(it - keys.begin())].mean_shift_mm += d[i];
+  }
+  for (ImageFitRegion& reg : rep.regions)
+    if (reg.fitted && reg.vertices > 0) reg.mean_shift_mm /= static_cast<double>(reg.vertices);
   res.mesh.vertices = std::move(pos);
-  rep.volume_change_mm3 = check::signed_volume_mm3(res.mesh) - check::signed_volume_mm3(mesh);
+  const double volume_before = check::signed_volume_mm3(mesh);
+  rep.volume_change_mm3 = check::signed_volume_mm3(res.mesh) - volume_before;
   rep.run = true;
+  const double change = volume_before != 0 ? rep.volume_change_mm3 / std::abs(volume_before) : 0.0;
+  char text[400];
+  const std::string refused = refusals();
+  std::snprintf(text, sizeof text,
+                "the model fits %zu of %zu regions (%zu of %zu vertices free%s%s); there the surface moved by %+.3f mm on "
+                "average, the volume by %+.2f %%, the residual %.1f -> %.1f",
+                rep.regions_fitted, rep.regions.size(), rep.vertices_free, nv, refused.empty() ? "" : "; not fitted: ",
+                refused.c_str(), rep.vertices_free ? sum / static_cast<double>(rep.vertices_free) : 0.0, 100.0 * change,
+                rep.rms_residual_before, rep.rms_residual_after);
+  rep.why = text;
+  if (std::abs(change) > params.max_volume_change) {
+    // Not applied: beyond the bound the fit would rewrite the segmentation, not refine its edge.
+    rep.refused = true;
+    res.mesh.vertices = mesh.vertices;
+    std::snprintf(text, sizeof text, "not applied: it would change the volume by %+.2f %% (more than %.0f %%); ",
+                  100.0 * change, 100.0 * params.max_volume_change);
+    rep.why = text + rep.why;
+  }
   rep.seconds = clock.seconds();
   return res;
 }

@@ -27,6 +27,7 @@
 #include <cstddef>
 #include <limits>
 #include <string>
+#include <vector>
 
 namespace ctmesh::imagefit {
 
@@ -106,8 +107,56 @@ struct ImageFitParams {
   /// selection left out) exclude the voxels within the band of them from the fit; NaN (default)
   /// = none excluded.
   double foreign_above = std::numeric_limits<double>::quiet_NaN();
+  /// Side of the cubic regions (mm) over which the model is checked before the fit, > 0.
+  /// Default 16 mm: a few σ of blur and several pixels across, small enough that one region
+  /// rarely holds two kinds of tissue or bone. See docs/image_fit.md.
+  double region_mm = 16.0;
+  /// A region with fewer band voxels is not judged, and its vertices stay where they are, >= 1.
+  /// Default 200 (the levels' standard error is then below a tenth of the spread).
+  std::size_t min_region_voxels = 200;
+  /// The model — one tissue level a and one bone level a + b near the surface — fits a region
+  /// when, with a and b fitted in the region alone, the grey values on the tissue side (blurred
+  /// solid < 0.05) and on the bone side (> 0.95) spread about their level by at most this
+  /// fraction of b (RMS / b), in (0, 1]. Default 0.15: three times the realistic phantoms'
+  /// noise (60 HU over 1160 HU), far below what two tissues (air and brain on the two sides of
+  /// a skull) or cancellous bone behind a thin cortex give.
+  double max_level_spread = 0.15;
+  /// Against the image's noise, measured in the region from the differences of neighbouring
+  /// voxels on one side of the edge (1.4826 MAD / √2): each side's spread about its level and
+  /// the residual over all the region's voxels may be at most this many times the noise, >= 1.
+  /// Default 2: on the realistic phantoms the ratios are 1.0–1.1 (white noise); a second
+  /// tissue, a level that drifts, a wrong blur or a surface off the edge raise them. The noise
+  /// counts as at least 3 % of the contrast (the model's own error on a noiseless image); where
+  /// fewer than 20 neighbour pairs measure it, max_level_spread alone decides.
+  double max_noise_ratio = 2.0;
+  /// The fit uses one pair of levels, so a region must also show the same ones: its tissue
+  /// level a, and its bone level a + b where it shows one, within this fraction of the
+  /// reference contrast from the reference levels (the voxel-weighted medians over the regions
+  /// whose sides are each one level), in (0, 1]. Default 0.15, as max_level_spread.
+  double max_level_offset = 0.15;
+  /// The fit is not applied when it would change the enclosed volume by more than this fraction
+  /// of it (the mesh comes back unchanged, with the reason), > 0. Default 0.05. On the realistic
+  /// phantoms the fit changes the volume by −0.1…−0.2 %; where it restores thin bone it can be a
+  /// few per cent; beyond 5 % it rewrites the segmentation rather than refining its edge.
+  double max_volume_change = 0.05;
   /// \throws InvalidParameter naming the bad field.
   void validate() const;
+};
+
+/// What fit_to_image() found in one region (ImageFitParams::region_mm) before fitting.
+struct ImageFitRegion {
+  double centre_mm[3] = {0, 0, 0};  ///< centre of the region's cube (grid frame, mm)
+  std::size_t voxels = 0;           ///< band voxels in it
+  double tissue_level = 0;          ///< a, fitted in the region
+  double bone_contrast = 0;         ///< b, fitted in the region
+  double tissue_spread = 0;         ///< RMS of the tissue side about a, over b
+  double bone_spread = 0;           ///< RMS of the bone side about a + b, over b
+  double residual = 0;              ///< RMS of value − (a + b B) over all its voxels, over b
+  double noise = 0;                 ///< the image's noise measured in it, over b (0: not measured)
+  bool fitted = false;              ///< the model fits: its vertices take part in the fit
+  std::string refused_because;      ///< why not, when fitted is false
+  std::size_t vertices = 0;         ///< mesh vertices in the region
+  double mean_shift_mm = 0;         ///< their mean displacement along the normal (0 where not fitted)
 };
 
 /// What fit_to_image() did.
@@ -136,6 +185,15 @@ struct ImageFitReport {
   std::size_t vertices_held = 0;      ///< vertex moves held back by min_radius_ratio (summed over the steps)
   std::size_t vertices_relaxed = 0;   ///< tangential glides of relax_passes (summed over the passes and steps)
   double volume_change_mm3 = 0;       ///< enclosed volume after − before
+  /// The regions judged (ImageFitParams::region_mm); only those with `fitted` take part.
+  std::vector<ImageFitRegion> regions;
+  std::size_t regions_fitted = 0;
+  std::size_t vertices_free = 0;      ///< vertices in fitted regions (the others stay where they are)
+  /// The fit ran but was not applied: it would have changed the volume by more than
+  /// max_volume_change (the mesh is the input); volume_change_mm3 is what it would have done.
+  bool refused = false;
+  /// One line for the user: where the fit ran, what it changed, and why (or why not).
+  std::string why;
   double seconds = 0;
 };
 nlohmann::json to_json(const ImageFitReport& report);

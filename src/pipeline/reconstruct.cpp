@@ -34,6 +34,10 @@ void ReconstructParams::validate() const {
     throw InvalidParameter("ReconstructParams.sigma_s_px must be > 0, got " + std::to_string(sigma_s_px));
   if (psf_mode != PsfMode::off && psf_mode != PsfMode::when_blurred && psf_mode != PsfMode::always)
     throw InvalidParameter("ReconstructParams.psf_mode must be off, when_blurred or always");
+  if (!std::isfinite(metal_hu)) throw InvalidParameter("ReconstructParams.metal_hu must be finite");
+  if (!(volume_change_warn_fraction > 0) || !std::isfinite(volume_change_warn_fraction))
+    throw InvalidParameter("ReconstructParams.volume_change_warn_fraction must be > 0, got " +
+                           std::to_string(volume_change_warn_fraction));
   if (!(psf_min_blur_px > 0) || !std::isfinite(psf_min_blur_px))
     throw InvalidParameter("ReconstructParams.psf_min_blur_px must be > 0, got " + std::to_string(psf_min_blur_px));
 }
@@ -73,6 +77,11 @@ nlohmann::json to_json(const ReconstructReport& r) {
   j["triangles"] = r.triangles;
   j["mirrored_grid"] = r.mirrored_grid;
   j["tiny_shells_dropped"] = r.tiny_shells_dropped;
+  j["value_range"] = {r.value_min, r.value_max};
+  j["metal_voxels"] = r.metal_voxels;
+  j["metal_max_hu"] = r.metal_max_hu;
+  j["volume_mm3"] = {{"surface", r.volume_surface_mm3}, {"image_fit", r.volume_image_fit_mm3}, {"final", r.volume_final_mm3}};
+  j["warnings"] = r.warnings;
   j["repair"] = r.repair_run ? repair::to_json(r.repair) : nlohmann::json(nullptr);
   j["seconds"] = {{"segment", r.seconds_segment}, {"points", r.seconds_points}, {"normals", r.seconds_normals},
                   {"bilateral", r.seconds_bilateral}, {"blur", r.seconds_blur}, {"carrier", r.seconds_carrier}, {"surface", r.seconds_surface}, {"image_fit", r.seconds_image_fit}, {"repair", r.seconds_repair},
@@ -130,6 +139,36 @@ std::size_t drop_tiny_shells(TriangleMesh& mesh, const check::CheckParams& cp) {
   mesh = std::move(out);
   return dropped;
 }
+// "12.3 %" of a change from `before` to `after`.
+std::string percent_change(double before, double after) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%+.1f %%", before != 0 ? 100.0 * (after - before) / std::abs(before) : 0.0);
+  return text;
+}
+
+// The one-line reason why nothing was selected, naming the volume's range and how much lies
+// above the threshold, so that the advice fits the case (above the maximum, or a selection
+// that drops every component).
+std::string nothing_selected(const std::string& where, const Volume& volume, const segment::SegmentParams& sp,
+                             const segment::SegmentReport& seg, double lo, double hi) {
+  const char* unit = volume.unit == ValueUnit::hounsfield ? "HU" : "(the volume's units)";
+  char text[512];
+  if (sp.threshold >= hi)
+    std::snprintf(text, sizeof text,
+                  "%s: no bone selected: the threshold %g %s is at or above the volume's maximum %g (range %g .. %g); "
+                  "lower --threshold",
+                  where.c_str(), sp.threshold, unit, hi, lo, hi);
+  else {
+    const double share = volume.values.empty() ? 0.0
+                                               : 100.0 * static_cast<double>(seg.voxels_above_threshold) /
+                                                     static_cast<double>(volume.values.size());
+    std::snprintf(text, sizeof text,
+                  "%s: no bone selected: %.3g %% of the voxels are above the threshold %g %s (range %g .. %g), but "
+                  "no component of them is kept by --selection %s; try --selection all, or a threshold nearer the bone's",
+                  where.c_str(), share, sp.threshold, unit, lo, hi, segment::to_string(sp.selection));
+  }
+  return text;
+}
 }  // namespace
 
 ReconstructResult run_reconstruction(const Volume& volume, const ReconstructParams& params) {
@@ -143,12 +182,37 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
 
   // B: segmentation.
   Stopwatch clock;
+  const auto range = std::minmax_element(volume.values.begin(), volume.values.end());
+  rep.value_min = *range.first;
+  rep.value_max = *range.second;
   segment::SegmentResult seg = segment::segment(volume, params.segment);
   rep.segment = seg.report;
   rep.seconds_segment = clock.seconds();
   if (seg.report.voxels == 0)
-    throw InvalidInput(where + ": no bone selected above the threshold " + std::to_string(params.segment.threshold) +
-                       " (" + std::string(to_string(volume.unit)) + "); lower --threshold or change the selection");
+    throw InvalidInput(nothing_selected(where, volume, params.segment, seg.report, rep.value_min, rep.value_max));
+  rep.warnings = seg.report.warnings;
+  if (params.segment.threshold <= rep.value_min) {
+    char text[200];
+    std::snprintf(text, sizeof text, "the threshold %g %s is at or below the volume's minimum %g: everything is above it",
+                  params.segment.threshold, volume.unit == ValueUnit::hounsfield ? "HU" : "(the volume's units)",
+                  rep.value_min);
+    rep.warnings.emplace_back(text);
+  }
+  if (volume.unit == ValueUnit::hounsfield) {
+    for (std::size_t v = 0; v < volume.values.size(); ++v)
+      if (seg.mask.labels[v] && volume.values[v] > params.metal_hu) {
+        ++rep.metal_voxels;
+        rep.metal_max_hu = std::max(rep.metal_max_hu, static_cast<double>(volume.values[v]));
+      }
+    if (rep.metal_voxels > 0) {
+      char text[256];
+      std::snprintf(text, sizeof text,
+                    "metal: %zu selected voxels above %g HU (up to %g HU) are meshed as bone, and their streaks distort "
+                    "the bone surface near them",
+                    rep.metal_voxels, params.metal_hu, rep.metal_max_hu);
+      rep.warnings.emplace_back(text);
+    }
+  }
 
   // C: contours and points.
   clock.restart();
@@ -248,6 +312,18 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   surface::SurfaceResult surf = surface::reconstruct_surface(filtered, carrier.mesh, sp);
   rep.surface = surf.report;
   rep.seconds_surface = clock.seconds();
+  rep.volume_surface_mm3 = check::signed_volume_mm3(surf.mesh);
+  rep.volume_image_fit_mm3 = rep.volume_surface_mm3;
+  // One line for a stage that moved the enclosed volume by more than the warning fraction.
+  auto warn_volume_change = [&](const char* stage, double before, double after, const std::string& why) {
+    if (!(std::abs(after - before) > params.volume_change_warn_fraction * std::abs(before))) return;
+    std::string text = std::string(stage) + " changed the enclosed volume by " + percent_change(before, after);
+    char figures[96];
+    std::snprintf(figures, sizeof figures, " (%.1f -> %.1f cm3)", before / 1000.0, after / 1000.0);
+    text += figures;
+    if (!why.empty()) text += ": " + why;
+    rep.warnings.push_back(std::move(text));
+  };
 
   // H0: the surface fitted to the grey values through the imaging model, where the PSF is known.
   if (params.image_fit) {
@@ -268,6 +344,12 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
       imagefit::ImageFitResult fitted = imagefit::fit_to_image(surf.mesh, volume, fp, &seg.mask);
       rep.image_fit = fitted.report;
       surf.mesh = std::move(fitted.mesh);
+      if (rep.image_fit.refused) {
+        rep.warnings.push_back("image fit " + rep.image_fit.why);
+      } else {
+        rep.volume_image_fit_mm3 = rep.volume_surface_mm3 + rep.image_fit.volume_change_mm3;
+        warn_volume_change("the image fit", rep.volume_surface_mm3, rep.volume_image_fit_mm3, rep.image_fit.why);
+      }
     } else {
       rep.image_fit.skipped_because = rep.psf_estimated ? "the PSF is not compensated: " + rep.psf_not_compensated_because
                                                         : std::string("the PSF is not known (--psf-sigma-mm S or auto)");
@@ -293,6 +375,8 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
     result.mesh = std::move(fixed.mesh);
     rep.seconds_repair = clock.seconds();
   }
+  rep.volume_final_mm3 = check::signed_volume_mm3(result.mesh);
+  warn_volume_change("the repair and the tiny-shell filter", rep.volume_image_fit_mm3, rep.volume_final_mm3, "");
   rep.vertices = result.mesh.vertices.size();
   rep.triangles = result.mesh.triangles.size();
   if (params.run_check) {

@@ -24,6 +24,9 @@
 
 #include <nlohmann/json_fwd.hpp>
 
+#include <string>
+#include <vector>
+
 namespace ctmesh::pipeline {
 
 /// Parameters of run_reconstruction(): one struct per stage plus the derived-value switches.
@@ -104,6 +107,15 @@ struct ReconstructParams {
   /// handles (951 with the shape pass); on the realistic phantoms the fit's output had faces of
   /// ρ 0.13–0.28 (sphere seed 2, vertebra seed 5), 0.33–0.57 after the pass.
   repair::RepairParams repair = default_repair_params();
+  /// Selected voxels above this value (HU volumes only) are reported as metal in
+  /// ReconstructReport::warnings: implants and dental fillings are meshed as bone, and their
+  /// streaks distort the bone surface near them. Default 2500 HU (cortical bone stays below
+  /// ~2000 HU at 120 kV; titanium reads ~3000 and more).
+  double metal_hu = 2500.0;
+  /// A stage that moves the enclosed volume by more than this fraction of the volume before it
+  /// gets a line in ReconstructReport::warnings, > 0. Default 0.02: twice the 1 % volume target
+  /// of the phantoms, so that only a change a user must look at is printed.
+  double volume_change_warn_fraction = 0.02;
   bool run_check = true;          ///< stage I: check::check_mesh() on the final mesh (default true)
   check::CheckParams check;       ///< stage I parameters
 
@@ -145,6 +157,16 @@ struct ReconstructReport {
   bool repair_run = false;                ///< stage H2 ran (the mesh failed the gate before it)
   repair::RepairReport repair;            ///< what stage H2 changed
   bool mirrored_grid = false;             ///< winding flipped when mapping to the patient frame
+  double value_min = 0, value_max = 0;    ///< the volume's grey-value range (volume units)
+  std::size_t metal_voxels = 0;           ///< selected voxels above ReconstructParams::metal_hu (HU volumes)
+  double metal_max_hu = 0;                ///< their largest value
+  /// Enclosed volume (mm³) after the surface stages G + H, after the image fit H0 and at the end
+  /// (after the tiny shells and the repair H2): where the volume moved and by how much.
+  double volume_surface_mm3 = 0, volume_image_fit_mm3 = 0, volume_final_mm3 = 0;
+  /// What a user must know, one line each, printed on stderr by the CLI (unless --quiet) and
+  /// kept here: the segmentation's warnings, a threshold at the edge of the value range, metal,
+  /// a stage that moved the volume by more than volume_change_warn_fraction, a fit refused.
+  std::vector<std::string> warnings;
   double seconds_segment = 0, seconds_points = 0, seconds_normals = 0, seconds_bilateral = 0, seconds_blur = 0,
          seconds_carrier = 0, seconds_surface = 0, seconds_image_fit = 0, seconds_repair = 0, seconds_check = 0, seconds_total = 0;
 };

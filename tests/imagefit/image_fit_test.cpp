@@ -115,6 +115,19 @@ TEST(ImageFit, DefaultsAndValidation) {
   test::expect_invalid_field(bad([](ImageFitParams& q) { q.foreign_above = INFINITY; }), "foreign_above");
   test::expect_invalid_field(bad([](ImageFitParams& q) { q.tissue_level = 40; }), "bone_level");
   test::expect_invalid_field(bad([](ImageFitParams& q) { q.bone_level = -INFINITY; }), "bone_level");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.region_mm = 0; }), "region_mm");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.min_region_voxels = 0; }), "min_region_voxels");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.max_level_spread = 0; }), "max_level_spread");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.max_level_offset = 0; }), "max_level_offset");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.max_noise_ratio = 0.5; }), "max_noise_ratio");
+  test::expect_invalid_field(bad([](ImageFitParams& q) { q.max_volume_change = 0; }), "max_volume_change");
+  // The model check's documented defaults.
+  EXPECT_EQ(p.region_mm, 16.0);
+  EXPECT_EQ(p.min_region_voxels, 200u);
+  EXPECT_EQ(p.max_level_spread, 0.15);
+  EXPECT_EQ(p.max_level_offset, 0.15);
+  EXPECT_EQ(p.max_noise_ratio, 2.0);
+  EXPECT_EQ(p.max_volume_change, 0.05);
 }
 
 // A rod of radius 0.75 mm: the blurred profile across it peaks below the bone level, so the
@@ -125,6 +138,7 @@ TEST(ImageFit, ThinRodComesBackToItsRadius) {
   ImageFitParams p = params_for(im);
   p.tissue_level = 40;
   p.bone_level = 1200;
+  p.max_volume_change = 10.0;  // a rod alone: its mid-value surface encloses a third of it (+208 % measured)
   const ImageFitResult fit = fit_to_image(im.mesh, im.ph.volume, p);
   ASSERT_TRUE(fit.report.run) << fit.report.skipped_because;
   const Distances after = to_truth(fit.mesh, im.ph);
@@ -187,6 +201,7 @@ TEST(ImageFit, ThinTipsGlideInsteadOfBeingHeldBack) {
   p.tissue_level = 40;
   p.bone_level = 1200;
   p.min_radius_ratio = 0.3;  // on the MC mesh's faces above it
+  p.max_volume_change = 10.0;  // a rod alone (see ThinRodComesBackToItsRadius)
   double deepest[2] = {0, 0};
   std::size_t held[2] = {0, 0}, spoiled[2] = {0, 0};
   for (int glide = 0; glide < 2; ++glide) {
@@ -237,6 +252,12 @@ TEST(ImageFit, EveryShellIsImagedOnItsOwnGrid) {
   ImageFitParams p = params_for(im);
   p.tissue_level = 40;
   p.bone_level = 1200;
+  // The ball's mesh lies over bare tissue, where the model check (RunsOnlyWhereTheModelFits)
+  // rightly refuses the region it shares with the sphere; it is loosened here as far as it goes,
+  // since this test is about the shells' grids.
+  p.max_level_spread = 1.0;
+  p.max_level_offset = 1.0;
+  p.max_noise_ratio = 1e9;
   const ImageFitResult alone = fit_to_image(im.mesh, im.ph.volume, p);
   const ImageFitResult fit = fit_to_image(both, im.ph.volume, p);
   ASSERT_TRUE(fit.report.run) << fit.report.skipped_because;
@@ -267,6 +288,75 @@ TEST(ImageFit, SameBytesAtAnyThreadCount) {
   }
   ASSERT_TRUE(one.report.run);
   EXPECT_EQ(one.mesh.vertices, two.mesh.vertices);
+}
+
+// A sphere of radius 10 mm with air (−1000 HU) instead of tissue beyond a plane 4 mm from its
+// centre, as a skull has air outside and brain inside. Regions across the plane see two
+// tissue levels; regions wholly in air a contrast twice the tissue's. The model holds only
+// where the tissue is one level: there the fit runs, everywhere else the vertices stay exactly
+// where they were, and the report says where and why.
+TEST(ImageFit, RunsOnlyWhereTheModelFits) {
+  Imaged im = image(phantom::Shape::sphere(10.0), 30.0, 3);
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  for (const auto& v : im.mesh.vertices) centre += v;
+  centre /= static_cast<double>(im.mesh.vertices.size());
+  const double plane = centre.x() + 4.0;
+  const Grid& g = im.ph.volume.grid;
+  const double tissue = 40.0, bone = 1200.0, air = -1000.0;
+  for (int k = 0; k < g.nz; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 0; i < g.nx; ++i)
+        if (g.grid_mm(i, j, k).x() > plane) {
+          float& v = im.ph.volume.values[g.index(i, j, k)];
+          const double f = (v - tissue) / (bone - tissue);  // bone fraction, noise included
+          v = static_cast<float>(air + f * (bone - air));
+        }
+  const ImageFitParams p = params_for(im);
+  const ImageFitResult fit = fit_to_image(im.mesh, im.ph.volume, p);
+  ASSERT_TRUE(fit.report.run) << fit.report.skipped_because;
+  std::size_t refused = 0;
+  for (const ImageFitRegion& r : fit.report.regions) {
+    if (r.fitted) {
+      EXPECT_LE(r.centre_mm[0] + 0.5 * p.region_mm, plane) << "a fitted region reaches into the air";
+      EXPECT_LT(r.tissue_spread, 0.10);
+    } else if (r.refused_because.rfind("too few", 0) != 0) {
+      ++refused;
+      EXPECT_GT(r.centre_mm[0] + 0.5 * p.region_mm, plane) << r.refused_because;
+    }
+  }
+  EXPECT_GT(fit.report.regions_fitted, 0u);
+  EXPECT_GT(refused, 0u);
+  EXPECT_LT(fit.report.vertices_free, im.mesh.vertices.size());
+  std::size_t moved_in_air = 0, moved = 0;
+  for (std::size_t i = 0; i < im.mesh.vertices.size(); ++i) {
+    const bool m = fit.mesh.vertices[i] != im.mesh.vertices[i];
+    moved += m;
+    if (im.mesh.vertices[i].x() > plane) moved_in_air += m;
+  }
+  EXPECT_EQ(moved_in_air, 0u);
+  EXPECT_GT(moved, fit.report.vertices_free / 2);
+  EXPECT_NE(fit.report.why.find("not fitted"), std::string::npos) << fit.report.why;
+  // Where it ran, the fit does what it does on the plain phantom: closer to the truth.
+  EXPECT_LT(to_truth(fit.mesh, im.ph).mean_abs, to_truth(im.mesh, im.ph).mean_abs);
+}
+
+// A fit that would change the enclosed volume by more than max_volume_change is not applied:
+// the mesh comes back as it was, and the report says what it would have done.
+TEST(ImageFit, AVolumeChangeBeyondTheBoundIsNotApplied) {
+  const Imaged im = image(phantom::Shape::sphere(5.0), 60.0, 2);
+  const ImageFitResult free_fit = fit_to_image(im.mesh, im.ph.volume, params_for(im));
+  ASSERT_TRUE(free_fit.report.run);
+  const double before = check::signed_volume_mm3(im.mesh);
+  const double change = free_fit.report.volume_change_mm3 / before;
+  EXPECT_GT(change, 0.005) << "the premise: the fit moves the mid-value surface out";  // σ²/R over R: ~ +3 %
+  EXPECT_FALSE(free_fit.report.refused);
+  ImageFitParams p = params_for(im);
+  p.max_volume_change = 0.5 * change;
+  const ImageFitResult bounded = fit_to_image(im.mesh, im.ph.volume, p);
+  EXPECT_TRUE(bounded.report.refused);
+  EXPECT_EQ(bounded.mesh.vertices, im.mesh.vertices);
+  EXPECT_NEAR(bounded.report.volume_change_mm3, free_fit.report.volume_change_mm3, 1e-9);
+  EXPECT_EQ(bounded.report.why.rfind("not applied", 0), 0u) << bounded.report.why;
 }
 
 TEST(ImageFit, WhatItCannotJudgeIsLeftAlone) {

@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <fstream>
 #include <sstream>
 
@@ -31,6 +32,11 @@ fs::path make_sphere(const fs::path& dir) {
                                    q(vol));
   EXPECT_EQ(rc, 0);
   return vol;
+}
+
+// Runs `command` and keeps what it printed on stderr alone (stdout to /dev/null); its exit code.
+int stderr_of(const std::string& command, std::string* text) {
+  return test::run_command("{ " + command + " 2>&1 >/dev/null; }", text);
 }
 
 #define REQUIRE_CTMESH()                                                                  \
@@ -123,4 +129,52 @@ TEST(RunCli, RefusesInputAndBatchTogether) {
   EXPECT_EQ(test::run_command(q(test::ctmesh_exe()) + " run x.nrrd --batch y.txt --out " + q(dir / "o"), &log), 2) << log;
   EXPECT_EQ(test::run_command(q(test::ctmesh_exe()) + " run --batch " + q(dir / "none.txt") + " --out " + q(dir / "o"), &log), 2)
       << log;
+}
+
+// Warnings a user needs are printed on stderr by reconstruct and run (not only written into the
+// JSON report), one line each, and kept out of stderr by --quiet and --json. A ball of 3000 HU
+// is metal to the pipeline (ReconstructParams::metal_hu, 2500 HU).
+TEST(RunCli, WarningsArePrintedOnStderr) {
+  REQUIRE_CTMESH();
+  const fs::path dir = test::scratch_dir();
+  const fs::path vol = dir / "metal.nrrd";
+  ASSERT_EQ(test::run_command(q(test::ctmesh_exe()) +
+                              " phantom --quiet --shape sphere --radius-mm 6 --spacing 0.7,0.7,1.0 --bone-hu 3000 -o " + q(vol)),
+            0);
+  const std::string exe = q(test::ctmesh_exe());
+  std::string err;
+  ASSERT_EQ(stderr_of(exe + " reconstruct --threshold 1500 " + q(vol) + " -o " + q(dir / "m.stl"), &err), 0)
+      << err;
+  EXPECT_NE(err.find("ctmesh reconstruct: warning: metal: "), std::string::npos) << err;
+  ASSERT_EQ(stderr_of(exe + " run --no-tetra --threshold 1500 " + q(vol) + " --out " + q(dir / "run"), &err), 0)
+      << err;
+  EXPECT_NE(err.find("ctmesh run: warning: " + vol.string() + ": metal: "), std::string::npos) << err;
+  // --quiet: nothing on stderr; --json: the warnings are in the report, not on stderr.
+  ASSERT_EQ(stderr_of(exe + " reconstruct --quiet --threshold 1500 " + q(vol) + " -o " + q(dir / "m.stl"), &err), 0);
+  EXPECT_EQ(err.find("warning"), std::string::npos) << err;
+  std::string out;
+  ASSERT_EQ(test::run_command(exe + " reconstruct --json --threshold 1500 " + q(vol) + " -o " + q(dir / "m.stl") + " 2>/dev/null", &out), 0);
+  const auto j = nlohmann::json::parse(out, nullptr, false);
+  ASSERT_TRUE(j.is_object()) << out;
+  ASSERT_EQ(j["reconstruct"]["warnings"].size(), 1u) << j["reconstruct"]["warnings"].dump();
+  EXPECT_EQ(j["reconstruct"]["warnings"][0].get<std::string>().rfind("metal: ", 0), 0u);
+  EXPECT_GT(j["reconstruct"]["metal_voxels"].get<std::size_t>(), 1000u);  // the ball: 4/3 pi 6^3 / 0.49 mm3 ~ 1800 voxels
+  ASSERT_EQ(stderr_of(exe + " reconstruct --json --threshold 1500 " + q(vol) + " -o " + q(dir / "m.stl"), &err), 0);
+  EXPECT_EQ(err.find("warning"), std::string::npos) << err;
+}
+
+// A threshold above the volume's maximum is refused before any work with its range named
+// (exit 2, one line, no output); one at or below the minimum is a warning (everything is bone).
+TEST(RunCli, AThresholdOutsideTheRangeSaysSo) {
+  REQUIRE_CTMESH();
+  const fs::path dir = test::scratch_dir();
+  const fs::path vol = make_sphere(dir);
+  const std::string exe = q(test::ctmesh_exe());
+  std::string err;
+  EXPECT_EQ(stderr_of(exe + " reconstruct --threshold 5000 " + q(vol) + " -o " + q(dir / "a.stl"), &err), 2);
+  EXPECT_NE(err.find("at or above the volume's maximum"), std::string::npos) << err;
+  EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+  EXPECT_FALSE(fs::exists(dir / "a.stl"));
+  EXPECT_EQ(stderr_of(exe + " reconstruct --threshold -3000 " + q(vol) + " -o " + q(dir / "b.stl"), &err), 0);
+  EXPECT_NE(err.find("warning: the threshold -3000 HU is at or below the volume's minimum"), std::string::npos) << err;
 }
