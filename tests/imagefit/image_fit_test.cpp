@@ -8,9 +8,11 @@
 
 #include "check/measures.h"
 #include "core/errors.h"
+#include "io/read_volume.h"
 #include "mc/marching_cubes.h"
 #include "phantom/phantom.h"
 #include "support/params_check.h"
+#include "support/test_paths.h"
 
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
@@ -378,6 +380,39 @@ TEST(ImageFit, WhatItCannotJudgeIsLeftAlone) {
   const ImageFitResult dark = fit_to_image(im.mesh, negative, params_for(im));
   EXPECT_FALSE(dark.report.run);
   EXPECT_EQ(dark.mesh.vertices, im.mesh.vertices);
+}
+
+}  // namespace
+}  // namespace ctmesh::imagefit
+
+namespace ctmesh::imagefit {
+namespace {
+
+// A real scan: the Philips head phantom's 5 mm series (../shared/data), whose blur the pipeline
+// measures at σ 0.68 mm in-plane, 1.59 mm along the slices (1.5 pixels: compensated by
+// default). Air outside the skull, brain inside and a plastic bone of no one level: the model
+// fits (almost) nowhere, and the fit must not move the surface there. Before the model check it
+// took this series' surface 0.41 mm out on average and its volume +17 %.
+TEST(ImageFitRealScan, PhilipsHeadPhantomIsLeftAlone) {
+  CTMESH_REQUIRE_SHARED_DATA("philips_head_phantom/dicom_5mm");
+  const Volume vol = io::read_volume(test::shared_data_dir() / "philips_head_phantom/dicom_5mm").volume;
+  mc::McParams mp;
+  mp.threshold = 400;
+  const TriangleMesh mesh = mc::marching_cubes(vol, mp).mesh;
+  ImageFitParams p;
+  p.sigma_mm = 0.68;
+  p.sigma_axial_mm = 1.59;
+  p.foreign_above = 400;
+  const ImageFitResult fit = fit_to_image(mesh, vol, p);
+  ASSERT_GT(fit.report.regions.size(), 100u) << fit.report.skipped_because;
+  EXPECT_LT(fit.report.regions_fitted, fit.report.regions.size() / 20) << fit.report.why << fit.report.skipped_because;
+  std::size_t moved = 0;
+  for (std::size_t i = 0; i < mesh.vertices.size(); ++i) moved += fit.mesh.vertices[i] != mesh.vertices[i];
+  EXPECT_LT(moved, mesh.vertices.size() / 20);
+  const double before = check::signed_volume_mm3(mesh), after = check::signed_volume_mm3(fit.mesh);
+  EXPECT_LT(std::abs(after - before), 0.01 * before);
+  const std::string said = fit.report.run ? fit.report.why : fit.report.skipped_because;
+  EXPECT_NE(said.find("two tissue levels"), std::string::npos) << said;
 }
 
 }  // namespace
