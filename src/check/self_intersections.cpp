@@ -449,6 +449,132 @@ std::vector<std::array<int, 2>> intersecting_pairs_near(const TriangleMesh& mesh
   return out;
 }
 
+std::vector<std::array<int, 2>> intersecting_pairs_near_local(const TriangleMesh& mesh,
+                                                              const std::vector<std::uint8_t>& changed,
+                                                              const SelfIntersectionParams& params) {
+  params.validate();
+  const int nf = static_cast<int>(mesh.triangles.size());
+  const int nv = static_cast<int>(mesh.vertices.size());
+  if (changed.size() != mesh.triangles.size())
+    throw InvalidInput("intersecting_pairs_near_local: " + std::to_string(changed.size()) + " change flags for " +
+                       std::to_string(mesh.triangles.size()) + " faces");
+  const auto& P = mesh.vertices;
+  // Valid indices, finite coordinates, distinct indices: the cheap part of testable_faces().
+  const auto plain = [&](int f) {
+    const auto& t = mesh.triangles[static_cast<std::size_t>(f)];
+    for (int v : t)
+      if (v < 0 || v >= nv || !P[v].allFinite()) return false;
+    return t[0] != t[1] && t[1] != t[2] && t[0] != t[2];
+  };
+  const auto testable = [&](int f) {
+    const auto& t = mesh.triangles[static_cast<std::size_t>(f)];
+    return plain(f) && !collinear(P[t[0]], P[t[1]], P[t[2]]);
+  };
+  std::vector<int> moved;
+  for (int f = 0; f < nf; ++f)
+    if (changed[static_cast<std::size_t>(f)] && testable(f)) moved.push_back(f);
+  if (moved.empty()) return {};
+  // The contact distance of a whole test: relative to the box of the testable faces. Duplicates
+  // have the vertices of their original, so only the collinear faces can make it smaller than
+  // the box of the plain faces; the faces at that box's sides decide whether they do.
+  double contact = params.near_contact_mm;
+  if (params.near_contact_rel > 0) {
+    Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+    std::vector<std::uint8_t> is_plain(static_cast<std::size_t>(nf), 0);
+    for (int f = 0; f < nf; ++f) {
+      if (!(is_plain[static_cast<std::size_t>(f)] = plain(f))) continue;
+      for (int v : mesh.triangles[static_cast<std::size_t>(f)]) {
+        lo = lo.cwiseMin(P[v]);
+        hi = hi.cwiseMax(P[v]);
+      }
+    }
+    bool exact = true;
+    for (int f = 0; f < nf && exact; ++f) {
+      if (!is_plain[static_cast<std::size_t>(f)]) continue;
+      const auto& t = mesh.triangles[static_cast<std::size_t>(f)];
+      bool at_side = false;
+      for (int v : t)
+        for (int i = 0; i < 3; ++i) at_side = at_side || P[v][i] == lo[i] || P[v][i] == hi[i];
+      if (at_side && collinear(P[t[0]], P[t[1]], P[t[2]])) exact = false;
+    }
+    if (exact) {
+      const double diagonal = lo.x() <= hi.x() ? (hi - lo).norm() : 0.0;
+      contact = std::max(params.near_contact_mm, params.near_contact_rel * diagonal);
+    } else {
+      std::vector<std::uint8_t> use(static_cast<std::size_t>(nf), 0);
+      for (int f = 0; f < nf; ++f) use[static_cast<std::size_t>(f)] = is_plain[static_cast<std::size_t>(f)] && testable(f);
+      contact = detail::contact_distance_mm(mesh, use, params);
+    }
+  }
+  const double margin = 0.5 * contact;
+  std::vector<std::uint8_t> moved_flag(static_cast<std::size_t>(nf), 0);
+  for (int f : moved) moved_flag[static_cast<std::size_t>(f)] = 1;
+  const detail::AabbTree around(mesh, moved_flag, margin);
+  // Candidates: the moved faces and the faces whose box, grown by a relative 1e-6 beyond the
+  // test's (which rounds outward to float by one unit, at most 1.2e-7 relative), overlaps a moved face's.
+  std::vector<std::uint8_t> use(static_cast<std::size_t>(nf), 0);
+  tbb::parallel_for(tbb::blocked_range<int>(0, nf, 8192), [&](const tbb::blocked_range<int>& r) {
+    for (int f = r.begin(); f < r.end(); ++f) {
+      if (moved_flag[static_cast<std::size_t>(f)]) {
+        use[static_cast<std::size_t>(f)] = 1;
+        continue;
+      }
+      if (!plain(f)) continue;
+      const auto& t = mesh.triangles[static_cast<std::size_t>(f)];
+      const Eigen::Vector3d lo = P[t[0]].cwiseMin(P[t[1]]).cwiseMin(P[t[2]]);
+      const Eigen::Vector3d hi = P[t[0]].cwiseMax(P[t[1]]).cwiseMax(P[t[2]]);
+      detail::Box b;
+      for (int i = 0; i < 3; ++i) {
+        const double slack = 1e-6 * (std::max(std::fabs(lo[i]), std::fabs(hi[i])) + margin) + 1e-30;
+        b.lo[i] = static_cast<float>(lo[i] - margin - slack);
+        b.hi[i] = static_cast<float>(hi[i] + margin + slack);
+      }
+      bool near = false;
+      around.query(b, [&](int) { near = true; });
+      use[static_cast<std::size_t>(f)] = near && testable(f);
+    }
+  });
+  // Duplicates (same vertex set as an earlier testable face) among the candidates.
+  std::vector<std::pair<std::array<int, 3>, int>> keys;
+  for (int f = 0; f < nf; ++f)
+    if (use[static_cast<std::size_t>(f)]) {
+      auto s = mesh.triangles[static_cast<std::size_t>(f)];
+      std::sort(s.begin(), s.end());
+      keys.push_back({s, f});
+    }
+  std::sort(keys.begin(), keys.end());
+  for (std::size_t k = 1; k < keys.size(); ++k)
+    if (keys[k].first == keys[k - 1].first) use[static_cast<std::size_t>(keys[k].second)] = 0;
+  // Shared vertices by position among the candidates' vertices (canonical_vertices() on them).
+  std::vector<int> canonical(static_cast<std::size_t>(nv));
+  std::iota(canonical.begin(), canonical.end(), 0);
+  std::vector<int> order;
+  for (const auto& k : keys)
+    for (int v : k.first) order.push_back(v);
+  std::sort(order.begin(), order.end());
+  order.erase(std::unique(order.begin(), order.end()), order.end());
+  std::sort(order.begin(), order.end(), [&P](int a, int b) {
+    if (P[a].x() != P[b].x()) return P[a].x() < P[b].x();
+    if (P[a].y() != P[b].y()) return P[a].y() < P[b].y();
+    if (P[a].z() != P[b].z()) return P[a].z() < P[b].z();
+    return a < b;
+  });
+  for (std::size_t k = 1; k < order.size(); ++k)
+    if (P[order[k]] == P[order[k - 1]]) canonical[static_cast<std::size_t>(order[k])] = canonical[static_cast<std::size_t>(order[k - 1])];
+  SelfIntersectionParams sip = params;
+  sip.max_examples = std::numeric_limits<std::size_t>::max() / 2;
+  sip.near_contact_mm = contact;
+  sip.near_contact_rel = 0;
+  const SelfIntersectionReport rep = detail::find_self_intersections(mesh, use, canonical, sip);
+  std::vector<std::array<int, 2>> out;
+  for (const Finding* finding : {&rep.intersecting_pairs, &rep.near_folds, &rep.near_contacts})
+    for (const auto& loc : finding->examples)
+      if (changed[static_cast<std::size_t>(loc.faces[0])] || changed[static_cast<std::size_t>(loc.faces[1])])
+        out.push_back({loc.faces[0], loc.faces[1]});
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
 nlohmann::json to_json(const SelfIntersectionReport& r) {
   return {{"intersecting_pairs", to_json(r.intersecting_pairs)},
           {"near_folds", to_json(r.near_folds)},

@@ -73,6 +73,18 @@ std::vector<std::array<int, 2>> intersecting_pairs_near(const TriangleMesh& mesh
 std::vector<std::array<int, 2>> intersecting_pairs_near(const TriangleMesh& mesh, const std::vector<std::uint8_t>& changed,
                                                         const SelfIntersectionParams& params);
 
+/// The same pairs as intersecting_pairs_near(mesh, changed, params), at a cost that grows with
+/// the changed faces and the faces near them rather than with the mesh: no tree over all faces
+/// and no sort of all faces or vertices (a few linear passes over the arrays remain). The
+/// faces near the changed ones are found with boxes a little larger than the test's (any face
+/// more only adds pairs that the filter drops), duplicates among them by their vertex sets (a
+/// duplicate has the same box), and shared vertices by position among them. For a few changed
+/// faces in a large mesh: the repair's test of each round's local fixes.
+/// \throws InvalidInput when changed.size() differs from the face count; InvalidParameter for bad params.
+std::vector<std::array<int, 2>> intersecting_pairs_near_local(const TriangleMesh& mesh,
+                                                              const std::vector<std::uint8_t>& changed,
+                                                              const SelfIntersectionParams& params);
+
 namespace detail {
 /// find_self_intersections() on the faces with use_face[f] != 0 (which must satisfy the conditions above).
 /// `canonical[v]` maps each vertex to the first vertex at the same position.

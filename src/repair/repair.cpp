@@ -10,6 +10,7 @@
 #include "core/errors.h"
 #include "core/timer.h"
 #include "repair/hole_filling.h"
+#include "repair/local_check.h"
 
 #include <nlohmann/json.hpp>
 
@@ -19,6 +20,7 @@
 #include <map>
 #include <memory>
 #include <numeric>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <unordered_map>
@@ -123,6 +125,7 @@ class Repairer {
     gate_.min_radius_ratio = gate_.min_radius_ratio_p5 = gate_.min_angle_deg = 0.0;  // not repaired
     origin_.resize(m_.vertices.size());
     std::iota(origin_.begin(), origin_.end(), 0);
+    local_ = detail::LocalCheck(cp_);
   }
 
   RepairReport& report() { return r_; }
@@ -154,6 +157,11 @@ class Repairer {
     // end in one of them (*measured* on LIDC2: 60 of 69). Such a round starts with the check
     // without the intersection test (a third of the check's time): when that already fails a
     // rule other than intersections, the full check would fail too and pick the same fixer.
+    // That check is kept up to date locally (quick_check(), local_check.h: *measured* on headsq's
+    // reconstruction, 209 of its 213 rounds start with it, and it was 62 % of the repair's
+    // time). It leaves out the shells' rules (inward, tiny): where only they fail, the
+    // fixers below find nothing to do but the one merge, which does not read the report, and
+    // the round goes on to the full check as it would have.
     check::CheckParams cheap = cp_;
     cheap.self_intersections = false;
     const auto fix_before_intersections = [&](const CheckReport& rep) {
@@ -167,7 +175,9 @@ class Repairer {
     };
     for (; r_.rounds < max_rounds; ++r_.rounds) {
       if (!in_si && !first) {
-        const CheckReport quick = check::check_mesh(m_, cheap);
+        Stopwatch qw;
+        const CheckReport quick = quick_check(cheap);
+        r_.quick_check_seconds += qw.seconds();
         // Holes that a removal of degenerate faces opened are closed first, while their rims
         // are what the removal left (tubes_ knows them by their vertices).
         if (fill_pending_) {
@@ -179,7 +189,9 @@ class Repairer {
                                             [](const check::Violation& v) { return v.rule != "self_intersections"; });
         if (fails_more && fix_before_intersections(quick)) continue;
       }
+      Stopwatch fw;
       const CheckReport rep = check::check_mesh(m_, cp_);
+      r_.check_seconds += fw.seconds();
       const check::GateResult g = check::apply_gate(rep, gate_);
       if (first) {
         for (const auto& l : rep.topology.boundary_edges.examples) input_rim.insert(key(l.vertices[0], l.vertices[1]));
@@ -213,6 +225,7 @@ class Repairer {
         }
         // Out of rounds: undo them, and leave the intersections to the report.
         m_ = snapshot;
+        local_.reset();
         origin_ = snapshot_origin;
         r_.self_intersections_unresolved = true;
         r_.self_intersecting_faces_removed = si_removed_before_;
@@ -304,7 +317,7 @@ class Repairer {
     for (std::size_t f = 0; f < m_.triangles.size(); ++f)
       if (!dead[f])
         for (int v : m_.triangles[f]) dead[f] = dead[f] || bad_vertex[v];
-    const std::size_t n = remove_faces(m_, dead);
+    const std::size_t n = remove(dead);
     r_.invalid_faces_removed += n;
     return n > 0;  // a non-finite vertex no face uses any more is dropped at the end
   }
@@ -371,7 +384,7 @@ class Repairer {
     if (rep.topology.duplicate_faces.count == 0) return false;
     std::vector<std::uint8_t> dead(m_.triangles.size(), 0);
     for (int f : all_faces(rep.topology.duplicate_faces)) dead[f] = 1;
-    r_.duplicate_faces_removed += remove_faces(m_, dead);
+    r_.duplicate_faces_removed += remove(dead);
     return true;
   }
 
@@ -402,7 +415,7 @@ class Repairer {
         for (int f : on_edge) dead[f] = 1;
       }
     }
-    const std::size_t n = remove_faces(m_, dead);
+    const std::size_t n = remove(dead);
     r_.fin_faces_removed += n;
     return n > 0;
   }
@@ -569,7 +582,7 @@ class Repairer {
     r_.degenerate_edges_flipped += flipped;
     r_.degenerate_vertices_moved += relocated;
     if (removed_now > 0) prepare_removal(dead, vf);
-    const std::size_t removed = remove_faces(m_, dead);
+    const std::size_t removed = remove(dead);
     fill_pending_ = fill_pending_ || removed > 0;
     r_.degenerate_faces_removed += removed;
     // An undone fix is progress too: the next round tries a shorter move, or something else.
@@ -723,7 +736,7 @@ class Repairer {
     near.near_fold_deg = folds ? cp_.near_fold_deg : 0.0;
     near.near_contact_mm = contacts ? cp_.near_contact_mm : 0.0;
     near.near_contact_rel = contacts ? cp_.near_contact_rel : 0.0;
-    const auto new_pairs = check::intersecting_pairs_near(m_, changed, near);
+    const auto new_pairs = check::intersecting_pairs_near_local(m_, changed, near);
     if (new_pairs.empty()) {
       moves_.clear();
       return 0;
@@ -739,7 +752,7 @@ class Repairer {
         if (mv.added[k] >= 0) old_mesh.triangles[mv.added[k]] = mv.no_face();
       }
     }
-    const auto old_pairs = check::intersecting_pairs_near(old_mesh, changed, near);
+    const auto old_pairs = check::intersecting_pairs_near_local(old_mesh, changed, near);
     for (const auto& pr : new_pairs)
       if (!std::binary_search(old_pairs.begin(), old_pairs.end(), pr)) hit[pr[0]] = hit[pr[1]] = 1;
     bool remap = false;
@@ -1055,7 +1068,7 @@ class Repairer {
       dead = std::move(grown);
     }
     prepare_removal(dead, vf);
-    r_.self_intersecting_faces_removed += remove_faces(m_, dead);
+    r_.self_intersecting_faces_removed += remove(dead);
     ++r_.self_intersection_rounds;
   }
 
@@ -1218,7 +1231,7 @@ class Repairer {
       any = true;
     }
     if (!any) return false;
-    remove_faces(m_, dead);
+    remove(dead);
     fill_pending_ = true;
     return true;
   }
@@ -1469,9 +1482,22 @@ class Repairer {
     std::vector<std::uint8_t> drop(rep.topology.components.count, 0), dead(m_.triangles.size(), 0);
     for (int f : all_faces(rep.tiny_shells)) drop[rep.topology.components.face_component[f]] = 1;
     for (std::size_t f = 0; f < m_.triangles.size(); ++f) dead[f] = drop[rep.topology.components.face_component[f]];
-    r_.component_faces_removed += remove_faces(m_, dead);
+    r_.component_faces_removed += remove(dead);
     r_.components_removed += rep.tiny_shells.count;
     return true;
+  }
+
+  // Removes faces dead[f] from m_ (keeping the order of the others), and tells local_.
+  std::size_t remove(const std::vector<std::uint8_t>& dead) {
+    local_.faces_removed(dead);
+    return remove_faces(m_, dead);
+  }
+  // check_mesh(m_, cheap) as far as the fixers before the self-intersection step and the gate's
+  // rules other than the shells' read it: kept up to date by local_ where it can (see
+  // local_check.h; the shells' rules decide nothing there, see run()), else the whole check.
+  CheckReport quick_check(const check::CheckParams& cheap) {
+    if (std::optional<CheckReport> r = local_.update(m_)) return std::move(*r);
+    return check::check_mesh(m_, cheap);
   }
 
   TriangleMesh m_;
@@ -1521,6 +1547,7 @@ class Repairer {
   static constexpr int kMoveTries = 3;  // a vertex's reach halves with each undone move; none after this many
   static constexpr double kRemovalBudget = 0.02;  // of the input's faces, for removals around bad faces
   bool si_given_up_ = false;
+  detail::LocalCheck local_{check::CheckParams{}};  // set to cp_'s thresholds by the constructor
   std::size_t si_removed_before_ = 0, holes_before_si_ = 0, hole_faces_before_si_ = 0, hole_vertices_before_si_ = 0,
               tubes_before_si_ = 0, branches_before_si_ = 0;
 };
@@ -1538,7 +1565,14 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
   check::CheckParams cp = rep->cp_;
   cp.max_examples = params.check.max_examples;
   const check::GateParams full_gate = check::GateParams::for_profile(params.profile);
-  out.check = check::check_mesh(mesh, cp);
+  double final_check_seconds = 0.0;
+  const auto check_outside = [&final_check_seconds](const TriangleMesh& m, const check::CheckParams& c) {
+    Stopwatch w;
+    check::CheckReport out = check::check_mesh(m, c);
+    final_check_seconds += w.seconds();
+    return out;
+  };
+  out.check = check_outside(mesh, cp);
   r.input_gate = check::apply_gate(out.check, full_gate);
   const bool structurally_ok = check::apply_gate(out.check, rep->gate_).passed;
   const bool shapes_to_improve =  // (indices are valid on a mesh that passes)
@@ -1570,6 +1604,8 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
       if (better || (!again->passed() && !rep->passed())) {
         r2.handle_rules_dropped = true;
         r2.rounds += r.rounds;
+        r2.check_seconds += r.check_seconds;
+        r2.quick_check_seconds += r.quick_check_seconds;
         r = r2;
         used = again.get();
       }
@@ -1581,7 +1617,7 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
     if (!r.changed) {
       out.mesh = mesh;
     } else {
-      out.check = check::check_mesh(out.mesh, cp);
+      out.check = check_outside(out.mesh, cp);
     }
   }
   // The check that is reported uses the caller's degenerate thresholds (min_radius_ratio and min_angle_deg only
@@ -1590,8 +1626,8 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
       cp.degenerate_min_angle_deg != params.check.degenerate_min_angle_deg) {
     cp.degenerate_radius_ratio = params.check.degenerate_radius_ratio;
     cp.degenerate_min_angle_deg = params.check.degenerate_min_angle_deg;
-    out.check = check::check_mesh(out.mesh, cp);
-    r.input_gate = r.changed ? check::apply_gate(check::check_mesh(mesh, cp), full_gate)
+    out.check = check_outside(out.mesh, cp);
+    r.input_gate = r.changed ? check::apply_gate(check_outside(mesh, cp), full_gate)
                              : check::apply_gate(out.check, full_gate);
   }
   if (params.min_radius_ratio > 0 || params.min_angle_deg > 0)
@@ -1607,6 +1643,7 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
   r.output_gate = check::apply_gate(out.check, full_gate);
   r.output_vertices = out.mesh.vertices.size();
   r.output_faces = out.mesh.triangles.size();
+  r.final_check_seconds = final_check_seconds;
   r.seconds = watch.seconds();
   out.report = r;
   return out;
@@ -1649,7 +1686,10 @@ nlohmann::json to_json(const RepairReport& r) {
           {"output", {{"vertices", r.output_vertices}, {"faces", r.output_faces}}},
           {"input_gate", check::to_json(r.input_gate)},
           {"output_gate", check::to_json(r.output_gate)},
-          {"seconds", r.seconds}};
+          {"seconds", r.seconds},
+          {"check_seconds", r.check_seconds},
+          {"quick_check_seconds", r.quick_check_seconds},
+          {"final_check_seconds", r.final_check_seconds}};
 }
 
 std::string format_report(const RepairReport& r) {

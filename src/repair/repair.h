@@ -140,6 +140,9 @@ struct RepairReport {
   check::GateResult input_gate;            ///< the gate (RepairParams::profile) on the input
   check::GateResult output_gate;           ///< ... and on the output
   double seconds = 0.0;                    ///< wall time
+  double check_seconds = 0.0;              ///< of which the full checks of the rounds (check_mesh(), intersections included)
+  double quick_check_seconds = 0.0;        ///< ... and the checks without intersections that start most rounds
+  double final_check_seconds = 0.0;        ///< ... and the checks of the input and the output outside the rounds
 };
 
 /// Output of repair_mesh().

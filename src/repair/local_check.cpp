@@ -1,0 +1,283 @@
+// LocalCheck: what check::topology() and check_mesh()'s degenerate test find, re-tested only
+// where the mesh changed. The findings are assembled in the order of topology() (faces and
+// vertices by index, edges by their sorted ends, holes chained from the boundary edges in that
+// order by the same loop), so that the fixers, which act on them in order, do the same.
+#include "repair/local_check.h"
+
+#include "check/edge_table.h"
+#include "check/measures.h"
+#include "check/predicates.h"
+
+#include <algorithm>
+#include <cstring>
+#include <limits>
+#include <numeric>
+
+namespace ctmesh::repair::detail {
+
+namespace {
+
+std::array<int, 3> sorted(std::array<int, 3> t) {
+  std::sort(t.begin(), t.end());
+  return t;
+}
+
+struct Spoke {
+  int w, face, forward;  // forward: the face has the edge's lower end -> its higher end
+  bool operator<(const Spoke& o) const { return w != o.w ? w < o.w : face < o.face; }
+};
+
+}  // namespace
+
+void LocalCheck::faces_removed(const std::vector<std::uint8_t>& dead) {
+  if (!valid_) return;
+  std::vector<int> compact(dead.size(), -1);
+  int next = 0;
+  for (std::size_t f = 0; f < dead.size(); ++f)
+    if (!dead[f]) compact[f] = next++;
+  for (int& j : new_index_)
+    if (j >= 0) j = static_cast<std::size_t>(j) < compact.size() ? compact[j] : -1;
+}
+
+std::optional<check::CheckReport> LocalCheck::update(const TriangleMesh& mesh) {
+  using check::Location;
+  const int nv = static_cast<int>(mesh.vertices.size());
+  const int nf = static_cast<int>(mesh.triangles.size());
+  const auto& T = mesh.triangles;
+  const auto& P = mesh.vertices;
+  const bool fresh = !valid_ || nv < static_cast<int>(vertices_.size());
+  valid_ = false;  // until this update succeeds
+
+  // Faces now -> faces at the last update.
+  std::vector<int> old_of(nf, -1);
+  if (!fresh)
+    for (std::size_t i = 0; i < new_index_.size(); ++i)
+      if (new_index_[i] >= 0 && new_index_[i] < nf) old_of[new_index_[i]] = static_cast<int>(i);
+  // Topology-dirty vertices (their faces changed) and moved ones (their coordinates changed).
+  std::vector<std::uint8_t> dirty(nv, fresh ? 1 : 0), moved(nv, fresh ? 1 : 0);
+  if (!fresh) {
+    for (std::size_t i = 0; i < new_index_.size(); ++i)
+      if (new_index_[i] < 0)
+        for (int v : faces_[i]) dirty[v] = 1;
+    const int nv0 = static_cast<int>(vertices_.size());
+    for (int v = 0; v < nv; ++v)
+      moved[v] = v >= nv0 || std::memcmp(P[v].data(), vertices_[v].data(), 3 * sizeof(double)) != 0;
+  }
+  for (int v = 0; v < nv; ++v)
+    if (moved[v] && !P[v].allFinite()) return std::nullopt;
+  std::vector<std::uint8_t> changed(nf, 0);
+  for (int f = 0; f < nf; ++f) {
+    const auto& t = T[f];
+    for (int v : t)
+      if (v < 0 || v >= nv) return std::nullopt;
+    const int i = old_of[f];
+    if (fresh || i < 0 || faces_[i] != t) {
+      changed[f] = 1;
+      for (int v : t) dirty[v] = 1;
+      if (i >= 0)
+        for (int v : faces_[i]) dirty[v] = 1;
+    }
+  }
+
+  // Per face: repeated index, degenerate (tested again where the face or a vertex changed).
+  std::vector<std::uint8_t> repeated(nf, 0), degenerate(nf, 0);
+  retested_ = 0;
+  for (int f = 0; f < nf; ++f) {
+    const auto& t = T[f];
+    const int i = old_of[f];
+    if (!changed[f] && !moved[t[0]] && !moved[t[1]] && !moved[t[2]]) {
+      repeated[f] = repeated_[i];
+      degenerate[f] = degenerate_[i];
+      continue;
+    }
+    ++retested_;
+    repeated[f] = t[0] == t[1] || t[1] == t[2] || t[0] == t[2];
+    if (repeated[f]) continue;
+    const auto &a = P[t[0]], &b = P[t[1]], &c = P[t[2]];
+    degenerate[f] = check::radius_ratio(a, b, c) < params_.degenerate_radius_ratio ||
+                    check::triangle_area(a, b, c) < params_.degenerate_area_mm2 ||
+                    check::min_angle_deg(a, b, c) < params_.degenerate_min_angle_deg;
+  }
+  std::vector<std::uint8_t> valid(nf);
+  for (int f = 0; f < nf; ++f) valid[f] = !repeated[f];
+  std::vector<int> off, vf;
+  check::detail::build_vertex_faces(mesh, valid, off, vf);
+
+  // A duplicate face involves a changed one (the faces of a vertex keep their order otherwise).
+  for (int f = 0; f < nf; ++f) {
+    if (!changed[f] || !valid[f]) continue;
+    const auto s = sorted(T[f]);
+    for (int k = off[s[0]]; k < off[s[0] + 1]; ++k)
+      if (vf[k] != f && sorted(T[vf[k]]) == s) return std::nullopt;
+  }
+
+  // Vertices: fans of the dirty ones (topology()'s rule: more than one edge-connected fan).
+  non_manifold_vertex_.resize(nv, 0);
+  {
+    std::vector<std::pair<int, int>> spokes;
+    std::vector<int> parent;
+    for (int v = 0; v < nv; ++v) {
+      if (!dirty[v]) continue;
+      const int b = off[v], k = off[v + 1] - b;
+      non_manifold_vertex_[v] = 0;
+      if (k <= 1) continue;
+      spokes.clear();
+      for (int i = 0; i < k; ++i)
+        for (int w : T[vf[b + i]])
+          if (w != v) spokes.emplace_back(w, i);
+      std::sort(spokes.begin(), spokes.end());
+      parent.resize(k);
+      std::iota(parent.begin(), parent.end(), 0);
+      auto find = [&parent](int x) {
+        while (parent[x] != x) x = parent[x] = parent[parent[x]];
+        return x;
+      };
+      int groups = k;
+      for (std::size_t s = 1; s < spokes.size(); ++s)
+        if (spokes[s].first == spokes[s - 1].first) {
+          const int x = find(spokes[s].second), y = find(spokes[s - 1].second);
+          if (x != y) {
+            parent[x] = y;
+            --groups;
+          }
+        }
+      non_manifold_vertex_[v] = groups > 1;
+    }
+  }
+
+  // Edges: the records at clean ends are carried over (their faces renumbered), those at a dirty
+  // end are classified again from the faces around it.
+  std::map<std::pair<int, int>, EdgeRecord> edges;
+  if (!fresh)
+    for (const auto& [e, rec] : edges_) {
+      if (e.first >= nv || e.second >= nv || dirty[e.first] || dirty[e.second]) continue;
+      EdgeRecord r = rec;
+      r.f0 = new_index_[r.f0];
+      if (r.f1 >= 0) r.f1 = new_index_[r.f1];
+      edges.emplace_hint(edges.end(), e, r);
+    }
+  {
+    std::vector<Spoke> spokes;
+    for (int v = 0; v < nv; ++v) {
+      if (!dirty[v]) continue;
+      spokes.clear();
+      for (int k = off[v]; k < off[v + 1]; ++k) {
+        const int f = vf[k];
+        const auto& t = T[f];
+        const int i = t[0] == v ? 0 : (t[1] == v ? 1 : 2);
+        const int n = t[(i + 1) % 3], p = t[(i + 2) % 3];  // the face has v -> n and p -> v
+        if (n > v || !dirty[n]) spokes.push_back({n, f, n > v ? 1 : 0});
+        if (p > v || !dirty[p]) spokes.push_back({p, f, p > v ? 0 : 1});
+      }
+      std::sort(spokes.begin(), spokes.end());
+      for (std::size_t s = 0; s < spokes.size();) {
+        std::size_t e = s;
+        int forward = 0;
+        while (e < spokes.size() && spokes[e].w == spokes[s].w) forward += spokes[e++].forward;
+        const int count = static_cast<int>(e - s);
+        EdgeRecord r;
+        r.f0 = spokes[s].face;
+        r.f1 = count > 1 ? spokes[s + 1].face : -1;
+        r.forward = forward;
+        r.kind = count == 1 ? 1 : (count >= 3 ? 2 : (forward != 1 ? 3 : 0));
+        if (r.kind != 0) edges[{std::min(v, spokes[s].w), std::max(v, spokes[s].w)}] = r;
+        s = e;
+      }
+    }
+  }
+
+  check::CheckReport rep;
+  check::TopologyReport& topo = rep.topology;
+  const std::size_t kmax = std::numeric_limits<std::size_t>::max();
+  topo.vertex_count = mesh.vertices.size();
+  topo.face_count = mesh.triangles.size();
+  for (int f = 0; f < nf; ++f)
+    if (repeated[f]) {
+      const auto& t = T[f];
+      topo.repeated_index_faces.add(
+          Location{{f, -1}, {t[0] == t[1] || t[0] == t[2] ? t[0] : t[1], -1}, (P[t[0]] + P[t[1]] + P[t[2]]) / 3.0}, kmax);
+    }
+  for (const auto& [e, r] : edges) {
+    const Location where{{r.f0, r.f1}, {e.first, e.second}, 0.5 * (P[e.first] + P[e.second])};
+    if (r.kind == 1)
+      topo.boundary_edges.add(where, kmax);
+    else if (r.kind == 2)
+      topo.non_manifold_edges.add(where, kmax);
+    else
+      topo.inconsistent_edges.add(where, kmax);
+  }
+  for (int v = 0; v < nv; ++v)
+    if (non_manifold_vertex_[v]) topo.non_manifold_vertices.add(Location{{vf[off[v]], -1}, {v, -1}, P[v]}, kmax);
+  for (int f = 0; f < nf; ++f)
+    if (degenerate[f]) {
+      const auto& t = T[f];
+      rep.degenerate_faces.add(Location{{f, -1}, {-1, -1}, (P[t[0]] + P[t[1]] + P[t[2]]) / 3.0}, kmax);
+    }
+
+  // Holes: the boundary half-edges (in their faces' direction) chained into loops, as topology() does.
+  struct HalfEdge {
+    int from, to, face;
+  };
+  std::vector<HalfEdge> rim;
+  for (const auto& [e, r] : edges)
+    if (r.kind == 1) rim.push_back(r.forward ? HalfEdge{e.first, e.second, r.f0} : HalfEdge{e.second, e.first, r.f0});
+  if (!rim.empty()) {
+    std::vector<int> order(rim.size());
+    for (std::size_t i = 0; i < rim.size(); ++i) order[i] = static_cast<int>(i);
+    std::sort(order.begin(), order.end(), [&rim](int x, int y) { return rim[x].from < rim[y].from; });
+    std::vector<std::uint8_t> used(rim.size(), 0);
+    auto next_from = [&](int v) -> int {
+      auto it = std::lower_bound(order.begin(), order.end(), v, [&rim](int h, int key) { return rim[h].from < key; });
+      for (; it != order.end() && rim[*it].from == v; ++it)
+        if (!used[*it]) return *it;
+      return -1;
+    };
+    for (std::size_t start = 0; start < rim.size(); ++start) {
+      if (used[start]) continue;
+      check::Hole hole;
+      hole.first_vertex = rim[start].from;
+      hole.position_mm = P[hole.first_vertex];
+      int h = static_cast<int>(start);
+      std::vector<int> loop;
+      while (h >= 0) {
+        used[h] = 1;
+        loop.push_back(h);
+        hole.vertices.push_back(rim[h].from);
+        ++hole.edges;
+        hole.perimeter_mm += (P[rim[h].to] - P[rim[h].from]).norm();
+        if (rim[h].to == hole.first_vertex) break;
+        h = next_from(rim[h].to);
+      }
+      topo.holes.push_back(hole);
+      if (loop.size() <= 2000) {
+        for (int hv : loop) {
+          const int v = rim[hv].from;
+          const Eigen::Vector3d& p = P[v];
+          for (int he : loop) {
+            const int a = rim[he].from, b = rim[he].to;
+            if (a == v || b == v) continue;
+            const Eigen::Vector3d &pa = P[a], &pb = P[b];
+            if (!p.allFinite() || !pa.allFinite() || !pb.allFinite() || !check::collinear(pa, pb, p)) continue;
+            const double t = (p - pa).dot(pb - pa);
+            if (t > 0 && t < (pb - pa).squaredNorm() && p != pa && p != pb) {
+              topo.t_junctions.add(Location{{rim[he].face, -1}, {v, a}, p}, kmax);
+              break;
+            }
+          }
+        }
+      }
+    }
+  }
+
+  faces_ = T;
+  vertices_ = P;
+  new_index_.resize(nf);
+  std::iota(new_index_.begin(), new_index_.end(), 0);
+  repeated_ = std::move(repeated);
+  degenerate_ = std::move(degenerate);
+  edges_ = std::move(edges);
+  valid_ = true;
+  return rep;
+}
+
+}  // namespace ctmesh::repair::detail
