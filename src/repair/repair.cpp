@@ -109,6 +109,48 @@ std::vector<int> all_faces(const Finding& f, int slot = 0) {
   return out;
 }
 
+// The report as check_mesh() makes it with at most `max_examples` examples per finding, from
+// one made with more: every finding keeps its first ones (the positions of intersecting pairs
+// are computed only for the examples kept, and those are the same).
+CheckReport truncated(CheckReport r, std::size_t max_examples) {
+  const auto cut = [max_examples](Finding& f) {
+    if (f.examples.size() > max_examples) f.examples.resize(max_examples);
+  };
+  for (Finding* f : {&r.non_finite_vertices, &r.duplicate_vertices, &r.degenerate_faces, &r.inward_shells, &r.tiny_shells,
+                     &r.topology.out_of_range_faces, &r.topology.repeated_index_faces, &r.topology.duplicate_faces,
+                     &r.topology.unreferenced_vertices, &r.topology.boundary_edges, &r.topology.non_manifold_edges,
+                     &r.topology.inconsistent_edges, &r.topology.non_manifold_vertices, &r.topology.t_junctions,
+                     &r.self_intersections.intersecting_pairs, &r.self_intersections.near_folds,
+                     &r.self_intersections.near_contacts})
+    cut(*f);
+  return r;
+}
+
+// check_mesh(mesh, c) from `full`, check_mesh(mesh, c') where c' differs from c in the
+// degenerate thresholds only and kept every example: only the degenerate faces differ (they
+// are tested on the same faces: valid indices, not a duplicate, finite vertices).
+CheckReport with_degenerate_thresholds(CheckReport full, const TriangleMesh& m, const check::CheckParams& c) {
+  const std::size_t nf = m.triangles.size();
+  std::vector<std::uint8_t> measurable(nf, 0);
+  for (std::size_t f = 0; f < nf; ++f) {
+    const auto& t = m.triangles[f];
+    measurable[f] = check::detail::face_is_valid(t, m.vertices.size()) && m.vertices[t[0]].allFinite() &&
+                    m.vertices[t[1]].allFinite() && m.vertices[t[2]].allFinite();
+  }
+  for (const auto& l : full.topology.duplicate_faces.examples) measurable[l.faces[0]] = 0;
+  Finding degenerate;
+  for (std::size_t f = 0; f < nf; ++f) {
+    if (!measurable[f]) continue;
+    const auto& t = m.triangles[f];
+    const auto &a = m.vertices[t[0]], &b = m.vertices[t[1]], &cc = m.vertices[t[2]];
+    if (check::radius_ratio(a, b, cc) < c.degenerate_radius_ratio || check::triangle_area(a, b, cc) < c.degenerate_area_mm2 ||
+        check::min_angle_deg(a, b, cc) < c.degenerate_min_angle_deg)
+      degenerate.add(check::Location{{static_cast<int>(f), -1}, {-1, -1}, (a + b + cc) / 3.0}, c.max_examples);
+  }
+  full.degenerate_faces = std::move(degenerate);
+  return truncated(std::move(full), c.max_examples);
+}
+
 class Repairer {
  public:
   // keep_handles: the rules of keep_topology() apply (the first run; a second runs without them).
@@ -145,7 +187,8 @@ class Repairer {
   }
   TriangleMesh& mesh() { return m_; }
 
-  void run() {
+  // input_report: check_mesh(input, cp_), which the first round would run (nullptr: it does).
+  void run(const CheckReport* input_report = nullptr) {
     bool merged = false;
     const std::size_t max_rounds = 600;
     std::set<std::pair<int, int>> input_rim;
@@ -189,9 +232,13 @@ class Repairer {
                                             [](const check::Violation& v) { return v.rule != "self_intersections"; });
         if (fails_more && fix_before_intersections(quick)) continue;
       }
-      Stopwatch fw;
-      const CheckReport rep = check::check_mesh(m_, cp_);
-      r_.check_seconds += fw.seconds();
+      std::optional<CheckReport> own;
+      if (!first || !input_report) {
+        Stopwatch fw;
+        own = check::check_mesh(m_, cp_);
+        r_.check_seconds += fw.seconds();
+      }
+      const CheckReport& rep = own ? *own : *input_report;
       const check::GateResult g = check::apply_gate(rep, gate_);
       if (first) {
         for (const auto& l : rep.topology.boundary_edges.examples) input_rim.insert(key(l.vertices[0], l.vertices[1]));
@@ -1565,6 +1612,8 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
   check::CheckParams cp = rep->cp_;
   cp.max_examples = params.check.max_examples;
   const check::GateParams full_gate = check::GateParams::for_profile(params.profile);
+  const bool other_thresholds = cp.degenerate_radius_ratio != params.check.degenerate_radius_ratio ||
+                                cp.degenerate_min_angle_deg != params.check.degenerate_min_angle_deg;
   double final_check_seconds = 0.0;
   const auto check_outside = [&final_check_seconds](const TriangleMesh& m, const check::CheckParams& c) {
     Stopwatch w;
@@ -1572,7 +1621,9 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
     final_check_seconds += w.seconds();
     return out;
   };
-  out.check = check_outside(mesh, cp);
+  // The input's check with every example: the first round's, from which the reported one is cut.
+  const CheckReport input_full = check_outside(mesh, rep->cp_);
+  out.check = truncated(input_full, cp.max_examples);
   r.input_gate = check::apply_gate(out.check, full_gate);
   const bool structurally_ok = check::apply_gate(out.check, rep->gate_).passed;
   const bool shapes_to_improve =  // (indices are valid on a mesh that passes)
@@ -1581,7 +1632,7 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
     r.input_passed_gate = true;
     out.mesh = mesh;
   } else {
-    rep->run();
+    rep->run(&input_full);
     // The rules that keep handles (a removal's rings stop short of a whole handle, a branched
     // patch is closed as one) can leave a fold that the later rounds do not resolve, or make
     // them take most of a small mesh (*measured* on a theta of rods eight vertices round with
@@ -1599,7 +1650,7 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
       r2.input_vertices = r.input_vertices;
       r2.input_faces = r.input_faces;
       r2.input_gate = r.input_gate;
-      again->run();
+      again->run(&input_full);
       const bool better = again->passed() && (!rep->passed() || Repairer::handles(again->mesh()) >= Repairer::handles(rep->mesh()));
       if (better || (!again->passed() && !rep->passed())) {
         r2.handle_rules_dropped = true;
@@ -1616,19 +1667,18 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
     r.changed = out.mesh.vertices != mesh.vertices || out.mesh.triangles != mesh.triangles;
     if (!r.changed) {
       out.mesh = mesh;
-    } else {
+    } else if (!other_thresholds) {
       out.check = check_outside(out.mesh, cp);
     }
   }
   // The check that is reported uses the caller's degenerate thresholds (min_radius_ratio and min_angle_deg only
-  // widens what the repair fixes); the gates are those of that check.
-  if (cp.degenerate_radius_ratio != params.check.degenerate_radius_ratio ||
-      cp.degenerate_min_angle_deg != params.check.degenerate_min_angle_deg) {
+  // widens what the repair fixes); the gates are those of that check. (Where they differ, the
+  // output's check above is skipped, and the input's is the first one's with those thresholds.)
+  if (other_thresholds) {
     cp.degenerate_radius_ratio = params.check.degenerate_radius_ratio;
     cp.degenerate_min_angle_deg = params.check.degenerate_min_angle_deg;
-    out.check = check_outside(out.mesh, cp);
-    r.input_gate = r.changed ? check::apply_gate(check_outside(mesh, cp), full_gate)
-                             : check::apply_gate(out.check, full_gate);
+    out.check = r.changed ? check_outside(out.mesh, cp) : with_degenerate_thresholds(input_full, mesh, cp);
+    r.input_gate = check::apply_gate(r.changed ? with_degenerate_thresholds(input_full, mesh, cp) : out.check, full_gate);
   }
   if (params.min_radius_ratio > 0 || params.min_angle_deg > 0)
     for (const auto& t : out.mesh.triangles) {

@@ -15,7 +15,10 @@
 
 #include <tbb/global_control.h>
 
+#include <nlohmann/json.hpp>
+
 #include <cstdint>
+#include <functional>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -34,6 +37,23 @@ std::uint64_t mesh_hash(const ctmesh::TriangleMesh& m) {
   };
   for (const auto& v : m.vertices) mix(v.data(), 3 * sizeof(double));
   for (const auto& t : m.triangles) mix(t.data(), 3 * sizeof(int));
+  return h;
+}
+
+// The same over a JSON document without its wall times (keys named "seconds").
+std::uint64_t json_hash(nlohmann::json j) {
+  std::function<void(nlohmann::json&)> strip = [&](nlohmann::json& x) {
+    if (x.is_object()) {
+      x.erase("seconds");
+      for (auto& [k, v] : x.items()) strip(v);
+    } else if (x.is_array()) {
+      for (auto& v : x) strip(v);
+    }
+  };
+  strip(j);
+  const std::string s = j.dump();
+  std::uint64_t h = 1469598103934665603ULL;
+  for (unsigned char c : s) h = (h ^ c) * 1099511628211ULL;
   return h;
 }
 
@@ -83,7 +103,10 @@ int run_bench(int argc, char** argv) {
               res.check.quality.radius_ratio_min, res.check.quality.radius_ratio_p5, res.check.quality.min_angle_deg);
   std::printf("gate print %s, fem %s", print.passed ? "PASSED" : "FAILED", fem.passed ? "PASSED" : "FAILED");
   for (const auto& v : fem.violations) std::printf(" [%s]", v.rule.c_str());
-  std::printf("\nhash %016llx\n", static_cast<unsigned long long>(mesh_hash(res.mesh)));
+  nlohmann::json gates = {check::to_json(res.report.input_gate), check::to_json(res.report.output_gate)};
+  std::printf("\nhash %016llx, of the reported check %016llx, of the gates %016llx\n",
+              static_cast<unsigned long long>(mesh_hash(res.mesh)), static_cast<unsigned long long>(json_hash(check::to_json(res.check))),
+              static_cast<unsigned long long>(json_hash(gates)));
   std::printf("of which full checks in rounds %.3f s, quick checks %.3f s, input/output checks %.3f s\n", res.report.check_seconds,
               res.report.quick_check_seconds, res.report.final_check_seconds);
   std::printf("time %.3f s wall, %.3f s cpu (best of %d, threads %d)\n", best, best_cpu, repeat, threads);
