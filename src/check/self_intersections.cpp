@@ -3,6 +3,7 @@
 #include "check/self_intersections.h"
 
 #include "check/aabb_tree.h"
+#include "check/measures.h"
 #include "check/predicates.h"
 #include "core/errors.h"
 #include "core/timer.h"
@@ -449,34 +450,39 @@ std::vector<std::array<int, 2>> intersecting_pairs_near(const TriangleMesh& mesh
   return out;
 }
 
-std::vector<std::array<int, 2>> intersecting_pairs_near_local(const TriangleMesh& mesh,
-                                                              const std::vector<std::uint8_t>& changed,
-                                                              const SelfIntersectionParams& params) {
+namespace detail {
+
+SelfIntersectionReport self_intersections_of_changed(const TriangleMesh& mesh, const std::vector<std::uint8_t>& changed,
+                                                     const SelfIntersectionParams& params, FaceRule rule) {
   params.validate();
   const int nf = static_cast<int>(mesh.triangles.size());
   const int nv = static_cast<int>(mesh.vertices.size());
   if (changed.size() != mesh.triangles.size())
-    throw InvalidInput("intersecting_pairs_near_local: " + std::to_string(changed.size()) + " change flags for " +
+    throw InvalidInput("self-intersections of changed faces: " + std::to_string(changed.size()) + " change flags for " +
                        std::to_string(mesh.triangles.size()) + " faces");
   const auto& P = mesh.vertices;
-  // Valid indices, finite coordinates, distinct indices: the cheap part of testable_faces().
+  // Valid indices, finite coordinates, distinct indices: what both rules ask first.
   const auto plain = [&](int f) {
     const auto& t = mesh.triangles[static_cast<std::size_t>(f)];
     for (int v : t)
       if (v < 0 || v >= nv || !P[v].allFinite()) return false;
     return t[0] != t[1] && t[1] != t[2] && t[0] != t[2];
   };
-  const auto testable = [&](int f) {
+  // The rest of the rule (duplicates aside, decided below among the faces tested).
+  const auto tested = [&](int f) {
     const auto& t = mesh.triangles[static_cast<std::size_t>(f)];
-    return plain(f) && !collinear(P[t[0]], P[t[1]], P[t[2]]);
+    const auto &a = P[t[0]], &b = P[t[1]], &c = P[t[2]];
+    if (!plain(f)) return false;
+    if (rule == FaceRule::kTestable) return !collinear(a, b, c);
+    return !(a == b || b == c || a == c) && !(radius_ratio(a, b, c) == 0.0 && collinear(a, b, c));
   };
+  SelfIntersectionReport out;
   std::vector<int> moved;
   for (int f = 0; f < nf; ++f)
-    if (changed[static_cast<std::size_t>(f)] && testable(f)) moved.push_back(f);
-  if (moved.empty()) return {};
-  // The contact distance of a whole test: relative to the box of the testable faces. Duplicates
-  // have the vertices of their original, so only the collinear faces can make it smaller than
-  // the box of the plain faces; the faces at that box's sides decide whether they do.
+    if (changed[static_cast<std::size_t>(f)] && tested(f)) moved.push_back(f);
+  // The contact distance of a whole test: relative to the box of the faces tested. Duplicates
+  // have the vertices of their original, so only faces failing the rest of the rule can make it
+  // smaller than the box of the plain faces; the faces at that box's sides decide whether they do.
   double contact = params.near_contact_mm;
   if (params.near_contact_rel > 0) {
     Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
@@ -491,25 +497,26 @@ std::vector<std::array<int, 2>> intersecting_pairs_near_local(const TriangleMesh
     bool exact = true;
     for (int f = 0; f < nf && exact; ++f) {
       if (!is_plain[static_cast<std::size_t>(f)]) continue;
-      const auto& t = mesh.triangles[static_cast<std::size_t>(f)];
       bool at_side = false;
-      for (int v : t)
+      for (int v : mesh.triangles[static_cast<std::size_t>(f)])
         for (int i = 0; i < 3; ++i) at_side = at_side || P[v][i] == lo[i] || P[v][i] == hi[i];
-      if (at_side && collinear(P[t[0]], P[t[1]], P[t[2]])) exact = false;
+      if (at_side && !tested(f)) exact = false;
     }
     if (exact) {
       const double diagonal = lo.x() <= hi.x() ? (hi - lo).norm() : 0.0;
       contact = std::max(params.near_contact_mm, params.near_contact_rel * diagonal);
     } else {
       std::vector<std::uint8_t> use(static_cast<std::size_t>(nf), 0);
-      for (int f = 0; f < nf; ++f) use[static_cast<std::size_t>(f)] = is_plain[static_cast<std::size_t>(f)] && testable(f);
-      contact = detail::contact_distance_mm(mesh, use, params);
+      for (int f = 0; f < nf; ++f) use[static_cast<std::size_t>(f)] = is_plain[static_cast<std::size_t>(f)] && tested(f);
+      contact = contact_distance_mm(mesh, use, params);
     }
   }
+  out.near_contact_distance_mm = contact;
+  if (moved.empty()) return out;
   const double margin = 0.5 * contact;
   std::vector<std::uint8_t> moved_flag(static_cast<std::size_t>(nf), 0);
   for (int f : moved) moved_flag[static_cast<std::size_t>(f)] = 1;
-  const detail::AabbTree around(mesh, moved_flag, margin);
+  const AabbTree around(mesh, moved_flag, margin);
   // Candidates: the moved faces and the faces whose box, grown by a relative 1e-6 beyond the
   // test's (which rounds outward to float by one unit, at most 1.2e-7 relative), overlaps a moved face's.
   std::vector<std::uint8_t> use(static_cast<std::size_t>(nf), 0);
@@ -523,7 +530,7 @@ std::vector<std::array<int, 2>> intersecting_pairs_near_local(const TriangleMesh
       const auto& t = mesh.triangles[static_cast<std::size_t>(f)];
       const Eigen::Vector3d lo = P[t[0]].cwiseMin(P[t[1]]).cwiseMin(P[t[2]]);
       const Eigen::Vector3d hi = P[t[0]].cwiseMax(P[t[1]]).cwiseMax(P[t[2]]);
-      detail::Box b;
+      Box b;
       for (int i = 0; i < 3; ++i) {
         const double slack = 1e-6 * (std::max(std::fabs(lo[i]), std::fabs(hi[i])) + margin) + 1e-30;
         b.lo[i] = static_cast<float>(lo[i] - margin - slack);
@@ -531,10 +538,11 @@ std::vector<std::array<int, 2>> intersecting_pairs_near_local(const TriangleMesh
       }
       bool near = false;
       around.query(b, [&](int) { near = true; });
-      use[static_cast<std::size_t>(f)] = near && testable(f);
+      use[static_cast<std::size_t>(f)] = near && tested(f);
     }
   });
-  // Duplicates (same vertex set as an earlier testable face) among the candidates.
+  // Duplicates (same vertex set as an earlier face; for the check's rule any earlier valid face,
+  // which has the same vertices and so is tested too) among the candidates.
   std::vector<std::pair<std::array<int, 3>, int>> keys;
   for (int f = 0; f < nf; ++f)
     if (use[static_cast<std::size_t>(f)]) {
@@ -562,15 +570,37 @@ std::vector<std::array<int, 2>> intersecting_pairs_near_local(const TriangleMesh
   for (std::size_t k = 1; k < order.size(); ++k)
     if (P[order[k]] == P[order[k - 1]]) canonical[static_cast<std::size_t>(order[k])] = canonical[static_cast<std::size_t>(order[k - 1])];
   SelfIntersectionParams sip = params;
-  sip.max_examples = std::numeric_limits<std::size_t>::max() / 2;
   sip.near_contact_mm = contact;
   sip.near_contact_rel = 0;
-  const SelfIntersectionReport rep = detail::find_self_intersections(mesh, use, canonical, sip);
+  const SelfIntersectionReport all = find_self_intersections(mesh, use, canonical, sip);
+  const auto keep = [&](const Finding& from, Finding& to) {
+    for (const auto& loc : from.examples)
+      if (changed[static_cast<std::size_t>(loc.faces[0])] || changed[static_cast<std::size_t>(loc.faces[1])])
+        to.add(loc, params.max_examples);
+  };
+  keep(all.intersecting_pairs, out.intersecting_pairs);
+  keep(all.near_folds, out.near_folds);
+  keep(all.near_contacts, out.near_contacts);
+  std::vector<int> involved;
+  for (const auto& loc : out.intersecting_pairs.examples) involved.insert(involved.end(), loc.faces.begin(), loc.faces.end());
+  std::sort(involved.begin(), involved.end());
+  out.faces_involved = static_cast<std::size_t>(std::unique(involved.begin(), involved.end()) - involved.begin());
+  out.candidate_pairs = all.candidate_pairs;
+  out.faces_tested = all.faces_tested;
+  return out;
+}
+
+}  // namespace detail
+
+std::vector<std::array<int, 2>> intersecting_pairs_near_local(const TriangleMesh& mesh,
+                                                              const std::vector<std::uint8_t>& changed,
+                                                              const SelfIntersectionParams& params) {
+  SelfIntersectionParams all = params;
+  all.max_examples = std::numeric_limits<std::size_t>::max() / 2;
+  const SelfIntersectionReport rep = detail::self_intersections_of_changed(mesh, changed, all, detail::FaceRule::kTestable);
   std::vector<std::array<int, 2>> out;
   for (const Finding* finding : {&rep.intersecting_pairs, &rep.near_folds, &rep.near_contacts})
-    for (const auto& loc : finding->examples)
-      if (changed[static_cast<std::size_t>(loc.faces[0])] || changed[static_cast<std::size_t>(loc.faces[1])])
-        out.push_back({loc.faces[0], loc.faces[1]});
+    for (const auto& loc : finding->examples) out.push_back({loc.faces[0], loc.faces[1]});
   std::sort(out.begin(), out.end());
   return out;
 }

@@ -86,6 +86,22 @@ std::vector<std::array<int, 2>> intersecting_pairs_near_local(const TriangleMesh
                                                               const SelfIntersectionParams& params);
 
 namespace detail {
+/// Which faces a self-intersection test takes: those of find_self_intersections() (valid,
+/// finite, not collinear, not a duplicate of an earlier such face) or those of check_mesh()
+/// (valid, finite, not a duplicate of an earlier valid face, no two vertices at one position,
+/// not collinear with radius ratio 0).
+enum class FaceRule { kTestable, kCheckMesh };
+
+/// What a whole test on the faces of `rule` finds, as find_self_intersections() reports it
+/// (examples in order, up to params.max_examples), restricted to the pairs with a face
+/// with changed[f] != 0, at the cost of intersecting_pairs_near_local(); near_contact_distance_mm
+/// is the whole test's. candidate_pairs and faces_tested count the local test only. With the
+/// pairs of a whole test that involve no changed face (those faces are as they were), this is
+/// the whole test of the mesh after a local change.
+/// \throws InvalidInput when changed.size() differs from the face count; InvalidParameter for bad params.
+SelfIntersectionReport self_intersections_of_changed(const TriangleMesh& mesh, const std::vector<std::uint8_t>& changed,
+                                                     const SelfIntersectionParams& params, FaceRule rule);
+
 /// find_self_intersections() on the faces with use_face[f] != 0 (which must satisfy the conditions above).
 /// `canonical[v]` maps each vertex to the first vertex at the same position.
 SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const std::vector<std::uint8_t>& use_face,

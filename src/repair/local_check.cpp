@@ -7,6 +7,7 @@
 #include "check/edge_table.h"
 #include "check/measures.h"
 #include "check/predicates.h"
+#include "check/self_intersections.h"
 
 #include <algorithm>
 #include <cstring>
@@ -278,6 +279,89 @@ std::optional<check::CheckReport> LocalCheck::update(const TriangleMesh& mesh) {
   edges_ = std::move(edges);
   valid_ = true;
   return rep;
+}
+
+LocalIntersections::LocalIntersections(const check::CheckParams& p) {
+  params_.near_fold_deg = p.near_fold_deg;
+  params_.near_contact_mm = p.near_contact_mm;
+  params_.near_contact_rel = p.near_contact_rel;
+  params_.max_examples = std::numeric_limits<std::size_t>::max();
+}
+
+void LocalIntersections::store(const TriangleMesh& mesh, const check::SelfIntersectionReport& report) {
+  faces_ = mesh.triangles;
+  vertices_ = mesh.vertices;
+  new_index_.resize(faces_.size());
+  std::iota(new_index_.begin(), new_index_.end(), 0);
+  report_ = report;
+  valid_ = true;
+}
+
+void LocalIntersections::faces_removed(const std::vector<std::uint8_t>& dead) {
+  if (!valid_) return;
+  std::vector<int> compact(dead.size(), -1);
+  int next = 0;
+  for (std::size_t f = 0; f < dead.size(); ++f)
+    if (!dead[f]) compact[f] = next++;
+  for (int& j : new_index_)
+    if (j >= 0) j = static_cast<std::size_t>(j) < compact.size() ? compact[j] : -1;
+}
+
+std::optional<check::SelfIntersectionReport> LocalIntersections::update(const TriangleMesh& mesh) {
+  const int nv = static_cast<int>(mesh.vertices.size());
+  const int nf = static_cast<int>(mesh.triangles.size());
+  if (!valid_ || nv < static_cast<int>(vertices_.size())) return std::nullopt;
+  std::vector<int> old_of(nf, -1);
+  for (std::size_t i = 0; i < new_index_.size(); ++i)
+    if (new_index_[i] >= 0 && new_index_[i] < nf) old_of[new_index_[i]] = static_cast<int>(i);
+  const int nv0 = static_cast<int>(vertices_.size());
+  std::vector<std::uint8_t> moved(nv, 0);
+  for (int v = 0; v < nv; ++v)
+    moved[v] = v >= nv0 || std::memcmp(mesh.vertices[v].data(), vertices_[v].data(), 3 * sizeof(double)) != 0;
+  // A face changed: new, other indices, or a vertex moved (its pairs are tested again).
+  std::vector<std::uint8_t> changed(nf, 0);
+  int count = 0;
+  for (int f = 0; f < nf; ++f) {
+    const auto& t = mesh.triangles[f];
+    const int i = old_of[f];
+    bool c = i < 0 || faces_[i] != t;
+    for (int v : t) c = c || v < 0 || v >= nv || moved[v];
+    changed[f] = c;
+    count += c;
+  }
+  if (count > nf / 4) return std::nullopt;
+  check::SelfIntersectionReport fresh =
+      check::detail::self_intersections_of_changed(mesh, changed, params_, check::detail::FaceRule::kCheckMesh);
+  if (fresh.near_contact_distance_mm != report_.near_contact_distance_mm) return std::nullopt;
+  // The stored pairs of unchanged faces, renumbered (the numbering keeps the order), merged with
+  // the changed faces' pairs in the order of the whole test (by face pair).
+  check::SelfIntersectionReport out;
+  out.near_contact_distance_mm = fresh.near_contact_distance_mm;
+  const auto merge = [&](const check::Finding& old, const check::Finding& now, check::Finding& to) {
+    std::vector<check::Location> kept;
+    for (check::Location loc : old.examples) {
+      const int f = new_index_[loc.faces[0]], g = new_index_[loc.faces[1]];
+      if (f < 0 || g < 0 || changed[f] || changed[g]) continue;
+      loc.faces = {f, g};
+      kept.push_back(loc);
+    }
+    std::size_t i = 0, j = 0;
+    while (i < kept.size() || j < now.examples.size()) {
+      const bool take_old = j == now.examples.size() || (i < kept.size() && kept[i].faces < now.examples[j].faces);
+      to.add(take_old ? kept[i++] : now.examples[j++], params_.max_examples);
+    }
+  };
+  merge(report_.intersecting_pairs, fresh.intersecting_pairs, out.intersecting_pairs);
+  merge(report_.near_folds, fresh.near_folds, out.near_folds);
+  merge(report_.near_contacts, fresh.near_contacts, out.near_contacts);
+  std::vector<int> involved;
+  for (const auto& loc : out.intersecting_pairs.examples) involved.insert(involved.end(), loc.faces.begin(), loc.faces.end());
+  std::sort(involved.begin(), involved.end());
+  out.faces_involved = static_cast<std::size_t>(std::unique(involved.begin(), involved.end()) - involved.begin());
+  out.candidate_pairs = fresh.candidate_pairs;
+  out.faces_tested = fresh.faces_tested;
+  store(mesh, out);
+  return out;
 }
 
 }  // namespace ctmesh::repair::detail

@@ -69,4 +69,36 @@ class LocalCheck {
   std::size_t retested_ = 0;
 };
 
+/// The self-intersection findings of the repair's whole checks (check_mesh() with every example),
+/// kept up to date from the last ones: the pairs of faces that did not change since (aligned
+/// through the compactions, as LocalCheck's) are carried over, and the changed faces are tested
+/// against the faces near them (check::detail::self_intersections_of_changed()). The same
+/// findings as the whole test, in the same order; the statistics (candidate pairs, faces
+/// tested) count the local test only.
+class LocalIntersections {
+ public:
+  /// `params`: the intersection thresholds of the check (near folds, near contacts).
+  explicit LocalIntersections(const check::CheckParams& params);
+
+  /// Remembers `report`, the whole test of `mesh` by check_mesh() with every example.
+  void store(const TriangleMesh& mesh, const check::SelfIntersectionReport& report);
+
+  /// The whole test's findings for `mesh`, or nullopt when nothing is stored, more than a
+  /// quarter of the faces changed, or the near-contact distance (relative to the bounding box)
+  /// changed; then the caller runs the whole test and store()s it.
+  std::optional<check::SelfIntersectionReport> update(const TriangleMesh& mesh);
+
+  /// As LocalCheck::faces_removed().
+  void faces_removed(const std::vector<std::uint8_t>& dead);
+  void reset() { valid_ = false; }
+
+ private:
+  check::SelfIntersectionParams params_;
+  bool valid_ = false;
+  std::vector<std::array<int, 3>> faces_;
+  std::vector<Eigen::Vector3d> vertices_;
+  std::vector<int> new_index_;
+  check::SelfIntersectionReport report_;
+};
+
 }  // namespace ctmesh::repair::detail

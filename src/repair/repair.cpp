@@ -168,6 +168,7 @@ class Repairer {
     origin_.resize(m_.vertices.size());
     std::iota(origin_.begin(), origin_.end(), 0);
     local_ = detail::LocalCheck(cp_);
+    intersections_ = detail::LocalIntersections(cp_);
   }
 
   RepairReport& report() { return r_; }
@@ -235,8 +236,10 @@ class Repairer {
       std::optional<CheckReport> own;
       if (!first || !input_report) {
         Stopwatch fw;
-        own = check::check_mesh(m_, cp_);
+        own = full_check(cheap);
         r_.check_seconds += fw.seconds();
+      } else {
+        intersections_.store(m_, input_report->self_intersections);
       }
       const CheckReport& rep = own ? *own : *input_report;
       const check::GateResult g = check::apply_gate(rep, gate_);
@@ -273,6 +276,7 @@ class Repairer {
         // Out of rounds: undo them, and leave the intersections to the report.
         m_ = snapshot;
         local_.reset();
+        intersections_.reset();
         origin_ = snapshot_origin;
         r_.self_intersections_unresolved = true;
         r_.self_intersecting_faces_removed = si_removed_before_;
@@ -1537,6 +1541,7 @@ class Repairer {
   // Removes faces dead[f] from m_ (keeping the order of the others), and tells local_.
   std::size_t remove(const std::vector<std::uint8_t>& dead) {
     local_.faces_removed(dead);
+    intersections_.faces_removed(dead);
     return remove_faces(m_, dead);
   }
   // check_mesh(m_, cheap) as far as the fixers before the self-intersection step and the gate's
@@ -1545,6 +1550,22 @@ class Repairer {
   CheckReport quick_check(const check::CheckParams& cheap) {
     if (std::optional<CheckReport> r = local_.update(m_)) return std::move(*r);
     return check::check_mesh(m_, cheap);
+  }
+
+  // check_mesh(m_, cp_): the checks without intersections in full, the intersections kept up
+  // to date by intersections_ where they can be (*measured*: the whole test was two thirds of
+  // the full check on the reconstructions, and most of it on marching-cubes surfaces, whose
+  // flat patches send the predicates to exact arithmetic), else the whole check.
+  CheckReport full_check(const check::CheckParams& cheap) {
+    if (std::optional<check::SelfIntersectionReport> si = intersections_.update(m_)) {
+      CheckReport rep = check::check_mesh(m_, cheap);
+      rep.self_intersections = std::move(*si);
+      rep.self_intersections_checked = true;
+      return rep;
+    }
+    CheckReport rep = check::check_mesh(m_, cp_);
+    intersections_.store(m_, rep.self_intersections);
+    return rep;
   }
 
   TriangleMesh m_;
@@ -1595,6 +1616,7 @@ class Repairer {
   static constexpr double kRemovalBudget = 0.02;  // of the input's faces, for removals around bad faces
   bool si_given_up_ = false;
   detail::LocalCheck local_{check::CheckParams{}};  // set to cp_'s thresholds by the constructor
+  detail::LocalIntersections intersections_{check::CheckParams{}};  // likewise
   std::size_t si_removed_before_ = 0, holes_before_si_ = 0, hole_faces_before_si_ = 0, hole_vertices_before_si_ = 0,
               tubes_before_si_ = 0, branches_before_si_ = 0;
 };

@@ -59,7 +59,8 @@ check::CheckParams quick_params() {
 }
 
 // One random edit of the kinds the fixers make; removals go through lc.faces_removed().
-void random_edit(TriangleMesh& m, repair::detail::LocalCheck& lc, std::mt19937& rng) {
+template <class Tracker>
+void random_edit(TriangleMesh& m, Tracker& lc, std::mt19937& rng) {
   std::uniform_int_distribution<int> kind(0, 6);
   auto face = [&] { return std::uniform_int_distribution<int>(0, static_cast<int>(m.triangles.size()) - 1)(rng); };
   auto vertex = [&] { return std::uniform_int_distribution<int>(0, static_cast<int>(m.vertices.size()) - 1)(rng); };
@@ -154,6 +155,41 @@ TEST(LocalCheck, MatchesTheWholeCheckOnTheDefectCorpus) {
     ASSERT_EQ(local.has_value(), followed) << c.name;
     if (followed) expect_same(*local, full, c.name);
   }
+}
+
+TEST(LocalIntersections, MatchesTheWholeTestThroughRandomEdits) {
+  check::CheckParams params;
+  params.max_examples = std::numeric_limits<std::size_t>::max();
+  params.near_contact_rel = 1e-3;
+  int compared = 0, with_pairs = 0;
+  for (unsigned seed = 1; seed <= 4; ++seed) {
+    // A torus through a sphere: intersecting pairs and near contacts along the crossing.
+    TriangleMesh m = test::concat(test::torus(20.0, 6.0, 32, 16), test::icosphere(8.0, 5, Eigen::Vector3d(20.0, 0.0, 0.0)));
+    repair::detail::LocalIntersections li(params);
+    li.store(m, check::check_mesh(m, params).self_intersections);
+    std::mt19937 rng(seed);
+    for (int step = 0; step < 40; ++step) {
+      random_edit(m, li, rng);
+      const std::string where = "seed " + std::to_string(seed) + " step " + std::to_string(step);
+      const check::CheckReport full = check::check_mesh(m, params);
+      const std::optional<check::SelfIntersectionReport> local = li.update(m);
+      if (!local) {
+        li.store(m, full.self_intersections);
+        continue;
+      }
+      const auto& s = full.self_intersections;
+      expect_same_finding(local->intersecting_pairs, s.intersecting_pairs, where + ": intersecting_pairs");
+      expect_same_finding(local->near_folds, s.near_folds, where + ": near_folds");
+      expect_same_finding(local->near_contacts, s.near_contacts, where + ": near_contacts");
+      EXPECT_EQ(local->faces_involved, s.faces_involved) << where;
+      EXPECT_EQ(local->near_contact_distance_mm, s.near_contact_distance_mm) << where;
+      if (::testing::Test::HasFailure()) return;
+      ++compared;
+      with_pairs += s.intersecting_pairs.count > 0 && s.near_contacts.count > 0;
+    }
+  }
+  EXPECT_GT(compared, 100);
+  EXPECT_GT(with_pairs, 100);
 }
 
 TEST(IntersectingPairsNearLocal, SamePairsAsTheWholeQuery) {
