@@ -462,17 +462,24 @@ SelfIntersectionReport self_intersections_of_changed(const TriangleMesh& mesh, c
                        std::to_string(mesh.triangles.size()) + " faces");
   const auto& P = mesh.vertices;
   // Valid indices, finite coordinates, distinct indices: what both rules ask first.
-  const auto plain = [&](int f) {
-    const auto& t = mesh.triangles[static_cast<std::size_t>(f)];
-    for (int v : t)
-      if (v < 0 || v >= nv || !P[v].allFinite()) return false;
-    return t[0] != t[1] && t[1] != t[2] && t[0] != t[2];
-  };
+  std::vector<std::uint8_t> finite(static_cast<std::size_t>(nv)), is_plain(static_cast<std::size_t>(nf));
+  tbb::parallel_for(tbb::blocked_range<int>(0, nv, 16384), [&](const tbb::blocked_range<int>& r) {
+    for (int v = r.begin(); v < r.end(); ++v) finite[static_cast<std::size_t>(v)] = P[v].allFinite();
+  });
+  tbb::parallel_for(tbb::blocked_range<int>(0, nf, 16384), [&](const tbb::blocked_range<int>& r) {
+    for (int f = r.begin(); f < r.end(); ++f) {
+      const auto& t = mesh.triangles[static_cast<std::size_t>(f)];
+      bool ok = t[0] != t[1] && t[1] != t[2] && t[0] != t[2];
+      for (int v : t) ok = ok && v >= 0 && v < nv && finite[static_cast<std::size_t>(v)];
+      is_plain[static_cast<std::size_t>(f)] = ok;
+    }
+  });
+  const auto plain = [&](int f) { return is_plain[static_cast<std::size_t>(f)] != 0; };
   // The rest of the rule (duplicates aside, decided below among the faces tested).
   const auto tested = [&](int f) {
+    if (!plain(f)) return false;
     const auto& t = mesh.triangles[static_cast<std::size_t>(f)];
     const auto &a = P[t[0]], &b = P[t[1]], &c = P[t[2]];
-    if (!plain(f)) return false;
     if (rule == FaceRule::kTestable) return !collinear(a, b, c);
     return !(a == b || b == c || a == c) && !(radius_ratio(a, b, c) == 0.0 && collinear(a, b, c));
   };
@@ -486,9 +493,8 @@ SelfIntersectionReport self_intersections_of_changed(const TriangleMesh& mesh, c
   double contact = params.near_contact_mm;
   if (params.near_contact_rel > 0) {
     Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
-    std::vector<std::uint8_t> is_plain(static_cast<std::size_t>(nf), 0);
     for (int f = 0; f < nf; ++f) {
-      if (!(is_plain[static_cast<std::size_t>(f)] = plain(f))) continue;
+      if (!is_plain[static_cast<std::size_t>(f)]) continue;
       for (int v : mesh.triangles[static_cast<std::size_t>(f)]) {
         lo = lo.cwiseMin(P[v]);
         hi = hi.cwiseMax(P[v]);

@@ -1291,13 +1291,31 @@ class Repairer {
   bool fill_holes(const CheckReport& rep, const std::set<std::pair<int, int>>& input_rim) {
     if (rep.topology.holes.empty()) return false;
     if (cut_branches()) return true;
-    std::unordered_map<std::pair<int, int>, int, EdgeHash> edges;  // undirected edge → a face
-    for (std::size_t f = 0; f < m_.triangles.size(); ++f) {
-      const auto& t = m_.triangles[f];
-      for (int k = 0; k < 3; ++k) edges[key(t[k], t[(k + 1) % 3])] = static_cast<int>(f);
-    }
     const VertexFaces vf(m_);
-    auto has_edge = [&edges](int a, int b) { return edges.count(key(a, b)) > 0; };
+    // The faces with a repeated index (the valid ones are in vf): few, and they have edges too.
+    std::vector<int> odd;
+    for (std::size_t f = 0; f < m_.triangles.size(); ++f)
+      if (!check::detail::face_is_valid(m_.triangles[f], m_.vertices.size())) odd.push_back(static_cast<int>(f));
+    std::unordered_map<std::pair<int, int>, int, EdgeHash> added;  // the edges of the patches added so far
+    // The highest face with the undirected edge {a, b}; -1 where a patch added here has it, -2
+    // where none has (found around a: a map of every edge of the mesh cost a sixth of the
+    // repair on LIDC2, *measured*).
+    const int nv_mesh = static_cast<int>(m_.vertices.size());
+    const auto edge_face = [&](int a, int b) {
+      if (added.count(key(a, b))) return -1;
+      int best = -2;
+      if (a != b && a >= 0 && a < nv_mesh)
+        vf.each(a, [&](int g) {
+          if (has(m_.triangles[g], b)) best = std::max(best, g);
+        });
+      for (int g : odd) {
+        const auto& t = m_.triangles[g];
+        for (int k = 0; k < 3; ++k)
+          if (key(t[k], t[(k + 1) % 3]) == key(a, b)) best = std::max(best, g);
+      }
+      return best;
+    };
+    auto has_edge = [&edge_face](int a, int b) { return edge_face(a, b) != -2; };
     detail::FillParams fp;
     fp.min_radius_ratio = degenerate_rho_;
     fp.min_angle_deg = cp_.degenerate_min_angle_deg;
@@ -1314,9 +1332,8 @@ class Repairer {
       len.assign(n, 0.0);
       for (int i = 0; i < n; ++i) {
         const int a = loop[i], b = loop[(i + 1) % n];
-        auto it = edges.find(key(a, b));
-        if (it != edges.end() && it->second >= 0)
-          for (int v : m_.triangles[it->second])
+        if (const int f = edge_face(a, b); f >= 0)
+          for (int v : m_.triangles[f])
             if (v != a && v != b) apex[i] = v;
         double sum = 0;
         int cnt = 0;
@@ -1338,7 +1355,7 @@ class Repairer {
         for (int& v : t)
           if (v >= static_cast<int>(nv0)) v = base + (v - static_cast<int>(nv0));
         new_faces.push_back(t);
-        for (int k = 0; k < 3; ++k) edges[key(t[k], t[(k + 1) % 3])] = -1;
+        for (int k = 0; k < 3; ++k) added[key(t[k], t[(k + 1) % 3])] = -1;
       }
       for (const auto& p : patch.new_vertices) new_vertices.push_back(p);
       r_.hole_faces_added += patch.faces.size();
