@@ -492,21 +492,27 @@ SelfIntersectionReport self_intersections_of_changed(const TriangleMesh& mesh, c
   // smaller than the box of the plain faces; the faces at that box's sides decide whether they do.
   double contact = params.near_contact_mm;
   if (params.near_contact_rel > 0) {
+    std::vector<std::uint8_t> on_plain(static_cast<std::size_t>(nv), 0);
+    for (int f = 0; f < nf; ++f)
+      if (is_plain[static_cast<std::size_t>(f)])
+        for (int v : mesh.triangles[static_cast<std::size_t>(f)]) on_plain[static_cast<std::size_t>(v)] = 1;
     Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
-    for (int f = 0; f < nf; ++f) {
-      if (!is_plain[static_cast<std::size_t>(f)]) continue;
-      for (int v : mesh.triangles[static_cast<std::size_t>(f)]) {
+    for (int v = 0; v < nv; ++v)
+      if (on_plain[static_cast<std::size_t>(v)]) {
         lo = lo.cwiseMin(P[v]);
         hi = hi.cwiseMax(P[v]);
       }
-    }
+    std::vector<std::uint8_t> at_side(static_cast<std::size_t>(nv), 0);
+    for (int v = 0; v < nv; ++v)
+      for (int i = 0; i < 3; ++i)
+        at_side[static_cast<std::size_t>(v)] |= on_plain[static_cast<std::size_t>(v)] && (P[v][i] == lo[i] || P[v][i] == hi[i]);
     bool exact = true;
     for (int f = 0; f < nf && exact; ++f) {
       if (!is_plain[static_cast<std::size_t>(f)]) continue;
-      bool at_side = false;
-      for (int v : mesh.triangles[static_cast<std::size_t>(f)])
-        for (int i = 0; i < 3; ++i) at_side = at_side || P[v][i] == lo[i] || P[v][i] == hi[i];
-      if (at_side && !tested(f)) exact = false;
+      const auto& t = mesh.triangles[static_cast<std::size_t>(f)];
+      if ((at_side[static_cast<std::size_t>(t[0])] | at_side[static_cast<std::size_t>(t[1])] | at_side[static_cast<std::size_t>(t[2])]) &&
+          !tested(f))
+        exact = false;
     }
     if (exact) {
       const double diagonal = lo.x() <= hi.x() ? (hi - lo).norm() : 0.0;
@@ -525,6 +531,29 @@ SelfIntersectionReport self_intersections_of_changed(const TriangleMesh& mesh, c
   const AabbTree around(mesh, moved_flag, margin);
   // Candidates: the moved faces and the faces whose box, grown by a relative 1e-6 beyond the
   // test's (which rounds outward to float by one unit, at most 1.2e-7 relative), overlaps a moved face's.
+  // A face whose vertices all lie beyond one side of the moved faces' box, by twice the margin
+  // and more than any rounding, cannot be one (one byte per vertex, instead of its coordinates).
+  Eigen::Vector3d ulo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), uhi = -ulo;
+  for (int f : moved)
+    for (int v : mesh.triangles[static_cast<std::size_t>(f)]) {
+      ulo = ulo.cwiseMin(P[v]);
+      uhi = uhi.cwiseMax(P[v]);
+    }
+  double max_abs = 0.0;
+  for (int v = 0; v < nv; ++v)
+    if (finite[static_cast<std::size_t>(v)]) max_abs = std::max(max_abs, P[v].cwiseAbs().maxCoeff());
+  const double reach = 2.0 * margin + 4e-6 * (max_abs + margin) + 1e-29;
+  std::vector<std::uint8_t> side(static_cast<std::size_t>(nv), 0);
+  tbb::parallel_for(tbb::blocked_range<int>(0, nv, 16384), [&](const tbb::blocked_range<int>& r) {
+    for (int v = r.begin(); v < r.end(); ++v) {
+      std::uint8_t code = 0;
+      for (int i = 0; i < 3; ++i) {
+        if (P[v][i] > uhi[i] + reach) code |= static_cast<std::uint8_t>(1u << (2 * i));
+        if (P[v][i] < ulo[i] - reach) code |= static_cast<std::uint8_t>(2u << (2 * i));
+      }
+      side[static_cast<std::size_t>(v)] = code;
+    }
+  });
   std::vector<std::uint8_t> use(static_cast<std::size_t>(nf), 0);
   tbb::parallel_for(tbb::blocked_range<int>(0, nf, 8192), [&](const tbb::blocked_range<int>& r) {
     for (int f = r.begin(); f < r.end(); ++f) {
@@ -534,6 +563,8 @@ SelfIntersectionReport self_intersections_of_changed(const TriangleMesh& mesh, c
       }
       if (!plain(f)) continue;
       const auto& t = mesh.triangles[static_cast<std::size_t>(f)];
+      if (side[static_cast<std::size_t>(t[0])] & side[static_cast<std::size_t>(t[1])] & side[static_cast<std::size_t>(t[2])])
+        continue;
       const Eigen::Vector3d lo = P[t[0]].cwiseMin(P[t[1]]).cwiseMin(P[t[2]]);
       const Eigen::Vector3d hi = P[t[0]].cwiseMax(P[t[1]]).cwiseMax(P[t[2]]);
       Box b;
