@@ -4,7 +4,6 @@
 // order by the same loop), so that the fixers, which act on them in order, do the same.
 #include "repair/local_check.h"
 
-#include "check/edge_table.h"
 #include "check/measures.h"
 #include "check/predicates.h"
 #include "check/self_intersections.h"
@@ -101,26 +100,50 @@ std::optional<check::CheckReport> LocalCheck::update(const TriangleMesh& mesh) {
   }
   std::vector<std::uint8_t> valid(nf);
   for (int f = 0; f < nf; ++f) valid[f] = !repeated[f];
-  std::vector<int> off, vf;
-  check::detail::build_vertex_faces(mesh, valid, off, vf);
+  // The valid faces of the dirty vertices, in increasing order (the vertex-face incidence of
+  // check::detail::build_vertex_faces() for those vertices only: slot = the dirty vertex's rank).
+  std::vector<int> slot(nv, -1), off, vf;
+  int slots = 0;
+  for (int v = 0; v < nv; ++v)
+    if (dirty[v]) slot[v] = slots++;
+  off.assign(slots + 1, 0);
+  for (int f = 0; f < nf; ++f)
+    if (valid[f])
+      for (int v : T[f])
+        if (slot[v] >= 0) ++off[slot[v] + 1];
+  std::partial_sum(off.begin(), off.end(), off.begin());
+  vf.resize(off[slots]);
+  {
+    std::vector<int> fill(off.begin(), off.end() - 1);
+    for (int f = 0; f < nf; ++f)
+      if (valid[f])
+        for (int v : T[f])
+          if (slot[v] >= 0) vf[fill[slot[v]]++] = f;
+  }
+  const auto first = [&](int v) { return off[slot[v]]; };
+  const auto last = [&](int v) { return off[slot[v] + 1]; };
 
   // A duplicate face involves a changed one (the faces of a vertex keep their order otherwise).
   for (int f = 0; f < nf; ++f) {
     if (!changed[f] || !valid[f]) continue;
     const auto s = sorted(T[f]);
-    for (int k = off[s[0]]; k < off[s[0] + 1]; ++k)
+    for (int k = first(s[0]); k < last(s[0]); ++k)
       if (vf[k] != f && sorted(T[vf[k]]) == s) return std::nullopt;
   }
 
-  // Vertices: fans of the dirty ones (topology()'s rule: more than one edge-connected fan).
-  non_manifold_vertex_.resize(nv, 0);
+  // Vertices: fans of the dirty ones (topology()'s rule: more than one edge-connected fan); a
+  // clean one keeps its verdict and its first face, renumbered.
+  if (fresh) non_manifold_vertex_.assign(nv, -1);
+  non_manifold_vertex_.resize(nv, -1);
+  for (int v = 0; v < nv; ++v)
+    if (!dirty[v] && non_manifold_vertex_[v] >= 0) non_manifold_vertex_[v] = new_index_[non_manifold_vertex_[v]];
   {
     std::vector<std::pair<int, int>> spokes;
     std::vector<int> parent;
     for (int v = 0; v < nv; ++v) {
       if (!dirty[v]) continue;
-      const int b = off[v], k = off[v + 1] - b;
-      non_manifold_vertex_[v] = 0;
+      const int b = first(v), k = last(v) - b;
+      non_manifold_vertex_[v] = -1;
       if (k <= 1) continue;
       spokes.clear();
       for (int i = 0; i < k; ++i)
@@ -142,7 +165,7 @@ std::optional<check::CheckReport> LocalCheck::update(const TriangleMesh& mesh) {
             --groups;
           }
         }
-      non_manifold_vertex_[v] = groups > 1;
+      if (groups > 1) non_manifold_vertex_[v] = vf[b];
     }
   }
 
@@ -162,7 +185,7 @@ std::optional<check::CheckReport> LocalCheck::update(const TriangleMesh& mesh) {
     for (int v = 0; v < nv; ++v) {
       if (!dirty[v]) continue;
       spokes.clear();
-      for (int k = off[v]; k < off[v + 1]; ++k) {
+      for (int k = first(v); k < last(v); ++k) {
         const int f = vf[k];
         const auto& t = T[f];
         const int i = t[0] == v ? 0 : (t[1] == v ? 1 : 2);
@@ -208,7 +231,8 @@ std::optional<check::CheckReport> LocalCheck::update(const TriangleMesh& mesh) {
       topo.inconsistent_edges.add(where, kmax);
   }
   for (int v = 0; v < nv; ++v)
-    if (non_manifold_vertex_[v]) topo.non_manifold_vertices.add(Location{{vf[off[v]], -1}, {v, -1}, P[v]}, kmax);
+    if (non_manifold_vertex_[v] >= 0)
+      topo.non_manifold_vertices.add(Location{{non_manifold_vertex_[v], -1}, {v, -1}, P[v]}, kmax);
   for (int f = 0; f < nf; ++f)
     if (degenerate[f]) {
       const auto& t = T[f];

@@ -16,8 +16,8 @@
 /// removed keeping their order, or appended), a face whose indices differ is new, and a vertex
 /// whose coordinates differ (bit for bit) has moved. Only the faces and edges at the vertices of
 /// new, changed and removed faces, and the faces of moved vertices, are tested again; the rest
-/// is carried over. Linear passes over the arrays remain (alignment, vertex–face incidence),
-/// but no sort and no per-face geometry of the whole mesh.
+/// is carried over. Linear passes over the arrays remain (alignment, the incidence of the dirty
+/// vertices), but no sort and no per-face geometry of the whole mesh.
 
 #include "check/check_mesh.h"
 #include "core/mesh.h"
@@ -64,7 +64,7 @@ class LocalCheck {
   std::vector<int> new_index_;              // face at the last update() -> its index now (-1: removed)
   std::vector<std::uint8_t> repeated_;      // per face: repeated index
   std::vector<std::uint8_t> degenerate_;    // per face: degenerate by params_
-  std::vector<std::uint8_t> non_manifold_vertex_;  // per vertex
+  std::vector<int> non_manifold_vertex_;   // per vertex: its lowest valid face if it is non-manifold, else -1
   std::map<std::pair<int, int>, EdgeRecord> edges_;  // boundary, non-manifold and inconsistent edges
   std::size_t retested_ = 0;
 };
