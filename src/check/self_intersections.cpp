@@ -3,6 +3,7 @@
 #include "check/self_intersections.h"
 
 #include "check/aabb_tree.h"
+#include "check/measures.h"
 #include "check/predicates.h"
 #include "core/errors.h"
 #include "core/timer.h"
@@ -445,6 +446,198 @@ std::vector<std::array<int, 2>> intersecting_pairs_near(const TriangleMesh& mesh
     for (const auto& loc : finding->examples)
       if (changed[static_cast<std::size_t>(loc.faces[0])] || changed[static_cast<std::size_t>(loc.faces[1])])
         out.push_back({loc.faces[0], loc.faces[1]});
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+namespace detail {
+
+SelfIntersectionReport self_intersections_of_changed(const TriangleMesh& mesh, const std::vector<std::uint8_t>& changed,
+                                                     const SelfIntersectionParams& params, FaceRule rule) {
+  params.validate();
+  const int nf = static_cast<int>(mesh.triangles.size());
+  const int nv = static_cast<int>(mesh.vertices.size());
+  if (changed.size() != mesh.triangles.size())
+    throw InvalidInput("self-intersections of changed faces: " + std::to_string(changed.size()) + " change flags for " +
+                       std::to_string(mesh.triangles.size()) + " faces");
+  const auto& P = mesh.vertices;
+  // Valid indices, finite coordinates, distinct indices: what both rules ask first.
+  std::vector<std::uint8_t> finite(static_cast<std::size_t>(nv)), is_plain(static_cast<std::size_t>(nf));
+  tbb::parallel_for(tbb::blocked_range<int>(0, nv, 16384), [&](const tbb::blocked_range<int>& r) {
+    for (int v = r.begin(); v < r.end(); ++v) finite[static_cast<std::size_t>(v)] = P[v].allFinite();
+  });
+  tbb::parallel_for(tbb::blocked_range<int>(0, nf, 16384), [&](const tbb::blocked_range<int>& r) {
+    for (int f = r.begin(); f < r.end(); ++f) {
+      const auto& t = mesh.triangles[static_cast<std::size_t>(f)];
+      bool ok = t[0] != t[1] && t[1] != t[2] && t[0] != t[2];
+      for (int v : t) ok = ok && v >= 0 && v < nv && finite[static_cast<std::size_t>(v)];
+      is_plain[static_cast<std::size_t>(f)] = ok;
+    }
+  });
+  const auto plain = [&](int f) { return is_plain[static_cast<std::size_t>(f)] != 0; };
+  // The rest of the rule (duplicates aside, decided below among the faces tested).
+  const auto tested = [&](int f) {
+    if (!plain(f)) return false;
+    const auto& t = mesh.triangles[static_cast<std::size_t>(f)];
+    const auto &a = P[t[0]], &b = P[t[1]], &c = P[t[2]];
+    if (rule == FaceRule::kTestable) return !collinear(a, b, c);
+    return !(a == b || b == c || a == c) && !(radius_ratio(a, b, c) == 0.0 && collinear(a, b, c));
+  };
+  SelfIntersectionReport out;
+  std::vector<int> moved;
+  for (int f = 0; f < nf; ++f)
+    if (changed[static_cast<std::size_t>(f)] && tested(f)) moved.push_back(f);
+  // The contact distance of a whole test: relative to the box of the faces tested. Duplicates
+  // have the vertices of their original, so only faces failing the rest of the rule can make it
+  // smaller than the box of the plain faces; the faces at that box's sides decide whether they do.
+  double contact = params.near_contact_mm;
+  if (params.near_contact_rel > 0) {
+    std::vector<std::uint8_t> on_plain(static_cast<std::size_t>(nv), 0);
+    for (int f = 0; f < nf; ++f)
+      if (is_plain[static_cast<std::size_t>(f)])
+        for (int v : mesh.triangles[static_cast<std::size_t>(f)]) on_plain[static_cast<std::size_t>(v)] = 1;
+    Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+    for (int v = 0; v < nv; ++v)
+      if (on_plain[static_cast<std::size_t>(v)]) {
+        lo = lo.cwiseMin(P[v]);
+        hi = hi.cwiseMax(P[v]);
+      }
+    std::vector<std::uint8_t> at_side(static_cast<std::size_t>(nv), 0);
+    for (int v = 0; v < nv; ++v)
+      for (int i = 0; i < 3; ++i)
+        at_side[static_cast<std::size_t>(v)] |= on_plain[static_cast<std::size_t>(v)] && (P[v][i] == lo[i] || P[v][i] == hi[i]);
+    bool exact = true;
+    for (int f = 0; f < nf && exact; ++f) {
+      if (!is_plain[static_cast<std::size_t>(f)]) continue;
+      const auto& t = mesh.triangles[static_cast<std::size_t>(f)];
+      if ((at_side[static_cast<std::size_t>(t[0])] | at_side[static_cast<std::size_t>(t[1])] | at_side[static_cast<std::size_t>(t[2])]) &&
+          !tested(f))
+        exact = false;
+    }
+    if (exact) {
+      const double diagonal = lo.x() <= hi.x() ? (hi - lo).norm() : 0.0;
+      contact = std::max(params.near_contact_mm, params.near_contact_rel * diagonal);
+    } else {
+      std::vector<std::uint8_t> use(static_cast<std::size_t>(nf), 0);
+      for (int f = 0; f < nf; ++f) use[static_cast<std::size_t>(f)] = is_plain[static_cast<std::size_t>(f)] && tested(f);
+      contact = contact_distance_mm(mesh, use, params);
+    }
+  }
+  out.near_contact_distance_mm = contact;
+  if (moved.empty()) return out;
+  const double margin = 0.5 * contact;
+  std::vector<std::uint8_t> moved_flag(static_cast<std::size_t>(nf), 0);
+  for (int f : moved) moved_flag[static_cast<std::size_t>(f)] = 1;
+  const AabbTree around(mesh, moved_flag, margin);
+  // Candidates: the moved faces and the faces whose box, grown by a relative 1e-6 beyond the
+  // test's (which rounds outward to float by one unit, at most 1.2e-7 relative), overlaps a moved face's.
+  // A face whose vertices all lie beyond one side of the moved faces' box, by twice the margin
+  // and more than any rounding, cannot be one (one byte per vertex, instead of its coordinates).
+  Eigen::Vector3d ulo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), uhi = -ulo;
+  for (int f : moved)
+    for (int v : mesh.triangles[static_cast<std::size_t>(f)]) {
+      ulo = ulo.cwiseMin(P[v]);
+      uhi = uhi.cwiseMax(P[v]);
+    }
+  double max_abs = 0.0;
+  for (int v = 0; v < nv; ++v)
+    if (finite[static_cast<std::size_t>(v)]) max_abs = std::max(max_abs, P[v].cwiseAbs().maxCoeff());
+  const double reach = 2.0 * margin + 4e-6 * (max_abs + margin) + 1e-29;
+  std::vector<std::uint8_t> side(static_cast<std::size_t>(nv), 0);
+  tbb::parallel_for(tbb::blocked_range<int>(0, nv, 16384), [&](const tbb::blocked_range<int>& r) {
+    for (int v = r.begin(); v < r.end(); ++v) {
+      std::uint8_t code = 0;
+      for (int i = 0; i < 3; ++i) {
+        if (P[v][i] > uhi[i] + reach) code |= static_cast<std::uint8_t>(1u << (2 * i));
+        if (P[v][i] < ulo[i] - reach) code |= static_cast<std::uint8_t>(2u << (2 * i));
+      }
+      side[static_cast<std::size_t>(v)] = code;
+    }
+  });
+  std::vector<std::uint8_t> use(static_cast<std::size_t>(nf), 0);
+  tbb::parallel_for(tbb::blocked_range<int>(0, nf, 8192), [&](const tbb::blocked_range<int>& r) {
+    for (int f = r.begin(); f < r.end(); ++f) {
+      if (moved_flag[static_cast<std::size_t>(f)]) {
+        use[static_cast<std::size_t>(f)] = 1;
+        continue;
+      }
+      if (!plain(f)) continue;
+      const auto& t = mesh.triangles[static_cast<std::size_t>(f)];
+      if (side[static_cast<std::size_t>(t[0])] & side[static_cast<std::size_t>(t[1])] & side[static_cast<std::size_t>(t[2])])
+        continue;
+      const Eigen::Vector3d lo = P[t[0]].cwiseMin(P[t[1]]).cwiseMin(P[t[2]]);
+      const Eigen::Vector3d hi = P[t[0]].cwiseMax(P[t[1]]).cwiseMax(P[t[2]]);
+      Box b;
+      for (int i = 0; i < 3; ++i) {
+        const double slack = 1e-6 * (std::max(std::fabs(lo[i]), std::fabs(hi[i])) + margin) + 1e-30;
+        b.lo[i] = static_cast<float>(lo[i] - margin - slack);
+        b.hi[i] = static_cast<float>(hi[i] + margin + slack);
+      }
+      bool near = false;
+      around.query(b, [&](int) { near = true; });
+      use[static_cast<std::size_t>(f)] = near && tested(f);
+    }
+  });
+  // Duplicates (same vertex set as an earlier face; for the check's rule any earlier valid face,
+  // which has the same vertices and so is tested too) among the candidates.
+  std::vector<std::pair<std::array<int, 3>, int>> keys;
+  for (int f = 0; f < nf; ++f)
+    if (use[static_cast<std::size_t>(f)]) {
+      auto s = mesh.triangles[static_cast<std::size_t>(f)];
+      std::sort(s.begin(), s.end());
+      keys.push_back({s, f});
+    }
+  std::sort(keys.begin(), keys.end());
+  for (std::size_t k = 1; k < keys.size(); ++k)
+    if (keys[k].first == keys[k - 1].first) use[static_cast<std::size_t>(keys[k].second)] = 0;
+  // Shared vertices by position among the candidates' vertices (canonical_vertices() on them).
+  std::vector<int> canonical(static_cast<std::size_t>(nv));
+  std::iota(canonical.begin(), canonical.end(), 0);
+  std::vector<int> order;
+  for (const auto& k : keys)
+    for (int v : k.first) order.push_back(v);
+  std::sort(order.begin(), order.end());
+  order.erase(std::unique(order.begin(), order.end()), order.end());
+  std::sort(order.begin(), order.end(), [&P](int a, int b) {
+    if (P[a].x() != P[b].x()) return P[a].x() < P[b].x();
+    if (P[a].y() != P[b].y()) return P[a].y() < P[b].y();
+    if (P[a].z() != P[b].z()) return P[a].z() < P[b].z();
+    return a < b;
+  });
+  for (std::size_t k = 1; k < order.size(); ++k)
+    if (P[order[k]] == P[order[k - 1]]) canonical[static_cast<std::size_t>(order[k])] = canonical[static_cast<std::size_t>(order[k - 1])];
+  SelfIntersectionParams sip = params;
+  sip.near_contact_mm = contact;
+  sip.near_contact_rel = 0;
+  const SelfIntersectionReport all = find_self_intersections(mesh, use, canonical, sip);
+  const auto keep = [&](const Finding& from, Finding& to) {
+    for (const auto& loc : from.examples)
+      if (changed[static_cast<std::size_t>(loc.faces[0])] || changed[static_cast<std::size_t>(loc.faces[1])])
+        to.add(loc, params.max_examples);
+  };
+  keep(all.intersecting_pairs, out.intersecting_pairs);
+  keep(all.near_folds, out.near_folds);
+  keep(all.near_contacts, out.near_contacts);
+  std::vector<int> involved;
+  for (const auto& loc : out.intersecting_pairs.examples) involved.insert(involved.end(), loc.faces.begin(), loc.faces.end());
+  std::sort(involved.begin(), involved.end());
+  out.faces_involved = static_cast<std::size_t>(std::unique(involved.begin(), involved.end()) - involved.begin());
+  out.candidate_pairs = all.candidate_pairs;
+  out.faces_tested = all.faces_tested;
+  return out;
+}
+
+}  // namespace detail
+
+std::vector<std::array<int, 2>> intersecting_pairs_near_local(const TriangleMesh& mesh,
+                                                              const std::vector<std::uint8_t>& changed,
+                                                              const SelfIntersectionParams& params) {
+  SelfIntersectionParams all = params;
+  all.max_examples = std::numeric_limits<std::size_t>::max() / 2;
+  const SelfIntersectionReport rep = detail::self_intersections_of_changed(mesh, changed, all, detail::FaceRule::kTestable);
+  std::vector<std::array<int, 2>> out;
+  for (const Finding* finding : {&rep.intersecting_pairs, &rep.near_folds, &rep.near_contacts})
+    for (const auto& loc : finding->examples) out.push_back({loc.faces[0], loc.faces[1]});
   std::sort(out.begin(), out.end());
   return out;
 }

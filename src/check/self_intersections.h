@@ -73,7 +73,35 @@ std::vector<std::array<int, 2>> intersecting_pairs_near(const TriangleMesh& mesh
 std::vector<std::array<int, 2>> intersecting_pairs_near(const TriangleMesh& mesh, const std::vector<std::uint8_t>& changed,
                                                         const SelfIntersectionParams& params);
 
+/// The same pairs as intersecting_pairs_near(mesh, changed, params), at a cost that grows with
+/// the changed faces and the faces near them rather than with the mesh: no tree over all faces
+/// and no sort of all faces or vertices (a few linear passes over the arrays remain). The
+/// faces near the changed ones are found with boxes a little larger than the test's (any face
+/// more only adds pairs that the filter drops), duplicates among them by their vertex sets (a
+/// duplicate has the same box), and shared vertices by position among them. For a few changed
+/// faces in a large mesh: the repair's test of each round's local fixes.
+/// \throws InvalidInput when changed.size() differs from the face count; InvalidParameter for bad params.
+std::vector<std::array<int, 2>> intersecting_pairs_near_local(const TriangleMesh& mesh,
+                                                              const std::vector<std::uint8_t>& changed,
+                                                              const SelfIntersectionParams& params);
+
 namespace detail {
+/// Which faces a self-intersection test takes: those of find_self_intersections() (valid,
+/// finite, not collinear, not a duplicate of an earlier such face) or those of check_mesh()
+/// (valid, finite, not a duplicate of an earlier valid face, no two vertices at one position,
+/// not collinear with radius ratio 0).
+enum class FaceRule { kTestable, kCheckMesh };
+
+/// What a whole test on the faces of `rule` finds, as find_self_intersections() reports it
+/// (examples in order, up to params.max_examples), restricted to the pairs with a face
+/// with changed[f] != 0, at the cost of intersecting_pairs_near_local(); near_contact_distance_mm
+/// is the whole test's. candidate_pairs and faces_tested count the local test only. With the
+/// pairs of a whole test that involve no changed face (those faces are as they were), this is
+/// the whole test of the mesh after a local change.
+/// \throws InvalidInput when changed.size() differs from the face count; InvalidParameter for bad params.
+SelfIntersectionReport self_intersections_of_changed(const TriangleMesh& mesh, const std::vector<std::uint8_t>& changed,
+                                                     const SelfIntersectionParams& params, FaceRule rule);
+
 /// find_self_intersections() on the faces with use_face[f] != 0 (which must satisfy the conditions above).
 /// `canonical[v]` maps each vertex to the first vertex at the same position.
 SelfIntersectionReport find_self_intersections(const TriangleMesh& mesh, const std::vector<std::uint8_t>& use_face,

@@ -10,6 +10,7 @@
 #include "core/errors.h"
 #include "core/timer.h"
 #include "repair/hole_filling.h"
+#include "repair/local_check.h"
 
 #include <nlohmann/json.hpp>
 
@@ -19,6 +20,7 @@
 #include <map>
 #include <memory>
 #include <numeric>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <unordered_map>
@@ -107,6 +109,48 @@ std::vector<int> all_faces(const Finding& f, int slot = 0) {
   return out;
 }
 
+// The report as check_mesh() makes it with at most `max_examples` examples per finding, from
+// one made with more: every finding keeps its first ones (the positions of intersecting pairs
+// are computed only for the examples kept, and those are the same).
+CheckReport truncated(CheckReport r, std::size_t max_examples) {
+  const auto cut = [max_examples](Finding& f) {
+    if (f.examples.size() > max_examples) f.examples.resize(max_examples);
+  };
+  for (Finding* f : {&r.non_finite_vertices, &r.duplicate_vertices, &r.degenerate_faces, &r.inward_shells, &r.tiny_shells,
+                     &r.topology.out_of_range_faces, &r.topology.repeated_index_faces, &r.topology.duplicate_faces,
+                     &r.topology.unreferenced_vertices, &r.topology.boundary_edges, &r.topology.non_manifold_edges,
+                     &r.topology.inconsistent_edges, &r.topology.non_manifold_vertices, &r.topology.t_junctions,
+                     &r.self_intersections.intersecting_pairs, &r.self_intersections.near_folds,
+                     &r.self_intersections.near_contacts})
+    cut(*f);
+  return r;
+}
+
+// check_mesh(mesh, c) from `full`, check_mesh(mesh, c') where c' differs from c in the
+// degenerate thresholds only and kept every example: only the degenerate faces differ (they
+// are tested on the same faces: valid indices, not a duplicate, finite vertices).
+CheckReport with_degenerate_thresholds(CheckReport full, const TriangleMesh& m, const check::CheckParams& c) {
+  const std::size_t nf = m.triangles.size();
+  std::vector<std::uint8_t> measurable(nf, 0);
+  for (std::size_t f = 0; f < nf; ++f) {
+    const auto& t = m.triangles[f];
+    measurable[f] = check::detail::face_is_valid(t, m.vertices.size()) && m.vertices[t[0]].allFinite() &&
+                    m.vertices[t[1]].allFinite() && m.vertices[t[2]].allFinite();
+  }
+  for (const auto& l : full.topology.duplicate_faces.examples) measurable[l.faces[0]] = 0;
+  Finding degenerate;
+  for (std::size_t f = 0; f < nf; ++f) {
+    if (!measurable[f]) continue;
+    const auto& t = m.triangles[f];
+    const auto &a = m.vertices[t[0]], &b = m.vertices[t[1]], &cc = m.vertices[t[2]];
+    if (check::radius_ratio(a, b, cc) < c.degenerate_radius_ratio || check::triangle_area(a, b, cc) < c.degenerate_area_mm2 ||
+        check::min_angle_deg(a, b, cc) < c.degenerate_min_angle_deg)
+      degenerate.add(check::Location{{static_cast<int>(f), -1}, {-1, -1}, (a + b + cc) / 3.0}, c.max_examples);
+  }
+  full.degenerate_faces = std::move(degenerate);
+  return truncated(std::move(full), c.max_examples);
+}
+
 class Repairer {
  public:
   // keep_handles: the rules of keep_topology() apply (the first run; a second runs without them).
@@ -123,6 +167,8 @@ class Repairer {
     gate_.min_radius_ratio = gate_.min_radius_ratio_p5 = gate_.min_angle_deg = 0.0;  // not repaired
     origin_.resize(m_.vertices.size());
     std::iota(origin_.begin(), origin_.end(), 0);
+    local_ = detail::LocalCheck(cp_);
+    intersections_ = detail::LocalIntersections(cp_);
   }
 
   RepairReport& report() { return r_; }
@@ -142,7 +188,8 @@ class Repairer {
   }
   TriangleMesh& mesh() { return m_; }
 
-  void run() {
+  // input_report: check_mesh(input, cp_), which the first round would run (nullptr: it does).
+  void run(const CheckReport* input_report = nullptr) {
     bool merged = false;
     const std::size_t max_rounds = 600;
     std::set<std::pair<int, int>> input_rim;
@@ -154,6 +201,11 @@ class Repairer {
     // end in one of them (*measured* on LIDC2: 60 of 69). Such a round starts with the check
     // without the intersection test (a third of the check's time): when that already fails a
     // rule other than intersections, the full check would fail too and pick the same fixer.
+    // That check is kept up to date locally (quick_check(), local_check.h: *measured* on headsq's
+    // reconstruction, 209 of its 213 rounds start with it, and it was 62 % of the repair's
+    // time). It leaves out the shells' rules (inward, tiny): where only they fail, the
+    // fixers below find nothing to do but the one merge, which does not read the report, and
+    // the round goes on to the full check as it would have.
     check::CheckParams cheap = cp_;
     cheap.self_intersections = false;
     const auto fix_before_intersections = [&](const CheckReport& rep) {
@@ -167,7 +219,9 @@ class Repairer {
     };
     for (; r_.rounds < max_rounds; ++r_.rounds) {
       if (!in_si && !first) {
-        const CheckReport quick = check::check_mesh(m_, cheap);
+        Stopwatch qw;
+        const CheckReport quick = quick_check(cheap);
+        r_.quick_check_seconds += qw.seconds();
         // Holes that a removal of degenerate faces opened are closed first, while their rims
         // are what the removal left (tubes_ knows them by their vertices).
         if (fill_pending_) {
@@ -179,7 +233,15 @@ class Repairer {
                                             [](const check::Violation& v) { return v.rule != "self_intersections"; });
         if (fails_more && fix_before_intersections(quick)) continue;
       }
-      const CheckReport rep = check::check_mesh(m_, cp_);
+      std::optional<CheckReport> own;
+      if (!first || !input_report) {
+        Stopwatch fw;
+        own = full_check(cheap);
+        r_.check_seconds += fw.seconds();
+      } else {
+        intersections_.store(m_, input_report->self_intersections);
+      }
+      const CheckReport& rep = own ? *own : *input_report;
       const check::GateResult g = check::apply_gate(rep, gate_);
       if (first) {
         for (const auto& l : rep.topology.boundary_edges.examples) input_rim.insert(key(l.vertices[0], l.vertices[1]));
@@ -213,6 +275,8 @@ class Repairer {
         }
         // Out of rounds: undo them, and leave the intersections to the report.
         m_ = snapshot;
+        local_.reset();
+        intersections_.reset();
         origin_ = snapshot_origin;
         r_.self_intersections_unresolved = true;
         r_.self_intersecting_faces_removed = si_removed_before_;
@@ -304,7 +368,7 @@ class Repairer {
     for (std::size_t f = 0; f < m_.triangles.size(); ++f)
       if (!dead[f])
         for (int v : m_.triangles[f]) dead[f] = dead[f] || bad_vertex[v];
-    const std::size_t n = remove_faces(m_, dead);
+    const std::size_t n = remove(dead);
     r_.invalid_faces_removed += n;
     return n > 0;  // a non-finite vertex no face uses any more is dropped at the end
   }
@@ -371,7 +435,7 @@ class Repairer {
     if (rep.topology.duplicate_faces.count == 0) return false;
     std::vector<std::uint8_t> dead(m_.triangles.size(), 0);
     for (int f : all_faces(rep.topology.duplicate_faces)) dead[f] = 1;
-    r_.duplicate_faces_removed += remove_faces(m_, dead);
+    r_.duplicate_faces_removed += remove(dead);
     return true;
   }
 
@@ -402,7 +466,7 @@ class Repairer {
         for (int f : on_edge) dead[f] = 1;
       }
     }
-    const std::size_t n = remove_faces(m_, dead);
+    const std::size_t n = remove(dead);
     r_.fin_faces_removed += n;
     return n > 0;
   }
@@ -569,7 +633,7 @@ class Repairer {
     r_.degenerate_edges_flipped += flipped;
     r_.degenerate_vertices_moved += relocated;
     if (removed_now > 0) prepare_removal(dead, vf);
-    const std::size_t removed = remove_faces(m_, dead);
+    const std::size_t removed = remove(dead);
     fill_pending_ = fill_pending_ || removed > 0;
     r_.degenerate_faces_removed += removed;
     // An undone fix is progress too: the next round tries a shorter move, or something else.
@@ -723,7 +787,7 @@ class Repairer {
     near.near_fold_deg = folds ? cp_.near_fold_deg : 0.0;
     near.near_contact_mm = contacts ? cp_.near_contact_mm : 0.0;
     near.near_contact_rel = contacts ? cp_.near_contact_rel : 0.0;
-    const auto new_pairs = check::intersecting_pairs_near(m_, changed, near);
+    const auto new_pairs = check::intersecting_pairs_near_local(m_, changed, near);
     if (new_pairs.empty()) {
       moves_.clear();
       return 0;
@@ -739,7 +803,7 @@ class Repairer {
         if (mv.added[k] >= 0) old_mesh.triangles[mv.added[k]] = mv.no_face();
       }
     }
-    const auto old_pairs = check::intersecting_pairs_near(old_mesh, changed, near);
+    const auto old_pairs = check::intersecting_pairs_near_local(old_mesh, changed, near);
     for (const auto& pr : new_pairs)
       if (!std::binary_search(old_pairs.begin(), old_pairs.end(), pr)) hit[pr[0]] = hit[pr[1]] = 1;
     bool remap = false;
@@ -1055,7 +1119,7 @@ class Repairer {
       dead = std::move(grown);
     }
     prepare_removal(dead, vf);
-    r_.self_intersecting_faces_removed += remove_faces(m_, dead);
+    r_.self_intersecting_faces_removed += remove(dead);
     ++r_.self_intersection_rounds;
   }
 
@@ -1218,7 +1282,7 @@ class Repairer {
       any = true;
     }
     if (!any) return false;
-    remove_faces(m_, dead);
+    remove(dead);
     fill_pending_ = true;
     return true;
   }
@@ -1227,13 +1291,31 @@ class Repairer {
   bool fill_holes(const CheckReport& rep, const std::set<std::pair<int, int>>& input_rim) {
     if (rep.topology.holes.empty()) return false;
     if (cut_branches()) return true;
-    std::unordered_map<std::pair<int, int>, int, EdgeHash> edges;  // undirected edge → a face
-    for (std::size_t f = 0; f < m_.triangles.size(); ++f) {
-      const auto& t = m_.triangles[f];
-      for (int k = 0; k < 3; ++k) edges[key(t[k], t[(k + 1) % 3])] = static_cast<int>(f);
-    }
     const VertexFaces vf(m_);
-    auto has_edge = [&edges](int a, int b) { return edges.count(key(a, b)) > 0; };
+    // The faces with a repeated index (the valid ones are in vf): few, and they have edges too.
+    std::vector<int> odd;
+    for (std::size_t f = 0; f < m_.triangles.size(); ++f)
+      if (!check::detail::face_is_valid(m_.triangles[f], m_.vertices.size())) odd.push_back(static_cast<int>(f));
+    std::unordered_map<std::pair<int, int>, int, EdgeHash> added;  // the edges of the patches added so far
+    // The highest face with the undirected edge {a, b}; -1 where a patch added here has it, -2
+    // where none has (found around a: a map of every edge of the mesh cost a sixth of the
+    // repair on LIDC2, *measured*).
+    const int nv_mesh = static_cast<int>(m_.vertices.size());
+    const auto edge_face = [&](int a, int b) {
+      if (added.count(key(a, b))) return -1;
+      int best = -2;
+      if (a != b && a >= 0 && a < nv_mesh)
+        vf.each(a, [&](int g) {
+          if (has(m_.triangles[g], b)) best = std::max(best, g);
+        });
+      for (int g : odd) {
+        const auto& t = m_.triangles[g];
+        for (int k = 0; k < 3; ++k)
+          if (key(t[k], t[(k + 1) % 3]) == key(a, b)) best = std::max(best, g);
+      }
+      return best;
+    };
+    auto has_edge = [&edge_face](int a, int b) { return edge_face(a, b) != -2; };
     detail::FillParams fp;
     fp.min_radius_ratio = degenerate_rho_;
     fp.min_angle_deg = cp_.degenerate_min_angle_deg;
@@ -1250,9 +1332,8 @@ class Repairer {
       len.assign(n, 0.0);
       for (int i = 0; i < n; ++i) {
         const int a = loop[i], b = loop[(i + 1) % n];
-        auto it = edges.find(key(a, b));
-        if (it != edges.end() && it->second >= 0)
-          for (int v : m_.triangles[it->second])
+        if (const int f = edge_face(a, b); f >= 0)
+          for (int v : m_.triangles[f])
             if (v != a && v != b) apex[i] = v;
         double sum = 0;
         int cnt = 0;
@@ -1274,7 +1355,7 @@ class Repairer {
         for (int& v : t)
           if (v >= static_cast<int>(nv0)) v = base + (v - static_cast<int>(nv0));
         new_faces.push_back(t);
-        for (int k = 0; k < 3; ++k) edges[key(t[k], t[(k + 1) % 3])] = -1;
+        for (int k = 0; k < 3; ++k) added[key(t[k], t[(k + 1) % 3])] = -1;
       }
       for (const auto& p : patch.new_vertices) new_vertices.push_back(p);
       r_.hole_faces_added += patch.faces.size();
@@ -1469,9 +1550,39 @@ class Repairer {
     std::vector<std::uint8_t> drop(rep.topology.components.count, 0), dead(m_.triangles.size(), 0);
     for (int f : all_faces(rep.tiny_shells)) drop[rep.topology.components.face_component[f]] = 1;
     for (std::size_t f = 0; f < m_.triangles.size(); ++f) dead[f] = drop[rep.topology.components.face_component[f]];
-    r_.component_faces_removed += remove_faces(m_, dead);
+    r_.component_faces_removed += remove(dead);
     r_.components_removed += rep.tiny_shells.count;
     return true;
+  }
+
+  // Removes faces dead[f] from m_ (keeping the order of the others), and tells local_.
+  std::size_t remove(const std::vector<std::uint8_t>& dead) {
+    local_.faces_removed(dead);
+    intersections_.faces_removed(dead);
+    return remove_faces(m_, dead);
+  }
+  // check_mesh(m_, cheap) as far as the fixers before the self-intersection step and the gate's
+  // rules other than the shells' read it: kept up to date by local_ where it can (see
+  // local_check.h; the shells' rules decide nothing there, see run()), else the whole check.
+  CheckReport quick_check(const check::CheckParams& cheap) {
+    if (std::optional<CheckReport> r = local_.update(m_)) return std::move(*r);
+    return check::check_mesh(m_, cheap);
+  }
+
+  // check_mesh(m_, cp_): the checks without intersections in full, the intersections kept up
+  // to date by intersections_ where they can be (*measured*: the whole test was two thirds of
+  // the full check on the reconstructions, and most of it on marching-cubes surfaces, whose
+  // flat patches send the predicates to exact arithmetic), else the whole check.
+  CheckReport full_check(const check::CheckParams& cheap) {
+    if (std::optional<check::SelfIntersectionReport> si = intersections_.update(m_)) {
+      CheckReport rep = check::check_mesh(m_, cheap);
+      rep.self_intersections = std::move(*si);
+      rep.self_intersections_checked = true;
+      return rep;
+    }
+    CheckReport rep = check::check_mesh(m_, cp_);
+    intersections_.store(m_, rep.self_intersections);
+    return rep;
   }
 
   TriangleMesh m_;
@@ -1521,6 +1632,8 @@ class Repairer {
   static constexpr int kMoveTries = 3;  // a vertex's reach halves with each undone move; none after this many
   static constexpr double kRemovalBudget = 0.02;  // of the input's faces, for removals around bad faces
   bool si_given_up_ = false;
+  detail::LocalCheck local_{check::CheckParams{}};  // set to cp_'s thresholds by the constructor
+  detail::LocalIntersections intersections_{check::CheckParams{}};  // likewise
   std::size_t si_removed_before_ = 0, holes_before_si_ = 0, hole_faces_before_si_ = 0, hole_vertices_before_si_ = 0,
               tubes_before_si_ = 0, branches_before_si_ = 0;
 };
@@ -1538,7 +1651,18 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
   check::CheckParams cp = rep->cp_;
   cp.max_examples = params.check.max_examples;
   const check::GateParams full_gate = check::GateParams::for_profile(params.profile);
-  out.check = check::check_mesh(mesh, cp);
+  const bool other_thresholds = cp.degenerate_radius_ratio != params.check.degenerate_radius_ratio ||
+                                cp.degenerate_min_angle_deg != params.check.degenerate_min_angle_deg;
+  double final_check_seconds = 0.0;
+  const auto check_outside = [&final_check_seconds](const TriangleMesh& m, const check::CheckParams& c) {
+    Stopwatch w;
+    check::CheckReport out = check::check_mesh(m, c);
+    final_check_seconds += w.seconds();
+    return out;
+  };
+  // The input's check with every example: the first round's, from which the reported one is cut.
+  const CheckReport input_full = check_outside(mesh, rep->cp_);
+  out.check = truncated(input_full, cp.max_examples);
   r.input_gate = check::apply_gate(out.check, full_gate);
   const bool structurally_ok = check::apply_gate(out.check, rep->gate_).passed;
   const bool shapes_to_improve =  // (indices are valid on a mesh that passes)
@@ -1547,7 +1671,7 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
     r.input_passed_gate = true;
     out.mesh = mesh;
   } else {
-    rep->run();
+    rep->run(&input_full);
     // The rules that keep handles (a removal's rings stop short of a whole handle, a branched
     // patch is closed as one) can leave a fold that the later rounds do not resolve, or make
     // them take most of a small mesh (*measured* on a theta of rods eight vertices round with
@@ -1565,11 +1689,13 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
       r2.input_vertices = r.input_vertices;
       r2.input_faces = r.input_faces;
       r2.input_gate = r.input_gate;
-      again->run();
+      again->run(&input_full);
       const bool better = again->passed() && (!rep->passed() || Repairer::handles(again->mesh()) >= Repairer::handles(rep->mesh()));
       if (better || (!again->passed() && !rep->passed())) {
         r2.handle_rules_dropped = true;
         r2.rounds += r.rounds;
+        r2.check_seconds += r.check_seconds;
+        r2.quick_check_seconds += r.quick_check_seconds;
         r = r2;
         used = again.get();
       }
@@ -1580,19 +1706,18 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
     r.changed = out.mesh.vertices != mesh.vertices || out.mesh.triangles != mesh.triangles;
     if (!r.changed) {
       out.mesh = mesh;
-    } else {
-      out.check = check::check_mesh(out.mesh, cp);
+    } else if (!other_thresholds) {
+      out.check = check_outside(out.mesh, cp);
     }
   }
   // The check that is reported uses the caller's degenerate thresholds (min_radius_ratio and min_angle_deg only
-  // widens what the repair fixes); the gates are those of that check.
-  if (cp.degenerate_radius_ratio != params.check.degenerate_radius_ratio ||
-      cp.degenerate_min_angle_deg != params.check.degenerate_min_angle_deg) {
+  // widens what the repair fixes); the gates are those of that check. (Where they differ, the
+  // output's check above is skipped, and the input's is the first one's with those thresholds.)
+  if (other_thresholds) {
     cp.degenerate_radius_ratio = params.check.degenerate_radius_ratio;
     cp.degenerate_min_angle_deg = params.check.degenerate_min_angle_deg;
-    out.check = check::check_mesh(out.mesh, cp);
-    r.input_gate = r.changed ? check::apply_gate(check::check_mesh(mesh, cp), full_gate)
-                             : check::apply_gate(out.check, full_gate);
+    out.check = r.changed ? check_outside(out.mesh, cp) : with_degenerate_thresholds(input_full, mesh, cp);
+    r.input_gate = check::apply_gate(r.changed ? with_degenerate_thresholds(input_full, mesh, cp) : out.check, full_gate);
   }
   if (params.min_radius_ratio > 0 || params.min_angle_deg > 0)
     for (const auto& t : out.mesh.triangles) {
@@ -1607,6 +1732,7 @@ RepairResult repair_mesh(const TriangleMesh& mesh, const RepairParams& params) {
   r.output_gate = check::apply_gate(out.check, full_gate);
   r.output_vertices = out.mesh.vertices.size();
   r.output_faces = out.mesh.triangles.size();
+  r.final_check_seconds = final_check_seconds;
   r.seconds = watch.seconds();
   out.report = r;
   return out;
@@ -1649,7 +1775,10 @@ nlohmann::json to_json(const RepairReport& r) {
           {"output", {{"vertices", r.output_vertices}, {"faces", r.output_faces}}},
           {"input_gate", check::to_json(r.input_gate)},
           {"output_gate", check::to_json(r.output_gate)},
-          {"seconds", r.seconds}};
+          {"seconds", r.seconds},
+          {"check_seconds", r.check_seconds},
+          {"quick_check_seconds", r.quick_check_seconds},
+          {"final_check_seconds", r.final_check_seconds}};
 }
 
 std::string format_report(const RepairReport& r) {
