@@ -37,6 +37,8 @@ struct PhantomOptions {
   bool realistic = false;
   bool raw = false;
   double measure_step_mm = 0.0;
+  int parts = 0;
+  double part_gap_mm = 2.0;
   CommonOptions common;
 };
 
@@ -61,6 +63,65 @@ std::array<int, 3> parse_dims(const std::string& text) {
 std::filesystem::path truth_path_for(const std::filesystem::path& out) {
   std::filesystem::path p = out;
   return p.replace_extension(".json");
+}
+
+// Writes the volume and the truth file together: both are prepared as temporaries and renamed
+// only when both are complete.
+void write_volume_and_truth(const Volume& volume, const nlohmann::json& truth, const std::string& output,
+                            const std::filesystem::path& truth_path, bool raw) {
+  AtomicFile volume_file(output), truth_file(truth_path);
+  io::WriteNrrdParams wp;
+  wp.gzip = !raw;
+  io::write_nrrd(volume, volume_file.temp_path(), wp);
+  {
+    std::ofstream out(truth_file.temp_path());
+    out << std::setprecision(17) << truth.dump(2) << "\n";
+    out.close();
+    if (!out) throw IoError(truth_path.string() + ": cannot write the truth file");
+  }
+  volume_file.commit();
+  truth_file.commit();
+}
+
+// `--parts N`: N disjoint posed copies of the shape in the --dims grid (issue 26's many-part
+// benchmark volume).
+void run_many_parts(const PhantomOptions& o, const phantom::PhantomParams& p) {
+  if (o.dims.empty()) throw InvalidParameter("--parts needs --dims NX,NY,NZ: the parts are placed in a fixed grid");
+  if (o.measure_step_mm > 0.0) throw InvalidParameter("--measure-step-mm measures one solid; it does not combine with --parts");
+  phantom::ManyPartsParams mp;
+  mp.base = p;
+  mp.parts = o.parts;
+  mp.gap_mm = o.part_gap_mm;
+  if (o.scale >= 0) mp.scale = o.scale;
+  const phantom::ManyPartsResult r = phantom::make_many_part_phantom(mp);
+  const nlohmann::json truth = phantom::truth_to_json(r, mp);
+  const std::filesystem::path truth_path = o.truth.empty() ? truth_path_for(o.output) : std::filesystem::path(o.truth);
+  nlohmann::json report;
+  report["output"] = o.output;
+  report["truth"] = truth_path.string();
+  report["shape"] = o.shape;
+  report["parts"] = o.parts;
+  report["phantom"] = phantom::to_json(r.report);
+  report["exact_volume_mm3"] = truth["exact_volume_mm3"];
+  report["exact_area_mm2"] = truth["exact_area_mm2"];
+  report["genus"] = truth["genus"];
+  write_volume_and_truth(r.volume, truth, o.output, truth_path, o.raw);
+
+  std::ostringstream human;
+  const auto& rep = r.report.phantom;
+  human << "phantom " << o.parts << " x " << o.shape << " (scale " << fmt(r.report.scale, 4) << ", lattice "
+        << r.report.lattice[0] << " x " << r.report.lattice[1] << " x " << r.report.lattice[2] << " cells of "
+        << fmt(r.report.cell_mm[0], 4) << " x " << fmt(r.report.cell_mm[1], 4) << " x " << fmt(r.report.cell_mm[2], 4)
+        << " mm): " << rep.dims_vox[0] << " x " << rep.dims_vox[1] << " x " << rep.dims_vox[2] << " voxels at "
+        << fmt(p.spacing_mm[0]) << " x " << fmt(p.spacing_mm[1]) << " x " << fmt(p.spacing_mm[2]) << " mm (slice thickness "
+        << fmt(rep.slice_thickness_mm) << " mm)\n"
+        << "  each rotated " << fmt(p.rotate_deg) << " deg about its own random axis, noise " << fmt(p.noise_hu) << " HU\n"
+        << "  exact volume " << fmt(rep.exact_volume_mm3, 8) << " mm^3 (sum of the parts), voxel sum "
+        << fmt(rep.occupied_volume_mm3, 8) << " mm^3, area " << fmt(truth["exact_area_mm2"].get<double>(), 8)
+        << " mm^2, genus " << truth["genus"].get<int>() << " in " << o.parts << " components\n"
+        << "  " << rep.voxels_partial << " partial-volume voxels, " << fmt(rep.seconds, 3) << " s\n"
+        << "  wrote " << o.output << " and " << truth_path.string() << "\n";
+  emit_report(o.common, report, human.str());
 }
 
 void run_phantom(const PhantomOptions& o, const CLI::App& cmd) {
@@ -94,6 +155,10 @@ void run_phantom(const PhantomOptions& o, const CLI::App& cmd) {
   if (o.scale >= 0) p.dims.scale = o.scale;
   if (!o.semi_axes.empty()) p.dims.semi_axes_mm = parse_triple(o.semi_axes, "--semi-axes-mm");
   p.validate();
+  if (o.parts > 0) {
+    run_many_parts(o, p);
+    return;
+  }
 
   const phantom::PhantomResult r = phantom::make_phantom(p);
   nlohmann::json truth = phantom::truth_to_json(r, p);
@@ -124,19 +189,7 @@ void run_phantom(const PhantomOptions& o, const CLI::App& cmd) {
     truth["numerical_measure"] = mj;
   }
 
-  // Both files are prepared as temporaries and renamed only when both are complete.
-  AtomicFile volume_file(o.output), truth_file(truth_path);
-  io::WriteNrrdParams wp;
-  wp.gzip = !o.raw;
-  io::write_nrrd(r.volume, volume_file.temp_path(), wp);
-  {
-    std::ofstream out(truth_file.temp_path());
-    out << std::setprecision(17) << truth.dump(2) << "\n";
-    out.close();
-    if (!out) throw IoError(truth_path.string() + ": cannot write the truth file");
-  }
-  volume_file.commit();
-  truth_file.commit();
+  write_volume_and_truth(r.volume, truth, o.output, truth_path, o.raw);
 
   std::ostringstream human;
   const auto& rep = r.report;
@@ -190,7 +243,16 @@ void register_phantom(CLI::App& app) {
   cmd->add_option("--minor-radius-mm", opts->minor_radius_mm, "torus tube radius (default 4)");
   cmd->add_option("--semi-axes-mm", opts->semi_axes, "ellipsoid semi-axes A,B,C (default 12,9,6)");
   cmd->add_option("--half-length-mm", opts->half_length_mm, "capsule segment / cylinder half length (default 10)");
-  cmd->add_option("--scale", opts->scale, "vertebra scale (default 1: about 44 mm wide)");
+  cmd->add_option("--scale", opts->scale,
+                  "vertebra scale (default 1: about 44 mm wide; with --parts, default: the largest that fits)");
+  cmd->add_option("--parts", opts->parts,
+                  "Place this many disjoint, seeded, each randomly rotated copies of the shape in the --dims grid "
+                  "(one per cell of a lattice; e.g. 45 vertebrae in 512,512,300 at 0.352,0.352,0.5 mm); "
+                  "the truth JSON lists the parts")
+      ->check(CLI::Range(1, 10000));
+  cmd->add_option("--part-gap-mm", opts->part_gap_mm,
+                  "With --parts: least distance between the parts' bounding boxes in mm, > the voxel footprint")
+      ->capture_default_str();
   cmd->add_flag("--raw", opts->raw, "Write the NRRD without gzip");
   cmd->add_option("--measure-step-mm", opts->measure_step_mm,
                   "Also measure volume and area numerically (marching tetrahedra at this step and half of it) "

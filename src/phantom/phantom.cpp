@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <sstream>
 
@@ -202,6 +203,29 @@ std::array<int, 3> blurred_occupancy(const Shape& shape, const Grid& grid, doubl
   return m;
 }
 
+// Fractions -> HU, then seeded noise, in place.
+void to_hounsfield_with_noise(const PhantomParams& params, Volume& vol) {
+  const Grid& grid = vol.grid;
+  const double bone = params.bone_hu, tissue = params.tissue_hu;
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, vol.values.size()), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t idx = r.begin(); idx < r.end(); ++idx)
+      vol.values[idx] = static_cast<float>(tissue + (bone - tissue) * vol.values[idx]);
+  });
+  if (params.noise_hu > 0.0) {
+    // One stream per slice, seeded from (seed, slice): reproducible bytes whatever the
+    // thread count, and the slices are generated in parallel.
+    const std::size_t slice_size = static_cast<std::size_t>(grid.nx) * static_cast<std::size_t>(grid.ny);
+    tbb::parallel_for(tbb::blocked_range<int>(0, grid.nz), [&](const tbb::blocked_range<int>& r) {
+      for (int k = r.begin(); k < r.end(); ++k) {
+        std::mt19937_64 rng(mix(mix(params.seed ^ 0x6E6F697365ull) + static_cast<std::uint64_t>(k)));  // "noise"
+        std::normal_distribution<double> gauss(0.0, params.noise_hu);
+        float* v = vol.values.data() + static_cast<std::size_t>(k) * slice_size;
+        for (std::size_t idx = 0; idx < slice_size; ++idx) v[idx] = static_cast<float>(v[idx] + gauss(rng));
+      }
+    });
+  }
+}
+
 }  // namespace
 
 void PhantomParams::validate() const {
@@ -343,25 +367,7 @@ PhantomResult make_phantom(const PhantomParams& params) {
   rep.voxels_partial = total.partial;
   rep.exact_volume_mm3 = shape.exact_volume_mm3();
 
-  // Fractions -> HU, then seeded noise.
-  const double bone = params.bone_hu, tissue = params.tissue_hu;
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, vol.values.size()), [&](const tbb::blocked_range<std::size_t>& r) {
-    for (std::size_t idx = r.begin(); idx < r.end(); ++idx)
-      vol.values[idx] = static_cast<float>(tissue + (bone - tissue) * vol.values[idx]);
-  });
-  if (params.noise_hu > 0.0) {
-    // One stream per slice, seeded from (seed, slice): reproducible bytes whatever the
-    // thread count, and the slices are generated in parallel.
-    const std::size_t slice_size = static_cast<std::size_t>(n[0]) * static_cast<std::size_t>(n[1]);
-    tbb::parallel_for(tbb::blocked_range<int>(0, n[2]), [&](const tbb::blocked_range<int>& r) {
-      for (int k = r.begin(); k < r.end(); ++k) {
-        std::mt19937_64 rng(mix(mix(params.seed ^ 0x6E6F697365ull) + static_cast<std::uint64_t>(k)));  // "noise"
-        std::normal_distribution<double> gauss(0.0, params.noise_hu);
-        float* v = vol.values.data() + static_cast<std::size_t>(k) * slice_size;
-        for (std::size_t idx = 0; idx < slice_size; ++idx) v[idx] = static_cast<float>(v[idx] + gauss(rng));
-      }
-    });
-  }
+  to_hounsfield_with_noise(params, vol);
   rep.seconds = watch.seconds();
   return result;
 }
@@ -410,6 +416,251 @@ nlohmann::json to_json(const PhantomReport& r) {
           {"rotation_angle_deg", r.rotation_angle_deg},
           {"rotation_axis", r.rotation_axis},
           {"seconds", r.seconds}};
+}
+
+// ---- Many-part phantoms ----------------------------------------------------------------------
+
+namespace {
+
+// A uniform draw in [0, 1) from the top 53 bits (std::uniform_real_distribution's algorithm is
+// the library's choice; this one is the same everywhere).
+double unit_draw(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
+
+// The shape of the parts at `scale` (the vertebra's; other solids keep their dimensions).
+Shape part_shape(const PhantomParams& base, double scale) {
+  ShapeDims dims = base.dims;
+  if (base.shape == ShapeKind::vertebra) dims.scale = scale;
+  return Shape::make(base.shape, dims);
+}
+
+// Box of a part's local box after `rotation` about the local origin (mm, scale 1 for a vertebra).
+Eigen::AlignedBox3d rotated_box(const Eigen::AlignedBox3d& local, const Eigen::Matrix3d& rotation) {
+  Eigen::AlignedBox3d box;
+  for (int c = 0; c < 8; ++c) {
+    const Vec3 corner((c & 1) ? local.max().x() : local.min().x(), (c & 2) ? local.max().y() : local.min().y(),
+                      (c & 4) ? local.max().z() : local.min().z());
+    box.extend(rotation * corner);
+  }
+  return box;
+}
+
+}  // namespace
+
+void ManyPartsParams::validate() const {
+  base.validate();
+  const auto fail = [](const std::string& field, const std::string& why) {
+    throw InvalidParameter("ManyPartsParams::" + field + " " + why);
+  };
+  if (parts < 1 || parts > 10000) fail("parts", "must be in [1, 10000] (got " + std::to_string(parts) + ")");
+  if (!(scale >= 0.0) || !std::isfinite(scale)) fail("scale", "must be >= 0 (got " + num(scale) + ")");
+  if (scale > 0.0 && base.shape != ShapeKind::vertebra)
+    fail("scale", "applies to vertebra parts only (the other solids keep base.dims)");
+  if (base.dims_vox[0] == 0) fail("base.dims_vox", "must be given (all >= 1): the parts are placed in a fixed grid");
+  if (base.psf_sigma_mm != 0.0) fail("base.psf_sigma_mm", "must be 0: the PSF is not implemented for several parts");
+  // A voxel footprint (pixel x pixel x slice thickness) shorter than the gap on every axis keeps
+  // each voxel's footprint off all but one part, which lets the parts be voxelised in parallel.
+  const double thick = base.slice_thickness_mm > 0.0 ? base.slice_thickness_mm : base.spacing_mm[2];
+  const double footprint = std::max({base.spacing_mm[0], base.spacing_mm[1], thick});
+  if (!(gap_mm > footprint) || !std::isfinite(gap_mm))
+    fail("gap_mm", "must exceed the voxel footprint's longest side, " + num(footprint) + " mm (got " + num(gap_mm) + ")");
+}
+
+ManyPartsResult make_many_part_phantom(const ManyPartsParams& mp) {
+  Stopwatch watch;
+  mp.validate();
+  const PhantomParams& params = mp.base;
+  ManyPartsResult result;
+  ManyPartsReport& mrep = result.report;
+  PhantomReport& rep = mrep.phantom;
+
+  const double sx = params.spacing_mm[0], sy = params.spacing_mm[1], sz = params.spacing_mm[2];
+  const double thick = params.slice_thickness_mm > 0.0 ? params.slice_thickness_mm : sz;
+  rep.slice_thickness_mm = thick;
+  const int n[3] = {params.dims_vox[0], params.dims_vox[1], params.dims_vox[2]};
+  const Vec3 spacing(sx, sy, sz);
+  const double voxels = static_cast<double>(n[0]) * n[1] * n[2];
+  if (voxels > static_cast<double>(params.max_voxels))
+    bad("max_voxels", "exceeded: the grid would have " + num(voxels) + " voxels (limit " +
+                          std::to_string(params.max_voxels) + ")");
+  Grid grid = Grid::uniform(n[0], n[1], n[2], sx, sy, sz);
+  for (int a = 0; a < 3; ++a) grid.origin_lps_mm[a] = params.center_lps_mm[a] - 0.5 * (n[a] - 1) * spacing[a];
+  rep.dims_vox = {n[0], n[1], n[2]};
+  rep.voxels = grid.voxel_count();
+  // The region the parts may occupy: the voxel centres' box less the margin.
+  Vec3 lo, extent;
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = grid.origin_lps_mm[a] + params.margin_mm;
+    extent[a] = (n[a] - 1) * spacing[a] - 2.0 * params.margin_mm;
+    if (!(extent[a] > mp.gap_mm))
+      bad("dims_vox", "too small: " + std::to_string(n[a]) + " voxels on axis " + std::to_string(a) +
+                          " leave no room inside the margin");
+  }
+
+  // One seeded stream for the poses and the cells, independent of the noise's.
+  std::mt19937_64 rng(mix(params.seed ^ 0x7061727473ull));  // "parts"
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  const double angle_rad = params.rotate_deg * kPi / 180.0;
+  const Eigen::AlignedBox3d unit_local = part_shape(params, 1.0).bounding_box_local();
+  std::vector<Eigen::Matrix3d> rotations(static_cast<std::size_t>(mp.parts));
+  std::vector<Eigen::AlignedBox3d> unit_boxes(static_cast<std::size_t>(mp.parts));
+  for (std::size_t p = 0; p < rotations.size(); ++p) {
+    Vec3 axis;
+    do {
+      const double x = gauss(rng);  // one draw per statement: a fixed order on every compiler
+      const double y = gauss(rng);
+      const double z = gauss(rng);
+      axis = Vec3(x, y, z);
+    } while (axis.norm() < 1e-6);
+    rotations[p] = Eigen::AngleAxisd(angle_rad, axis.normalized()).toRotationMatrix();
+    unit_boxes[p] = rotated_box(unit_local, rotations[p]);
+  }
+
+  // The lattice that allows the largest parts: scale_fit = min over parts and axes of
+  // (cell - gap) / (part's rotated box at scale 1); the fewest cells among equals.
+  const auto fit_scale = [&](const std::array<int, 3>& c) {
+    double s = std::numeric_limits<double>::infinity();
+    for (const Eigen::AlignedBox3d& b : unit_boxes)
+      for (int a = 0; a < 3; ++a) s = std::min(s, (extent[a] / c[static_cast<std::size_t>(a)] - mp.gap_mm) / b.sizes()[a]);
+    return s;
+  };
+  std::array<int, 3> lattice{1, 1, mp.parts};
+  double best_fit = -1.0;
+  for (int cx = 1; cx <= mp.parts; ++cx)
+    for (int cy = 1; cx * cy <= mp.parts * 2; ++cy) {
+      const int cz = (mp.parts + cx * cy - 1) / (cx * cy);
+      const std::array<int, 3> c{cx, cy, cz};
+      const double f = fit_scale(c);
+      const long long cells = static_cast<long long>(cx) * cy * cz;
+      const long long best_cells = static_cast<long long>(lattice[0]) * lattice[1] * lattice[2];
+      if (f > best_fit * (1.0 + 1e-12) || (f >= best_fit * (1.0 - 1e-12) && cells < best_cells)) {
+        best_fit = f;
+        lattice = c;
+      }
+    }
+  const bool scalable = params.shape == ShapeKind::vertebra;
+  const double scale = mp.scale > 0.0 ? mp.scale : (scalable ? best_fit : 1.0);
+  if (!(best_fit >= scale))
+    bad("dims_vox", "too small for " + std::to_string(mp.parts) + " parts" +
+                        (scalable ? " of scale " + num(scale) + " (at most " + num(best_fit) + " fits)" : ""));
+  mrep.lattice = lattice;
+  mrep.scale = scale;
+  for (int a = 0; a < 3; ++a) mrep.cell_mm[static_cast<std::size_t>(a)] = extent[a] / lattice[static_cast<std::size_t>(a)];
+
+  // Cells for the parts: a seeded Fisher-Yates shuffle (std::shuffle's is the library's choice).
+  const int cells = lattice[0] * lattice[1] * lattice[2];
+  std::vector<int> order(static_cast<std::size_t>(cells));
+  for (int c = 0; c < cells; ++c) order[static_cast<std::size_t>(c)] = c;
+  for (int c = cells - 1; c > 0; --c)
+    std::swap(order[static_cast<std::size_t>(c)], order[static_cast<std::size_t>(rng() % static_cast<std::uint64_t>(c + 1))]);
+
+  const Shape prototype = part_shape(params, scale);
+  result.parts.reserve(static_cast<std::size_t>(mp.parts));
+  for (std::size_t p = 0; p < static_cast<std::size_t>(mp.parts); ++p) {
+    const int c = order[p];
+    const int ci[3] = {c % lattice[0], (c / lattice[0]) % lattice[1], c / (lattice[0] * lattice[1])};
+    Vec3 translation;
+    for (int a = 0; a < 3; ++a) {
+      const double cell = mrep.cell_mm[static_cast<std::size_t>(a)];
+      const double size = scale * unit_boxes[p].sizes()[a];
+      const double slack = std::max(0.0, cell - mp.gap_mm - size);
+      const double box_min = lo[a] + ci[a] * cell + 0.5 * mp.gap_mm + unit_draw(rng) * slack;
+      translation[a] = box_min - scale * unit_boxes[p].min()[a];
+    }
+    Shape part = prototype;
+    part.set_pose(rotations[p], translation);
+    result.parts.push_back(part);
+  }
+
+  Volume& vol = result.volume;
+  vol.grid = grid;
+  vol.unit = ValueUnit::hounsfield;
+  vol.source = "";
+  vol.values.assign(grid.voxel_count(), 0.0f);
+  const int ssx = params.supersample, ssy = params.supersample;
+  const int ssz = std::max(1, static_cast<int>(std::lround(params.supersample * thick / std::min(sx, sy))));
+  rep.subsamples = {ssx, ssy, ssz};
+  const Vec3 footprint(sx, sy, thick);
+
+  // Each part on the voxels whose footprint meets its box; those voxel boxes are disjoint (the
+  // gap exceeds the footprint), so the parts write disjoint voxels in parallel.
+  std::vector<SliceOccupancy> per_part(result.parts.size());
+  tbb::parallel_for(std::size_t{0}, result.parts.size(), [&](std::size_t p) {
+    const Shape& part = result.parts[p];
+    const Eigen::AlignedBox3d box = part.bounding_box_lps();
+    int i0[3], i1[3];
+    for (int a = 0; a < 3; ++a) {
+      i0[a] = std::max(0, static_cast<int>(std::ceil((box.min()[a] - 0.5 * footprint[a] - grid.origin_lps_mm[a]) / spacing[a])));
+      i1[a] = std::min(n[a] - 1, static_cast<int>(std::floor((box.max()[a] + 0.5 * footprint[a] - grid.origin_lps_mm[a]) / spacing[a])));
+    }
+    if (i1[0] < i0[0] || i1[1] < i0[1] || i1[2] < i0[2]) return;
+    const int m[3] = {i1[0] - i0[0] + 1, i1[1] - i0[1] + 1, i1[2] - i0[2] + 1};
+    Grid sub = Grid::uniform(m[0], m[1], m[2], sx, sy, sz);
+    sub.origin_lps_mm = grid.origin_lps_mm + Vec3(i0[0] * sx, i0[1] * sy, i0[2] * sz);
+    std::vector<SliceOccupancy> per_slice(static_cast<std::size_t>(m[2]));
+    tbb::parallel_for(0, m[2], [&](int k) {
+      std::vector<float> layer(static_cast<std::size_t>(m[0]) * m[1]);
+      per_slice[static_cast<std::size_t>(k)] = occupancy_slice(part, sub, k, footprint, {ssx, ssy, ssz}, layer.data());
+      for (int j = 0; j < m[1]; ++j)
+        std::copy_n(layer.data() + static_cast<std::size_t>(j) * m[0], m[0], vol.values.data() + grid.index(i0[0], i0[1] + j, i0[2] + k));
+    });
+    for (const SliceOccupancy& l : per_slice) {
+      per_part[p].inside += l.inside;
+      per_part[p].partial += l.partial;
+      per_part[p].occupied += l.occupied;
+    }
+  });
+  for (std::size_t p = 0; p < per_part.size(); ++p) {
+    rep.voxels_inside += per_part[p].inside;
+    rep.voxels_partial += per_part[p].partial;
+    rep.occupied_volume_mm3 += per_part[p].occupied * sx * sy * sz;  // as make_phantom(): a slab average when thick != sz
+    rep.exact_volume_mm3 += result.parts[p].exact_volume_mm3();
+  }
+  to_hounsfield_with_noise(params, vol);
+  rep.seconds = watch.seconds();
+  return result;
+}
+
+nlohmann::json to_json(const ManyPartsReport& r) {
+  nlohmann::json j = to_json(r.phantom);
+  j["lattice"] = r.lattice;
+  j["cell_mm"] = r.cell_mm;
+  j["scale"] = r.scale;
+  return j;
+}
+
+nlohmann::json truth_to_json(const ManyPartsResult& result, const ManyPartsParams& params) {
+  nlohmann::json j = truth_to_json(result.parts.front(), params.base);
+  j.erase("truth");
+  nlohmann::json parts = nlohmann::json::array();
+  double volume = 0.0, area = 0.0;
+  int genus = 0;
+  for (const Shape& s : result.parts) {
+    parts.push_back(s.to_json());
+    volume += s.exact_volume_mm3();
+    area += s.exact_area_mm2();
+    genus += s.genus();
+  }
+  j["parts"] = parts;
+  j["components"] = result.parts.size();
+  j["exact_volume_mm3"] = volume;
+  j["exact_area_mm2"] = area;
+  j["genus"] = genus;
+  j["gap_mm"] = params.gap_mm;
+  const Grid& g = result.volume.grid;
+  j["grid"] = {{"dims_vox", {g.nx, g.ny, g.nz}},
+               {"spacing_mm", params.base.spacing_mm},
+               {"origin_lps_mm", {g.origin_lps_mm.x(), g.origin_lps_mm.y(), g.origin_lps_mm.z()}},
+               {"axes", "identity"}};
+  j["report"] = to_json(result.report);
+  return j;
+}
+
+std::vector<Shape> parts_from_json(const nlohmann::json& j) {
+  if (!j.contains("parts") || !j.at("parts").is_array() || j.at("parts").empty())
+    throw InvalidInput("phantom truth: no \"parts\" array (not a many-part phantom)");
+  std::vector<Shape> parts;
+  for (const nlohmann::json& p : j.at("parts")) parts.push_back(Shape::from_json(p));
+  return parts;
 }
 
 }  // namespace ctmesh::phantom

@@ -261,4 +261,71 @@ struct DigitalTopology {
 /// \throws InvalidParameter if h_mm <= 0 or the sampling grid would exceed 200 M voxels.
 DigitalTopology digital_topology(const Shape& shape, double h_mm);
 
+/// Parameters of make_many_part_phantom(): `parts` copies of one solid in one volume, e.g.
+/// the ~45 vertebra-like parts of a spine scan (issue 26's scaling benchmark).
+///
+/// Placement: the grid (base.dims_vox, required; base.spacing_mm) is divided into a lattice
+/// of cells, at least `parts` of them, chosen to allow the largest parts; each part gets its
+/// own cell (the cells are picked by a seeded shuffle when there are more than `parts`), a
+/// rotation of base.rotate_deg about its own seeded random axis and a seeded position in the
+/// cell. Every part's posed bounding box lies inside its cell shrunk by gap_mm / 2, so the
+/// parts are disjoint, at least gap_mm apart, and no voxel footprint meets two of them.
+struct ManyPartsParams {
+  /// Imaging, grid and seeds: spacing_mm, slice_thickness_mm, noise_hu, rotate_deg, seed,
+  /// bone_hu, tissue_hu, supersample, dims_vox (all >= 1), center_lps_mm (the grid's
+  /// centre), max_voxels as for make_phantom(); base.shape and base.dims give the solid
+  /// (only a vertebra can be scaled: base.dims.scale is replaced, see scale). psf_sigma_mm
+  /// must be 0 (the PSF is not implemented for several parts). margin_mm keeps the parts
+  /// that far from the grid's outer voxel centres.
+  PhantomParams base = [] {
+    PhantomParams p;
+    p.shape = ShapeKind::vertebra;
+    p.spacing_mm = {0.352, 0.352, 0.5};
+    p.dims_vox = {512, 512, 300};
+    p.margin_mm = 2.0;
+    return p;
+  }();
+  int parts = 45;        ///< number of parts, in [1, 10000]
+  /// Vertebra scale of every part; 0 = the largest scale at which all parts fit their cells
+  /// (about 0.95 for 45 parts in the default grid, 0.5 for 180). >= 0.
+  double scale = 0.0;
+  double gap_mm = 2.0;   ///< least distance between two parts' bounding boxes (mm), > 0
+
+  /// Throws InvalidParameter naming the bad field.
+  void validate() const;
+};
+
+/// What make_many_part_phantom() did.
+struct ManyPartsReport {
+  std::array<int, 3> lattice{1, 1, 1};   ///< cells along x, y, z
+  std::array<double, 3> cell_mm{0.0, 0.0, 0.0};  ///< cell size (mm)
+  double scale = 0.0;                     ///< vertebra scale used
+  /// Sum over the parts (voxels_inside, voxels_partial, occupied_volume_mm3, exact_volume_mm3)
+  /// and of the whole volume (dims_vox, voxels, subsamples, slice_thickness_mm, seconds).
+  PhantomReport phantom;
+};
+
+struct ManyPartsResult {
+  Volume volume;
+  std::vector<Shape> parts;  ///< posed shapes (LPS), disjoint
+  ManyPartsReport report;
+};
+
+/// Builds `parts` disjoint posed copies of a solid and the CT-like volume of their union
+/// (partial volume, slice integration and noise as make_phantom(); each part voxelised on its
+/// own box, TBB over parts, deterministic). The union's exact volume and area are the sums of
+/// the parts'. \throws InvalidParameter if params.validate() fails or the parts cannot fit
+/// their cells at the requested scale.
+ManyPartsResult make_many_part_phantom(const ManyPartsParams& params);
+
+/// The truth file of a many-part phantom: {"format": "ctmesh-phantom-truth", "version": 1,
+/// "parts": [Shape::to_json() ...], "exact_volume_mm3" and "exact_area_mm2" (sums),
+/// "components" (= parts), "genus" (sum), "imaging", "grid", "report"}. It has no "truth"
+/// entry: shape_from_json() refuses it rather than read one part as the whole.
+nlohmann::json truth_to_json(const ManyPartsResult& result, const ManyPartsParams& params);
+/// The parts of a many-part truth file (its "parts"). \throws InvalidInput.
+std::vector<Shape> parts_from_json(const nlohmann::json& j);
+
+nlohmann::json to_json(const ManyPartsReport& report);
+
 }  // namespace ctmesh::phantom

@@ -614,6 +614,118 @@ TEST(PhantomCommand, WritesTheVolumeAndTheTruthBesideIt) {
   EXPECT_GT(checked, 20);
 }
 
+// A small many-part phantom: 12 vertebrae in a 200 x 200 x 80 grid at 0.5 mm, 1 mm slices.
+ManyPartsParams small_many_parts() {
+  ManyPartsParams mp;
+  mp.base.spacing_mm = {0.5, 0.5, 1.0};
+  mp.base.dims_vox = {200, 200, 80};
+  mp.base.supersample = 2;
+  mp.base.noise_hu = 0.0;
+  mp.base.seed = 5;
+  mp.parts = 12;
+  return mp;
+}
+
+TEST(ManyPartsParams, DefaultsMatchTheHeader) {
+  const ManyPartsParams mp;
+  EXPECT_EQ(mp.parts, 45);
+  EXPECT_EQ(mp.scale, 0.0);
+  EXPECT_EQ(mp.gap_mm, 2.0);
+  EXPECT_EQ(mp.base.shape, ShapeKind::vertebra);
+  EXPECT_EQ(mp.base.spacing_mm, (std::array<double, 3>{0.352, 0.352, 0.5}));
+  EXPECT_EQ(mp.base.dims_vox, (std::array<int, 3>{512, 512, 300}));
+  EXPECT_EQ(mp.base.margin_mm, 2.0);
+  EXPECT_NO_THROW(mp.validate());
+  ManyPartsParams bad = mp;
+  bad.parts = 0;
+  test::expect_invalid_field(bad, "parts");
+  bad = mp;
+  bad.gap_mm = 0.4;  // below the 0.5 mm slice
+  test::expect_invalid_field(bad, "gap_mm");
+  bad = mp;
+  bad.base.psf_sigma_mm = 0.5;
+  test::expect_invalid_field(bad, "psf_sigma_mm");
+  bad = mp;
+  bad.base.dims_vox = {0, 0, 0};
+  test::expect_invalid_field(bad, "dims_vox");
+  bad = mp;
+  bad.base.shape = ShapeKind::sphere;
+  bad.scale = 2.0;
+  test::expect_invalid_field(bad, "scale");
+}
+
+TEST(ManyParts, PartsAreDisjointInsideTheGridAndTheVoxelSumIsTheirVolume) {
+  const ManyPartsParams mp = small_many_parts();
+  const ManyPartsResult r = make_many_part_phantom(mp);
+  ASSERT_EQ(r.parts.size(), 12u);
+  const Grid& g = r.volume.grid;
+  const Vec3 lo = g.origin_lps_mm, hi = g.to_lps(g.grid_mm(g.nx - 1, g.ny - 1, g.nz - 1));
+  double exact = 0.0;
+  for (std::size_t a = 0; a < r.parts.size(); ++a) {
+    const Eigen::AlignedBox3d box = r.parts[a].bounding_box_lps();
+    EXPECT_TRUE((box.min().array() >= lo.array()).all() && (box.max().array() <= hi.array()).all()) << "part " << a;
+    EXPECT_NEAR(r.parts[a].dims().scale, r.report.scale, 0.0);
+    exact += r.parts[a].exact_volume_mm3();
+    for (std::size_t b = a + 1; b < r.parts.size(); ++b) {
+      // Separated by at least the gap along some axis.
+      const Eigen::AlignedBox3d other = r.parts[b].bounding_box_lps();
+      double sep = -1e300;
+      for (int ax = 0; ax < 3; ++ax)
+        sep = std::max({sep, other.min()[ax] - box.max()[ax], box.min()[ax] - other.max()[ax]});
+      EXPECT_GE(sep, mp.gap_mm - 1e-9) << "parts " << a << " and " << b;
+    }
+  }
+  EXPECT_GT(r.report.scale, 0.3);
+  EXPECT_NEAR(r.report.phantom.exact_volume_mm3, exact, 1e-9 * exact);
+  // Without noise the voxels are tissue + (bone - tissue) x occupancy: their sum is the union's volume.
+  double sum = 0.0;
+  for (float v : r.volume.values) sum += (v - mp.base.tissue_hu) / (mp.base.bone_hu - mp.base.tissue_hu);
+  const double voxel_mm3 = 0.5 * 0.5 * 1.0;
+  EXPECT_NEAR(sum * voxel_mm3, exact, 1e-3 * exact);
+  EXPECT_NEAR(r.report.phantom.occupied_volume_mm3, sum * voxel_mm3, 1e-6 * exact);
+  // Every part is where its truth says: inside points are bone, points 1 mm outside are tissue.
+  for (const Shape& s : r.parts) {
+    const Vec3 c = s.to_lps(Vec3(0.0, 0.0, 0.0));  // the body's centre
+    const Vec3 gp = g.to_grid(c);
+    const int i = static_cast<int>(std::lround(gp.x() / 0.5)), j = static_cast<int>(std::lround(gp.y() / 0.5)),
+              k = static_cast<int>(std::lround(gp.z() / 1.0));
+    EXPECT_GT(r.volume.at(i, j, k), 1100.0f);
+  }
+}
+
+TEST(ManyParts, DeterministicAcrossThreadCountsAndTheTruthRoundTrips) {
+  const ManyPartsParams mp = small_many_parts();
+  const ManyPartsResult a = make_many_part_phantom(mp);
+  ManyPartsResult b;
+  {
+    tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+    b = make_many_part_phantom(mp);
+  }
+  ASSERT_EQ(a.volume.values.size(), b.volume.values.size());
+  EXPECT_EQ(std::memcmp(a.volume.values.data(), b.volume.values.data(), a.volume.values.size() * sizeof(float)), 0);
+  const nlohmann::json j = truth_to_json(a, mp);
+  EXPECT_EQ(j.at("components").get<int>(), 12);
+  EXPECT_EQ(j.at("genus").get<int>(), 12);
+  EXPECT_FALSE(j.contains("truth"));
+  EXPECT_THROW(shape_from_json(j), InvalidInput);  // one part is not the whole
+  const std::vector<Shape> back = parts_from_json(nlohmann::json::parse(j.dump()));
+  ASSERT_EQ(back.size(), a.parts.size());
+  double area = 0.0;
+  for (std::size_t p = 0; p < back.size(); ++p) {
+    area += a.parts[p].exact_area_mm2();
+    EXPECT_LT((back[p].translation_lps_mm() - a.parts[p].translation_lps_mm()).norm(), 1e-12);
+  }
+  EXPECT_NEAR(j.at("exact_area_mm2").get<double>(), area, 1e-9 * area);
+  // A different seed moves the parts; more parts than fit at a fixed scale are refused.
+  ManyPartsParams other = mp;
+  other.base.seed = 6;
+  EXPECT_NE(make_many_part_phantom(other).parts[0].translation_lps_mm(), a.parts[0].translation_lps_mm());
+  ManyPartsParams crowded = mp;
+  crowded.scale = 1.0;
+  crowded.parts = 40;
+  EXPECT_THROW(make_many_part_phantom(crowded), InvalidParameter);
+}
+
 TEST(PhantomCommand, ExitCodes) {
   if (!std::filesystem::exists(test::ctmesh_exe())) GTEST_SKIP() << "ctmesh executable not built";
   const std::filesystem::path dir = test::scratch_dir();
