@@ -1,8 +1,12 @@
 // ctmesh_reconstruct_bench: end-to-end timing of the reconstruction (issue 3's speed target:
 // a 512 x 512 x 300 phantom at 0.352 x 0.352 x 0.5 mm, threshold segmentation, reading the
 // volume to writing the STL, <= 6 s on 2 cores, peak RSS <= 3 GiB). Not a ctest.
-// Usage: ctmesh_reconstruct_bench [phantom] [headsq] [totalseg] [lidc2] [--size NX NY NZ]
-//        [--shape NAME] [--chan-vese]   (default: phantom totalseg)
+// Usage: ctmesh_reconstruct_bench [phantom] [parts1] [parts2] [parts4] [headsq] [totalseg] [lidc2]
+//        [head] [--size NX NY NZ] [--shape NAME] [--chan-vese]   (default: phantom totalseg)
+// parts1 / parts2 / parts4: issue 26's many-part phantoms, 45 / 90 / 180 vertebra-like parts
+// (phantom::make_many_part_phantom, seed 3, supersample 2) in 512 x 512 x 300 at 0.352 x 0.352 x
+// 0.5 mm, threshold 620; head: philips_head_phantom/dicom_1mm at 400 HU without PSF
+// compensation. Peak RSS is the process's so far: run one case per process to read it per case.
 // Per case: read / segment / points / normals / bilateral / blur / carrier / surface (cover, dual,
 // optimise) / check / write times, triangles, print-gate result, volume against the carrier
 // (marching cubes of the selected mask), radius ratio min / mean, process CPU time, peak RSS.
@@ -36,7 +40,8 @@ double peak_rss_mib() {
   return static_cast<double>(u.ru_maxrss) / 1024.0;
 }
 
-void run_case(const std::string& name, const std::filesystem::path& input, double threshold, bool chan_vese) {
+void run_case(const std::string& name, const std::filesystem::path& input, double threshold, bool chan_vese,
+              double psf_sigma_mm = -1.0) {
   if (!std::filesystem::exists(input)) {
     std::printf("%s: skipped, %s not present\n", name.c_str(), input.string().c_str());
     return;
@@ -49,6 +54,10 @@ void run_case(const std::string& name, const std::filesystem::path& input, doubl
   pipeline::ReconstructParams p;
   p.segment.threshold = threshold;
   if (chan_vese) p.segment.method = segment::Method::chan_vese;
+  if (psf_sigma_mm >= 0.0) {  // as `--psf-sigma-mm S`: given, or 0 = none
+    p.psf_mode = pipeline::ReconstructParams::PsfMode::off;
+    p.blur.psf_sigma_mm = psf_sigma_mm;
+  }
   const pipeline::ReconstructResult r = pipeline::run_reconstruction(vol, p);
   sw.restart();
   const std::filesystem::path out = std::filesystem::temp_directory_path() / ("ctmesh_bench_" + name + ".stl");
@@ -60,6 +69,8 @@ void run_case(const std::string& name, const std::filesystem::path& input, doubl
   std::printf("%s (%d x %d x %d, %s): total %.2f s wall, %.2f s CPU, peak RSS %.0f MiB\n", name.c_str(), vol.grid.nx,
               vol.grid.ny, vol.grid.nz, chan_vese ? "chan-vese" : "threshold", t_total, cpu_seconds() - cpu0,
               peak_rss_mib());
+  std::printf("  %.4f s per 1000 output triangles (%zu)\n", 1000.0 * t_total / static_cast<double>(std::max<std::size_t>(rep.triangles, 1)),
+              rep.triangles);
   std::printf("  read %.2f | segment %.2f | points %.2f | normals %.2f | bilateral %.2f | blur %.2f | carrier %.2f | surface %.2f "
               "(cover %.2f, dual %.2f, optimise %.2f) | check %.2f | write %.2f s\n",
               t_read, rep.seconds_segment, rep.seconds_points, rep.seconds_normals, rep.seconds_bilateral,
@@ -116,6 +127,20 @@ static int run_bench(int argc, char** argv) {
       io::write_nrrd(ph.volume, path, wp);  // not timed: the bench starts from the file
       run_case("phantom-" + shape, path, 620.0, chan_vese);
       std::filesystem::remove(path);
+    } else if (c == "parts1" || c == "parts2" || c == "parts4") {
+      phantom::ManyPartsParams mp;
+      mp.parts = 45 * (c[5] - '0');
+      mp.base.seed = 3;
+      mp.base.supersample = 2;
+      const phantom::ManyPartsResult ph = phantom::make_many_part_phantom(mp);
+      const auto path = std::filesystem::temp_directory_path() / "ctmesh_bench_parts.nrrd";
+      io::WriteNrrdParams wp;
+      wp.gzip = false;
+      io::write_nrrd(ph.volume, path, wp);  // not timed: the bench starts from the file
+      run_case(c + "-" + std::to_string(mp.parts), path, 620.0, chan_vese);
+      std::filesystem::remove(path);
+    } else if (c == "head") {
+      run_case(c, data / "philips_head_phantom" / "dicom_1mm", 400.0, chan_vese, 0.0);
     } else if (c == "headsq") {
       run_case(c, data / "vtk_headsq" / "headsq.nrrd", 1150.0, chan_vese);
     } else if (c == "totalseg") {
@@ -131,5 +156,5 @@ static int run_bench(int argc, char** argv) {
 }
 
 int main(int argc, char** argv) {
-  return ctmesh::test::bench_main(argc, argv, "Usage: ctmesh_reconstruct_bench [phantom] [headsq] [totalseg] [lidc2] [--size NX NY NZ] [--shape NAME] [--chan-vese]\n  end-to-end reconstruction timing per stage, peak RSS (default: phantom totalseg)", [&] { return run_bench(argc, argv); });
+  return ctmesh::test::bench_main(argc, argv, "Usage: ctmesh_reconstruct_bench [phantom] [parts1] [parts2] [parts4] [headsq] [totalseg] [lidc2] [head] [--size NX NY NZ] [--shape NAME] [--chan-vese]\n  end-to-end reconstruction timing per stage, peak RSS (default: phantom totalseg)", [&] { return run_bench(argc, argv); });
 }
