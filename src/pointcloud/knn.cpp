@@ -68,6 +68,18 @@ std::vector<Neighbour> KdTree::knn(const Eigen::Vector3d& query, int k, int excl
   return out;
 }
 
+void KdTree::knn(const Eigen::Vector3d& query, std::size_t k, std::vector<std::size_t>& indices,
+                 std::vector<double>& distance_sq_mm2) const {
+  const std::size_t want = impl_->tree ? std::min(k, impl_->points.size()) : 0;
+  indices.resize(want);
+  distance_sq_mm2.resize(want);
+  if (want == 0) return;
+  const double q[3] = {query.x(), query.y(), query.z()};
+  const std::size_t found = impl_->tree->knnSearch(q, want, indices.data(), distance_sq_mm2.data());
+  indices.resize(found);
+  distance_sq_mm2.resize(found);
+}
+
 std::vector<Neighbour> KdTree::radius(const Eigen::Vector3d& query, double radius_mm, int exclude) const {
   std::vector<Neighbour> out;
   if (!impl_->tree || !(radius_mm >= 0.0)) return out;
@@ -88,10 +100,14 @@ void NeighbourhoodParams::validate() const {
 }
 
 std::vector<Neighbour> neighbourhood(const PointCloud& cloud, const KdTree& tree, int i,
-                                     const NeighbourhoodParams& params) {
+                                     const NeighbourhoodParams& params, std::vector<Neighbour>* plain) {
   const Eigen::Vector3d& p = cloud.points[static_cast<std::size_t>(i)];
   const int s = cloud.slice.empty() ? -1 : cloud.slice[static_cast<std::size_t>(i)];
-  if (!params.slice_balanced || s < 0) return tree.knn(p, params.k, i);
+  if (!params.slice_balanced || s < 0) {
+    std::vector<Neighbour> nb = tree.knn(p, params.k, i);
+    if (plain) *plain = nb;
+    return nb;
+  }
   const int want_own = params.own_slice;
   const int want_other = params.k - params.own_slice;
   const int n = static_cast<int>(tree.size());
@@ -101,6 +117,12 @@ std::vector<Neighbour> neighbourhood(const PointCloud& cloud, const KdTree& tree
   for (int query_k = 4 * params.k;; query_k *= 4) {
     const int qk = std::min(query_k, n - 1);
     const std::vector<Neighbour> cand = tree.knn(p, qk, i);
+    if (plain && query_k == 4 * params.k) {
+      // nanoflann keeps the nearest in order of (distance, discovery), and the discovery order of
+      // a depth-first search does not depend on k: the k nearest are a prefix of the qk nearest.
+      // (qk < k only when the cloud has fewer points: then both are all of them.)
+      plain->assign(cand.begin(), cand.begin() + std::min<std::ptrdiff_t>(params.k, static_cast<std::ptrdiff_t>(cand.size())));
+    }
     std::vector<Neighbour> own, other;
     for (const Neighbour& c : cand) {
       const bool same = cloud.slice[static_cast<std::size_t>(c.index)] == s;

@@ -40,6 +40,11 @@ class KdTree {
   /// left out of the result (use it to exclude the query point itself: nanoflann
   /// returns it at distance 0). Returns fewer than k only when the tree is smaller.
   std::vector<Neighbour> knn(const Eigen::Vector3d& query, int k, int exclude = -1) const;
+  /// The same without exclusion, into the caller's buffers (resized to the count found): the
+  /// same neighbours in the same order, without allocating once the buffers have grown (for
+  /// the millions of queries of the surface stages).
+  void knn(const Eigen::Vector3d& query, std::size_t k, std::vector<std::size_t>& indices,
+           std::vector<double>& distance_sq_mm2) const;
 
   /// All points within `radius_mm` (inclusive) of `query`, nearest first, `exclude` left out.
   /// (nanoflann takes the squared radius; this function squares it.)
@@ -65,7 +70,11 @@ struct NeighbourhoodParams {
 /// (adjacent slices and gap / cap samples), so the neighbourhood is not collinear.
 /// Plain kNN (self excluded) for other points, when balancing is off, or when one of
 /// the two groups cannot be filled. Nearest first within each group.
+/// `plain` (optional): also the plain k nearest of the point (self excluded), exactly what
+/// `tree.knn(cloud.points[i], params.k, i)` returns, taken from the same query where it can be
+/// (the k nearest are the first k of the 4 k nearest, ties in the same order: one kd-tree query
+/// per point instead of two).
 std::vector<Neighbour> neighbourhood(const PointCloud& cloud, const KdTree& tree, int i,
-                                     const NeighbourhoodParams& params);
+                                     const NeighbourhoodParams& params, std::vector<Neighbour>* plain = nullptr);
 
 }  // namespace ctmesh::pointcloud

@@ -104,7 +104,9 @@ NormalResult estimate_normals(const PointCloud& input, const OrientationField* f
   {
     const KdTree tree(work.points);
     tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
-      std::vector<Neighbour> nb = neighbourhood(work, tree, static_cast<int>(i), params.neighbourhood);
+      std::vector<Neighbour> plain;
+      std::vector<Neighbour> nb =
+          neighbourhood(work, tree, static_cast<int>(i), params.neighbourhood, params.remove_outliers ? &plain : nullptr);
       if (gate) {
         std::vector<Neighbour> kept;
         for (const Neighbour& q : nb)
@@ -113,7 +115,6 @@ NormalResult estimate_normals(const PointCloud& input, const OrientationField* f
       }
       Local& L = local[i];
       if (params.remove_outliers) {
-        const std::vector<Neighbour> plain = tree.knn(work.points[i], params.neighbourhood.k, static_cast<int>(i));
         double s = 0;
         for (const Neighbour& q : plain) {
           s += std::sqrt(q.distance_sq_mm2);

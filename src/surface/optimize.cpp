@@ -228,12 +228,15 @@ class Optimiser {
     for (int pass = 0; pass < 10; ++pass) {
       std::size_t done = 0;
       for (auto e : m_.edges()) {
-        if (!m_.is_flip_ok(e)) continue;
+        // The geometric tests first: they refuse most edges, and cost less than OpenMesh's
+        // circulations of is_flip_ok() and valence() (8 % of a reconstruction's CPU when they
+        // came first). All are pure tests, so their order does not change which edges flip.
+        // The mesh is closed: both halfedges have a face, and next_halfedge_handle() its corner.
         const auto h0 = m_.halfedge_handle(e, 0), h1 = m_.halfedge_handle(e, 1);
+        if (m_.is_boundary(h0) || m_.is_boundary(h1)) continue;  // is_flip_ok() refuses them too
         const auto vi = m_.from_vertex_handle(h0), vj = m_.to_vertex_handle(h0);
         const auto vk = m_.to_vertex_handle(m_.next_halfedge_handle(h0));
         const auto vl = m_.to_vertex_handle(m_.next_halfedge_handle(h1));
-        if (m_.valence(vi) <= 4 || m_.valence(vj) <= 4) continue;
         const Vec pi = ev(m_.point(vi)), pj = ev(m_.point(vj)), pk = ev(m_.point(vk)), pl = ev(m_.point(vl));
         if (angle_at(pk, pi, pj) + angle_at(pl, pi, pj) <= kPi + 1e-9) continue;
         const Vec n0 = (pj - pi).cross(pk - pi), n1 = (pi - pj).cross(pl - pj);
@@ -242,6 +245,8 @@ class Optimiser {
         const Vec a = (pi - pk).cross(pl - pk), b = (pj - pl).cross(pk - pl);
         const Vec ref = n0 + n1;
         if (a.dot(ref) <= 0 || b.dot(ref) <= 0) continue;
+        if (m_.valence(vi) <= 4 || m_.valence(vj) <= 4) continue;
+        if (!m_.is_flip_ok(e)) continue;
         m_.flip(e);
         ++done;
       }

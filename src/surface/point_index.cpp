@@ -21,13 +21,7 @@ const Eigen::Vector3d& PointIndex::point(std::size_t i) const { return impl_->tr
 
 void PointIndex::knn(const Eigen::Vector3d& q, std::size_t k, std::vector<std::size_t>& indices,
                      std::vector<double>& dist2) const {
-  const auto nb = impl_->tree.knn(q, static_cast<int>(k));
-  indices.resize(nb.size());
-  dist2.resize(nb.size());
-  for (std::size_t i = 0; i < nb.size(); ++i) {
-    indices[i] = static_cast<std::size_t>(nb[i].index);
-    dist2[i] = nb[i].distance_sq_mm2;
-  }
+  impl_->tree.knn(q, k, indices, dist2);
 }
 
 void PointIndex::radius(const Eigen::Vector3d& q, double radius_mm,

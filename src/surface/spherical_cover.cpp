@@ -62,34 +62,32 @@ CoverSolver::CoverSolver(const PointCloud& cloud, const CoverParams& params)
   diag_ = std::max((hi - lo).norm(), 1e-9);
   weight_.assign(n, 0.0);
   std::vector<double> nn(n, 0.0);
+  thickness_.assign(n, std::numeric_limits<double>::infinity());
   const std::size_t k = static_cast<std::size_t>(params.weight_neighbours) + 1;
+  const bool thickness = params.max_radius_thickness_rel > 0 && cloud.has_normals();
+  const std::size_t kt = static_cast<std::size_t>(params.thickness_neighbours);
+  // One query per point for both: the k nearest are the first k of the kt nearest (the kd-tree
+  // keeps them in order of distance and discovery, and its depth-first discovery order does not
+  // depend on k), so the weights are those of a query of k alone.
+  const std::size_t k_query = thickness ? std::max(k, kt) : k;
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n), [&](const tbb::blocked_range<std::size_t>& r) {
     std::vector<std::size_t> idx;
     std::vector<double> d2;
     for (std::size_t i = r.begin(); i != r.end(); ++i) {
-      index_.knn(cloud.points[i], k, idx, d2);
+      index_.knn(cloud.points[i], k_query, idx, d2);
+      const std::size_t kw = std::min(k, d2.size());
       double s = 0;
-      for (std::size_t j = 1; j < d2.size(); ++j) s += d2[j];
-      weight_[i] = d2.size() > 1 ? s / static_cast<double>(d2.size() - 1) : 1.0;
-      nn[i] = d2.size() > 1 ? std::sqrt(d2[1]) : 0.0;
+      for (std::size_t j = 1; j < kw; ++j) s += d2[j];
+      weight_[i] = kw > 1 ? s / static_cast<double>(kw - 1) : 1.0;
+      nn[i] = kw > 1 ? std::sqrt(d2[1]) : 0.0;
+      if (!thickness) continue;
+      for (std::size_t q = 1; q < std::min(kt, idx.size()); ++q)
+        if (cloud.normals[idx[q]].dot(cloud.normals[i]) < -0.5) {
+          thickness_[i] = std::sqrt(d2[q]);
+          break;
+        }
     }
   });
-  thickness_.assign(n, std::numeric_limits<double>::infinity());
-  if (params.max_radius_thickness_rel > 0 && cloud.has_normals()) {
-    const std::size_t kt = static_cast<std::size_t>(params.thickness_neighbours);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n), [&](const tbb::blocked_range<std::size_t>& r) {
-      std::vector<std::size_t> idx;
-      std::vector<double> d2;
-      for (std::size_t i = r.begin(); i != r.end(); ++i) {
-        index_.knn(cloud.points[i], kt, idx, d2);
-        for (std::size_t q = 1; q < idx.size(); ++q)
-          if (cloud.normals[idx[q]].dot(cloud.normals[i]) < -0.5) {
-            thickness_[i] = std::sqrt(d2[q]);
-            break;
-          }
-      }
-    });
-  }
   double s = 0;
   for (double v : nn) s += v;  // sequential sum: deterministic
   spacing_ = n ? s / static_cast<double>(n) : 0.0;
@@ -279,8 +277,11 @@ LocalFit CoverSolver::fit_near(const Eigen::Vector3d& x, const Eigen::Vector3d& 
                                AlgebraicSphere* sphere, Nearest* nearest) const {
   if (sphere) *sphere = AlgebraicSphere{};
   if (nearest) *nearest = Nearest{};
-  std::vector<std::size_t> idx, sel;
-  std::vector<double> d2, w;
+  // Per-thread buffers: the optimisation calls this millions of times (every vertex, every round).
+  thread_local std::vector<std::size_t> idx, sel;
+  thread_local std::vector<double> d2, w;
+  sel.clear();
+  w.clear();
   index_.knn(x, static_cast<std::size_t>(k), idx, d2);
   LocalFit bad;
   if (idx.empty()) return bad;

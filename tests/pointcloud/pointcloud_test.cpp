@@ -184,6 +184,62 @@ TEST(KdTree, SliceBalancedNeighbourhoodTakesFourOwnAndSixOther) {
   EXPECT_THROW(bad.validate(), InvalidParameter);
 }
 
+TEST(KdTree, OneQueryGivesThePlainNearestAndTheBufferQueryTheSameNeighbours) {
+  // A lattice (many exactly equal distances: ties in every query) on three slices, a few
+  // duplicate points, and gap samples (slice -1) between the slices.
+  PointCloud c;
+  for (int k = 0; k < 3; ++k)
+    for (int j = 0; j < 6; ++j)
+      for (int i = 0; i < 12; ++i) {
+        c.points.emplace_back(0.5 * i, 0.5 * j, 1.0 * k);
+        c.slice.push_back(k);
+        c.source.push_back(PointSource::contour);
+      }
+  for (int i = 0; i < 12; ++i) {
+    c.points.emplace_back(0.5 * i, 1.0, 0.5);
+    c.slice.push_back(-1);
+    c.source.push_back(PointSource::gap);
+  }
+  for (int d = 0; d < 4; ++d) {  // duplicates of lattice points
+    c.points.push_back(c.points[static_cast<std::size_t>(7 * d + 3)]);
+    c.slice.push_back(c.slice[static_cast<std::size_t>(7 * d + 3)]);
+    c.source.push_back(PointSource::contour);
+  }
+  const KdTree tree(c.points);
+  for (const int k : {3, 10, 16}) {
+    NeighbourhoodParams p;
+    p.k = k;
+    p.own_slice = std::min(4, k);
+    for (int i = 0; i < static_cast<int>(c.size()); ++i) {
+      std::vector<Neighbour> plain;
+      const std::vector<Neighbour> nb = neighbourhood(c, tree, i, p, &plain);
+      const std::vector<Neighbour> without = neighbourhood(c, tree, i, p);
+      const std::vector<Neighbour> want = tree.knn(c.points[static_cast<std::size_t>(i)], k, i);
+      ASSERT_EQ(nb.size(), without.size());
+      for (std::size_t m = 0; m < nb.size(); ++m) EXPECT_EQ(nb[m].index, without[m].index);
+      ASSERT_EQ(plain.size(), want.size()) << "point " << i << ", k " << k;
+      for (std::size_t m = 0; m < want.size(); ++m) {
+        EXPECT_EQ(plain[m].index, want[m].index) << "point " << i << ", k " << k << ", rank " << m;
+        EXPECT_EQ(plain[m].distance_sq_mm2, want[m].distance_sq_mm2);
+      }
+      std::vector<std::size_t> idx{99};
+      std::vector<double> d2{-1.0};
+      tree.knn(c.points[static_cast<std::size_t>(i)], static_cast<std::size_t>(k), idx, d2);
+      const std::vector<Neighbour> all = tree.knn(c.points[static_cast<std::size_t>(i)], k);
+      ASSERT_EQ(idx.size(), all.size());
+      ASSERT_EQ(d2.size(), all.size());
+      for (std::size_t m = 0; m < all.size(); ++m) {
+        EXPECT_EQ(static_cast<int>(idx[m]), all[m].index);
+        EXPECT_EQ(d2[m], all[m].distance_sq_mm2);
+      }
+    }
+  }
+  std::vector<std::size_t> idx{1};
+  std::vector<double> d2{1.0};
+  KdTree(std::vector<Eigen::Vector3d>{}).knn(Eigen::Vector3d::Zero(), 5, idx, d2);
+  EXPECT_TRUE(idx.empty() && d2.empty());
+}
+
 // ---------------------------------------------------------------- contours
 
 TEST(Contours, DefaultsAndValidation) {
