@@ -12,6 +12,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -20,30 +22,58 @@ namespace {
 
 constexpr std::size_t kMinNeighbours = 10;  // a quadric has 6 coefficients: leave room for noise
 
-/// The compatible neighbourhood of a point and the mean curvature of its height fit.
+/// The mean curvature of a point's height fit and the blur's displacement.
 struct PointFit {
   bool ok = false;
   double h_per_mm = 0;                 // mean curvature, positive where convex seen from outside
   double shift_mm = 0;                 // ½ tr(Σ_t II): the blur's inward displacement of the edge
-  std::vector<std::size_t> neighbours;  // within fit_radius_mm, compatible normals (the point too)
-  std::vector<double> weights;          // Gaussian of width fit_radius_mm / 2
 };
 
-PointFit fit_curvature(const PointCloud& cloud, const KdTree& tree, std::size_t i, const BlurParams& prm,
-                       const Eigen::Matrix3d& cov) {
-  const Eigen::Vector3d& p = cloud.points[i];
+/// Squared distance as the kd-tree computes it (nanoflann's L2_Simple_Adaptor: the squared
+/// differences summed over x, y, z in this order), so that the weights below are the same in
+/// both passes of compensate_blur() and equal to those from the query's own distances.
+double squared_distance_mm2(const Eigen::Vector3d& q, const Eigen::Vector3d& p) {
+  double r = 0.0;
+  for (int c = 0; c < 3; ++c) {
+    const double d = q[c] - p[c];
+    r += d * d;
+  }
+  return r;
+}
+
+/// Gaussian weight of width fit_radius_mm / 2 of neighbour j of point i.
+double fit_weight(const PointCloud& cloud, std::size_t i, std::size_t j, double inv_w2) {
+  return std::exp(-squared_distance_mm2(cloud.points[i], cloud.points[j]) * inv_w2);
+}
+
+/// 1 / (2 (fit_radius_mm / 2)^2).
+double inverse_width2(const BlurParams& prm) { return 1.0 / (2.0 * 0.25 * prm.fit_radius_mm * prm.fit_radius_mm); }
+
+/// The compatible neighbourhood of a point (within fit_radius_mm, normals within
+/// compatibility_cos; the point too), nearest first, into `neighbours`, and their weights.
+/// The second pass of compensate_blur() takes the same neighbours from 4-byte indices kept per
+/// point and recomputes their weights: kept as size_t and double (16 bytes a neighbour, ~140
+/// neighbours at 0.35 mm pixels) they took 1.8 GB for the 825k points of issue 26's many-part
+/// phantom; a second radius query instead doubled the stage's time.
+void compatible_neighbours(const PointCloud& cloud, const KdTree& tree, std::size_t i, const BlurParams& prm,
+                           std::vector<std::size_t>& neighbours, std::vector<double>& weights) {
   const Eigen::Vector3d& n = cloud.normals[i];
-  const double s = prm.fit_radius_mm;
-  const double inv_w2 = 1.0 / (2.0 * 0.25 * s * s);
-  PointFit out;
-  for (const Neighbour& q : tree.radius(p, s)) {
+  const double inv_w2 = inverse_width2(prm);
+  neighbours.clear();
+  weights.clear();
+  for (const Neighbour& q : tree.radius(cloud.points[i], prm.fit_radius_mm)) {
     const std::size_t j = static_cast<std::size_t>(q.index);
     if (cloud.normals[j].dot(n) <= prm.compatibility_cos) continue;
-    out.neighbours.push_back(j);
-    out.weights.push_back(std::exp(-q.distance_sq_mm2 * inv_w2));
+    neighbours.push_back(j);
+    weights.push_back(fit_weight(cloud, i, j, inv_w2));
   }
-  if (out.neighbours.size() < kMinNeighbours) return out;
-  const LocalFit f = fit_height(cloud, out.neighbours, out.weights, p, n, s);
+}
+
+PointFit fit_curvature(const PointCloud& cloud, std::size_t i, const BlurParams& prm, const Eigen::Matrix3d& cov,
+                       const std::vector<std::size_t>& neighbours, const std::vector<double>& weights) {
+  PointFit out;
+  if (neighbours.size() < kMinNeighbours) return out;
+  const LocalFit f = fit_height(cloud, neighbours, weights, cloud.points[i], cloud.normals[i], prm.fit_radius_mm);
   out.ok = f.valid && std::isfinite(f.mean_curvature());
   if (!out.ok) return out;
   out.h_per_mm = f.mean_curvature();
@@ -99,24 +129,35 @@ BlurResult compensate_blur(const PointCloud& input, const BlurParams& params) {
   const KdTree tree(input.points);
   const Eigen::Matrix3d cov = Eigen::Vector3d(params.psf_sigma_mm * params.psf_sigma_mm,
                                               params.psf_sigma_mm * params.psf_sigma_mm, var_axial).asDiagonal();
+  if (input.size() > std::numeric_limits<std::uint32_t>::max())
+    throw InvalidInput("compensate_blur: more than 2^32 points");
   std::vector<PointFit> fits(input.size());
+  std::vector<std::vector<std::uint32_t>> kept(input.size());  // the neighbours of the fitted points
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, input.size(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
-    for (std::size_t i = r.begin(); i != r.end(); ++i) fits[i] = fit_curvature(input, tree, i, params, cov);
+    std::vector<std::size_t> neighbours;
+    std::vector<double> weights;
+    for (std::size_t i = r.begin(); i != r.end(); ++i) {
+      compatible_neighbours(input, tree, i, params, neighbours, weights);
+      fits[i] = fit_curvature(input, i, params, cov, neighbours, weights);
+      if (fits[i].ok) kept[i].assign(neighbours.begin(), neighbours.end());
+    }
   });
   // The fitted curvature is noisy (the points carry the image noise); the Gaussian average of
   // the shift over the same compatible neighbourhood is what moves the points, so that the
   // shift adds no roughness.
   std::vector<double> smooth(input.size(), 0.0), smooth_h(input.size(), 0.0);
+  const double inv_w2 = inverse_width2(params);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, input.size(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
     for (std::size_t i = r.begin(); i != r.end(); ++i) {
       if (!fits[i].ok) continue;
       double sw = 0, sd = 0, sh = 0;
-      for (std::size_t m = 0; m < fits[i].neighbours.size(); ++m) {
-        const PointFit& fj = fits[fits[i].neighbours[m]];
+      for (const std::uint32_t j : kept[i]) {
+        const PointFit& fj = fits[j];
         if (!fj.ok) continue;
-        sw += fits[i].weights[m];
-        sd += fits[i].weights[m] * fj.shift_mm;
-        sh += fits[i].weights[m] * fj.h_per_mm;
+        const double w = fit_weight(input, i, j, inv_w2);
+        sw += w;
+        sd += w * fj.shift_mm;
+        sh += w * fj.h_per_mm;
       }
       smooth[i] = sd / sw;  // sw > 0: i itself is in the sum
       smooth_h[i] = sh / sw;
