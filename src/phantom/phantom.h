@@ -287,7 +287,7 @@ struct ManyPartsParams {
   }();
   int parts = 45;        ///< number of parts, in [1, 10000]
   /// Vertebra scale of every part; 0 = the largest scale at which all parts fit their cells
-  /// (about 0.95 for 45 parts in the default grid, 0.5 for 180). >= 0.
+  /// (0.85 for 45 parts in the default grid at 10° rotations, 0.66 for 90, 0.50 for 180). >= 0.
   double scale = 0.0;
   double gap_mm = 2.0;   ///< least distance between two parts' bounding boxes (mm), > 0
 

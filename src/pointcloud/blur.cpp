@@ -53,7 +53,7 @@ double inverse_width2(const BlurParams& prm) { return 1.0 / (2.0 * 0.25 * prm.fi
 /// compatibility_cos; the point too), nearest first, into `neighbours`, and their weights.
 /// The second pass of compensate_blur() takes the same neighbours from 4-byte indices kept per
 /// point and recomputes their weights: kept as size_t and double (16 bytes a neighbour, ~140
-/// neighbours at 0.35 mm pixels) they took 1.8 GB for the 825k points of issue 26's many-part
+/// neighbours at 0.35 mm pixels) they took 1.8 GB for the 824k points of issue 26's many-part
 /// phantom; a second radius query instead doubled the stage's time.
 void compatible_neighbours(const PointCloud& cloud, const KdTree& tree, std::size_t i, const BlurParams& prm,
                            std::vector<std::size_t>& neighbours, std::vector<double>& weights) {

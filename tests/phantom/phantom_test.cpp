@@ -726,6 +726,28 @@ TEST(ManyParts, DeterministicAcrossThreadCountsAndTheTruthRoundTrips) {
   EXPECT_THROW(make_many_part_phantom(crowded), InvalidParameter);
 }
 
+TEST(PhantomCommand, PartsWritesEveryPartToTheTruth) {
+  if (!std::filesystem::exists(test::ctmesh_exe())) GTEST_SKIP() << "ctmesh executable not built";
+  const std::filesystem::path dir = test::scratch_dir();
+  const std::string exe = test::ctmesh_exe().string();
+  const std::string out_path = (dir / "parts.nrrd").string();
+  std::string out;
+  EXPECT_EQ(test::run_command(exe + " phantom --shape vertebra --parts 4 -o " + out_path, &out), 2) << out;
+  EXPECT_NE(out.find("--dims"), std::string::npos) << out;
+  EXPECT_EQ(test::run_command(exe + " phantom --shape sphere --parts 4 --scale 2 --dims 100,100,40 -o " + out_path, &out), 2) << out;
+  ASSERT_EQ(test::run_command(exe + " phantom --shape vertebra --parts 4 --dims 160,160,50 --spacing 0.5,0.5,1.0 "
+                                    "--supersample 1 --noise-hu 0 --quiet -o " + out_path, &out), 0) << out;
+  std::ifstream in(dir / "parts.json");
+  const nlohmann::json truth = nlohmann::json::parse(in);
+  const std::vector<Shape> parts = parts_from_json(truth);
+  ASSERT_EQ(parts.size(), 4u);
+  double volume = 0.0;
+  for (const Shape& p : parts) volume += p.exact_volume_mm3();
+  EXPECT_NEAR(truth.at("exact_volume_mm3").get<double>(), volume, 1e-9 * volume);
+  EXPECT_EQ(truth.at("components").get<int>(), 4);
+  EXPECT_EQ(io::read_volume(out_path).volume.grid.nx, 160);
+}
+
 TEST(PhantomCommand, ExitCodes) {
   if (!std::filesystem::exists(test::ctmesh_exe())) GTEST_SKIP() << "ctmesh executable not built";
   const std::filesystem::path dir = test::scratch_dir();

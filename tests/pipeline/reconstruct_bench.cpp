@@ -132,11 +132,14 @@ static int run_bench(int argc, char** argv) {
       mp.parts = 45 * (c[5] - '0');
       mp.base.seed = 3;
       mp.base.supersample = 2;
-      const phantom::ManyPartsResult ph = phantom::make_many_part_phantom(mp);
+      mp.base.margin_mm = 4.0;  // the volumes of `ctmesh phantom --parts` (its --margin-mm default), as scale_bench.sh makes them
       const auto path = std::filesystem::temp_directory_path() / "ctmesh_bench_parts.nrrd";
-      io::WriteNrrdParams wp;
-      wp.gzip = false;
-      io::write_nrrd(ph.volume, path, wp);  // not timed: the bench starts from the file
+      {  // not timed, and freed before the run: the bench starts from the file
+        const phantom::ManyPartsResult ph = phantom::make_many_part_phantom(mp);
+        io::WriteNrrdParams wp;
+        wp.gzip = false;
+        io::write_nrrd(ph.volume, path, wp);
+      }
       run_case(c + "-" + std::to_string(mp.parts), path, 620.0, chan_vese);
       std::filesystem::remove(path);
     } else if (c == "head") {
