@@ -307,10 +307,11 @@ TEST(ReconstructCli, ExitCodes) {
   EXPECT_EQ(rc, 0) << out;
   EXPECT_TRUE(std::filesystem::exists(dir / "s.stl"));
   EXPECT_TRUE(std::filesystem::exists(dir / "r.json"));
-  // Nothing above the threshold: a one-line error naming the file, exit 2, no output.
+  // Nothing above the threshold: a one-line error naming the file and the volume's range, exit 2, no output.
   const std::string in = (dir / "s.nrrd").string();
   EXPECT_EQ(test::run_command(exe + " reconstruct " + in + " --threshold 5000 --quiet -o " + (dir / "e.stl").string(), &out), 2);
-  EXPECT_NE(out.find("s.nrrd: no bone selected above the threshold"), std::string::npos) << out;
+  EXPECT_NE(out.find("s.nrrd: no bone selected: the threshold 5000 HU is at or above the volume's maximum"), std::string::npos)
+      << out;
   EXPECT_FALSE(std::filesystem::exists(dir / "e.stl"));
   for (const char* bad : {"-0.5", "fast", "0.5mm"}) {
     EXPECT_EQ(test::run_command(exe + " reconstruct " + in + " --psf-sigma-mm " + bad + " -o " + (dir / "b.stl").string(), &out), 2) << bad;
