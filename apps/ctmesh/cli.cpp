@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -97,6 +98,8 @@ void require_mesh_output(const std::string& output) {
   }
   const std::filesystem::path dir = out.has_parent_path() ? out.parent_path() : std::filesystem::path(".");
   if (!std::filesystem::is_directory(dir)) throw IoError(output + ": output folder " + dir.string() + " does not exist");
+  if (::access(dir.c_str(), W_OK) != 0)
+    throw IoError(output + ": cannot write into the output folder " + dir.string() + ": " + std::strerror(errno));
 }
 
 std::array<double, 3> parse_triple(const std::string& text, const std::string& option) {

@@ -9,12 +9,16 @@
 // when every case succeeded (else the largest case exit code).
 
 #include <algorithm>
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <set>
 #include <sstream>
+
+#include <unistd.h>
 
 #include <nlohmann/json.hpp>
 
@@ -129,7 +133,10 @@ CaseResult run_case(const RunOptions& o, const std::string& input, const fs::pat
   try {
     std::error_code ec;
     fs::create_directories(dir, ec);
-    if (!fs::is_directory(dir)) throw IoError(dir.string() + ": cannot create the output folder");
+    if (!fs::is_directory(dir))
+      throw IoError(dir.string() + ": cannot create the output folder" + (ec ? ": " + ec.message() : std::string()));
+    if (::access(dir.c_str(), W_OK) != 0)
+      throw IoError(dir.string() + ": cannot write into the output folder: " + std::strerror(errno));
 
     begin_step("read");
     const io::ReadVolumeParams rp = to_read_params(o.recon);
@@ -394,6 +401,11 @@ void run_run(const RunOptions& o) {
   if (o.input.empty() == o.batch.empty()) throw InvalidParameter("give either INPUT or --batch LIST, not both");
   if (!o.batch.empty()) return run_batch(o);
 
+  // A missing input is refused before the output folder or a run.json is made (a glob of
+  // slices is left to the reader).
+  std::error_code ec;
+  if (o.input.find_first_of("*?[") == std::string::npos && !fs::exists(o.input, ec))
+    throw InvalidInput(o.input + ": not found");
   const CaseResult c = run_case(o, o.input, fs::path(o.out_dir));
   emit_report(o.common, c.report, human_summary(c));
   if (c.exit_code != kOk) {

@@ -98,7 +98,29 @@ bool is_png_or_tiff_magic(const std::string& h) {
 
 Partial read_folder(const fs::path& input, const std::vector<fs::path>& files, const ReadVolumeParams& params,
                     bool from_glob) {
-  if (files.empty()) fail(input, from_glob ? "no files match the pattern" : "empty folder (no files)");
+  if (files.empty() && !from_glob) {
+    // A folder of series folders (a DICOM export, a study): name what is below it.
+    std::vector<std::pair<std::string, std::size_t>> series;
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(input, ec)) {
+      std::error_code ec2;
+      if (!e.is_directory(ec2)) continue;
+      std::size_t n = 0;
+      for (const auto& f : fs::directory_iterator(e.path(), ec2))
+        if (f.is_regular_file(ec2)) ++n;
+      if (n > 0) series.emplace_back(e.path().filename().string(), n);
+    }
+    std::sort(series.begin(), series.end());
+    if (series.empty()) fail(input, "empty folder (no files, and no subfolder holds any)");
+    std::string list;
+    for (std::size_t i = 0; i < series.size() && i < 8; ++i)
+      list += (i ? ", " : "") + series[i].first + "/ (" + std::to_string(series[i].second) + " files)";
+    if (series.size() > 8) list += ", ... (" + std::to_string(series.size()) + " in all)";
+    fail(input, "no files in the folder itself, but " + std::to_string(series.size()) + " subfolder" +
+                    (series.size() > 1 ? "s hold" : " holds") + " files: " + list +
+                    "; give one of them as the input (" + (input / series.front().first).string() + ")");
+  }
+  if (files.empty()) fail(input, "no files match the pattern");
   std::vector<fs::path> images;
   for (const auto& f : files)
     if (is_image_ext(f)) images.push_back(f);
