@@ -1,6 +1,7 @@
 // `ctmesh compare MESH... --reference REF [--truth PHANTOM.json] [--json|--csv|--markdown]`:
 // measures, Hausdorff distances to a reference and distances to a phantom's analytic truth
-// (src/compare, ALGORITHMS §12), printed as the paper's tables.
+// (src/compare, ALGORITHMS §12), printed as the paper's tables; with --terrace-volume the
+// terrace index of every mesh on that volume's slices (issue #25).
 
 #include <fstream>
 #include <iostream>
@@ -12,6 +13,7 @@
 #include "compare/compare.h"
 #include "core/atomic_file.h"
 #include "core/errors.h"
+#include "io/read_volume.h"
 #include "meshio/read_mesh.h"
 #include "phantom/phantom.h"
 
@@ -23,6 +25,7 @@ struct CompareOptions {
   std::string reference;
   std::string truth;
   std::string names;
+  std::string terrace_volume;
   std::string output;
   bool csv = false;
   bool markdown = false;
@@ -58,7 +61,8 @@ phantom::Shape read_truth(const std::string& path) {
 void run_compare(CompareOptions o) {
   apply_common_options(o.common);
   if (o.csv && o.markdown) throw InvalidParameter("--csv and --markdown: choose one output format");
-  if (o.reference.empty() && o.truth.empty()) throw InvalidParameter("give --reference REF, --truth PHANTOM.json, or both");
+  if (o.reference.empty() && o.truth.empty() && o.terrace_volume.empty())
+    throw InvalidParameter("give --reference REF, --truth PHANTOM.json, --terrace-volume VOLUME, or several");
   o.params.symmetric = !o.no_symmetric;
   o.params.validate();
   std::vector<std::string> names = split_names(o.names);
@@ -73,6 +77,8 @@ void run_compare(CompareOptions o) {
   if (!o.truth.empty()) truth = read_truth(o.truth);
   TriangleMesh reference;
   if (!o.reference.empty()) reference = meshio::read_mesh(o.reference);
+  std::optional<Grid> terrace_grid;
+  if (!o.terrace_volume.empty()) terrace_grid = io::read_volume(o.terrace_volume).volume.grid;
   std::vector<TriangleMesh> meshes;
   meshes.reserve(o.meshes.size());
   for (const auto& m : o.meshes) meshes.push_back(meshio::read_mesh(m));
@@ -81,18 +87,37 @@ void run_compare(CompareOptions o) {
   for (std::size_t k = 0; k < meshes.size(); ++k) named.push_back({names[k], &meshes[k]});
   compare::NamedMesh ref{std::filesystem::path(o.reference).stem().string(), &reference};
   compare::CompareReport r;
-  try {
-    r = compare::compare_meshes(named, o.reference.empty() ? nullptr : &ref, truth ? &*truth : nullptr, o.params);
-  } catch (const InvalidInput& e) {
-    throw InvalidInput((o.reference.empty() ? std::string("compare") : o.reference) + ": " + e.what());
+  const bool distances = !o.reference.empty() || truth;
+  if (distances) {
+    try {
+      r = compare::compare_meshes(named, o.reference.empty() ? nullptr : &ref, truth ? &*truth : nullptr, o.params);
+    } catch (const InvalidInput& e) {
+      throw InvalidInput((o.reference.empty() ? std::string("compare") : o.reference) + ": " + e.what());
+    }
+  }
+  std::vector<std::pair<std::string, compare::TerraceStats>> terraces;
+  if (terrace_grid) {
+    if (!o.reference.empty()) terraces.emplace_back(ref.name, compare::terrace_index(reference, *terrace_grid));
+    for (const auto& m : named) terraces.emplace_back(m.name, compare::terrace_index(*m.mesh, *terrace_grid));
   }
 
-  nlohmann::json j = compare::to_json(r);
+  nlohmann::json j = distances ? compare::to_json(r) : nlohmann::json::object();
+  if (terrace_grid) {
+    nlohmann::json t = nlohmann::json::array();
+    for (const auto& [name, s] : terraces) {
+      nlohmann::json row = compare::to_json(s);
+      row["name"] = name;
+      t.push_back(row);
+    }
+    j["terrace"] = t;
+    j["terrace_volume_path"] = o.terrace_volume;
+  }
   j["command"] = "compare";
   j["inputs"] = o.meshes;
   j["reference_path"] = o.reference;
   j["truth_path"] = o.truth;
-  const std::string table = o.csv ? compare::format_csv(r) : compare::format_markdown(r);
+  std::string table = distances ? (o.csv ? compare::format_csv(r) : compare::format_markdown(r)) : std::string();
+  if (terrace_grid && !o.csv) table += (table.empty() ? "" : "\n") + compare::format_terrace_markdown(terraces);
   if (!o.output.empty()) {
     write_file_atomically(o.output, [&](const std::filesystem::path& tmp) {
       std::ofstream out(tmp);
@@ -115,6 +140,9 @@ void register_compare(CLI::App& app) {
   cmd->add_option("meshes", opts->meshes, "Meshes to evaluate (.stl, .ply, .obj, .off)")->required();
   cmd->add_option("--reference", opts->reference, "Reference mesh, e.g. the marching-cubes surface (same frame, mm)");
   cmd->add_option("--truth", opts->truth, "Phantom truth JSON written by 'ctmesh phantom' (LPS mm)");
+  cmd->add_option("--terrace-volume", opts->terrace_volume,
+                  "Also print each mesh's terrace index on this volume's slices (mean |H| at slice centres or "
+                  "half-way over mean |H| at 0.2-0.3 step; 1 = no terraces; issue #25)");
   cmd->add_option("--names", opts->names, "Comma-separated row labels, one per mesh (default: file stems)");
   cmd->add_flag("--csv", opts->csv, "Print CSV (one row per mesh) instead of the Markdown tables");
   cmd->add_flag("--markdown", opts->markdown, "Print the Markdown tables (the default human output)");

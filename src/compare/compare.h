@@ -5,6 +5,7 @@
 /// check/), one-sided Hausdorff distances mesh → reference (max, mean, RMS) and the symmetric
 /// one, the distance to the true surface and the angle between face normals and true normals,
 /// and radius-ratio statistics. `ctmesh compare` prints the result as the paper's tables.
+/// terrace_index() measures how much a surface knows where the slices are (issue #25).
 ///
 /// Sampling (§12.1), identical for every mesh and printed with the results:
 /// * area samples: per triangle t, ⌊A_t ρ_s⌋ points plus one more with probability equal to the
@@ -23,6 +24,7 @@
 #include "check/check_mesh.h"
 #include "check/measures.h"
 #include "core/mesh.h"
+#include "core/volume.h"
 #include "phantom/phantom.h"
 
 #include <Eigen/Core>
@@ -30,9 +32,11 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace ctmesh::compare {
@@ -170,6 +174,67 @@ struct CompareReport {
 /// NamedMesh has no mesh; InvalidInput if the reference has no usable triangle.
 CompareReport compare_meshes(const std::vector<NamedMesh>& meshes, const NamedMesh* reference,
                              const phantom::Shape* truth, const CompareParams& params = {});
+
+/// Parameters of terrace_index(). Bands are in units of the local slice step: a vertex at grid
+/// z between slices k and k+1 has phase t = (z − z_k)/(z_{k+1} − z_k) and distance
+/// d = min(t, 1 − t) ∈ [0, ½] to the nearest slice centre (uneven steps are handled per gap).
+struct TerraceParams {
+  /// Half-width of the "at a slice centre" band (d ≤ this) and of the "half-way" band
+  /// (d ≥ ½ − this), in steps, in (0, 0.25). Default 0.1 (issue #25).
+  double band_steps = 0.1;
+  /// The reference band of |H|: reference_lo_steps ≤ d ≤ reference_hi_steps, 0 ≤ lo < hi ≤ ½.
+  /// Defaults 0.2 and 0.3 (issue #25): away from both slices and the half-way plane.
+  double reference_lo_steps = 0.2;
+  double reference_hi_steps = 0.3;
+  /// Vertices whose area-weighted normal is within this angle of the slice normal (±) are left
+  /// out: a surface parallel to the slices lies at one phase, so its |H| says nothing about
+  /// terraces and would bias the band it falls in. Degrees in [0, 90). Default 25 (issue #25).
+  double exclude_normal_deg = 25.0;
+  /// |H| is clipped at this quantile of the used vertices' |H| before the means, in (0.5, 1]
+  /// (1: no clipping). Default 0.995: the slivers of marching cubes give a few vertices a
+  /// cotangent |H| of 10²–10³ mm⁻¹ that would decide a mean alone (*measured*, MC + Taubin of the
+  /// 5 mm head phantom series: centre band mean |H| 21.6 mm⁻¹ unclipped, index 113).
+  double clip_quantile = 0.995;
+  /// Number of equal phase bins over d ∈ [0, ½] of TerraceStats::profile, in [1, 100]. Default 5.
+  int profile_bins = 5;
+  /// \throws InvalidParameter naming the field when out of range.
+  void validate() const;
+};
+
+/// The terrace index of a mesh on a slice grid (issue #25): how much more curved the surface is
+/// at the slice centres (a staircase's edges) or half-way between them (the kinks of a surface
+/// that interpolates linearly between slice contours) than in between. A surface that does not
+/// know where the slices are gives ≈ 1 (a sphere 1 within sampling noise); marching cubes on
+/// 5 mm slices gives far more.
+struct TerraceStats {
+  double index = std::numeric_limits<double>::quiet_NaN();  ///< max(centre, halfway) / reference; NaN if a band is empty or reference = 0
+  double centre_ratio = std::numeric_limits<double>::quiet_NaN();   ///< centre / reference
+  double halfway_ratio = std::numeric_limits<double>::quiet_NaN();  ///< halfway / reference
+  double centre_mean_abs_h_per_mm = 0.0;     ///< mean |H| of the used vertices with d ≤ band_steps
+  double halfway_mean_abs_h_per_mm = 0.0;    ///< mean |H| of the used vertices with d ≥ ½ − band_steps
+  double reference_mean_abs_h_per_mm = 0.0;  ///< mean |H| of the used vertices in the reference band
+  std::size_t centre_vertices = 0, halfway_vertices = 0, reference_vertices = 0;
+  std::size_t used_vertices = 0;           ///< interior vertices inside the slice range, normal not excluded
+  std::size_t excluded_normal = 0;         ///< normal within exclude_normal_deg of the slice normal
+  std::size_t excluded_outside = 0;        ///< before the first or after the last slice centre
+  std::size_t excluded_boundary = 0;       ///< on a boundary or non-manifold edge, or without a valid face
+  std::vector<double> profile_mean_abs_h_per_mm;  ///< mean |H| per phase bin (d from 0 to ½), 0 for an empty bin
+  std::vector<std::size_t> profile_vertices;      ///< used vertices per phase bin
+  double mean_slice_step_mm = 0.0;  ///< of the grid
+  double clip_per_mm = 0.0;         ///< the |H| at which values were clipped (TerraceParams::clip_quantile)
+};
+
+/// Terrace index of `mesh` (LPS mm) on the slices of `grid` (slice positions along
+/// grid.axes.col(2) from grid.origin_lps_mm, Grid::fractional_slice). |H| from
+/// curvature::mean_curvature() (cotangent Laplacian), plain vertex means as in the issue.
+/// \throws InvalidParameter if `params` is invalid; InvalidInput if the grid has fewer than 2
+/// slices.
+TerraceStats terrace_index(const TriangleMesh& mesh, const Grid& grid, const TerraceParams& params = {});
+
+nlohmann::json to_json(const TerraceStats& stats);
+/// One Markdown table, a row per named terrace result (index, centre/half-way/reference |H|,
+/// vertex counts, exclusions).
+std::string format_terrace_markdown(const std::vector<std::pair<std::string, TerraceStats>>& rows);
 
 nlohmann::json to_json(const CompareParams& params);
 nlohmann::json to_json(const DistanceStats& stats);

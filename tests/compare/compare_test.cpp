@@ -257,6 +257,148 @@ TEST(Format, MarkdownAndCsvHaveOneRowPerMesh) {
   EXPECT_NEAR(j["meshes"][1]["to_truth"]["mean_signed_mm"].get<double>(), rep.rows[1].truth->mean_signed_mm, 0);
 }
 
+
+// ---- terrace index (issue #25) ----------------------------------------------------------------
+
+// A closed tube along `axis` (unit) whose radius is linear between the given stations and
+// kinked at them: r(z) at z = stations[k] is radii[k]. rows_per_segment rows of vertices per
+// segment, nu around; fan caps at both ends.
+TriangleMesh kinked_tube(const std::vector<double>& stations, const std::vector<double>& radii, int rows_per_segment,
+                         int nu, const Eigen::Matrix3d& frame) {
+  TriangleMesh m;
+  std::vector<double> zs, rs;
+  for (std::size_t k = 0; k + 1 < stations.size(); ++k)
+    for (int r = 0; r < rows_per_segment; ++r) {
+      const double t = static_cast<double>(r) / rows_per_segment;
+      zs.push_back((1 - t) * stations[k] + t * stations[k + 1]);
+      rs.push_back((1 - t) * radii[k] + t * radii[k + 1]);
+    }
+  zs.push_back(stations.back());
+  rs.push_back(radii.back());
+  const int rows = static_cast<int>(zs.size());
+  for (int r = 0; r < rows; ++r)
+    for (int u = 0; u < nu; ++u) {
+      const double a = 2 * M_PI * u / nu;
+      m.vertices.push_back(frame * Vec(rs[r] * std::cos(a), rs[r] * std::sin(a), zs[r]));
+    }
+  const int bottom = static_cast<int>(m.vertices.size());
+  m.vertices.push_back(frame * Vec(0, 0, zs.front()));
+  const int top = bottom + 1;
+  m.vertices.push_back(frame * Vec(0, 0, zs.back()));
+  for (int r = 0; r + 1 < rows; ++r)
+    for (int u = 0; u < nu; ++u) {
+      const int a = r * nu + u, b = r * nu + (u + 1) % nu, c = (r + 1) * nu + u, d = (r + 1) * nu + (u + 1) % nu;
+      m.triangles.push_back({a, b, d});
+      m.triangles.push_back({a, d, c});
+    }
+  for (int u = 0; u < nu; ++u) {
+    m.triangles.push_back({bottom, (u + 1) % nu, u});
+    m.triangles.push_back({top, (rows - 1) * nu + u, (rows - 1) * nu + (u + 1) % nu});
+  }
+  return m;
+}
+
+TEST(TerraceIndex, ParamsValidate) {
+  const compare::TerraceParams p;
+  EXPECT_DOUBLE_EQ(p.band_steps, 0.1);
+  EXPECT_DOUBLE_EQ(p.reference_lo_steps, 0.2);
+  EXPECT_DOUBLE_EQ(p.reference_hi_steps, 0.3);
+  EXPECT_DOUBLE_EQ(p.exclude_normal_deg, 25.0);
+  EXPECT_NO_THROW(p.validate());
+  compare::TerraceParams bad;
+  bad.band_steps = 0.3;
+  EXPECT_THROW(bad.validate(), InvalidParameter);
+  bad = {};
+  bad.reference_lo_steps = 0.35;
+  EXPECT_THROW(bad.validate(), InvalidParameter);
+  bad = {};
+  bad.exclude_normal_deg = 90;
+  EXPECT_THROW(bad.validate(), InvalidParameter);
+  EXPECT_THROW(compare::terrace_index(test::icosphere(5, 8), Grid::uniform(4, 4, 1, 1, 1, 5)), InvalidInput);
+}
+
+TEST(TerraceIndex, SphereScoresAboutOne) {
+  // A fine icosphere on a 5 mm slice grid at an arbitrary phase: no terraces anywhere.
+  Grid g = Grid::uniform(10, 10, 12, 1, 1, 5);
+  g.origin_lps_mm = Vec(0, 0, -28.3);
+  const compare::TerraceStats s = compare::terrace_index(test::icosphere(20, 40), g);
+  EXPECT_NEAR(s.index, 1.0, 0.05);
+  EXPECT_NEAR(s.reference_mean_abs_h_per_mm, 0.05, 0.002);
+  EXPECT_GT(s.excluded_normal, 0u);  // the poles
+  EXPECT_EQ(s.excluded_boundary, 0u);
+  EXPECT_GT(s.centre_vertices, 100u);
+  EXPECT_GT(s.halfway_vertices, 100u);
+}
+
+TEST(TerraceIndex, RidgesAtSliceCentresOrHalfWayScoreHigh) {
+  // Radius 10 / 11 mm alternating at z = 0, 5, 10, ...: kinks (ridges and grooves) on the
+  // stations, straight frusta between them.
+  std::vector<double> stations, radii;
+  for (int k = -1; k <= 9; ++k) {
+    stations.push_back(5.0 * k);
+    radii.push_back(k % 2 ? 11.0 : 10.0);
+  }
+  const TriangleMesh tube = kinked_tube(stations, radii, 20, 96, Eigen::Matrix3d::Identity());
+  // Slices on the stations: the kinks sit at the slice centres.
+  Grid on = Grid::uniform(4, 4, 9, 1, 1, 5);
+  const compare::TerraceStats c = compare::terrace_index(tube, on);
+  EXPECT_GT(c.centre_ratio, 2.0);
+  EXPECT_NEAR(c.halfway_ratio, 1.0, 0.1);
+  EXPECT_DOUBLE_EQ(c.index, c.centre_ratio);
+  EXPECT_GT(c.excluded_outside, 0u);  // the caps and the segments beyond the slices
+  // Slices shifted by half a step: the same kinks now sit half-way.
+  Grid off = on;
+  off.origin_lps_mm = Vec(0, 0, 2.5);
+  const compare::TerraceStats h = compare::terrace_index(tube, off);
+  EXPECT_GT(h.halfway_ratio, 2.0);
+  EXPECT_NEAR(h.centre_ratio, 1.0, 0.1);
+  EXPECT_DOUBLE_EQ(h.index, h.halfway_ratio);
+  // A straight cylinder on the same grid scores 1 exactly (every vertex has the same |H|).
+  const TriangleMesh cyl = kinked_tube(stations, std::vector<double>(stations.size(), 10.0), 20, 96,
+                                       Eigen::Matrix3d::Identity());
+  EXPECT_NEAR(compare::terrace_index(cyl, on).index, 1.0, 1e-9);
+  // A few spikes at slice centres (a sliver's cotangent blow-up) decide the plain mean, not
+  // the clipped one.
+  TriangleMesh spiky = cyl;
+  const int nu = 96, rows_per_step = 20;
+  for (int k = 1; k <= 4; ++k) {  // station k * 5 mm is row (k + 1) * rows_per_step (from -5 mm)
+    // one spike at each of 4 slice centres: with their 1-rings 28 of ~15 000 used vertices
+    Vec& p = spiky.vertices[static_cast<std::size_t>((k + 1) * rows_per_step * nu + 11 * k)];
+    p.head<2>() *= 1.5;
+  }
+  compare::TerraceParams plain;
+  plain.clip_quantile = 1.0;
+  EXPECT_GT(compare::terrace_index(spiky, on, plain).centre_ratio, 1.1);
+  EXPECT_NEAR(compare::terrace_index(spiky, on).centre_ratio, 1.0, 0.02);
+}
+
+TEST(TerraceIndex, FollowsTheSliceAxisAndUnevenSteps) {
+  // The slice axis along LPS x (a sagittal stack) and uneven steps 3, 5, 4, 6, ... mm.
+  Eigen::Matrix3d axes;
+  axes << 0, 0, 1, 1, 0, 0, 0, 1, 0;  // i -> y, j -> z, k -> x
+  std::vector<double> z = {0};
+  const double steps[] = {3, 5, 4, 6, 3, 5, 4, 6};
+  for (double s : steps) z.push_back(z.back() + s);
+  std::vector<double> stations = {-4.0}, radii = {10.0};
+  for (std::size_t k = 0; k < z.size(); ++k) {
+    stations.push_back(z[k]);
+    radii.push_back(k % 2 ? 11.0 : 10.0);
+  }
+  stations.push_back(z.back() + 4.0);
+  radii.push_back(10.0);
+  const TriangleMesh tube = kinked_tube(stations, radii, 20, 96, axes);
+  Grid g = Grid::uniform(4, 4, static_cast<int>(z.size()), 1, 1, 1);
+  g.slice_z_mm = z;
+  g.axes = axes;
+  const compare::TerraceStats s = compare::terrace_index(tube, g);
+  EXPECT_GT(s.centre_ratio, 2.0);
+  EXPECT_NEAR(s.halfway_ratio, 1.0, 0.15);
+  // The same tube measured against a grid whose slice axis is LPS z sees no slice structure
+  // along the tube (every vertex outside or at one phase band), so the frames matter.
+  const Grid wrong = Grid::uniform(4, 4, static_cast<int>(z.size()), 1, 1, 1);
+  EXPECT_FALSE(compare::terrace_index(tube, wrong).centre_ratio > 2.0);
+}
+
 TEST(CompareCommand, PhantomMcCompareAgainstTruth) {
   const auto dir = test::scratch_dir();
   const std::string exe = test::ctmesh_exe().string();
@@ -292,6 +434,21 @@ TEST(CompareCommand, PhantomMcCompareAgainstTruth) {
             0)
       << log;
   EXPECT_EQ(log.rfind("mesh,is_reference", 0), 0u) << log;
+  // The terrace index alone (no reference, no truth): one row, a number near 1 for a
+  // sphere's MC at isotropic 0.5 mm, in the JSON report.
+  const auto trep = dir / "terrace.json";
+  ASSERT_EQ(test::run_command(exe + " compare '" + mc.string() + "' --terrace-volume '" + vol.string() +
+                                  "' --quiet --report '" + trep.string() + "'",
+                              &log),
+            0)
+      << log;
+  {
+    std::ifstream tf(trep);
+    const nlohmann::json tj = nlohmann::json::parse(tf);
+    ASSERT_EQ(tj["terrace"].size(), 1u);
+    EXPECT_TRUE(tj["terrace"][0]["index"].is_number());
+    EXPECT_GT(tj["terrace"][0]["used_vertices"].get<int>(), 100);
+  }
   // Errors: missing truth, neither reference nor truth, bad density.
   EXPECT_EQ(test::run_command(exe + " compare '" + mc.string() + "' --truth '" + (dir / "nope.json").string() + "'", &log), 2)
       << log;
