@@ -57,6 +57,10 @@ void add_reconstruct_options(CLI::App& cmd, ReconstructCliOptions& o) {
   cmd.add_flag("--no-repair", o.no_repair,
                "Skip the local repair of what the optimisation leaves (cap flips, edge collapses, folds re-filled)");
   cmd.add_option("--spacing", o.spacing, "Image stacks only: voxel size X,Y,Z in mm");
+  cmd.add_option("--slice-interp", o.slice_interp,
+                 "Thick slices: 'auto' resamples between slices more than 4 pixels apart by shape-based "
+                 "interpolation before the reconstruction (no PSF compensation or image fit then), 'off' (default)")
+      ->check(CLI::IsMember({"off", "auto"}));
 }
 
 pipeline::ReconstructParams to_params(const ReconstructCliOptions& o) {
@@ -93,6 +97,7 @@ pipeline::ReconstructParams to_params(const ReconstructCliOptions& o) {
   p.surface.use_optimize = !o.no_optimize;
   p.repair_defects = !o.no_repair;
   p.image_fit = !o.no_image_fit;
+  p.slice_interp = o.slice_interp == "auto";
   p.validate();
   return p;
 }

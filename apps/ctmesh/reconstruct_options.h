@@ -26,6 +26,7 @@ struct ReconstructCliOptions {
   bool no_gap_samples = false;
   bool no_optimize = false;
   bool no_repair = false;
+  std::string slice_interp = "off";  ///< issue #25: off | auto
   bool no_image_fit = false;
   std::string spacing;
 };

@@ -28,6 +28,7 @@ void ReconstructParams::validate() const {
   image_fit_params.validate();
   repair.validate();
   check.validate();
+  slice_interp_params.validate();
   if (!(sigma_c_px > 0) || !std::isfinite(sigma_c_px))
     throw InvalidParameter("ReconstructParams.sigma_c_px must be > 0, got " + std::to_string(sigma_c_px));
   if (!(sigma_s_px > 0) || !std::isfinite(sigma_s_px))
@@ -72,6 +73,7 @@ nlohmann::json to_json(const ReconstructReport& r) {
   j["vertices"] = r.vertices;
   j["triangles"] = r.triangles;
   j["mirrored_grid"] = r.mirrored_grid;
+  j["slice_interp"] = interp::to_json(r.slice_interp);
   j["tiny_shells_dropped"] = r.tiny_shells_dropped;
   j["repair"] = r.repair_run ? repair::to_json(r.repair) : nlohmann::json(nullptr);
   j["seconds"] = {{"segment", r.seconds_segment}, {"points", r.seconds_points}, {"normals", r.seconds_normals},
@@ -135,6 +137,27 @@ std::size_t drop_tiny_shells(TriangleMesh& mesh, const check::CheckParams& cp) {
 ReconstructResult run_reconstruction(const Volume& volume, const ReconstructParams& params) {
   params.validate();
   volume.validate();
+
+  // --- A2: thick slices (issue #25, src/interp): run on a volume resampled between the slices.
+  if (params.slice_interp) {
+    interp::ResampleParams ip = params.slice_interp_params;
+    ip.threshold = params.segment.threshold;
+    if (interp::needs_resampling(volume.grid, ip)) {
+      const interp::ResampleResult rs = interp::resample_slices(volume, ip);
+      ReconstructParams inner = params;
+      inner.slice_interp = false;
+      inner.contours.gap_height = pointcloud::ContourParams::GapHeight::field_linear;
+      inner.psf_mode = ReconstructParams::PsfMode::off;
+      inner.blur.psf_sigma_mm = 0.0;
+      inner.slice_profile = false;
+      inner.image_fit = false;
+      ReconstructResult r = run_reconstruction(rs.volume, inner);
+      r.report.slice_interp = rs.report;
+      return r;
+    }
+  }
+  // --- end A2
+
   Stopwatch total;
   ReconstructResult result;
   ReconstructReport& rep = result.report;

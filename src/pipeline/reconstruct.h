@@ -13,6 +13,7 @@
 #include "core/point_cloud.h"
 #include "core/volume.h"
 #include "imagefit/image_fit.h"
+#include "interp/resample_slices.h"
 #include "mc/marching_cubes.h"
 #include "pointcloud/bilateral.h"
 #include "pointcloud/blur.h"
@@ -107,6 +108,15 @@ struct ReconstructParams {
   bool run_check = true;          ///< stage I: check::check_mesh() on the final mesh (default true)
   check::CheckParams check;       ///< stage I parameters
 
+  // --- Thick slices (issue #25; src/interp) -------------------------------------------------
+  /// Stage A2: where the slice step exceeds slice_interp_params.min_step_px pixels, the volume
+  /// is resampled between the slices by shape-based interpolation (interp/resample_slices.h)
+  /// and the pipeline runs on the resampled grid with field_linear gap heights and no PSF /
+  /// slice-profile compensation or image fit (the resampled values are a distance encoding,
+  /// not an image). Default false (see docs/thick_slices.md for the measurements).
+  bool slice_interp = false;
+  interp::ResampleParams slice_interp_params;  ///< threshold set by the pipeline (segment.threshold)
+
   /// \throws InvalidParameter naming the first bad field (of this struct or a stage's struct).
   void validate() const;
   static repair::RepairParams default_repair_params();
@@ -145,6 +155,7 @@ struct ReconstructReport {
   bool repair_run = false;                ///< stage H2 ran (the mesh failed the gate before it)
   repair::RepairReport repair;            ///< what stage H2 changed
   bool mirrored_grid = false;             ///< winding flipped when mapping to the patient frame
+  interp::ResampleReport slice_interp;    ///< stage A2 (resampled = false when it did not run)
   double seconds_segment = 0, seconds_points = 0, seconds_normals = 0, seconds_bilateral = 0, seconds_blur = 0,
          seconds_carrier = 0, seconds_surface = 0, seconds_image_fit = 0, seconds_repair = 0, seconds_check = 0, seconds_total = 0;
 };
@@ -153,7 +164,7 @@ nlohmann::json to_json(const ReconstructReport& report);
 struct ReconstructResult {
   TriangleMesh mesh;              ///< LPS patient frame, mm, counter-clockwise seen from outside
   PointCloud points;              ///< filtered oriented points, grid frame (input of the cover)
-  Mask mask;                      ///< the selected segmentation (stage B), the volume's grid
+  Mask mask;                      ///< the selected segmentation (stage B), the volume's grid (the resampled one after stage A2)
   ReconstructReport report;
 };
 

@@ -1,0 +1,2 @@
+ctmesh_add_test(interp SOURCES resample_slices_test.cpp
+  LIBS ctmesh::interp ctmesh::phantom ctmesh::mc ctmesh::compare nlohmann_json::nlohmann_json)
