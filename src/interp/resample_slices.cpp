@@ -65,6 +65,7 @@ void edt_1d(const std::vector<double>& f, const std::vector<int>& feat, std::vec
 struct SliceDistance {
   std::vector<float> d;            // signed in-plane distance, mm, negative inside, |d| <= cap
   std::vector<float> gradient;     // |∇g| at the contour pixels (HU/mm)
+  std::vector<float> deep;         // grey values more than two pixels inside the contour
 };
 
 // Signed distance of one slice to its sub-pixel iso-contour. Each contour pixel q (a pixel with
@@ -147,6 +148,7 @@ SliceDistance slice_distance(const Volume& vol, int k, double T, double cap) {
         const double w = std::clamp((cosine - 0.3) / 0.3, 0.0, 1.0);
         const double dist = w * std::max(line, 0.0) + (1.0 - w) * point;
         out.d[p] = static_cast<float>(std::clamp(side * dist, -cap, cap));
+        if (side < 0 && dist > 2.0 * h) out.deep.push_back(s[p]);
       }
     }
   }
@@ -195,11 +197,20 @@ ResampleResult resample_slices(const Volume& volume, const ResampleParams& param
   tbb::parallel_for(tbb::blocked_range<int>(0, g.nz, 1), [&](const tbb::blocked_range<int>& rr) {
     for (int k = rr.begin(); k < rr.end(); ++k) dist[static_cast<std::size_t>(k)] = slice_distance(volume, k, T, cap);
   });
-  std::vector<float> grads;
+  std::vector<float> grads, deep;
   for (auto& sd : dist) {
     grads.insert(grads.end(), sd.gradient.begin(), sd.gradient.end());
+    deep.insert(deep.end(), sd.deep.begin(), sd.deep.end());
     std::vector<float>().swap(sd.gradient);
+    std::vector<float>().swap(sd.deep);
   }
+  double bone_level = std::numeric_limits<double>::quiet_NaN();
+  if (!deep.empty()) {
+    const std::size_t mid = deep.size() / 2;
+    std::nth_element(deep.begin(), deep.begin() + static_cast<std::ptrdiff_t>(mid), deep.end());
+    bone_level = deep[mid];
+  }
+  r.report.bone_level = bone_level;
   r.report.contour_pixels = grads.size();
   double c = 0.0;
   if (!grads.empty()) {
@@ -248,6 +259,124 @@ ResampleResult resample_slices(const Volume& volume, const ResampleParams& param
     const double hl = step_of(k - 1), hr = step_of(k);
     return ((D(k + 1) - D(k)) / hr * hl + (D(k) - D(k - 1)) / hl * hr) / (hl + hr);
   };
+  // Partial-volume heights (ResampleParams::partial_volume_heights): per gap k and column whose
+  // grey value crosses the threshold between slices k and k+1, the edge height t_e (local t) of
+  // the slice-profile model — box slabs of the step, bone and tissue levels from the window —
+  // smoothed over the neighbouring crossing columns (normalised box average, r = 2 pixels), and
+  // the shape-based zero t_s of the column's Hermite D. The column is then read through a
+  // monotone warp φ of [0, 1] with φ(0) = 0, φ(1) = 1, φ(t_e) = t_s (two cubic Hermite pieces,
+  // slope 1 at the slices where monotonicity allows: C¹ across them): its values at the slices
+  // and its range stay, its zero moves to the model's height. Columns that do not cross keep D.
+  const auto hermite = [&](int k, std::size_t p, double t) {
+    const double h = step_of(k);
+    const double h00 = 2 * t * t * t - 3 * t * t + 1, h10 = t * t * t - 2 * t * t + t, h01 = -2 * t * t * t + 3 * t * t,
+                 h11 = t * t * t - t * t;
+    return h00 * dist[static_cast<std::size_t>(k)].d[p] + h10 * h * slope(k, p) +
+           h01 * dist[static_cast<std::size_t>(k + 1)].d[p] + h11 * h * slope(k + 1, p);
+  };
+  struct Warp {
+    std::vector<float> te, ts;  // per column; te < 0: no warp
+  };
+  std::vector<Warp> warps(static_cast<std::size_t>(g.nz > 1 ? g.nz - 1 : 0));
+  if (params.partial_volume_heights) {
+    std::vector<std::size_t> pv_cols(warps.size(), 0), thin_cols(warps.size(), 0);
+    tbb::parallel_for(tbb::blocked_range<int>(0, g.nz - 1, 1), [&](const tbb::blocked_range<int>& rr) {
+      for (int k = rr.begin(); k < rr.end(); ++k) {
+        std::vector<float> raw(plane, -1.0f), zero(plane, -1.0f);
+        bool any = false;
+        const auto val = [&](int kk, std::size_t p) {
+          return static_cast<double>(volume.values[static_cast<std::size_t>(kk) * plane + p]);
+        };
+        for (std::size_t p = 0; p < plane; ++p) {
+          const double g0 = val(k, p), g1 = val(k + 1, p);
+          if ((g0 >= T) == (g1 >= T)) continue;
+          const bool in_below = g0 >= T;
+          const int a = in_below ? k : k + 1, b = in_below ? k + 1 : k, sdir = in_below ? 1 : -1;
+          const int a2 = a - sdir, b2 = b + sdir;  // one slice farther on each side
+          const bool have_a2 = a2 >= 0 && a2 < g.nz, have_b2 = b2 >= 0 && b2 < g.nz;
+          const double ga = val(a, p), gb = val(b, p);
+          const double ga2 = have_a2 ? val(a2, p) : ga, gb2 = have_b2 ? val(b2, p) : gb;
+          const double vout = std::min(gb, gb2);
+          double vin = std::max(ga, ga2);
+          const double tol = 0.1 * std::abs(vin - vout);
+          const bool one_edge = have_a2 && have_b2 && ga2 >= ga - tol && gb >= gb2 - tol;
+          bool thin = false;
+          if (!one_edge) {
+            // Bone in one or two slices (a plate, a tube, a process's end): the window holds
+            // no bone level; the volume's (median deep inside the contours) stands in.
+            if (!std::isfinite(bone_level) || bone_level <= vin) continue;
+            vin = bone_level;
+            thin = true;
+          }
+          if (!(vin > T && vout < T)) continue;
+          const auto frac = [&](double v) { return std::clamp((v - vout) / (vin - vout), 0.0, 1.0); };
+          // Bone fills slabs a, b from slab a's inner boundary; the threshold's crossing of a
+          // box-profiled edge lies (½ − τ)·Δz beyond the half level.
+          const double tau = (T - vout) / (vin - vout);
+          const double fill = frac(ga) + frac(gb) + (0.5 - tau);
+          const double te = in_below ? fill - 0.5 : 1.0 - (fill - 0.5);  // in gap k's local t
+          // Shape-based zero of the column (D changes sign between the slices): bisection.
+          double lo = 0.0, hi = 1.0;
+          const bool neg_lo = hermite(k, p, 0.0) < 0;
+          for (int it = 0; it < 30; ++it) {
+            const double mid = 0.5 * (lo + hi);
+            ((hermite(k, p, mid) < 0) == neg_lo ? lo : hi) = mid;
+          }
+          // Walls (both contours within a pixel of the column: the surface steep) keep the
+          // shape-based zero, whose in-plane contours are exact there, while the column's slab
+          // fractions are mostly in-plane partial volume; the model's height takes over as the
+          // nearer contour moves away (a shallow surface), fully from two pixels.
+          const double near = std::min(std::abs(dist[static_cast<std::size_t>(k)].d[p]),
+                                       std::abs(dist[static_cast<std::size_t>(k + 1)].d[p]));
+          const double w_pv = std::clamp((near - pixel) / pixel, 0.0, 1.0);
+          const double ts = 0.5 * (lo + hi);
+          raw[p] = static_cast<float>(std::clamp(w_pv * te + (1.0 - w_pv) * ts, 0.02, 0.98));
+          zero[p] = static_cast<float>(std::clamp(ts, 0.02, 0.98));
+          any = true;
+          ++pv_cols[static_cast<std::size_t>(k)];
+          if (thin) ++thin_cols[static_cast<std::size_t>(k)];
+        }
+        if (!any) continue;
+        const int R = 2, nx = g.nx, ny = g.ny;
+        Warp& w = warps[static_cast<std::size_t>(k)];
+        w.te.assign(plane, -1.0f);
+        w.ts = zero;
+        for (int j = 0; j < ny; ++j)
+          for (int i = 0; i < nx; ++i) {
+            const std::size_t p = static_cast<std::size_t>(i + nx * j);
+            if (raw[p] < 0) continue;
+            double sum = 0;
+            int cnt = 0;
+            for (int jj = std::max(0, j - R); jj <= std::min(ny - 1, j + R); ++jj)
+              for (int ii = std::max(0, i - R); ii <= std::min(nx - 1, i + R); ++ii) {
+                const float v = raw[static_cast<std::size_t>(ii + nx * jj)];
+                if (v < 0) continue;
+                sum += v;
+                ++cnt;
+              }
+            w.te[p] = static_cast<float>(sum / cnt);
+          }
+      }
+    });
+    for (std::size_t k = 0; k < warps.size(); ++k) {
+      r.report.partial_volume_columns += pv_cols[k];
+      r.report.thin_columns += thin_cols[k];
+    }
+  }
+  // φ(t) through (0, 0), (te, ts), (1, 1): cubic Hermite pieces, slope 1 at the ends where the
+  // secant allows it (≤ 3 × secant: monotone, Fritsch & Carlson 1980), harmonic mean at te.
+  const auto warp = [](double t, double te, double ts) {
+    const double s1 = ts / te, s2 = (1 - ts) / (1 - te);
+    const double m0 = std::min(1.0, 3 * s1), m1 = std::min(1.0, 3 * s2), m = 2 * s1 * s2 / (s1 + s2);
+    const auto piece = [](double u, double y0, double y1, double d0, double d1, double len) {
+      const double h00 = 2 * u * u * u - 3 * u * u + 1, h10 = u * u * u - 2 * u * u + u, h01 = -2 * u * u * u + 3 * u * u,
+                   h11 = u * u * u - u * u;
+      return h00 * y0 + h10 * len * d0 + h01 * y1 + h11 * len * d1;
+    };
+    if (t <= te) return piece(t / te, 0.0, ts, m0, m, te);
+    return piece((t - te) / (1 - te), ts, 1.0, m, m1, 1 - te);
+  };
+
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, outs.size(), 1), [&](const tbb::blocked_range<std::size_t>& rr) {
     for (std::size_t o = rr.begin(); o < rr.end(); ++o) {
       const int k = outs[o].k;
@@ -265,8 +394,13 @@ ResampleResult resample_slices(const Volume& volume, const ResampleParams& param
           D = dist[static_cast<std::size_t>(k)].d[p];
           glin = g0[p];
         } else {
-          D = h00 * dist[static_cast<std::size_t>(k)].d[p] + h10 * h * slope(k, p) +
-              h01 * dist[static_cast<std::size_t>(k + 1)].d[p] + h11 * h * slope(k + 1, p);
+          const Warp& w = warps[static_cast<std::size_t>(k)];
+          if (!w.te.empty() && w.te[p] >= 0) {
+            D = hermite(k, p, warp(t, w.te[p], w.ts[p]));
+          } else {
+            D = h00 * dist[static_cast<std::size_t>(k)].d[p] + h10 * h * slope(k, p) +
+                h01 * dist[static_cast<std::size_t>(k + 1)].d[p] + h11 * h * slope(k + 1, p);
+          }
           glin = (1 - t) * g0[p] + t * g1[p];
         }
         double v;
@@ -295,6 +429,9 @@ nlohmann::json to_json(const ResampleReport& r) {
           {"output_max_step_mm", r.output_max_step_mm},
           {"contrast_hu_per_mm", r.contrast_hu_per_mm},
           {"contour_pixels", r.contour_pixels},
+          {"bone_level", std::isfinite(r.bone_level) ? nlohmann::json(r.bone_level) : nlohmann::json(nullptr)},
+          {"partial_volume_columns", r.partial_volume_columns},
+          {"thin_columns", r.thin_columns},
           {"seconds", r.seconds}};
 }
 

@@ -23,6 +23,7 @@
 #include <nlohmann/json_fwd.hpp>
 
 #include <cstddef>
+#include <limits>
 #include <vector>
 
 namespace ctmesh::interp {
@@ -41,6 +42,13 @@ struct ResampleParams {
   /// Half-width of the band in which the output encodes the distance, in output steps, > 0.
   /// Default 3 (the contours and gap crossings of the pipeline only look one step away).
   double ramp_steps = 3.0;
+  /// true (default): where a column's grey value crosses the threshold between two slices, the
+  /// column's interpolated distance is read through a monotone warp of the gap (values at the
+  /// slices kept) so that its zero lies at the edge height of the slice-profile model — box slabs of the step, the bone fraction of
+  /// the two slabs, levels from the slices beyond (or, where the column holds bone in one or two
+  /// slices only, the volume's bone level) — as the pipeline's partial-volume gap samples do.
+  /// false: shape-based interpolation alone, which flattens whatever is thinner than two slabs.
+  bool partial_volume_heights = true;
   /// \throws InvalidParameter naming the field when out of range.
   void validate() const;
 };
@@ -56,6 +64,9 @@ struct ResampleReport {
   double output_max_step_mm = 0.0;
   double contrast_hu_per_mm = 0.0;  ///< c: median |∇g| at the contour pixels
   std::size_t contour_pixels = 0;   ///< pixels next to the contour over all input slices
+  double bone_level = std::numeric_limits<double>::quiet_NaN();  ///< median grey value > 2 pixels inside the contours
+  std::size_t partial_volume_columns = 0;  ///< (gap, column) pairs warped to a partial-volume height
+  std::size_t thin_columns = 0;            ///< of them, with the volume's bone level (bone in one or two slices)
   double seconds = 0.0;
 };
 

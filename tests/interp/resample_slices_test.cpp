@@ -65,6 +65,7 @@ TEST(ResampleSlices, ExactOnATiltedPlaneWithUnevenSteps) {
             static_cast<float>(T + slope * (n.dot(v.grid.to_lps(v.grid.grid_mm(i, j, k))) - d));
   interp::ResampleParams p;
   p.threshold = T;
+  p.partial_volume_heights = false;  // a linear field has no bone and tissue plateaus to model
   const interp::ResampleResult r = interp::resample_slices(v, p);
   ASSERT_TRUE(r.report.resampled);
   // Gaps 3, 5, 4, 4, 5 mm at 0.5 mm pixels, at most 1.25 mm: 3 + 4 + 4 + 4 + 4 steps.
