@@ -58,8 +58,9 @@ void add_reconstruct_options(CLI::App& cmd, ReconstructCliOptions& o) {
                "Skip the local repair of what the optimisation leaves (cap flips, edge collapses, folds re-filled)");
   cmd.add_option("--spacing", o.spacing, "Image stacks only: voxel size X,Y,Z in mm");
   cmd.add_option("--slice-interp", o.slice_interp,
-                 "Thick slices: 'auto' resamples between slices more than 4 pixels apart by shape-based "
-                 "interpolation before the reconstruction (no PSF compensation or image fit then), 'off' (default)")
+                 "Thick slices (experimental): 'auto' resamples between slices more than 4 pixels apart by "
+                 "shape-based interpolation with partial-volume heights before the reconstruction (no PSF "
+                 "compensation or image fit then; docs/thick_slices.md), 'off' (default)")
       ->check(CLI::IsMember({"off", "auto"}));
 }
 

@@ -123,10 +123,17 @@ TEST(ResampleSlices, SphereAtFourMillimetreSlices) {
   RecordProperty("terrace_after", std::to_string(xa.index));
   std::cout << "sphere 4 mm: mean |d| " << tb.mean_mm << " -> " << ta.mean_mm << " mm, max " << tb.max_mm << " -> "
             << ta.max_mm << " mm, terrace index " << xb.index << " -> " << xa.index << "\n";
-  // Measured: mean |d| 0.130 -> 0.186 mm, max 0.31 -> 0.86 mm (near the poles, where a 4 mm
-  // slab's contour at the threshold is not the section at its centre: the limit of
-  // interpolating contours, docs/thick_slices.md), terrace index 0.98 -> 1.08.
-  EXPECT_LT(ta.mean_mm, 0.25);
+  // Measured: mean |d| 0.130 -> 0.073 mm, max 0.31 -> 0.40 mm (near the poles), terrace index
+  // 0.98 -> 0.75; shape-based alone (partial_volume_heights = false) 0.186 mm, max 0.86 mm: a
+  // 4 mm slab's contour at the threshold is not the section at its centre (docs/thick_slices.md).
+  EXPECT_LT(ta.mean_mm, tb.mean_mm);
+  EXPECT_LT(ta.mean_mm, 0.1);
+  EXPECT_GT(r.report.partial_volume_columns, 0u);
+  interp::ResampleParams shape_only = p;
+  shape_only.partial_volume_heights = false;
+  TriangleMesh shape_mesh = mc::marching_cubes(interp::resample_slices(ph.volume, shape_only).volume, mp).mesh;
+  for (auto& x : shape_mesh.vertices) x = r.volume.grid.to_lps(x);
+  EXPECT_GT(compare::distance_to_truth(shape_mesh, ph.truth, cp).mean_mm, 1.5 * ta.mean_mm);
   EXPECT_LT(xa.index, 1.15);
   EXPECT_GT(r.report.contour_pixels, 1000u);
   // The contrast c: the phantom's 1160 HU edge seen by central differences over two pixels
