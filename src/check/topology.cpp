@@ -208,12 +208,21 @@ TopologyReport detail::topology(const TriangleMesh& mesh, const TopologyParams& 
   rep.euler_characteristic = static_cast<int>(chi);
 
   // 8. Holes: chain the boundary half-edges (in their faces' direction) into loops.
-  struct HalfEdge { int from, to, face; };
-  std::vector<HalfEdge> rim;
+  std::vector<detail::BoundaryHalfEdge> rim;
   for (const auto& e : table.edges)
     if (e.count == 1)
-      rim.push_back(table.edge_forward[e.begin] ? HalfEdge{e.a, e.b, table.edge_faces[e.begin]}
-                                                : HalfEdge{e.b, e.a, table.edge_faces[e.begin]});
+      rim.push_back(table.edge_forward[e.begin] ? detail::BoundaryHalfEdge{e.a, e.b, table.edge_faces[e.begin]}
+                                                : detail::BoundaryHalfEdge{e.b, e.a, table.edge_faces[e.begin]});
+  detail::chain_boundary_loops(rim, mesh.vertices, kmax, rep.holes, rep.t_junctions);
+  if (kept_out) *kept_out = std::move(kept);
+  return rep;
+}
+
+namespace detail {
+
+void chain_boundary_loops(const std::vector<BoundaryHalfEdge>& rim, const std::vector<Eigen::Vector3d>& positions,
+                          std::size_t max_examples, std::vector<Hole>& holes, Finding& t_junctions) {
+  const std::size_t kmax = max_examples;
   if (!rim.empty()) {
     std::vector<int> order(rim.size());
     for (std::size_t i = 0; i < rim.size(); ++i) order[i] = static_cast<int>(i);
@@ -229,7 +238,7 @@ TopologyReport detail::topology(const TriangleMesh& mesh, const TopologyParams& 
       if (used[start]) continue;
       Hole hole;
       hole.first_vertex = rim[start].from;
-      hole.position_mm = mesh.vertices[hole.first_vertex];
+      hole.position_mm = positions[hole.first_vertex];
       int h = static_cast<int>(start);
       std::vector<int> loop;
       while (h >= 0) {
@@ -237,24 +246,24 @@ TopologyReport detail::topology(const TriangleMesh& mesh, const TopologyParams& 
         loop.push_back(h);
         hole.vertices.push_back(rim[h].from);
         ++hole.edges;
-        hole.perimeter_mm += (mesh.vertices[rim[h].to] - mesh.vertices[rim[h].from]).norm();
+        hole.perimeter_mm += (positions[rim[h].to] - positions[rim[h].from]).norm();
         if (rim[h].to == hole.first_vertex) break;
         h = next_from(rim[h].to);
       }
-      rep.holes.push_back(hole);
+      holes.push_back(hole);
       // T-junctions: a loop vertex strictly inside another edge of the same loop (exact test).
       if (loop.size() <= 2000) {
         for (int hv : loop) {
           const int v = rim[hv].from;
-          const Eigen::Vector3d& p = mesh.vertices[v];
+          const Eigen::Vector3d& p = positions[v];
           for (int he : loop) {
             const int a = rim[he].from, b = rim[he].to;
             if (a == v || b == v) continue;
-            const Eigen::Vector3d &pa = mesh.vertices[a], &pb = mesh.vertices[b];
+            const Eigen::Vector3d &pa = positions[a], &pb = positions[b];
             if (!p.allFinite() || !pa.allFinite() || !pb.allFinite() || !collinear(pa, pb, p)) continue;
             const double t = (p - pa).dot(pb - pa);
             if (t > 0 && t < (pb - pa).squaredNorm() && p != pa && p != pb) {
-              rep.t_junctions.add(Location{{rim[he].face, -1}, {v, a}, p}, kmax);
+              t_junctions.add(Location{{rim[he].face, -1}, {v, a}, p}, kmax);
               break;
             }
           }
@@ -262,8 +271,8 @@ TopologyReport detail::topology(const TriangleMesh& mesh, const TopologyParams& 
       }
     }
   }
-  if (kept_out) *kept_out = std::move(kept);
-  return rep;
 }
+
+}  // namespace detail
 
 }  // namespace ctmesh::check

@@ -97,6 +97,15 @@ int genus_sum(const TopologyReport& report, int* without = nullptr);
 namespace detail {
 /// topology() that also returns which faces took part in the edge analysis (valid, not duplicate).
 TopologyReport topology(const TriangleMesh& mesh, const TopologyParams& params, std::vector<std::uint8_t>* kept);
+/// A boundary edge as a half-edge in its face's direction.
+struct BoundaryHalfEdge {
+  int from, to, face;
+};
+/// Chains boundary half-edges into loops, appended to `holes`, and adds to `t_junctions` (at most
+/// `max_examples` examples) each loop vertex lying exactly inside another edge of its loop
+/// (loops of up to 2000 edges). The one implementation for topology() and repair's local check.
+void chain_boundary_loops(const std::vector<BoundaryHalfEdge>& rim, const std::vector<Eigen::Vector3d>& positions,
+                          std::size_t max_examples, std::vector<Hole>& holes, Finding& t_junctions);
 }  // namespace detail
 
 nlohmann::json to_json(const Hole& hole);

@@ -22,6 +22,16 @@ std::array<int, 3> sorted(std::array<int, 3> t) {
   return t;
 }
 
+// The faces' new indices after the faces marked in `dead` were compacted away (-1: removed).
+void renumber_after_removal(std::vector<int>& new_index, const std::vector<std::uint8_t>& dead) {
+  std::vector<int> compact(dead.size(), -1);
+  int next = 0;
+  for (std::size_t f = 0; f < dead.size(); ++f)
+    if (!dead[f]) compact[f] = next++;
+  for (int& j : new_index)
+    if (j >= 0) j = static_cast<std::size_t>(j) < compact.size() ? compact[j] : -1;
+}
+
 struct Spoke {
   int w, face, forward;  // forward: the face has the edge's lower end -> its higher end
   bool operator<(const Spoke& o) const { return w != o.w ? w < o.w : face < o.face; }
@@ -30,13 +40,7 @@ struct Spoke {
 }  // namespace
 
 void LocalCheck::faces_removed(const std::vector<std::uint8_t>& dead) {
-  if (!valid_) return;
-  std::vector<int> compact(dead.size(), -1);
-  int next = 0;
-  for (std::size_t f = 0; f < dead.size(); ++f)
-    if (!dead[f]) compact[f] = next++;
-  for (int& j : new_index_)
-    if (j >= 0) j = static_cast<std::size_t>(j) < compact.size() ? compact[j] : -1;
+  if (valid_) renumber_after_removal(new_index_, dead);
 }
 
 std::optional<check::CheckReport> LocalCheck::update(const TriangleMesh& mesh) {
@@ -240,59 +244,12 @@ std::optional<check::CheckReport> LocalCheck::update(const TriangleMesh& mesh) {
     }
 
   // Holes: the boundary half-edges (in their faces' direction) chained into loops, as topology() does.
-  struct HalfEdge {
-    int from, to, face;
-  };
-  std::vector<HalfEdge> rim;
+  std::vector<check::detail::BoundaryHalfEdge> rim;
   for (const auto& [e, r] : edges)
-    if (r.kind == 1) rim.push_back(r.forward ? HalfEdge{e.first, e.second, r.f0} : HalfEdge{e.second, e.first, r.f0});
-  if (!rim.empty()) {
-    std::vector<int> order(rim.size());
-    for (std::size_t i = 0; i < rim.size(); ++i) order[i] = static_cast<int>(i);
-    std::sort(order.begin(), order.end(), [&rim](int x, int y) { return rim[x].from < rim[y].from; });
-    std::vector<std::uint8_t> used(rim.size(), 0);
-    auto next_from = [&](int v) -> int {
-      auto it = std::lower_bound(order.begin(), order.end(), v, [&rim](int h, int key) { return rim[h].from < key; });
-      for (; it != order.end() && rim[*it].from == v; ++it)
-        if (!used[*it]) return *it;
-      return -1;
-    };
-    for (std::size_t start = 0; start < rim.size(); ++start) {
-      if (used[start]) continue;
-      check::Hole hole;
-      hole.first_vertex = rim[start].from;
-      hole.position_mm = P[hole.first_vertex];
-      int h = static_cast<int>(start);
-      std::vector<int> loop;
-      while (h >= 0) {
-        used[h] = 1;
-        loop.push_back(h);
-        hole.vertices.push_back(rim[h].from);
-        ++hole.edges;
-        hole.perimeter_mm += (P[rim[h].to] - P[rim[h].from]).norm();
-        if (rim[h].to == hole.first_vertex) break;
-        h = next_from(rim[h].to);
-      }
-      topo.holes.push_back(hole);
-      if (loop.size() <= 2000) {
-        for (int hv : loop) {
-          const int v = rim[hv].from;
-          const Eigen::Vector3d& p = P[v];
-          for (int he : loop) {
-            const int a = rim[he].from, b = rim[he].to;
-            if (a == v || b == v) continue;
-            const Eigen::Vector3d &pa = P[a], &pb = P[b];
-            if (!p.allFinite() || !pa.allFinite() || !pb.allFinite() || !check::collinear(pa, pb, p)) continue;
-            const double t = (p - pa).dot(pb - pa);
-            if (t > 0 && t < (pb - pa).squaredNorm() && p != pa && p != pb) {
-              topo.t_junctions.add(Location{{rim[he].face, -1}, {v, a}, p}, kmax);
-              break;
-            }
-          }
-        }
-      }
-    }
-  }
+    if (r.kind == 1)
+      rim.push_back(r.forward ? check::detail::BoundaryHalfEdge{e.first, e.second, r.f0}
+                              : check::detail::BoundaryHalfEdge{e.second, e.first, r.f0});
+  check::detail::chain_boundary_loops(rim, P, kmax, topo.holes, topo.t_junctions);
 
   faces_ = T;
   vertices_ = P;
@@ -322,13 +279,7 @@ void LocalIntersections::store(const TriangleMesh& mesh, const check::SelfInters
 }
 
 void LocalIntersections::faces_removed(const std::vector<std::uint8_t>& dead) {
-  if (!valid_) return;
-  std::vector<int> compact(dead.size(), -1);
-  int next = 0;
-  for (std::size_t f = 0; f < dead.size(); ++f)
-    if (!dead[f]) compact[f] = next++;
-  for (int& j : new_index_)
-    if (j >= 0) j = static_cast<std::size_t>(j) < compact.size() ? compact[j] : -1;
+  if (valid_) renumber_after_removal(new_index_, dead);
 }
 
 std::optional<check::SelfIntersectionReport> LocalIntersections::update(const TriangleMesh& mesh) {
