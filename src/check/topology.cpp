@@ -148,22 +148,7 @@ TopologyReport detail::topology(const TriangleMesh& mesh, const TopologyParams& 
       for (int i = 0; i < k; ++i)
         for (int w : mesh.triangles[table.vf_faces[b + i]])
           if (w != v) spokes.emplace_back(w, i);
-      std::sort(spokes.begin(), spokes.end());
-      parent.resize(k);
-      for (int i = 0; i < k; ++i) parent[i] = i;
-      auto find = [&parent](int x) {
-        while (parent[x] != x) x = parent[x] = parent[parent[x]];
-        return x;
-      };
-      int groups = k;
-      for (std::size_t s = 1; s < spokes.size(); ++s)
-        if (spokes[s].first == spokes[s - 1].first) {
-          const int x = find(spokes[s].second), y = find(spokes[s - 1].second);
-          if (x != y) {
-            parent[x] = y;
-            --groups;
-          }
-        }
+      const int groups = detail::count_fans(spokes, k, parent);
       non_manifold[v] = groups > 1;
     }
   });
@@ -219,6 +204,26 @@ TopologyReport detail::topology(const TriangleMesh& mesh, const TopologyParams& 
 }
 
 namespace detail {
+
+int count_fans(std::vector<std::pair<int, int>>& spokes, int k, std::vector<int>& parent) {
+  std::sort(spokes.begin(), spokes.end());
+  parent.resize(static_cast<std::size_t>(k));
+  for (int i = 0; i < k; ++i) parent[static_cast<std::size_t>(i)] = i;
+  auto find = [&parent](int x) {
+    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    return x;
+  };
+  int groups = k;
+  for (std::size_t s = 1; s < spokes.size(); ++s)
+    if (spokes[s].first == spokes[s - 1].first) {
+      const int x = find(spokes[s].second), y = find(spokes[s - 1].second);
+      if (x != y) {
+        parent[x] = y;
+        --groups;
+      }
+    }
+  return groups;
+}
 
 void chain_boundary_loops(const std::vector<BoundaryHalfEdge>& rim, const std::vector<Eigen::Vector3d>& positions,
                           std::size_t max_examples, std::vector<Hole>& holes, Finding& t_junctions) {

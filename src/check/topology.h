@@ -14,6 +14,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <optional>
+#include <utility>
 #include <vector>
 
 namespace ctmesh::check {
@@ -97,6 +98,10 @@ int genus_sum(const TopologyReport& report, int* without = nullptr);
 namespace detail {
 /// topology() that also returns which faces took part in the edge analysis (valid, not duplicate).
 TopologyReport topology(const TriangleMesh& mesh, const TopologyParams& params, std::vector<std::uint8_t>* kept);
+/// The fans around a vertex: `spokes` holds (other vertex, local face index in [0, k)) for each
+/// edge end of the vertex's k faces; faces that share an other vertex are one fan. Sorts
+/// `spokes`, uses `parent` as scratch; returns the number of fans (> 1: a non-manifold vertex).
+int count_fans(std::vector<std::pair<int, int>>& spokes, int k, std::vector<int>& parent);
 /// A boundary edge as a half-edge in its face's direction.
 struct BoundaryHalfEdge {
   int from, to, face;

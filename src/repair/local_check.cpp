@@ -153,22 +153,7 @@ std::optional<check::CheckReport> LocalCheck::update(const TriangleMesh& mesh) {
       for (int i = 0; i < k; ++i)
         for (int w : T[vf[b + i]])
           if (w != v) spokes.emplace_back(w, i);
-      std::sort(spokes.begin(), spokes.end());
-      parent.resize(k);
-      std::iota(parent.begin(), parent.end(), 0);
-      auto find = [&parent](int x) {
-        while (parent[x] != x) x = parent[x] = parent[parent[x]];
-        return x;
-      };
-      int groups = k;
-      for (std::size_t s = 1; s < spokes.size(); ++s)
-        if (spokes[s].first == spokes[s - 1].first) {
-          const int x = find(spokes[s].second), y = find(spokes[s - 1].second);
-          if (x != y) {
-            parent[x] = y;
-            --groups;
-          }
-        }
+      const int groups = check::detail::count_fans(spokes, k, parent);
       if (groups > 1) non_manifold_vertex_[v] = vf[b];
     }
   }
