@@ -1,19 +1,33 @@
-// Filtered predicates: evaluate in doubles, accept the sign when |det| exceeds Shewchuk's
-// a-priori bound (errboundA), otherwise recompute exactly with expansion arithmetic.
+// Adaptive predicates after Shewchuk 1997: evaluate in doubles and accept the sign when |det|
+// exceeds the a-priori bound (stage A); otherwise the exact determinant of the rounded
+// differences (stage B), which is the answer when the differences were exact (the common
+// case on meshes: nearby coordinates subtract exactly, Sterbenz); otherwise a corrected
+// estimate (stage C); otherwise the full expansion evaluation (stage D).
 // Compiled with -ffp-contract=off (CMakeLists): the error-free transformations below rely on
 // each operation being rounded separately.
 #include "check/predicates.h"
 
-#include <array>
+#include <algorithm>
 #include <cmath>
+#include <utility>
 
 namespace ctmesh::check {
 
 namespace {
 
+// Error bounds of Shewchuk 1997 (section 4.3, predicates.c's exactinit() with epsilon = 2^-53):
+// stage A is the plain double evaluation, stage B the exact determinant of the rounded
+// coordinate differences, stage C stage B plus a first-order correction by the differences'
+// round-off tails. Each bound is proven for round-to-nearest doubles without overflow or
+// underflow; a stage accepts its sign only when |det| exceeds its bound strictly.
 constexpr double kEps = 1.1102230246251565e-16;  // 2^-53, half an ulp of 1
-constexpr double kO3dErrBound = (7.0 + 56.0 * kEps) * kEps;
-constexpr double kCcwErrBound = (3.0 + 16.0 * kEps) * kEps;
+constexpr double kResultErrBound = (3.0 + 8.0 * kEps) * kEps;
+constexpr double kO3dErrBound = (7.0 + 56.0 * kEps) * kEps;  // stage A
+constexpr double kO3dErrBoundB = (3.0 + 28.0 * kEps) * kEps;
+constexpr double kO3dErrBoundC = (26.0 + 288.0 * kEps) * kEps * kEps;
+constexpr double kCcwErrBound = (3.0 + 16.0 * kEps) * kEps;  // stage A
+constexpr double kCcwErrBoundB = (2.0 + 12.0 * kEps) * kEps;
+constexpr double kCcwErrBoundC = (9.0 + 64.0 * kEps) * kEps * kEps;
 
 inline void two_sum(double a, double b, double& x, double& y) {
   x = a + b;
@@ -29,10 +43,24 @@ inline void two_diff(double a, double b, double& x, double& y) {
   const double bv = a - x, av = x + bv;
   y = (a - av) + (bv - b);
 }
+inline double two_diff_tail(double a, double b, double x) {  // x = fl(a − b): the error a − b − x
+  const double bv = a - x, av = x + bv;
+  return (a - av) + (bv - b);
+}
 inline void two_product(double a, double b, double& x, double& y) {
   x = a * b;
   y = std::fma(a, b, -x);
 }
+// (a1 + a0) − (b1 + b0) as the 4-component expansion x[0..3] (Shewchuk's Two_Two_Diff; the
+// components may be zero).
+inline void two_two_diff(double a1, double a0, double b1, double b0, double* x) {
+  double i, j, z0;
+  two_diff(a0, b0, i, x[0]);
+  two_sum(a1, i, j, z0);
+  two_diff(z0, b1, i, x[1]);
+  two_sum(j, i, x[3], x[2]);
+}
+inline int sign(double v) { return v > 0 ? 1 : (v < 0 ? -1 : 0); }
 
 // Expansions: arrays of non-overlapping doubles in increasing magnitude (Shewchuk 1997),
 // zero components eliminated. Returns the output length.
@@ -64,6 +92,58 @@ int sum(int n, const double* e, int m, const double* f, double* h, double* scrat
   return len;
 }
 
+// h = e + f by merging (Shewchuk's fast_expansion_sum_zeroelim: needs round-to-even, which
+// IEEE doubles give); e and f non-empty, h not aliasing them, size >= n + m.
+int fast_sum(int n, const double* e, int m, const double* f, double* h) {
+  int i = 0, j = 0, k = 0;
+  double enow = e[0], fnow = f[0], q, qn, hh;
+  auto next_e = [&] { enow = ++i < n ? e[i] : 0.0; };
+  auto next_f = [&] { fnow = ++j < m ? f[j] : 0.0; };
+  if ((fnow > enow) == (fnow > -enow)) {
+    q = enow;
+    next_e();
+  } else {
+    q = fnow;
+    next_f();
+  }
+  if (i < n && j < m) {
+    if ((fnow > enow) == (fnow > -enow)) {
+      fast_two_sum(enow, q, qn, hh);
+      next_e();
+    } else {
+      fast_two_sum(fnow, q, qn, hh);
+      next_f();
+    }
+    q = qn;
+    if (hh != 0.0) h[k++] = hh;
+    while (i < n && j < m) {
+      if ((fnow > enow) == (fnow > -enow)) {
+        two_sum(q, enow, qn, hh);
+        next_e();
+      } else {
+        two_sum(q, fnow, qn, hh);
+        next_f();
+      }
+      q = qn;
+      if (hh != 0.0) h[k++] = hh;
+    }
+  }
+  while (i < n) {
+    two_sum(q, enow, qn, hh);
+    next_e();
+    q = qn;
+    if (hh != 0.0) h[k++] = hh;
+  }
+  while (j < m) {
+    two_sum(q, fnow, qn, hh);
+    next_f();
+    q = qn;
+    if (hh != 0.0) h[k++] = hh;
+  }
+  if (q != 0.0 || k == 0) h[k++] = q;
+  return k;
+}
+
 int scale(int n, const double* e, double b, double* h) {
   double q, hh;
   two_product(e[0], b, q, hh);
@@ -81,22 +161,21 @@ int scale(int n, const double* e, double b, double* h) {
   return k;
 }
 
-// h = e * f; size >= 2 n m.
+// h = e * f; n, m <= 16, size >= 2 n m.
 int product(int n, const double* e, int m, const double* f, double* h) {
-  std::array<double, 256> t{}, acc{}, tmp{};
-  int len = 0;
+  double t[32], acc[2][256], tmp[256];
+  int len = 0, cur = 0;
   for (int j = 0; j < m; ++j) {
-    const int tl = scale(n, e, f[j], t.data());
+    const int tl = scale(n, e, f[j], t);
     if (len == 0) {
-      for (int i = 0; i < tl; ++i) acc[i] = t[i];
+      for (int i = 0; i < tl; ++i) acc[cur][i] = t[i];
       len = tl;
     } else {
-      std::array<double, 256> out{};
-      len = sum(len, acc.data(), tl, t.data(), out.data(), tmp.data());
-      acc = out;
+      len = sum(len, acc[cur], tl, t, acc[1 - cur], tmp);
+      cur = 1 - cur;
     }
   }
-  for (int i = 0; i < len; ++i) h[i] = acc[i];
+  for (int i = 0; i < len; ++i) h[i] = acc[cur][i];
   return len;
 }
 
@@ -105,10 +184,7 @@ int negate(int n, double* e) {
   return n;
 }
 
-int sign_of(int n, const double* e) {
-  const double top = e[n - 1];
-  return top > 0 ? 1 : (top < 0 ? -1 : 0);
-}
+int sign_of(int n, const double* e) { return sign(e[n - 1]); }
 
 struct Two {
   double v[2];
@@ -137,6 +213,8 @@ int cross_term(const Two& p, const Two& q, const Two& r, const Two& s, double* h
   return sum(n1, m1, n2, m2, h, scratch);
 }
 
+// Stage D: the exact determinant of the exact coordinate differences (each a 2-term
+// expansion), whatever the stages before found.
 int orient3d_exact(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c,
                    const Eigen::Vector3d& d) {
   const Two adx = diff(a.x(), d.x()), ady = diff(a.y(), d.y()), adz = diff(a.z(), d.z());
@@ -161,6 +239,75 @@ int orient2d_exact(double ax, double ay, double bx, double by, double cx, double
   return sign_of(n, h);
 }
 
+// Stages B and C of Shewchuk's orient3dadapt, then stage D. `permanent` is stage A's.
+int orient3d_adapt(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c,
+                   const Eigen::Vector3d& d, double permanent) {
+  const double adx = a.x() - d.x(), bdx = b.x() - d.x(), cdx = c.x() - d.x();
+  const double ady = a.y() - d.y(), bdy = b.y() - d.y(), cdy = c.y() - d.y();
+  const double adz = a.z() - d.z(), bdz = b.z() - d.z(), cdz = c.z() - d.z();
+  double p1, p0, q1, q0, bc[4], ca[4], ab[4];
+  two_product(bdx, cdy, p1, p0);
+  two_product(cdx, bdy, q1, q0);
+  two_two_diff(p1, p0, q1, q0, bc);
+  two_product(cdx, ady, p1, p0);
+  two_product(adx, cdy, q1, q0);
+  two_two_diff(p1, p0, q1, q0, ca);
+  two_product(adx, bdy, p1, p0);
+  two_product(bdx, ady, q1, q0);
+  two_two_diff(p1, p0, q1, q0, ab);
+  double adet[8], bdet[8], cdet[8], abdet[16], fin[24];
+  const int alen = scale(4, bc, adz, adet), blen = scale(4, ca, bdz, bdet), clen = scale(4, ab, cdz, cdet);
+  const int ablen = fast_sum(alen, adet, blen, bdet, abdet);
+  const int finlen = fast_sum(ablen, abdet, clen, cdet, fin);
+  // fin is the exact determinant of the rounded differences.
+  double det = 0.0;
+  for (int i = 0; i < finlen; ++i) det += fin[i];
+  const double bound_b = kO3dErrBoundB * permanent;
+  if (det > bound_b) return 1;
+  if (-det > bound_b) return -1;
+  const double adxt = two_diff_tail(a.x(), d.x(), adx), bdxt = two_diff_tail(b.x(), d.x(), bdx),
+               cdxt = two_diff_tail(c.x(), d.x(), cdx), adyt = two_diff_tail(a.y(), d.y(), ady),
+               bdyt = two_diff_tail(b.y(), d.y(), bdy), cdyt = two_diff_tail(c.y(), d.y(), cdy),
+               adzt = two_diff_tail(a.z(), d.z(), adz), bdzt = two_diff_tail(b.z(), d.z(), bdz),
+               cdzt = two_diff_tail(c.z(), d.z(), cdz);
+  if (adxt == 0.0 && bdxt == 0.0 && cdxt == 0.0 && adyt == 0.0 && bdyt == 0.0 && cdyt == 0.0 && adzt == 0.0 &&
+      bdzt == 0.0 && cdzt == 0.0)
+    return sign_of(finlen, fin);  // the differences are exact, so fin is the determinant
+  const double bound_c = kO3dErrBoundC * permanent + kResultErrBound * std::fabs(det);
+  det += (adz * ((bdx * cdyt + cdy * bdxt) - (bdy * cdxt + cdx * bdyt)) + adzt * (bdx * cdy - bdy * cdx)) +
+         (bdz * ((cdx * adyt + ady * cdxt) - (cdy * adxt + adx * cdyt)) + bdzt * (cdx * ady - cdy * adx)) +
+         (cdz * ((adx * bdyt + bdy * adxt) - (ady * bdxt + bdx * adyt)) + cdzt * (adx * bdy - ady * bdx));
+  if (det > bound_c) return 1;
+  if (-det > bound_c) return -1;
+  return orient3d_exact(a, b, c, d);
+}
+
+// Stages B and C of Shewchuk's orient2dadapt, then stage D. `detsum` is stage A's.
+int orient2d_adapt(double ax, double ay, double bx, double by, double cx, double cy, double detsum) {
+  const double acx = ax - cx, bcx = bx - cx, acy = ay - cy, bcy = by - cy;
+  double l1, l0, r1, r0, B[4];
+  two_product(acx, bcy, l1, l0);
+  two_product(acy, bcx, r1, r0);
+  two_two_diff(l1, l0, r1, r0, B);
+  double det = ((B[0] + B[1]) + B[2]) + B[3];
+  const double bound_b = kCcwErrBoundB * detsum;
+  if (det > bound_b) return 1;
+  if (-det > bound_b) return -1;
+  const double acxt = two_diff_tail(ax, cx, acx), bcxt = two_diff_tail(bx, cx, bcx),
+               acyt = two_diff_tail(ay, cy, acy), bcyt = two_diff_tail(by, cy, bcy);
+  if (acxt == 0.0 && bcxt == 0.0 && acyt == 0.0 && bcyt == 0.0) {
+    // B is exact; its largest non-zero component carries the sign.
+    for (int i = 3; i >= 0; --i)
+      if (B[i] != 0.0) return sign(B[i]);
+    return 0;
+  }
+  const double bound_c = kCcwErrBoundC * detsum + kResultErrBound * std::fabs(det);
+  det += (acx * bcyt + bcy * acxt) - (acy * bcxt + bcx * acyt);
+  if (det > bound_c) return 1;
+  if (-det > bound_c) return -1;
+  return orient2d_exact(ax, ay, bx, by, cx, cy);
+}
+
 }  // namespace
 
 int orient3d(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c, const Eigen::Vector3d& d) {
@@ -177,16 +324,17 @@ int orient3d(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Ve
   const double bound = kO3dErrBound * permanent;
   if (det > bound) return 1;
   if (-det > bound) return -1;
-  return orient3d_exact(a, b, c, d);
+  return orient3d_adapt(a, b, c, d, permanent);
 }
 
 int orient2d(double ax, double ay, double bx, double by, double cx, double cy) {
   const double left = (ax - cx) * (by - cy), right = (ay - cy) * (bx - cx);
   const double det = left - right;
-  const double bound = kCcwErrBound * (std::fabs(left) + std::fabs(right));
+  const double detsum = std::fabs(left) + std::fabs(right);
+  const double bound = kCcwErrBound * detsum;
   if (det > bound) return 1;
   if (-det > bound) return -1;
-  return orient2d_exact(ax, ay, bx, by, cx, cy);
+  return orient2d_adapt(ax, ay, bx, by, cx, cy, detsum);
 }
 
 bool collinear(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
