@@ -245,6 +245,11 @@ int orient3d_adapt(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eig
   const double adx = a.x() - d.x(), bdx = b.x() - d.x(), cdx = c.x() - d.x();
   const double ady = a.y() - d.y(), bdy = b.y() - d.y(), cdy = c.y() - d.y();
   const double adz = a.z() - d.z(), bdz = b.z() - d.z(), cdz = c.z() - d.z();
+  // A coordinate shared by all four points (a flat, axis-aligned patch) makes a column of the
+  // matrix zero: the determinant is exactly 0 (x − y rounds to 0 only when x == y).
+  if ((adx == 0.0 && bdx == 0.0 && cdx == 0.0) || (ady == 0.0 && bdy == 0.0 && cdy == 0.0) ||
+      (adz == 0.0 && bdz == 0.0 && cdz == 0.0))
+    return 0;
   double p1, p0, q1, q0, bc[4], ca[4], ab[4];
   two_product(bdx, cdy, p1, p0);
   two_product(cdx, bdy, q1, q0);
@@ -285,6 +290,7 @@ int orient3d_adapt(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eig
 // Stages B and C of Shewchuk's orient2dadapt, then stage D. `detsum` is stage A's.
 int orient2d_adapt(double ax, double ay, double bx, double by, double cx, double cy, double detsum) {
   const double acx = ax - cx, bcx = bx - cx, acy = ay - cy, bcy = by - cy;
+  if ((acx == 0.0 && bcx == 0.0) || (acy == 0.0 && bcy == 0.0)) return 0;  // a zero column, as above
   double l1, l0, r1, r0, B[4];
   two_product(acx, bcy, l1, l0);
   two_product(acy, bcx, r1, r0);
