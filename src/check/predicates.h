@@ -1,10 +1,12 @@
 #pragma once
 /// \file predicates.h
-/// Robust geometric predicates on double coordinates: a floating-point filter with
-/// Shewchuk's a-priori error bound, and an exact fallback in expansion arithmetic
-/// (Shewchuk 1997, "Adaptive precision floating-point arithmetic and fast robust geometric
-/// predicates"), so nearly coplanar configurations are decided correctly. The results are
-/// exact signs for any finite input (no overflow/underflow handling beyond IEEE doubles).
+/// Robust geometric predicates on double coordinates, adaptive as in Shewchuk 1997
+/// ("Adaptive precision floating-point arithmetic and fast robust geometric predicates"): a
+/// floating-point filter with the a-priori error bound, then the exact determinant of the
+/// rounded coordinate differences (exact when they are, the common case on meshes), a
+/// corrected estimate, and only then the full expansion evaluation; so nearly coplanar
+/// configurations are decided correctly, and exact zeros cheaply. The results are exact signs
+/// for finite inputs whose products neither overflow nor underflow (docs/predicates.md).
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
