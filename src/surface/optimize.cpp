@@ -429,11 +429,13 @@ class Optimiser {
     }
   }
 
-  /// Intersecting face pairs of the current mesh (sorted): a whole test.
-  std::vector<std::pair<int, int>> intersecting_pairs() const {
+  /// Intersecting face pairs of the current mesh (sorted): a whole test; keeps its index list in tm_.
+  std::vector<std::pair<int, int>> intersecting_pairs() {
+    Stopwatch sw;
     check::SelfIntersectionParams sip = pair_params();
     sip.max_examples = std::numeric_limits<std::size_t>::max() / 2;
-    const check::SelfIntersectionReport si = check::find_self_intersections(to_triangle_mesh(m_), sip);
+    tm_ = to_triangle_mesh(m_);
+    const check::SelfIntersectionReport si = check::find_self_intersections(tm_, sip);
     std::vector<std::pair<int, int>> pairs;
     auto take = [&](const check::Finding& found) {
       for (const auto& loc : found.examples)
@@ -445,21 +447,50 @@ class Optimiser {
       take(si.near_contacts);
     }
     std::sort(pairs.begin(), pairs.end());
+    rep_.whole_test_seconds += sw.seconds();
     return pairs;
   }
 
   /// The same, from the pairs `last` of the last test when only the faces with changed[f] != 0
-  /// have moved since (connectivity unchanged): the pairs of the other faces are kept, those of
-  /// the changed ones re-tested (check::intersecting_pairs_near()). Exact: the same pairs.
+  /// have moved or been flipped since (no face added or removed): the pairs of the other faces
+  /// are kept, those of the changed ones re-tested (check::intersecting_pairs_near_local(), at a
+  /// cost in proportion to the changed faces and their neighbourhood). Exact: the same pairs.
   std::vector<std::pair<int, int>> intersecting_pairs(const std::vector<std::pair<int, int>>& last,
                                                       const std::vector<std::uint8_t>& changed) {
     ++rep_.local_intersection_tests;
+    Stopwatch sw;
+    update_index_list(changed);
     std::vector<std::pair<int, int>> pairs;
     for (const auto& pr : last)
       if (!changed[static_cast<std::size_t>(pr.first)] && !changed[static_cast<std::size_t>(pr.second)]) pairs.push_back(pr);
-    for (const auto& pr : check::intersecting_pairs_near(to_triangle_mesh(m_), changed, pair_params())) pairs.push_back({pr[0], pr[1]});
+    for (const auto& pr : check::intersecting_pairs_near_local(tm_, changed, pair_params())) pairs.push_back({pr[0], pr[1]});
     std::sort(pairs.begin(), pairs.end());
+    rep_.local_test_seconds += sw.seconds();
     return pairs;
+  }
+
+  /// Brings tm_ (the index list of the last test) up to the halfedge mesh when only the faces
+  /// with changed[f] != 0 were flipped: what to_triangle_mesh(m_) gives, without rebuilding it.
+  /// The optimiser deletes nothing, so vertex and face indices are those of m_. Every position
+  /// is copied (a move can reach a vertex of an unflagged face: inside_caps() in set_positions());
+  /// the corners of the changed faces are read again (a flip changes only its two faces, and
+  /// their first halfedge, where fv_range() starts).
+  void update_index_list(const std::vector<std::uint8_t>& changed) {
+    if (tm_.vertices.size() != m_.n_vertices() || tm_.triangles.size() != m_.n_faces()) {
+      tm_ = to_triangle_mesh(m_);
+      return;
+    }
+    for (auto v : m_.vertices()) {
+      const auto& p = m_.point(v);
+      tm_.vertices[static_cast<std::size_t>(v.idx())] = Eigen::Vector3d(p[0], p[1], p[2]);
+    }
+    for (std::size_t f = 0; f < changed.size(); ++f) {
+      if (!changed[f]) continue;
+      auto& t = tm_.triangles[f];
+      int c = 0;
+      for (auto v : m_.fv_range(HalfedgeMesh::FaceHandle(static_cast<int>(f))))
+        if (c < 3) t[static_cast<std::size_t>(c++)] = v.idx();
+    }
   }
 
   /// What counts as an intersecting pair for the guard and the untangling: the crossings, and
@@ -587,6 +618,7 @@ class Optimiser {
   std::vector<char> off_data_;  ///< per vertex, last re-projection: no cloud point near it (off_data_spacings)
   bool guard_on_ = false;
   std::vector<std::pair<int, int>> known_pairs_;  ///< intersecting face pairs at the last guard test
+  TriangleMesh tm_;  ///< index list of m_ at the last intersection test (update_index_list())
   std::vector<Vec> fit_normal_;
   double z_lo_ = -std::numeric_limits<double>::infinity();  ///< lower cap plane (inside_caps())
   double z_hi_ = std::numeric_limits<double>::infinity();   ///< upper cap plane
@@ -661,6 +693,8 @@ nlohmann::json to_json(const OptimizeReport& r) {
                         {"guard_tests", r.guard_tests},
                         {"guard_reverts", r.guard_reverts},
                         {"local_intersection_tests", r.local_intersection_tests},
+                        {"whole_test_seconds", r.whole_test_seconds},
+                        {"local_test_seconds", r.local_test_seconds},
                         {"seconds", r.seconds}};
 }
 

@@ -112,8 +112,10 @@ struct OptimizeReport {
   std::size_t self_intersections_dual = 0;   ///< intersecting pairs of the input (dual) mesh (near ones too with untangle_near)
   std::size_t guard_tests = 0, guard_reverts = 0;  ///< intersection-guard tests and vertex reverts
   /// Of the guard's and the untangling's intersection tests, those run only around the faces
-  /// changed since the last one (check::intersecting_pairs_near(); same pairs as a whole test).
+  /// changed since the last one (check::intersecting_pairs_near_local(); same pairs as a whole test).
   std::size_t local_intersection_tests = 0;
+  double whole_test_seconds = 0.0;  ///< wall time of the whole intersection tests (index list included)
+  double local_test_seconds = 0.0;  ///< wall time of the local ones (index-list update included)
   std::size_t sliver_flips = 0;              ///< flips of faces with radius ratio < 0.05 during untangling
   std::size_t cap_flips = 0;                 ///< flips of faces below cap_flip_radius_ratio before it
   std::size_t off_data_vertices = 0;         ///< vertices off the data (off_data_spacings) in the last relaxation
