@@ -222,12 +222,20 @@ class Optimiser {
   }
 
   /// Delaunay-style flips restricted to nearly flat edges (§9.5a); returns flips done.
+  /// After the first pass only the edges that a flip may have made flippable are tested again
+  /// (`dirty`): the test of an edge reads the positions of its four vertices (fixed here), the
+  /// valences of its ends and the adjacency of its opposite vertices, and a flip of a-b into c-d
+  /// changes those only for the edges of the faces at a, b, c and d. A clean edge was refused at
+  /// its last test and would be refused again, so the flips are those of testing every edge.
   std::size_t flips() {
     const double cos_max = std::cos(p_.flip_max_dihedral_deg * kPi / 180.0);
     std::size_t total = 0;
+    std::vector<std::uint8_t> dirty(m_.n_edges(), 1);
     for (int pass = 0; pass < 10; ++pass) {
       std::size_t done = 0;
       for (auto e : m_.edges()) {
+        if (!dirty[static_cast<std::size_t>(e.idx())]) continue;
+        dirty[static_cast<std::size_t>(e.idx())] = 0;
         // The geometric tests first: they refuse most edges, and cost less than OpenMesh's
         // circulations of is_flip_ok() and valence() (8 % of a reconstruction's CPU when they
         // came first). All are pure tests, so their order does not change which edges flip.
@@ -249,6 +257,9 @@ class Optimiser {
         if (!m_.is_flip_ok(e)) continue;
         m_.flip(e);
         ++done;
+        for (auto v : {vi, vj, vk, vl})
+          for (auto f : m_.vf_range(v))
+            for (auto g : m_.fe_range(f)) dirty[static_cast<std::size_t>(g.idx())] = 1;
       }
       total += done;
       if (done == 0) break;
