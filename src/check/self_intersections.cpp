@@ -554,6 +554,53 @@ SelfIntersectionReport self_intersections_of_changed(const TriangleMesh& mesh, c
       side[static_cast<std::size_t>(v)] = code;
     }
   });
+  // Where the moved faces are spread over the mesh (the optimiser's untangling) their box is the
+  // mesh's and the side codes skip nothing; a coarse grid over that box then skips the faces in
+  // cells that no moved face comes near before their tree query. A cell is marked when a moved
+  // face's box grown by 2 × reach meets it: a face whose box comes within reach of a moved face's
+  // meets a marked cell (cell() is monotone; 2 × reach covers the rounding of the growth).
+  constexpr int kCells = 64;
+  const Eigen::Vector3d glo = ulo.array() - 2.0 * reach;
+  Eigen::Vector3d cell_mm;
+  for (int i = 0; i < 3; ++i) {
+    double largest = 0.0;  // the largest grown moved face, so that each marks at most 3 cells an axis
+    for (int f : moved) {
+      const auto& t = mesh.triangles[static_cast<std::size_t>(f)];
+      largest = std::max(largest, std::max({P[t[0]][i], P[t[1]][i], P[t[2]][i]}) -
+                                      std::min({P[t[0]][i], P[t[1]][i], P[t[2]][i]}) + 4.0 * reach);
+    }
+    cell_mm[i] = std::max((uhi[i] + 2.0 * reach - glo[i]) / kCells, 0.5 * largest);
+    if (!(cell_mm[i] > 0.0)) cell_mm[i] = 1.0;
+  }
+  const auto cell = [&](double x, int i) {
+    return static_cast<int>(std::clamp(std::floor((x - glo[i]) / cell_mm[i]), 0.0, static_cast<double>(kCells - 1)));
+  };
+  std::vector<std::uint8_t> marked(static_cast<std::size_t>(kCells) * kCells * kCells, 0);
+  for (int f : moved) {
+    const auto& t = mesh.triangles[static_cast<std::size_t>(f)];
+    int c0[3], c1[3];
+    for (int i = 0; i < 3; ++i) {
+      c0[i] = cell(std::min({P[t[0]][i], P[t[1]][i], P[t[2]][i]}) - 2.0 * reach, i);
+      c1[i] = cell(std::max({P[t[0]][i], P[t[1]][i], P[t[2]][i]}) + 2.0 * reach, i);
+    }
+    for (int x = c0[0]; x <= c1[0]; ++x)
+      for (int y = c0[1]; y <= c1[1]; ++y)
+        for (int z = c0[2]; z <= c1[2]; ++z) marked[(static_cast<std::size_t>(x) * kCells + y) * kCells + z] = 1;
+  }
+  // Does the box [lo, hi] meet a marked cell? (A box over many cells is not looked at: true.)
+  const auto near_moved = [&](const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) {
+    int c0[3], c1[3];
+    for (int i = 0; i < 3; ++i) {
+      c0[i] = cell(lo[i], i);
+      c1[i] = cell(hi[i], i);
+    }
+    if ((c1[0] - c0[0] + 1) * (c1[1] - c0[1] + 1) * (c1[2] - c0[2] + 1) > 64) return true;
+    for (int x = c0[0]; x <= c1[0]; ++x)
+      for (int y = c0[1]; y <= c1[1]; ++y)
+        for (int z = c0[2]; z <= c1[2]; ++z)
+          if (marked[(static_cast<std::size_t>(x) * kCells + y) * kCells + z]) return true;
+    return false;
+  };
   std::vector<std::uint8_t> use(static_cast<std::size_t>(nf), 0);
   tbb::parallel_for(tbb::blocked_range<int>(0, nf, 8192), [&](const tbb::blocked_range<int>& r) {
     for (int f = r.begin(); f < r.end(); ++f) {
@@ -567,6 +614,7 @@ SelfIntersectionReport self_intersections_of_changed(const TriangleMesh& mesh, c
         continue;
       const Eigen::Vector3d lo = P[t[0]].cwiseMin(P[t[1]]).cwiseMin(P[t[2]]);
       const Eigen::Vector3d hi = P[t[0]].cwiseMax(P[t[1]]).cwiseMax(P[t[2]]);
+      if (!near_moved(lo, hi)) continue;
       Box b;
       for (int i = 0; i < 3; ++i) {
         const double slack = 1e-6 * (std::max(std::fabs(lo[i]), std::fabs(hi[i])) + margin) + 1e-30;

@@ -204,6 +204,16 @@ static void local_retest_matches_whole_test(const SelfIntersectionParams* near) 
     for (const auto& pr : last)
       if (!changed[static_cast<std::size_t>(pr[0])] && !changed[static_cast<std::size_t>(pr[1])]) local.push_back(pr);
     const auto retest = local_test(changed);
+    // intersecting_pairs_near_local(): the same pairs, here with the moved faces spread over the
+    // whole mesh (its grid of cells near them decides which faces are queried).
+    SelfIntersectionParams local_params;
+    if (near) {
+      local_params = *near;
+    } else {
+      local_params.near_fold_deg = 0;
+      local_params.near_contact_mm = local_params.near_contact_rel = 0;
+    }
+    EXPECT_EQ(intersecting_pairs_near_local(m, changed, local_params), retest) << "round " << round;
     for (const auto& pr : retest) EXPECT_TRUE(changed[static_cast<std::size_t>(pr[0])] || changed[static_cast<std::size_t>(pr[1])]);
     local.insert(local.end(), retest.begin(), retest.end());
     std::sort(local.begin(), local.end());
