@@ -618,6 +618,7 @@ class Optimiser {
       }
       set_positions(next);
     }
+    tm_ = TriangleMesh{};  // no test follows: free the index list before the caller's conversion
   }
 
  private:
