@@ -36,7 +36,7 @@ void add_global_options(CLI::App& app) {
 }
 
 void apply_common_options(const CommonOptions& options) {
-  set_progress_enabled(!options.quiet && ::isatty(2));
+  set_progress_enabled(!options.quiet && !options.json && ::isatty(2));
 }
 
 void emit_report(const CommonOptions& options, const nlohmann::json& report, const std::string& human) {

@@ -43,7 +43,7 @@ void add_common_options(CLI::App& cmd, CommonOptions& options);
 ///   with a message saying how much they need (exit 2).
 void add_global_options(CLI::App& app);
 
-/// Enables progress output when stderr is a terminal and not quiet.
+/// Enables progress output when stderr is a terminal and neither --quiet nor --json is given.
 void apply_common_options(const CommonOptions& options);
 
 /// Prints `report` as JSON on stdout when --json, writes it to --report atomically.

@@ -19,7 +19,9 @@ bool progress_enabled();
 /// third of eight steps, so that a whole run reads as one display. Empty by default.
 void set_progress_prefix(const std::string& prefix);
 
-/// One progress line "label  42%" rewritten in place, at most ~10 times a second.
+/// One progress line "label: stage  [#####     ]  42%  12.3 s  ~17 s left" rewritten in place,
+/// at most ~10 times a second. The estimate of what is left assumes the remaining units take
+/// as long each as the finished ones did; it is shown once a unit is done and a second passed.
 class Progress {
  public:
   Progress(std::string label, std::size_t total);
@@ -28,10 +30,17 @@ class Progress {
   ~Progress();
   /// Adds `n` finished units (callable from worker threads).
   void advance(std::size_t n = 1);
+  /// Names what is running now (shown after the label, "label: stage"); redrawn at once.
+  void set_stage(std::string stage);
+
+  /// The line as drawn (without the leading carriage return), for `done` of `total` units
+  /// after `seconds`; exposed for the tests.
+  static std::string format(const std::string& label, std::size_t done, std::size_t total, double seconds, bool final);
 
  private:
   void draw(bool final);
   std::string label_;
+  std::string stage_;  // guarded by the drawing mutex
   std::size_t total_;
   std::atomic<std::size_t> done_{0};
   std::atomic<long long> last_draw_ms_{-1000};

@@ -4,6 +4,7 @@
 #include "check/topology.h"
 
 #include "core/errors.h"
+#include "core/progress.h"
 #include "core/timer.h"
 #include "segment/distance.h"
 
@@ -203,7 +204,17 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   const Grid& g = volume.grid;
   const std::string where = volume.source.empty() ? std::string("volume") : volume.source;
 
+  // Progress by stages, weighted by their share of a reconstruction (per mille; the 45-part
+  // phantom's and the head phantom's profiles, docs/performance.md): the bar and its estimate.
+  Progress bar("reconstruct", 1000);
+  std::size_t weight_now = 0;
+  auto stage = [&](const char* name, std::size_t weight) {
+    bar.advance(weight_now);
+    weight_now = weight;
+    bar.set_stage(name);
+  };
   // B: segmentation.
+  stage("segment", 60);
   Stopwatch clock;
   const auto range = std::minmax_element(volume.values.begin(), volume.values.end());
   rep.value_min = *range.first;
@@ -238,6 +249,7 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   }
 
   // C: contours and points.
+  stage("contours", 40);
   clock.restart();
   pointcloud::ContourParams cp = params.contours;
   const bool have_level_set = !seg.level_set.empty() && seg.level_set.size() == g.voxel_count();
@@ -255,6 +267,7 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
                                                 std::to_string(pts.cloud.size()) + " surface points)");
 
   // E: normals, oriented by the mask's 3-D signed distance (§6.3).
+  stage("normals", 50);
   clock.restart();
   // The field is sampled within a voxel of the points (half-pixel central differences), so the
   // distance is computed near the bone only; 4 voxels of margin leave room for cap samples.
@@ -265,6 +278,7 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   rep.seconds_normals = clock.seconds();
 
   // F: bilateral filter.
+  stage("bilateral filter", 60);
   clock.restart();
   PointCloud filtered;
   if (params.use_bilateral) {
@@ -288,6 +302,7 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   rep.seconds_bilateral = clock.seconds();
 
   // F2: compensation of the slice profile and of the scanner's PSF (when given or estimated).
+  stage("blur compensation", 100);
   pointcloud::BlurParams blur = pointcloud::blur_params_for_grid(params.blur, g, params.slice_profile);
   const double pixel = 0.5 * (g.spacing_x_mm + g.spacing_y_mm);
   if (!(params.blur.psf_sigma_mm > 0) && params.psf_mode != ReconstructParams::PsfMode::off) {
@@ -328,6 +343,7 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   rep.seconds_carrier = clock.seconds();
 
   // G + H: spherical cover, connectivity, optimisation.
+  stage("cover and optimisation", 460);
   clock.restart();
   surface::SurfaceParams sp = params.surface;
   if (params.t_a_from_slice_step) sp.cover.t_a = g.nz >= 2 && g.mean_slice_step_mm() <= 0.6 ? 3.0 : 2.0;
@@ -349,6 +365,7 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   };
 
   // H0: the surface fitted to the grey values through the imaging model, where the PSF is known.
+  stage("image fit", 40);
   if (params.image_fit) {
     clock.restart();
     imagefit::ImageFitParams fp = params.image_fit_params;
@@ -386,6 +403,7 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   // To the patient frame (winding flipped for mirrored grids), then I: validity.
   rep.mirrored_grid = g.mirrored();
   result.mesh = to_patient_frame(std::move(surf.mesh), g);
+  stage("repair", 160);
   // H2: local repair of what the optimisation left. repair_mesh() checks first and returns a
   // mesh that passes unchanged.
   if (params.repair_defects) {
@@ -402,6 +420,7 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   warn_volume_change("the repair and the tiny-shell filter", rep.volume_image_fit_mm3, rep.volume_final_mm3, "");
   rep.vertices = result.mesh.vertices.size();
   rep.triangles = result.mesh.triangles.size();
+  stage("check", 30);
   if (params.run_check) {
     clock.restart();
     rep.check = check::check_mesh(result.mesh, params.check);
