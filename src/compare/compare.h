@@ -192,8 +192,7 @@ struct TerraceParams {
   double exclude_normal_deg = 25.0;
   /// |H| is clipped at this quantile of the used vertices' |H| before the means, in (0.5, 1]
   /// (1: no clipping). Default 0.995: the slivers of marching cubes give a few vertices a
-  /// cotangent |H| of 10²–10³ mm⁻¹ that would decide a mean alone (*measured*, MC + Taubin of the
-  /// 5 mm head phantom series: centre band mean |H| 21.6 mm⁻¹ unclipped, index 113).
+  /// cotangent |H| of 10²–10³ mm⁻¹ that would decide a mean alone (docs/thick_slices.md §1).
   double clip_quantile = 0.995;
   /// Number of equal phase bins over d ∈ [0, ½] of TerraceStats::profile, in [1, 100]. Default 5.
   int profile_bins = 5;

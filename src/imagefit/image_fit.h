@@ -135,9 +135,9 @@ struct ImageFitParams {
   /// whose sides are each one level), in (0, 1]. Default 0.15, as max_level_spread.
   double max_level_offset = 0.15;
   /// The fit is not applied when it would change the enclosed volume by more than this fraction
-  /// of it (the mesh comes back unchanged, with the reason), > 0. Default 0.05. On the realistic
-  /// phantoms the fit changes the volume by −0.1…−0.2 %; where it restores thin bone it can be a
-  /// few per cent; beyond 5 % it rewrites the segmentation rather than refining its edge.
+  /// of it (the mesh comes back unchanged, with the reason), > 0. Default 0.05: restoring the
+  /// thin bone of a whole scan is a few per cent at most; beyond that the fit rewrites the
+  /// segmentation rather than refining its edge (figures in docs/image_fit.md).
   double max_volume_change = 0.05;
   /// \throws InvalidParameter naming the bad field.
   void validate() const;

@@ -456,7 +456,7 @@ void ManyPartsParams::validate() const {
   if (scale > 0.0 && base.shape != ShapeKind::vertebra)
     fail("scale", "applies to vertebra parts only (the other solids keep base.dims)");
   if (base.dims_vox[0] == 0) fail("base.dims_vox", "must be given (all >= 1): the parts are placed in a fixed grid");
-  if (base.psf_sigma_mm != 0.0) fail("base.psf_sigma_mm", "must be 0: the PSF is not implemented for several parts");
+  if (base.psf_sigma_mm != 0.0) fail("base.psf_sigma_mm", "must be 0: several parts are imaged without a PSF");
   // A voxel footprint (pixel x pixel x slice thickness) shorter than the gap on every axis keeps
   // each voxel's footprint off all but one part, which lets the parts be voxelised in parallel.
   const double thick = base.slice_thickness_mm > 0.0 ? base.slice_thickness_mm : base.spacing_mm[2];

@@ -275,7 +275,7 @@ struct ManyPartsParams {
   /// bone_hu, tissue_hu, supersample, dims_vox (all >= 1), center_lps_mm (the grid's
   /// centre), max_voxels as for make_phantom(); base.shape and base.dims give the solid
   /// (only a vertebra can be scaled: base.dims.scale is replaced, see scale). psf_sigma_mm
-  /// must be 0 (the PSF is not implemented for several parts). margin_mm keeps the parts
+  /// must be 0 (several parts are imaged without a PSF). margin_mm keeps the parts
   /// that far from the grid's outer voxel centres.
   PhantomParams base = [] {
     PhantomParams p;

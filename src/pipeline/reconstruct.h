@@ -125,9 +125,9 @@ struct ReconstructParams {
   /// is resampled between the slices by shape-based interpolation with partial-volume heights
   /// (interp/resample_slices.h) and the pipeline runs on the resampled grid with field_linear gap heights and no PSF /
   /// slice-profile compensation or image fit (the resampled values are a distance encoding,
-  /// not an image). Default false: *measured* (docs/thick_slices.md, 3 and 5 mm phantoms) it
-  /// lowers the terrace index (5 mm sphere 2.80 → 1.25) but every phantom's distance to the
-  /// truth gets worse (5 mm vertebra 0.134 → 0.461 mm) and the 5 mm torus loses 46 % of volume.
+  /// not an image). Default false: on the 3 and 5 mm phantoms it lowers the terrace index but
+  /// takes every surface farther from the truth and loses bone thinner than two slabs
+  /// (docs/thick_slices.md).
   bool slice_interp = false;
   interp::ResampleParams slice_interp_params;  ///< threshold set by the pipeline (segment.threshold)
 
