@@ -39,8 +39,27 @@ struct PhantomOptions {
   double measure_step_mm = 0.0;
   int parts = 0;
   double part_gap_mm = 2.0;
+  double outer_radius_mm = -1.0, thickness_mm = -1.0, half_angle_deg = -1.0;  // vault; < 0 = default
+  double tilt_deg = -1.0;  // < 0 = the random rotation
   CommonOptions common;
 };
+
+// The vault's dimensions and the explicit tilt (issue 25's shell phantom at chosen tilts).
+void apply_vault_options(const PhantomOptions& o, phantom::PhantomParams& p) {
+  if (o.outer_radius_mm >= 0) p.dims.outer_radius_mm = o.outer_radius_mm;
+  if (o.thickness_mm >= 0) p.dims.thickness_mm = o.thickness_mm;
+  if (o.half_angle_deg >= 0) p.dims.half_angle_deg = o.half_angle_deg;
+  if (o.tilt_deg >= 0) p.tilt_deg = o.tilt_deg;
+}
+
+void add_vault_options(CLI::App* cmd, PhantomOptions* opts) {
+  cmd->add_option("--outer-radius-mm", opts->outer_radius_mm, "vault outer sphere radius (default 90)");
+  cmd->add_option("--thickness-mm", opts->thickness_mm, "vault shell thickness, < outer radius (default 5)");
+  cmd->add_option("--half-angle-deg", opts->half_angle_deg, "vault opening half-angle, (0, 150] (default 60)");
+  cmd->add_option("--tilt-deg", opts->tilt_deg,
+                  "Rotate by exactly this angle about the LPS x axis instead of --rotate-deg about a random axis: "
+                  "the shape's local z (the vault's apex direction) then makes this angle with the slice normal; [0, 180]");
+}
 
 std::string fmt(double v, int prec = 6) {
   std::ostringstream s;
@@ -154,6 +173,7 @@ void run_phantom(const PhantomOptions& o, const CLI::App& cmd) {
   if (o.half_length_mm >= 0) p.dims.half_length_mm = o.half_length_mm;
   if (o.scale >= 0) p.dims.scale = o.scale;
   if (!o.semi_axes.empty()) p.dims.semi_axes_mm = parse_triple(o.semi_axes, "--semi-axes-mm");
+  apply_vault_options(o, p);
   p.validate();
   if (o.parts > 0) {
     run_many_parts(o, p);
@@ -215,9 +235,10 @@ void register_phantom(CLI::App& app) {
       "phantom",
       "Write a CT-like phantom volume (NRRD) and its analytic truth (JSON beside it): bone in soft tissue, "
       "partial volume, slice integration, optional PSF, noise and a seeded random rotation");
-  cmd->add_option("--shape", opts->shape, "sphere | torus | ellipsoid | capsule | cylinder | vertebra")
+  cmd->add_option("--shape", opts->shape, "sphere | torus | ellipsoid | capsule | cylinder | vertebra | vault")
       ->capture_default_str()
-      ->check(CLI::IsMember({"sphere", "torus", "ellipsoid", "capsule", "cylinder", "vertebra"}));
+      ->check(CLI::IsMember({"sphere", "torus", "ellipsoid", "capsule", "cylinder", "vertebra", "vault"}));
+  add_vault_options(cmd, opts.get());
   cmd->add_option("-o,--output", opts->output, "Output volume, .nrrd")->required();
   cmd->add_option("--truth", opts->truth, "Truth JSON (default: the output name with .json)");
   cmd->add_option("--spacing", opts->spacing, "Voxel spacing X,Y,Z in mm (Z = slice step), each > 0")->capture_default_str();

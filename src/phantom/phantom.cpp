@@ -246,6 +246,8 @@ void PhantomParams::validate() const {
   if (!auto_dims)
     for (int d : dims_vox)
       if (d < 1) bad("dims_vox", "must be all 0 (automatic) or all >= 1 (got " + std::to_string(d) + ")");
+  if (!(tilt_deg < 0.0 || tilt_deg <= 180.0) || std::isnan(tilt_deg))
+    bad("tilt_deg", "must be < 0 (random rotation) or in [0, 180] (got " + num(tilt_deg) + ")");
   if (!center_lps_mm.allFinite()) bad("center_lps_mm", "must be finite");
   if (max_voxels == 0) bad("max_voxels", "must be > 0");
   Shape::make(shape, dims);  // throws InvalidParameter naming the ShapeDims field
@@ -276,7 +278,10 @@ Shape posed_shape(const PhantomParams& params) {
     axis = Vec3(x, y, z);
   } while (axis.norm() < 1e-6);
   axis.normalize();
-  const Eigen::Matrix3d rot = Eigen::AngleAxisd(params.rotate_deg * kPi / 180.0, axis).toRotationMatrix();
+  // The axis is drawn even for an explicit tilt, so the seed's stream is the same either way.
+  const Eigen::Matrix3d rot =
+      params.tilt_deg >= 0.0 ? Eigen::AngleAxisd(params.tilt_deg * kPi / 180.0, Vec3::UnitX()).toRotationMatrix()
+                             : Eigen::AngleAxisd(params.rotate_deg * kPi / 180.0, axis).toRotationMatrix();
   shape.set_pose(rot, params.center_lps_mm);
   return shape;
 }
@@ -389,6 +394,7 @@ nlohmann::json truth_to_json(const Shape& shape, const PhantomParams& params) {
                   {"rotate_deg", params.rotate_deg},
                   {"seed", params.seed},
                   {"margin_mm", params.margin_mm}};
+  if (params.tilt_deg >= 0.0) j["imaging"]["tilt_deg"] = params.tilt_deg;  // pose about LPS x, no random axis
   return j;
 }
 

@@ -43,6 +43,7 @@ enum class ShapeKind {
   capsule,    ///< points within radius_mm of the segment z in [-half_length_mm, half_length_mm]
   cylinder,   ///< closed cylinder: radius_mm, z in [-half_length_mm, half_length_mm], sharp rims
   vertebra,   ///< smooth union of a body, an arch (one hole) and three processes (see Shape::vertebra)
+  vault,      ///< spherical-cap shell with a rounded rim, like a skull vault (see Shape::vault)
 };
 
 /// "sphere", "torus", ...
@@ -58,6 +59,9 @@ struct ShapeDims {
   std::array<double, 3> semi_axes_mm{12.0, 9.0, 6.0};  ///< ellipsoid semi-axes along local x, y, z
   double half_length_mm = 10.0;   ///< capsule: half length of the core segment; cylinder: half height
   double scale = 1.0;             ///< vertebra: uniform scale of the built-in geometry (1 = about 44 mm wide)
+  double outer_radius_mm = 90.0;  ///< vault: radius of the outer sphere, > thickness_mm
+  double thickness_mm = 5.0;      ///< vault: shell thickness (outer minus inner radius), > 0
+  double half_angle_deg = 60.0;   ///< vault: opening half-angle of the cap about local +z, in (0, 150]
 };
 
 /// One analytic solid with a rigid pose. Cheap to copy.
@@ -82,6 +86,14 @@ class Shape {
   /// process plate 1.8 mm thick and two transverse processes of 1.9 mm diameter, joined by a
   /// quadratic smooth minimum of width 1 mm. \throws InvalidParameter if scale <= 0.
   static Shape vertebra(double scale = 1.0);
+  /// Skull-vault-like shell: the points within thickness/2 of the spherical cap of radius
+  /// outer - thickness/2 about local +z (centre at the local origin, polar angle <= half_angle).
+  /// So: a shell between the spheres of radii outer - thickness and outer inside the cone,
+  /// closed by a rim that is the cap's edge swept by a circle of radius thickness/2 (rounded
+  /// rim). Exact closed-form SDF (distance to the cap minus thickness/2), closest point,
+  /// volume and area (Pappus for the rim); genus 0.
+  /// \throws InvalidParameter unless 0 < thickness < outer and half_angle in (0, 150].
+  static Shape vault(double outer_radius_mm = 90.0, double thickness_mm = 5.0, double half_angle_deg = 60.0);
   /// The shape of `kind` with `dims`. \throws InvalidParameter for bad dimensions.
   static Shape make(ShapeKind kind, const ShapeDims& dims = {});
 
@@ -161,6 +173,10 @@ struct PhantomParams {
   /// sigma / 3), not a discrete Gaussian on the voxels (a 3-tap filter at 1 mm slices).
   double psf_sigma_mm = 0.0;
   double rotate_deg = 10.0;     ///< rotation angle about a random (seeded) axis, degrees, in [0, 180]
+  /// If >= 0: instead of the random rotation, rotate by this angle (degrees, in [0, 180]) about
+  /// the LPS x axis, so the shape's local z axis makes exactly this angle with the slice normal
+  /// (z). The noise still follows seed. < 0 (default) = the random rotation above.
+  double tilt_deg = -1.0;
   std::uint64_t seed = 1;       ///< seeds the rotation axis and the noise (std::mt19937_64)
   double bone_hu = 1200.0;      ///< value of fully occupied voxels (HU), != tissue_hu
   double tissue_hu = 40.0;      ///< value of empty voxels (HU)

@@ -123,6 +123,33 @@ Eigen::AlignedBox3d vertebra_box(double scale) {
   return Eigen::AlignedBox3d((box.min() - grow) * scale, (box.max() + grow) * scale);
 }
 
+// ---- Vault: the points within h = thickness / 2 of the cap C = {m u : |u| = 1, angle(u, z) <= a}
+// of the mid sphere m = outer - h. For q at polar angle theta, |q - m u|^2 = |q|^2 + m^2 -
+// 2 m |q| cos(angle(q, u)) grows with the angle, so the nearest point of C is m q/|q| when
+// theta <= a and else the rim point at q's azimuth. dist(q, C) - h is the exact SDF of the
+// offset solid because h < m (the cap's reach is m, its rim's is unbounded).
+struct VaultFrame {
+  double mid = 0.0, half = 0.0, sin_a = 0.0, cos_a = 0.0;
+};
+VaultFrame vault_frame(const ShapeDims& d) {
+  const double a = d.half_angle_deg * kPi / 180.0;
+  return {d.outer_radius_mm - 0.5 * d.thickness_mm, 0.5 * d.thickness_mm, std::sin(a), std::cos(a)};
+}
+// Nearest point of the mid cap C to q.
+Vec3 vault_cap_point(const Vec3& q, const VaultFrame& f) {
+  const double r = q.norm();
+  const double rho = std::hypot(q.x(), q.y());
+  // theta <= a  <=>  (z, rho) lies on the cap side of the cone: z sin a >= ... -> rho cos a <= z sin a.
+  if (r > 0.0 && rho * f.cos_a <= q.z() * f.sin_a) return q * (f.mid / r);
+  if (r == 0.0) return Vec3(0.0, 0.0, f.mid);
+  const double cx = rho > 0.0 ? q.x() / rho : 1.0, cy = rho > 0.0 ? q.y() / rho : 0.0;
+  return Vec3(cx * f.mid * f.sin_a, cy * f.mid * f.sin_a, f.mid * f.cos_a);
+}
+double vault_field(const Vec3& q, const ShapeDims& d) {
+  const VaultFrame f = vault_frame(d);
+  return (q - vault_cap_point(q, f)).norm() - f.half;
+}
+
 void require_positive(double v, const char* field) {
   if (!(v > 0.0) || !std::isfinite(v))
     throw InvalidParameter(std::string("ShapeDims::") + field + " must be > 0 (got " + num(v) + ")");
@@ -138,16 +165,17 @@ const char* to_string(ShapeKind kind) {
     case ShapeKind::capsule: return "capsule";
     case ShapeKind::cylinder: return "cylinder";
     case ShapeKind::vertebra: return "vertebra";
+    case ShapeKind::vault: return "vault";
   }
   return "unknown";
 }
 
 ShapeKind shape_kind_from_string(const std::string& name) {
   for (ShapeKind k : {ShapeKind::sphere, ShapeKind::torus, ShapeKind::ellipsoid, ShapeKind::capsule,
-                      ShapeKind::cylinder, ShapeKind::vertebra})
+                      ShapeKind::cylinder, ShapeKind::vertebra, ShapeKind::vault})
     if (name == to_string(k)) return k;
   throw InvalidParameter("shape: unknown shape '" + name +
-                         "' (expected sphere, torus, ellipsoid, capsule, cylinder or vertebra)");
+                         "' (expected sphere, torus, ellipsoid, capsule, cylinder, vertebra or vault)");
 }
 
 Shape::Shape() = default;
@@ -176,6 +204,15 @@ Shape Shape::make(ShapeKind kind, const ShapeDims& dims) {
       require_positive(dims.half_length_mm, "half_length_mm");
       break;
     case ShapeKind::vertebra: require_positive(dims.scale, "scale"); break;
+    case ShapeKind::vault:
+      require_positive(dims.outer_radius_mm, "outer_radius_mm");
+      require_positive(dims.thickness_mm, "thickness_mm");
+      if (!(dims.thickness_mm < dims.outer_radius_mm))
+        throw InvalidParameter("ShapeDims::thickness_mm must be < outer_radius_mm (got " + num(dims.thickness_mm) +
+                               " >= " + num(dims.outer_radius_mm) + ")");
+      if (!(dims.half_angle_deg > 0.0 && dims.half_angle_deg <= 150.0))
+        throw InvalidParameter("ShapeDims::half_angle_deg must be in (0, 150] (got " + num(dims.half_angle_deg) + ")");
+      break;
   }
   return s;
 }
@@ -207,6 +244,13 @@ Shape Shape::cylinder(double radius_mm, double half_length_mm) {
   d.radius_mm = radius_mm;
   d.half_length_mm = half_length_mm;
   return make(ShapeKind::cylinder, d);
+}
+Shape Shape::vault(double outer_radius_mm, double thickness_mm, double half_angle_deg) {
+  ShapeDims d;
+  d.outer_radius_mm = outer_radius_mm;
+  d.thickness_mm = thickness_mm;
+  d.half_angle_deg = half_angle_deg;
+  return make(ShapeKind::vault, d);
 }
 Shape Shape::vertebra(double scale) {
   ShapeDims d;
@@ -244,6 +288,7 @@ double Shape::local_field(const Vec3& q) const {
       return (k - 1.0) * e.minCoeff();
     }
     case ShapeKind::vertebra: return vertebra_field(q, dims_.scale);
+    case ShapeKind::vault: return vault_field(q, dims_);
   }
   return 0.0;
 }
@@ -300,6 +345,15 @@ Vec3 Shape::local_closest(const Vec3& q) const {
       const Vec3 e(dims_.semi_axes_mm[0], dims_.semi_axes_mm[1], dims_.semi_axes_mm[2]);
       return detail::closest_point_on_ellipsoid(e, q);
     }
+    case ShapeKind::vault: {
+      const VaultFrame f = vault_frame(dims_);
+      const Vec3 c = vault_cap_point(q, f);
+      const Vec3 v = q - c;
+      const double n = v.norm();
+      // On the mid cap itself either side is nearest; take the outer one.
+      const Vec3 dir = n > 0.0 ? Vec3(v / n) : Vec3(c / c.norm());
+      return c + f.half * dir;
+    }
     case ShapeKind::vertebra: {
       // Foot point of a smooth implicit surface: Newton projection along the gradient onto
       // f = 0, then repeatedly move by the tangential part of (q - s) and project again,
@@ -347,7 +401,8 @@ double Shape::signed_distance_mm(const Vec3& p) const {
     case ShapeKind::sphere:
     case ShapeKind::torus:
     case ShapeKind::capsule:
-    case ShapeKind::cylinder: return local_field(q);
+    case ShapeKind::cylinder:
+    case ShapeKind::vault: return local_field(q);
     case ShapeKind::ellipsoid:
     case ShapeKind::vertebra: {
       const double d = (q - local_closest(q)).norm();
@@ -415,6 +470,14 @@ Eigen::AlignedBox3d Shape::bounding_box_local() const {
       return {Vec3(-r, -r, -h), Vec3(r, r, h)};
     }
     case ShapeKind::vertebra: return vertebra_box(dims_.scale);
+    case ShapeKind::vault: {
+      const VaultFrame f = vault_frame(dims_);
+      const double outer = dims_.outer_radius_mm;
+      // Rim circle at height m cos a and radius m sin a, swept by radius h; the shell reaches
+      // z = outer at the pole and its widest radius outer at the equator if a >= 90 deg.
+      const double rho_max = dims_.half_angle_deg >= 90.0 ? outer : f.mid * f.sin_a + f.half;
+      return {Vec3(-rho_max, -rho_max, f.mid * f.cos_a - f.half), Vec3(rho_max, rho_max, outer)};
+    }
   }
   return {};
 }
@@ -443,6 +506,15 @@ double Shape::exact_volume_mm3() const {
     }
     case ShapeKind::cylinder: return kPi * dims_.radius_mm * dims_.radius_mm * 2.0 * dims_.half_length_mm;
     case ShapeKind::vertebra: return kVertebraVolumeMm3 * std::pow(dims_.scale, 3);
+    case ShapeKind::vault: {
+      // Shell sector between the spheres inside the cone, plus the rim: a half disc of radius h
+      // (centroid 4h / (3 pi) from the rim point along e_theta) revolved about z (Pappus).
+      const VaultFrame f = vault_frame(dims_);
+      const double ro = dims_.outer_radius_mm, ri = ro - dims_.thickness_mm, h = f.half;
+      const double shell = 2.0 * kPi * (1.0 - f.cos_a) * (ro * ro * ro - ri * ri * ri) / 3.0;
+      const double rim = 0.5 * kPi * h * h * 2.0 * kPi * (f.mid * f.sin_a + 4.0 * h / (3.0 * kPi) * f.cos_a);
+      return shell + rim;
+    }
   }
   return 0.0;
 }
@@ -474,6 +546,15 @@ double Shape::exact_area_mm2() const {
       return 2.0 * kPi * r * 2.0 * dims_.half_length_mm + 2.0 * kPi * r * r;
     }
     case ShapeKind::vertebra: return kVertebraAreaMm2 * dims_.scale * dims_.scale;
+    case ShapeKind::vault: {
+      // Outer and inner caps, plus the rim: a half circle of length pi h (centroid 2h / pi from
+      // the rim point along e_theta) revolved about z (Pappus).
+      const VaultFrame f = vault_frame(dims_);
+      const double ro = dims_.outer_radius_mm, ri = ro - dims_.thickness_mm, h = f.half;
+      const double caps = 2.0 * kPi * (1.0 - f.cos_a) * (ro * ro + ri * ri);
+      const double rim = kPi * h * 2.0 * kPi * (f.mid * f.sin_a + 2.0 * h / kPi * f.cos_a);
+      return caps + rim;
+    }
   }
   return 0.0;
 }
@@ -509,6 +590,11 @@ nlohmann::json Shape::to_json() const {
       dims["half_length_mm"] = dims_.half_length_mm;
       break;
     case ShapeKind::vertebra: dims["scale"] = dims_.scale; break;
+    case ShapeKind::vault:
+      dims["outer_radius_mm"] = dims_.outer_radius_mm;
+      dims["thickness_mm"] = dims_.thickness_mm;
+      dims["half_angle_deg"] = dims_.half_angle_deg;
+      break;
   }
   nlohmann::json rot = nlohmann::json::array();
   for (int r = 0; r < 3; ++r) rot.push_back({rotation_(r, 0), rotation_(r, 1), rotation_(r, 2)});
@@ -543,6 +629,9 @@ Shape Shape::from_json(const nlohmann::json& j) {
     if (d.contains("semi_axes_mm")) dims.semi_axes_mm = d.at("semi_axes_mm").get<std::array<double, 3>>();
     if (d.contains("half_length_mm")) dims.half_length_mm = d.at("half_length_mm").get<double>();
     if (d.contains("scale")) dims.scale = d.at("scale").get<double>();
+    if (d.contains("outer_radius_mm")) dims.outer_radius_mm = d.at("outer_radius_mm").get<double>();
+    if (d.contains("thickness_mm")) dims.thickness_mm = d.at("thickness_mm").get<double>();
+    if (d.contains("half_angle_deg")) dims.half_angle_deg = d.at("half_angle_deg").get<double>();
     Shape s = make(kind, dims);
     const nlohmann::json& pose = j.at("pose");
     Eigen::Matrix3d r;

@@ -626,6 +626,124 @@ ManyPartsParams small_many_parts() {
   return mp;
 }
 
+// ---- Vault (spherical-cap shell, rounded rim) ------------------------------------------------
+
+// Distance from q (local frame) to the mid cap {m u : angle(u, z) <= a} by brute force: a
+// (theta, phi) grid over the cap, refined three times around the best sample. Shares nothing
+// with the closed form but the definition.
+double brute_cap_distance(const Vec3& q, double m, double a_rad) {
+  auto at = [&](double t, double ph) {
+    return (q - m * Vec3(std::sin(t) * std::cos(ph), std::sin(t) * std::sin(ph), std::cos(t))).norm();
+  };
+  double best = 1e300, bt = 0.0, bp = 0.0;
+  const int nt = 240, np = 480;
+  for (int i = 0; i <= nt; ++i)
+    for (int j = 0; j < np; ++j) {
+      const double t = a_rad * i / nt, ph = 2.0 * kPi * j / np, d = at(t, ph);
+      if (d < best) { best = d; bt = t; bp = ph; }
+    }
+  double st = a_rad / nt, sp = 2.0 * kPi / np;
+  for (int round = 0; round < 6; ++round) {
+    const double ct = bt, cp = bp;
+    for (int i = -20; i <= 20; ++i)
+      for (int j = -20; j <= 20; ++j) {
+        const double t = std::clamp(ct + st * i / 10.0, 0.0, a_rad), ph = cp + sp * j / 10.0, d = at(t, ph);
+        if (d < best) { best = d; bt = t; bp = ph; }
+      }
+    st /= 10.0;
+    sp /= 10.0;
+  }
+  return best;
+}
+
+TEST(Vault, SignedDistanceClosestPointAndNormalAgreeWithBruteForce) {
+  const double outer = 90.0, thick = 5.0, half_angle = 60.0;
+  const Shape s = posed(Shape::vault(outer, thick, half_angle));
+  const double m = outer - 0.5 * thick, h = 0.5 * thick, a = half_angle * kPi / 180.0;
+  std::vector<Vec3> pts = near_surface_points(s, 150, 2.4, 6.0, 11);
+  std::mt19937_64 rng(12);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const Eigen::AlignedBox3d box = s.bounding_box_lps();
+  for (int i = 0; i < 100; ++i) pts.push_back(box.min() + box.sizes().cwiseProduct(Vec3{u(rng), u(rng), u(rng)}));
+  int inside_count = 0, rim_count = 0;
+  for (const Vec3& p : pts) {
+    const Vec3 q = s.to_local(p);
+    const double dc = brute_cap_distance(q, m, a);
+    const double sd = s.signed_distance_mm(p);
+    ASSERT_NEAR(sd, dc - h, 1e-6) << q.transpose();
+    inside_count += sd < 0.0;
+    rim_count += std::acos(std::clamp(q.z() / q.norm(), -1.0, 1.0)) > a;
+    const Vec3 c = s.closest_point(p);
+    EXPECT_NEAR((p - c).norm(), std::abs(sd), 1e-9);
+    EXPECT_NEAR(s.signed_distance_mm(c), 0.0, 1e-9);
+    if (std::abs(sd) > 1e-3) {
+      const Vec3 n = s.normal(p);
+      EXPECT_LT((n - (sd > 0 ? 1.0 : -1.0) * (p - c).normalized()).norm(), 1e-9);
+    }
+  }
+  EXPECT_GT(inside_count, 30);  // the sample covers both sides and the rim
+  EXPECT_GT(rim_count, 10);
+  EXPECT_TRUE(s.bounding_box_lps().contains(s.closest_point(s.to_lps(Vec3(0, 0, 200)))));
+}
+
+TEST(Vault, MeasuresMatchTheNumericalSurfaceAndTheVoxelSum) {
+  // A smaller vault keeps the sampling grids small; the formulas do not depend on the size.
+  const Shape s = posed(Shape::vault(30.0, 4.0, 60.0));
+  EXPECT_EQ(s.genus(), 0);
+  EXPECT_TRUE(s.has_closed_form_measures());
+  const SurfaceMeasure m = measure_surface(s, 0.3);
+  EXPECT_NEAR(m.volume_extrapolated_mm3, s.exact_volume_mm3(), 2e-4 * s.exact_volume_mm3());
+  EXPECT_NEAR(m.area_extrapolated_mm2, s.exact_area_mm2(), 2e-4 * s.exact_area_mm2());
+  const DigitalTopology topo = digital_topology(s, 0.3);
+  EXPECT_EQ(topo.components, 1);
+  EXPECT_EQ(topo.cavities, 0);
+  EXPECT_EQ(topo.genus, 0);
+  // Shell plus rim by hand for these dimensions: m = 28, h = 2.
+  const double shell = 2.0 * kPi * 0.5 * (30.0 * 30.0 * 30.0 - 26.0 * 26.0 * 26.0) / 3.0;
+  const double rim = 0.5 * kPi * 4.0 * 2.0 * kPi * (28.0 * std::sqrt(3.0) / 2.0 + 8.0 / (3.0 * kPi) * 0.5);
+  EXPECT_NEAR(s.exact_volume_mm3(), shell + rim, 1e-9 * (shell + rim));
+
+  PhantomParams p;
+  p.shape = ShapeKind::vault;
+  p.dims.outer_radius_mm = 30.0;
+  p.dims.thickness_mm = 4.0;
+  p.spacing_mm = {0.5, 0.5, 3.0};
+  p.noise_hu = 0.0;
+  p.tilt_deg = 30.0;
+  const PhantomResult r = make_phantom(p);
+  const double exact = r.truth.exact_volume_mm3();
+  EXPECT_NEAR(r.report.occupied_volume_mm3, exact, 2e-3 * exact);
+  EXPECT_NEAR(occupied_volume(r, p), exact, 2e-3 * exact);
+}
+
+TEST(Vault, TiltIsTheAngleBetweenTheAxisAndTheSliceNormal) {
+  for (double tilt : {0.0, 30.0, 60.0, 90.0}) {
+    PhantomParams p;
+    p.shape = ShapeKind::vault;
+    p.tilt_deg = tilt;
+    p.seed = 7;
+    const Shape s = posed_shape(p);
+    EXPECT_NEAR(std::acos(std::clamp(s.rotation().col(2).z(), -1.0, 1.0)) * 180.0 / kPi, tilt, 1e-9);
+    EXPECT_NEAR(s.rotation().col(0).x(), 1.0, 1e-12);  // about LPS x
+  }
+  PhantomParams bad;
+  bad.tilt_deg = 181.0;
+  EXPECT_THROW(bad.validate(), InvalidParameter);
+  EXPECT_THROW(Shape::vault(5.0, 5.0, 60.0), InvalidParameter);
+  EXPECT_THROW(Shape::vault(90.0, 5.0, 0.0), InvalidParameter);
+  // The tilt goes to the truth JSON only when given, and the shape round-trips.
+  PhantomParams v;
+  v.shape = ShapeKind::vault;
+  v.tilt_deg = 60.0;
+  const nlohmann::json j = truth_to_json(posed_shape(v), v);
+  EXPECT_EQ(j.at("imaging").at("tilt_deg").get<double>(), 60.0);
+  EXPECT_FALSE(truth_to_json(posed_shape(PhantomParams{}), PhantomParams{}).at("imaging").contains("tilt_deg"));
+  const Shape back = shape_from_json(j);
+  EXPECT_EQ(back.kind(), ShapeKind::vault);
+  EXPECT_EQ(back.dims().half_angle_deg, 60.0);
+  EXPECT_NEAR(back.exact_volume_mm3(), posed_shape(v).exact_volume_mm3(), 1e-9);
+}
+
 TEST(ManyPartsParams, DefaultsMatchTheHeader) {
   const ManyPartsParams mp;
   EXPECT_EQ(mp.parts, 45);
