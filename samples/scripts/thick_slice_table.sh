@@ -7,14 +7,14 @@
 # usage: samples/scripts/thick_slice_table.sh [OUT_DIR] [CTMESH]
 #   OUT_DIR  work directory (default /tmp/thick_slice_table); the table is OUT_DIR/table.md
 #   CTMESH   the ctmesh binary (default build/apps/ctmesh/ctmesh)
-# Environment: VAULT_TILTS (default "0 30 90"), STEPS (default "3 5"), PYTHON (/usr/bin/python3).
+# Environment: VAULT_TILTS (default "0 30 60 90"), STEPS (default "3 5"), PYTHON (/usr/bin/python3).
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 out="${1:-/tmp/thick_slice_table}"
 ct="${2:-build/apps/ctmesh/ctmesh}"
 ct="$(cd "$(dirname "$ct")" && pwd)/$(basename "$ct")"
 py="${PYTHON:-/usr/bin/python3}"
-tilts="${VAULT_TILTS:-0 30 90}"
+tilts="${VAULT_TILTS:-0 30 60 90}"
 steps="${STEPS:-3 5}"
 thr=620
 mkdir -p "$out"

@@ -2,8 +2,8 @@
 /// \file phantom.h
 /// Synthetic CT phantoms with analytic ground truth.
 ///
-/// A phantom is a bone-like solid (sphere, torus, ellipsoid, capsule, cylinder or a
-/// vertebra-like smooth union) placed with a rigid pose in the LPS patient frame, and
+/// A phantom is a bone-like solid (sphere, torus, ellipsoid, capsule, cylinder, a
+/// vertebra-like smooth union or a skull-vault-like spherical-cap shell) placed with a rigid pose in the LPS patient frame, and
 /// a CT-like volume of it: bone (about 1200 HU) in soft tissue (about 40 HU), with
 /// partial volume (each voxel is the mean occupancy over its footprint in x, y and
 /// over the slice thickness in z), an optional Gaussian point-spread function and
@@ -66,7 +66,7 @@ struct ShapeDims {
 
 /// One analytic solid with a rigid pose. Cheap to copy.
 ///
-/// Accuracy: sphere, torus, capsule and cylinder have closed-form exact signed
+/// Accuracy: sphere, torus, capsule, cylinder and vault have closed-form exact signed
 /// distances. The ellipsoid's distance is exact to rounding (Eberly's bisection on the
 /// foot-point equation). The vertebra's field is a smooth union (1-Lipschitz, exact sign,
 /// |field| <= distance); its signed_distance_mm() / closest_point() come from a foot-point
@@ -113,7 +113,7 @@ class Shape {
   /// |signed_distance_mm(p)|.
   double distance_to_surface_mm(const Eigen::Vector3d& p_lps) const;
   /// Cheap signed bound: same sign as the distance and |bound| <= |distance|.
-  /// Used for voxelisation; equal to the exact distance for sphere, torus, capsule, cylinder.
+  /// Used for voxelisation; equal to the exact distance for sphere, torus, capsule, cylinder, vault.
   double distance_bound_mm(const Eigen::Vector3d& p_lps) const;
   /// Exact inside test (distance < 0).
   bool inside(const Eigen::Vector3d& p_lps) const;
@@ -137,7 +137,7 @@ class Shape {
   bool has_closed_form_measures() const { return kind_ != ShapeKind::vertebra; }
   /// How exact_volume_mm3() / exact_area_mm2() were obtained (one sentence).
   std::string reference_volume_method() const;
-  /// Genus of the surface: 0 (sphere, ellipsoid, capsule, cylinder) or 1 (torus, vertebra).
+  /// Genus of the surface: 0 (sphere, ellipsoid, capsule, cylinder, vault) or 1 (torus, vertebra).
   int genus() const;
 
   /// {"shape", "dims", "pose": {"rotation" (row-major 3x3), "translation_lps_mm",

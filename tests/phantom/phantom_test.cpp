@@ -70,6 +70,10 @@ TEST(PhantomParams, DefaultsMatchTheHeader) {
   EXPECT_EQ(p.dims.radius_mm, 10.0);
   EXPECT_EQ(p.dims.major_radius_mm, 12.0);
   EXPECT_EQ(p.dims.minor_radius_mm, 4.0);
+  EXPECT_EQ(p.dims.outer_radius_mm, 90.0);
+  EXPECT_EQ(p.dims.thickness_mm, 5.0);
+  EXPECT_EQ(p.dims.half_angle_deg, 60.0);
+  EXPECT_EQ(p.tilt_deg, -1.0);
   EXPECT_NO_THROW(p.validate());
   const PhantomParams r = realistic_imaging();
   EXPECT_EQ(r.psf_sigma_mm, 0.5);
