@@ -142,6 +142,19 @@ std::size_t drop_tiny_shells(TriangleMesh& mesh, const check::CheckParams& cp) {
   mesh = std::move(out);
   return dropped;
 }
+// Frees what `value` holds (clear() keeps a vector's capacity): for the locals of
+// run_reconstruction() that no later stage reads, so that they do not add to the peak.
+template <class T>
+void release(T& value) {
+  T().swap(value);
+}
+void release(PointCloud& cloud) {
+  release(cloud.points);
+  release(cloud.normals);
+  release(cloud.slice);
+  release(cloud.source);
+}
+
 // "12.3 %" of a change from `before` to `after`.
 std::string percent_change(double before, double after) {
   char text[32];
@@ -265,16 +278,18 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   rep.seconds_points = clock.seconds();
   if (pts.cloud.size() < 10) throw InvalidInput(where + ": the selected bone is too small to reconstruct (" +
                                                 std::to_string(pts.cloud.size()) + " surface points)");
+  release(seg.level_set);  // read by the contours only
 
   // E: normals, oriented by the mask's 3-D signed distance (§6.3).
   stage("normals", 50);
   clock.restart();
   // The field is sampled within a voxel of the points (half-pixel central differences), so the
   // distance is computed near the bone only; 4 voxels of margin leave room for cap samples.
-  const segment::BoxField sd = segment::signed_distance_near_mm(seg.mask, 4);
+  segment::BoxField sd = segment::signed_distance_near_mm(seg.mask, 4);
   const pointcloud::OrientationField field{&seg.mask.grid, &sd.values, true, &sd.box};
   pointcloud::NormalResult nr = pointcloud::estimate_normals(pts.cloud, &field, params.normals);
   rep.normals = nr.report;
+  release(pts.cloud);  // the normals' output is the cloud from here on
   rep.seconds_normals = clock.seconds();
 
   // F: bilateral filter.
@@ -298,6 +313,11 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   } else {
     filtered = std::move(nr.cloud);
   }
+  // The orientation field (a float per voxel of the bone's box: 300 MB on a 512 x 512 x 300
+  // grid with parts everywhere) and the unfiltered cloud are not read after the filter.
+  release(sd.values);
+  release(nr.cloud);
+  release(nr.kept);
   rep.points_filtered = filtered.size();
   rep.seconds_bilateral = clock.seconds();
 
@@ -337,7 +357,7 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   // Carrier: marching cubes of the selected mask (closed, same topology as the selection).
   clock.restart();
   mc::McParams mp = params.carrier;
-  const mc::McResult carrier = mc::marching_cubes(seg.mask, mp);
+  mc::McResult carrier = mc::marching_cubes(seg.mask, mp);
   rep.carrier = carrier.report;
   rep.carrier_genus = genus_of_all_shells(check::topology(carrier.mesh));
   rep.seconds_carrier = clock.seconds();
@@ -350,6 +370,8 @@ ReconstructResult run_reconstruction(const Volume& volume, const ReconstructPara
   rep.t_a = sp.cover.t_a;
   surface::SurfaceResult surf = surface::reconstruct_surface(filtered, carrier.mesh, sp);
   rep.surface = surf.report;
+  release(carrier.mesh.vertices);  // the carrier is read by the cover and the dual mesh only
+  release(carrier.mesh.triangles);
   rep.seconds_surface = clock.seconds();
   rep.volume_surface_mm3 = check::signed_volume_mm3(surf.mesh);
   rep.volume_image_fit_mm3 = rep.volume_surface_mm3;

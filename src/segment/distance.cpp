@@ -126,15 +126,19 @@ std::vector<float> squared_distance_mm2(const Mask& mask) {
 
 std::vector<float> signed_distance_mm(const Mask& mask) {
   check_mask(mask, "signed_distance_mm");
-  std::vector<double> to_inside = edt2(mask, true);  // distance of outside voxels to the mask
+  // One double buffer at a time, each written into the float output for the voxels it
+  // decides: 12 bytes a voxel at the peak instead of 16 + 4 (the same values).
+  std::vector<float> out(mask.labels.size());
   {
-    const std::vector<double> to_outside = edt2(mask, false);
-    for (std::size_t v = 0; v < to_inside.size(); ++v)
-      if (mask.labels[v] != 0) to_inside[v] = -std::sqrt(to_outside[v]);
-      else to_inside[v] = std::sqrt(to_inside[v]);
+    const std::vector<double> to_inside = edt2(mask, true);  // distance of outside voxels to the mask
+    for (std::size_t v = 0; v < out.size(); ++v)
+      if (mask.labels[v] == 0) out[v] = static_cast<float>(std::sqrt(to_inside[v]));
   }
-  std::vector<float> out(to_inside.size());
-  for (std::size_t v = 0; v < out.size(); ++v) out[v] = static_cast<float>(to_inside[v]);
+  {
+    const std::vector<double> to_outside = edt2(mask, false);  // distance of mask voxels to the background
+    for (std::size_t v = 0; v < out.size(); ++v)
+      if (mask.labels[v] != 0) out[v] = static_cast<float>(-std::sqrt(to_outside[v]));
+  }
   return out;
 }
 
