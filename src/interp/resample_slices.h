@@ -33,11 +33,12 @@ struct ResampleParams {
   /// segmentation threshold.
   double threshold = 200.0;
   /// Resample only when the mean slice step exceeds this many in-plane pixels (the smaller
-  /// spacing), > 1. Default 4: the 3 and 5 mm phantoms (0.35 mm pixels) and the 5 mm head series
-  /// (0.45 mm) are resampled; the thin-slice phantoms (1 mm at 0.35: 2.9 pixels), vtk_headsq,
-  /// TotalSegmentator (2 mm at 0.98) and LIDC2 (2.5 mm at 1.41) are not.
+  /// spacing), > 1. Default 4: thick routine slices are resampled, thin-slice series (up to
+  /// about three pixels per step) are left as they are (which volumes fall where:
+  /// docs/thick_slices.md).
   double min_step_px = 4.0;
-  /// Largest output step, in in-plane pixels, > 0. Default 2.5 (5 mm at 0.45 mm pixels: 1 mm).
+  /// Largest output step, in in-plane pixels, > 0. Default 2.5: near-isotropic voxels at a
+  /// fraction of an isotropic grid's size.
   double max_step_px = 2.5;
   /// Half-width of the band in which the output encodes the distance, in output steps, > 0.
   /// Default 3 (the contours and gap crossings of the pipeline only look one step away).
